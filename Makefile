@@ -1,0 +1,39 @@
+# Two entry points: `make run` (set up if needed, run the main job) and
+# `make test` (set up if needed, run the test suite). Both are idempotent: the
+# virtual environment is rebuilt only when the files that define it change.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test bench venv clean
+
+DEPS    := $(VENV)/.deps-installed
+SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml)
+
+venv: $(STAMP)
+
+# Third-party packages: only when the pinned lists change.
+$(DEPS): requirements.txt constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $(DEPS)
+
+# The package itself (a regular, non-editable install, so its console scripts land
+# in $(BIN)): only when its sources or packaging change.
+$(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build pea_stage.egg-info
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/simulate --preset thesis --out-dir runs/offline
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q test
+
+bench: $(STAMP)
+	$(BIN)/python scripts/bench_core.py
+
+clean:
+	rm -rf $(VENV) build install log runs .pytest_cache

@@ -1,0 +1,40 @@
+"""ament_python package set-up for pea_stage.
+
+install_requires names only what is on every platform's package index as plain
+Python (numpy, PyYAML); rclpy and the message packages come from the ROS 2
+installation (package.xml exec_depends) or, in the project's virtual environment,
+from requirements.txt.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "pea_stage"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={package_name: ["data/*.csv", "data/*.json"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools", "numpy", "PyYAML"],
+    zip_safe=True,
+    maintainer="pea_stage maintainers",
+    maintainer_email="maintainers@pea-stage.org",
+    description="NTSMC control of a piezoelectric nanopositioning stage (ROS 2).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "simulate = pea_stage.tools.simulate:main",
+            "plant = pea_stage.nodes.plant:main",
+            "controller = pea_stage.nodes.controller:main",
+            "trajectory = pea_stage.nodes.trajectory:main",
+        ],
+    },
+)
