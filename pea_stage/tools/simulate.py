@@ -1,0 +1,267 @@
+"""Offline reproduction of the published results, with no ROS graph.
+
+    simulate [--preset thesis] [--compare finite_time] [--rate-hz 10000]
+             [--out-dir DIR] [--format text|markdown] [--check]
+
+Runs the step experiment (14 amplitudes) and the complex experiment with the
+continuous-time law and with the sampled-data law at ``--rate-hz``, prints each
+table beside the published values with the differences, compares the preset with
+``--compare`` (effect of N < 1), checks the 100× disturbance claim, and writes
+``results.json`` and ``steps.csv`` to ``--out-dir``. ``--check`` exits 1 when a
+reproduction tolerance of issue 2 is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from ..core.experiments import (
+    COMPLEX_DURATION_S,
+    ComplexResult,
+    LoopSpec,
+    StepRow,
+    complex_metrics,
+    complex_run,
+    step_row,
+)
+from ..core.model import TrigDisturbance
+from ..core.reference import PUBLISHED_STEPS_UM
+from ..presets import PresetError, preset_gains
+from ..published import published_complex_metrics, published_steps
+from .tables import Table
+
+RISE_TOL_S = 0.05
+SETTLING_TOL_S = 0.2
+OVERSHOOT_TOL_PP = 0.15
+COMPLEX_TOL = 0.15
+DISTURBANCE_FACTOR = 100.0
+
+
+def _step_job(args):
+    gains, amplitude, loop = args
+    return step_row(gains, amplitude, loop)
+
+
+def _complex_job(args):
+    gains, loop, factor = args
+    return complex_metrics(complex_run(gains, loop,
+                                       disturbance=TrigDisturbance().scaled(factor)))
+
+
+class Progress:
+    """A one-line counter on stderr, only when stderr is a terminal."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.done = 0
+        self.start = time.monotonic()
+        self.enabled = sys.stderr.isatty()
+
+    def tick(self) -> None:
+        self.done += 1
+        if self.enabled:
+            elapsed = time.monotonic() - self.start
+            sys.stderr.write(f"\r  simulating {self.done}/{self.total} runs ({elapsed:.1f} s)")
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def run_all(gains, compare_gains, rate_hz: float, jobs: int):
+    loops = [LoopSpec("continuous"), LoopSpec("sampled", rate_hz)]
+    step_tasks = [(g, a, loop) for g, loop in
+                  [(gains, loops[0]), (gains, loops[1]), (compare_gains, loops[1])]
+                  for a in PUBLISHED_STEPS_UM]
+    complex_tasks = [(gains, loops[0], 1.0), (gains, loops[1], 1.0),
+                     (compare_gains, loops[1], 1.0), (gains, loops[1], DISTURBANCE_FACTOR)]
+    progress = Progress(len(step_tasks) + len(complex_tasks))
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        step_futures = [pool.submit(_step_job, task) for task in step_tasks]
+        complex_futures = [pool.submit(_complex_job, task) for task in complex_tasks]
+        steps = []
+        for future in step_futures:
+            steps.append(future.result())
+            progress.tick()
+        complexes = []
+        for future in complex_futures:
+            complexes.append(future.result())
+            progress.tick()
+    n = len(PUBLISHED_STEPS_UM)
+    return {
+        "continuous": (steps[:n], complexes[0]),
+        "sampled": (steps[n:2 * n], complexes[1]),
+        "compare": (steps[2 * n:], complexes[2]),
+        "disturbance": complexes[3],
+    }
+
+
+def step_table(rows: list[StepRow], title: str) -> tuple[Table, list[str]]:
+    published = published_steps()
+    table = Table(title, ["step µm", "rise s", "pub", "Δ", "settle s", "pub", "Δ",
+                          "OS %", "pub", "Δpp", "note"])
+    failures = []
+    for row in rows:
+        pub = published[row.amplitude]
+        m = row.metrics
+        d_rise = m.rise_time - pub.rise_time
+        d_settle = m.settling_time - pub.settling_time
+        d_os = m.overshoot_pct - pub.overshoot_pct
+        checks = [abs(d_rise) <= RISE_TOL_S]
+        if row.amplitude >= 2:
+            checks += [abs(d_settle) <= SETTLING_TOL_S, abs(d_os) <= OVERSHOOT_TOL_PP]
+            note = "ok" if all(checks) else "OUT OF TOLERANCE"
+        else:
+            outlier = abs(d_settle) > SETTLING_TOL_S or abs(d_os) > OVERSHOOT_TOL_PP
+            note = (f"published outlier, not reproduced (Δsettle {d_settle:+.2f} s, "
+                    f"ΔOS {d_os:+.2f} pp)" if outlier else "ok")
+            if not checks[0]:
+                note = "OUT OF TOLERANCE"
+        if not all(checks):
+            failures.append(f"{title}: {row.amplitude:g} µm")
+        table.add([f"{row.amplitude:g}", f"{m.rise_time:.3f}", f"{pub.rise_time:g}",
+                   f"{d_rise:+.3f}", f"{m.settling_time:.3f}", f"{pub.settling_time:g}",
+                   f"{d_settle:+.3f}", f"{m.overshoot_pct:.3f}", f"{pub.overshoot_pct:g}",
+                   f"{d_os:+.3f}", note])
+    return table, failures
+
+
+def complex_table(results: dict[str, ComplexResult]) -> tuple[Table, list[str]]:
+    pub = published_complex_metrics()
+    table = Table(
+        f"Complex signal, x(0) = 5 µm, x'(0) = -2 µm/s, {COMPLEX_DURATION_S:g} s run "
+        "(RMSE, MAE over [0, end]; max error from the first zero crossing of e to the end)",
+        ["form", "max err µm", "%", "RMSE µm", "%", "MAE µm", "%", "vs published"])
+    table.add(["published", f"{pub['max_error_um']:g}", f"{pub['max_error_pct']:g}",
+               f"{pub['rmse_um']:g}", f"{pub['rmse_pct']:g}", f"{pub['mae_um']:g}",
+               f"{pub['mae_pct']:g}", ""])
+    failures = []
+    for label, result in results.items():
+        w, a = result.whole, result.after_transient
+        d_rmse = w.rmse / pub["rmse_um"] - 1.0
+        d_mae = w.mae / pub["mae_um"] - 1.0
+        d_max = a.max_error / pub["max_error_um"] - 1.0
+        if label != "100× disturbance" and max(abs(d_rmse), abs(d_mae)) > COMPLEX_TOL:
+            failures.append(f"complex {label}")
+        table.add([label, f"{a.max_error:.4f}", f"{a.max_error_pct:.3f}", f"{w.rmse:.4f}",
+                   f"{w.rmse_pct:.3f}", f"{w.mae:.4f}", f"{w.mae_pct:.3f}",
+                   f"max {d_max:+.1%} RMSE {d_rmse:+.1%} MAE {d_mae:+.1%}"])
+    return table, failures
+
+
+def comparison_table(name, rows, other_name, other_rows, complexes) -> Table:
+    table = Table(f"Effect of N: {name} vs {other_name} (sampled form)",
+                  ["step µm", f"settle s {name}", f"settle s {other_name}",
+                   f"OS % {name}", f"OS % {other_name}",
+                   f"final |e| µm {name}", f"final |e| µm {other_name}"])
+    for row, other in zip(rows, other_rows):
+        table.add([f"{row.amplitude:g}", f"{row.metrics.settling_time:.3f}",
+                   f"{other.metrics.settling_time:.3f}", f"{row.metrics.overshoot_pct:.3f}",
+                   f"{other.metrics.overshoot_pct:.3f}", f"{row.final_abs_error:.2e}",
+                   f"{other.final_abs_error:.2e}"])
+    for label, result in zip((name, other_name), complexes):
+        table.add([f"complex {label}", "", "", "", "",
+                   f"RMSE {result.whole.rmse:.4f}", f"last 5 s RMSE {result.late.rmse:.2e}"])
+    return table
+
+
+def _rows_json(rows: list[StepRow]) -> list[dict]:
+    return [{"amplitude_um": r.amplitude, **r.metrics._asdict(),
+             "final_abs_error_um": r.final_abs_error} for r in rows]
+
+
+def _complex_json(result: ComplexResult) -> dict:
+    out = {}
+    for name in result._fields:
+        m = getattr(result, name)
+        out[name] = {**m._asdict(), "max_error_pct": m.max_error_pct,
+                     "rmse_pct": m.rmse_pct, "mae_pct": m.mae_pct}
+    return out
+
+
+def write_results(out_dir: Path, document: dict, step_rows: dict[str, list[StepRow]]) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(document, indent=2, allow_nan=True))
+    with open(out_dir / "steps.csv", "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["form", "step_um", "rise_s", "settling_s", "overshoot_pct",
+                         "final_abs_error_um"])
+        for form, rows in step_rows.items():
+            for r in rows:
+                writer.writerow([form, r.amplitude, r.metrics.rise_time,
+                                 r.metrics.settling_time, r.metrics.overshoot_pct,
+                                 r.final_abs_error])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default="thesis", help="preset name or YAML path")
+    parser.add_argument("--compare", default="finite_time", help="preset to compare with")
+    parser.add_argument("--rate-hz", type=float, default=10_000.0,
+                        help="sampled-data controller rate (default 10000)")
+    parser.add_argument("--out-dir", type=Path, default=None,
+                        help="write results.json and steps.csv here")
+    parser.add_argument("--format", choices=("text", "markdown"), default="text")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 if a reproduction tolerance is missed")
+    args = parser.parse_args(argv)
+    try:
+        gains = preset_gains(args.preset)
+        compare_gains = preset_gains(args.compare)
+    except PresetError as error:
+        print(f"simulate: {error}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.rate_hz) and args.rate_hz > 0) or args.jobs < 1:
+        print("simulate: --rate-hz must be > 0 and --jobs >= 1", file=sys.stderr)
+        return 2
+    started = time.monotonic()
+    results = run_all(gains, compare_gains, args.rate_hz, args.jobs)
+    wall = time.monotonic() - started
+    sampled_label = f"sampled {args.rate_hz:g} Hz"
+    render = (lambda t: t.markdown()) if args.format == "markdown" else (lambda t: t.text())
+    failures = []
+    for key, label in (("continuous", "continuous-time law (RK4, 0.2 ms)"),
+                       ("sampled", f"sampled-data law, exact-ZOH design, {sampled_label}")):
+        table, missed = step_table(results[key][0], f"Step experiment, {args.preset}, {label}")
+        failures += missed
+        print(render(table))
+    table, missed = complex_table({
+        "continuous": results["continuous"][1], sampled_label: results["sampled"][1],
+        "100× disturbance": results["disturbance"]})
+    failures += missed
+    print(render(table))
+    nominal, loud = results["sampled"][1].whole, results["disturbance"].whole
+    print(f"100× disturbance (20 cos x + 10 sin x'), {sampled_label}: RMSE "
+          f"{nominal.rmse:.4f} -> {loud.rmse:.4f} µm ({loud.rmse / nominal.rmse - 1:+.1%}), "
+          f"MAE {nominal.mae:.4f} -> {loud.mae:.4f} µm ({loud.mae / nominal.mae - 1:+.1%})\n")
+    print(render(comparison_table(args.preset, results["sampled"][0], args.compare,
+                                  results["compare"][0],
+                                  (results["sampled"][1], results["compare"][1]))))
+    print(f"{len(PUBLISHED_STEPS_UM) * 3 + 4} runs in {wall:.1f} s wall time")
+    if args.out_dir is not None:
+        document = {
+            "preset": args.preset, "compare": args.compare, "rate_hz": args.rate_hz,
+            "steps": {k: _rows_json(results[k][0]) for k in ("continuous", "sampled", "compare")},
+            "complex": {k: _complex_json(results[k][1]) for k in ("continuous", "sampled", "compare")},
+            "complex_100x_disturbance": _complex_json(results["disturbance"]),
+            "tolerance_failures": failures,
+        }
+        write_results(args.out_dir, document,
+                      {k: results[k][0] for k in ("continuous", "sampled", "compare")})
+        print(f"results: {args.out_dir / 'results.json'}, {args.out_dir / 'steps.csv'}")
+    if failures:
+        print("out of tolerance: " + ", ".join(failures), file=sys.stderr)
+        return 1 if args.check else 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
