@@ -3,7 +3,7 @@ import pytest
 from pea_stage.core.experiments import LoopSpec, run_loop
 from pea_stage.core.gains import THESIS
 from pea_stage.core.metrics import step_metrics
-from pea_stage.core.model import NO_DISTURBANCE, StageModel, TrigDisturbance
+from pea_stage.core.model import StageModel, TrigDisturbance, ZohModel
 from pea_stage.core.ntsmc import ContinuousNtsmc, SampledNtsmc
 from pea_stage.core.reference import ReferenceSample, StepReference
 from pea_stage.core.simulate import simulate_sampled
@@ -19,24 +19,31 @@ def test_continuous_sliding_variable_is_u_r_plus_p():
         assert law.sliding_variable(x, v, a, reference) == pytest.approx(u_r + p(x, v), abs=1e-6)
 
 
-def test_sampled_sliding_variable_is_the_last_u_r_on_the_exact_model():
+def test_sampled_sliding_variable_is_the_last_u_r_plus_p_on_the_exact_model():
     period = 1e-4
-    u_r_history, s_history = [], []
+    disturbance = TrigDisturbance()
+    history = []  # (u_r applied since the last sample, p at the sample, s at the sample)
 
     class Recording(SampledNtsmc):
         def update(self, x, v, reference):
-            u_r_history.append(self.u_r)
+            u_r = self.u_r
             u = super().update(x, v, reference)
-            s_history.append(self.sliding_variable)
+            history.append((u_r, disturbance(x, v), self.sliding_variable))
             return u
 
-    recording = Recording(THESIS, period=period)
-    simulate_sampled(recording, StepReference(10.0, duration=0.5), period=period,
-                     disturbance=NO_DISTURBANCE)
-    # s_k measures what u_r_{k-1} did over the last period: equal up to rounding
-    for s, u_r in list(zip(s_history, u_r_history))[1:]:
-        assert s == pytest.approx(u_r, abs=1e-6)
-    assert max(abs(u) for u in u_r_history) > 1e-3  # u_r really moved
+    controller = Recording(THESIS, period=period)
+    simulate_sampled(controller, StepReference(10.0, duration=8.0),
+                     period=period, disturbance=disturbance, substeps=1)
+    # s_{k+1} measures what u_r_k + p did over the period from k to k+1; the stage
+    # (p held over the period: substeps=1) turns a held p into a mean acceleration (on the mean velocity) of gain·p
+    gain = controller.velocity_scale * ZohModel.of(StageModel(), period).gamma[1] / (
+        StageModel().b0 * period)
+    assert gain == pytest.approx(0.982, abs=1e-3)
+    for (_, p, _), (u_r, _, s) in zip(history, history[1:]):
+        assert s == pytest.approx(u_r + gain * p, abs=1e-6)
+    # and the reaching law drives u_r towards -p (p ≈ 0.2 cos x + 0.1 sin x')
+    assert history[-1][0] == pytest.approx(-gain * history[-1][1], abs=0.01)
+    assert abs(history[-1][0]) > 0.1
 
 
 def test_sampled_10khz_matches_the_continuous_law_on_a_step():
