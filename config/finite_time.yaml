@@ -4,6 +4,10 @@ controller:
   ros__parameters:
     law: ntsmc
     rate_hz: 10000.0
+    timing: lockstep        # the plant owns /clock (lockstep simulated time)
+    use_sim_time: true
+    u_min: -5.0             # V; the published experiments need -3.5 ... 18.3 V
+    u_max: 20.0
     ntsmc:
       c1: 6.0
       c2: 6.0
@@ -14,3 +18,16 @@ controller:
       beta1: 0.875
       beta2: 1.125
       eta2: 0.2
+plant:
+  ros__parameters:
+    timing: lockstep
+    rate_hz: 10000.0        # one /clock step of 100 us per command
+    clock_start: 1.0        # s, simulated time of the first sample
+    u_min: -5.0
+    u_max: 20.0
+trajectory:
+  ros__parameters:
+    use_sim_time: true
+    experiment: step        # step | step_series | complex | sine | triangle
+    sample_rate_hz: 10000.0 # one reference point per control sample
+    start_time: 1.0         # = plant clock_start

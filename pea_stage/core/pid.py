@@ -76,13 +76,15 @@ class Pid:
         self.sliding_variable = 0.0
         self.saturated = False
 
-    def update(self, x: float, v: float, reference: ReferenceSample) -> float:
+    def update(self, x: float, v: float, reference: ReferenceSample,
+               dt: float | None = None) -> float:
+        """u (V); ``dt`` is the time since the previous update (default: ``period``)."""
         g = self.gains
         e = reference.position - x
         e_dot = reference.velocity - v
         self.sliding_variable = e
         base = self.feedforward_gain * reference.position + g.kp * e + g.kd * e_dot
-        candidate = self.integral + self.period * e
+        candidate = self.integral + (self.period if dt is None else dt) * e
         u = base + g.ki * candidate
         if u > self.u_max:
             self.saturated = True

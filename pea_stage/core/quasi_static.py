@@ -37,12 +37,17 @@ from .reference import ReferenceSample
 
 KI_LIMIT = 40.0  # 1/s: ≈ 6 Hz, a fifth of the 29 Hz limit of integral action
 KP_LIMIT = 0.05  # below 2ζ = 0.056
+# µm/s. The command starts at the measured velocity clipped to this: a ringing stage
+# (522 Hz) shows velocities the quasi-static command must not copy. The published
+# signals move at most ≈ 160 µm/s.
+MAX_START_VELOCITY = 1000.0
 
 
 class QuasiStaticNtsmc:
     """NTSMC command generator + quasi-static inversion + slow measured correction.
 
     ki: integral gain of the correction, 1/s (default 20, ≈ 3 Hz).
+    u_min, u_max: output limits, V (the integral is held while the output saturates).
     kp: proportional gain of the correction, dimensionless (default 0; it must stay
     below 2ζ ≈ 0.056, or the resonance, with a peak gain of 1/(2ζ) ≈ 18, is excited).
     """
@@ -55,6 +60,8 @@ class QuasiStaticNtsmc:
         period: float,
         ki: float = 20.0,
         kp: float = 0.0,
+        u_min: float = -math.inf,
+        u_max: float = math.inf,
     ) -> None:
         if not (math.isfinite(period) and period > 0.0):
             raise ParameterError("period", period, "a finite time > 0 s")
@@ -67,31 +74,48 @@ class QuasiStaticNtsmc:
         self.period = float(period)
         self.ki = float(ki)
         self.kp = float(kp)
+        self.u_min = float(u_min)
+        self.u_max = float(u_max)
         self.reset()
 
     def reset(self) -> None:
         self.sliding_variable = 0.0
         self.correction = 0.0  # w, µm (position equivalent of the correction voltage)
         self._command: tuple[float, float] | None = None  # x_cmd, v_cmd
+        self._acceleration = 0.0  # a_cmd of the last update, held since
 
-    def update(self, x: float, v: float, reference: ReferenceSample) -> float:
+    def update(self, x: float, v: float, reference: ReferenceSample,
+               dt: float | None = None) -> float:
+        """u (V) for the measured x (µm), v (µm/s) and the reference at this instant.
+
+        ``dt``: the time since the previous update (default: ``period``). A wall-clock
+        loop passes its actual elapsed time so that the command keeps pace with the
+        reference when ticks are late or missed.
+        """
         gains, model, period = self.gains, self.model, self.period
-        if self._command is None:
-            self._command = (float(x), float(v))
-        x_cmd, v_cmd = self._command
+        if self._command is None:  # start at the measured state (velocity bounded)
+            v_start = min(max(float(v), -MAX_START_VELOCITY), MAX_START_VELOCITY)
+            x_cmd, v_cmd = float(x), v_start
+            dt = 0.0
+        else:  # advance the command (exact for the held a_cmd)
+            dt = period if dt is None else dt
+            x_cmd, v_cmd = self._command
+            a = self._acceleration
+            x_cmd, v_cmd = x_cmd + dt * v_cmd + 0.5 * dt * dt * a, v_cmd + dt * a
+        self._command = (x_cmd, v_cmd)
         feedback = error_feedback(gains, x_cmd - reference.position, v_cmd - reference.velocity)
         a_cmd = reference.acceleration - feedback
-        # Command at the middle of the hold interval.
+        self._acceleration = a_cmd
+        # Command at the middle of the coming hold interval.
         half = 0.5 * period
         x_mid = x_cmd + half * v_cmd + 0.125 * period * period * a_cmd
         v_mid = v_cmd + half * a_cmd
         # Slow correction on the measured deviation from the command.
         deviation = float(x) - x_cmd
         self.sliding_variable = deviation
-        self.correction -= period * self.ki * deviation
-        u = (model.a0 * (x_mid + self.correction - self.kp * deviation)
+        correction = self.correction - (period if dt == 0.0 else dt) * self.ki * deviation
+        u = (model.a0 * (x_mid + correction - self.kp * deviation)
              + model.a1 * v_mid + a_cmd) / model.b0
-        # Advance the command one period (exact for constant a_cmd).
-        self._command = (x_cmd + period * v_cmd + 0.5 * period * period * a_cmd,
-                         v_cmd + period * a_cmd)
-        return u
+        if self.u_min <= u <= self.u_max:  # anti-windup: hold the integral when saturated
+            self.correction = correction
+        return min(max(u, self.u_min), self.u_max)

@@ -1,0 +1,162 @@
+"""What the three nodes share: parameters from the table, QoS, conversions, main().
+
+* :class:`ParameterGuard` declares a node's parameters from :mod:`pea_stage.params`,
+  reads and checks them at start-up (a bad or unknown value raises
+  :class:`ParameterError` naming it) and validates every live change: a refused
+  change returns a reason and leaves the last good configuration in place.
+* :func:`run_node` owns init / spin / shutdown: SIGINT and SIGTERM both end the
+  spin loop and the process exits 0 (2 when the configuration is refused at start).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+from typing import Callable
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from ..core.errors import ParameterError
+from ..params import DOUBLE_ARRAY, check, specs
+
+UM_PER_M = 1e6
+
+# Per-sample topics: reliable (lockstep must not lose a sample), a few deep.
+SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+# Reference chunks and the end-of-experiment signal: late joiners get them.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DONE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Parameters every rclpy node declares itself.
+BUILTIN_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+
+
+def to_m(value_um: float) -> float:
+    return value_um / UM_PER_M
+
+
+def to_um(value_m: float) -> float:
+    return value_m * UM_PER_M
+
+
+def stamp_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class ParameterGuard:
+    """Declares ``node_kind``'s parameters on ``node`` and guards changes.
+
+    ``apply(config)`` receives the complete candidate configuration (a dict of
+    checked values); it must raise :class:`ParameterError` if the combination is
+    invalid and must not change the node until it has validated everything.
+    """
+
+    def __init__(self, node, node_kind: str, apply: Callable[[dict], None]) -> None:
+        self._node = node
+        self._specs = specs(node_kind)
+        self._apply = apply
+        for spec in self._specs.values():
+            default = list(spec.default) if spec.type == DOUBLE_ARRAY else spec.default
+            node.declare_parameter(spec.name, default, ParameterDescriptor(
+                description=f"{spec.description} [{spec.unit}]",
+                additional_constraints=spec.allowed(),
+                read_only=spec.read_only,
+                dynamic_typing=True,  # so that a YAML 1 for a double is accepted
+            ))
+        unknown = sorted(name for name in getattr(node, "_parameter_overrides", {})
+                         if name not in self._specs and name not in BUILTIN_PARAMETERS)
+        if unknown:
+            raise ParameterError(unknown[0], node._parameter_overrides[unknown[0]].value,
+                                 f"a parameter of {node_kind}: {sorted(self._specs)}")
+        self.config = {name: check(spec, node.get_parameter(name).value)
+                       for name, spec in self._specs.items()}
+        apply(dict(self.config))
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters) -> SetParametersResult:
+        candidate = dict(self.config)
+        try:
+            for parameter in parameters:
+                if parameter.name in BUILTIN_PARAMETERS:
+                    continue
+                spec = self._specs.get(parameter.name)
+                if spec is None:
+                    raise ParameterError(parameter.name, parameter.value, "a declared parameter")
+                candidate[parameter.name] = check(spec, parameter.value)
+            self._apply(dict(candidate))
+        except ParameterError as error:
+            self._node.get_logger().warning(f"parameter change refused: {error}")
+            return SetParametersResult(successful=False, reason=str(error))
+        self.config = candidate
+        return SetParametersResult(successful=True)
+
+
+def _executor():
+    """rclpy's EventsExecutor (≈ 2× the loop rate of the default one, measured here);
+    PEA_STAGE_EXECUTOR=single selects the SingleThreadedExecutor. Either way the spin
+    loop returns every 0.1 s, so the signal handlers run and the node exits cleanly."""
+    if os.environ.get("PEA_STAGE_EXECUTOR", "events") == "single":
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
+def run_node(factory: Callable[[], object], args=None) -> int:
+    """Create the node, spin until SIGINT/SIGTERM or shutdown, clean up; return the code.
+
+    Both signals get explicit handlers: a node started with ``&`` from a non-interactive
+    script inherits an ignored SIGINT, and rclpy's own SIGTERM handling exits non-zero.
+    """
+    stopping = []
+
+    def request_stop(signum, frame):  # noqa: ARG001
+        stopping.append(signum)
+
+    rclpy.init(args=sys.argv if args is None else args,
+               signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        node = factory()
+        node.get_logger().info("started")
+        executor = _executor()
+        executor.add_node(node)
+        while not stopping and rclpy.ok():
+            executor.spin_once(timeout_sec=0.01)
+    except ParameterError as error:
+        print(f"[pea_stage] refusing to start: parameter {error}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code

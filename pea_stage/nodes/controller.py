@@ -1,0 +1,253 @@
+"""controller node: runs the chosen control law on a timer at rate_hz.
+
+Subscribes ``measured_state`` (sensor_msgs/JointState, m, m/s), ``reference``
+(trajectory_msgs/JointTrajectory, points ahead of time) and ``experiment_done``
+(std_msgs/Header); publishes ``command`` (sensor_msgs/JointState, effort[0] = V,
+stamped with the sample time) and ``/diagnostics``.
+
+timing = lockstep (use_sim_time): the timer fires at t_k on the plant's clock; the
+sample is computed from the measurement stamped t_k and the reference point for t_k
+(waiting for whichever arrives last), so the loop is exactly the offline
+``simulate_sampled`` loop. timing = realtime: the timer is on the wall clock and each
+tick uses the latest measurement (zero-order hold) and the reference interpolated at
+now. A measurement that is missing (realtime: older than measurement_timeout_periods),
+non-finite or of the wrong length gives the safe output and a diagnostics ERROR:
+safe_output = hold keeps the last command computed from good data (the stage stays
+where it was; the law continues when good data returns), safe_output = fixed sends
+safe_voltage (the law restarts from the measured state when good data returns).
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import os
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.errors import ParameterError
+from ..core.reference import ReferenceSample
+from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_QOS, ParameterGuard, finite, ns_stamp,
+                     run_node, stamp_ns, to_m, to_um)
+from .laws import build_law
+from .loop_timing import LoopTiming
+from .reference_buffer import ReferenceBuffer
+
+WALL = Clock(clock_type=ClockType.STEADY_TIME)
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+LOG_COLUMNS = "stamp_ns,t,x,v,u,xd,xd_dot,s,fault"
+
+
+class ControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("controller")
+        self.law = None
+        self._guard = ParameterGuard(self, "controller", self._configure)
+        c = self._guard.config
+        self.lockstep = c["timing"] == "lockstep"
+        sim = self.get_parameter("use_sim_time").value
+        if self.lockstep and not sim:
+            raise ParameterError("use_sim_time", sim, "true when timing = lockstep")
+        self.period_ns = int(round(1e9 / c["rate_hz"]))
+        self.timeout_ns = c["measurement_timeout_periods"] * self.period_ns
+        self.references = ReferenceBuffer()
+        self.measurement = None  # (stamp_ns, x µm, v µm/s, fault or "")
+        self.fault = "no measurement yet"
+        self._due_ns = None
+        self._last_computed_ns = -1
+        self._samples: list[tuple] = []
+        self._log_path = c["sample_log"]
+        self.timing = LoopTiming(self.period_ns / 1e9)
+        self.command_pub = self.create_publisher(JointState, "command", SAMPLE_QOS)
+        self._command_msg = JointState(name=[self.joint])
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(JointState, "measured_state", self._on_measurement, SAMPLE_QOS)
+        self.create_subscription(JointTrajectory, "reference", self._on_reference, LATCHED_QOS)
+        self.create_subscription(Header, "experiment_done", self._on_done, DONE_QOS)
+        timer = self.create_timer(self.period_ns / 1e9, self._on_timer)
+        timer.timer_period_ns = self.period_ns  # exactly the plant's period, no rounding
+        self.create_timer(c["diagnostics_period"], self._publish_diagnostics, clock=WALL)
+        self.create_timer(0.1, self._watch_connection, clock=WALL)
+        self._connected = False
+        self._controlling = False
+        self._wall_start = time.monotonic()
+
+    def _configure(self, c: dict) -> None:
+        law = build_law(c)  # raises ParameterError naming the parameter
+        self._elapsed_aware = "dt" in inspect.signature(law.update).parameters
+        self._last_update_ns = None
+        self.law, self.u_min, self.u_max = law, c["u_min"], c["u_max"]
+        self.safe_voltage = c["safe_voltage"]
+        self.hold = c["safe_output"] == "hold"
+        self._last_good_u = None
+        self.joint = c["joint_name"]
+
+    # -- inputs ---------------------------------------------------------------
+    def _on_measurement(self, msg: JointState) -> None:
+        t = stamp_ns(msg.header.stamp)
+        if len(msg.position) != 1 or len(msg.velocity) != 1:
+            self.measurement = (t, 0.0, 0.0, "wrong array length "
+                                f"(position {len(msg.position)}, velocity {len(msg.velocity)})")
+        elif not finite(msg.position[0], msg.velocity[0]):
+            self.measurement = (t, 0.0, 0.0, "NaN or inf in the measurement")
+        else:
+            self.measurement = (t, to_um(msg.position[0]), to_um(msg.velocity[0]), "")
+        if self.lockstep:
+            self._try_lockstep()
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        start = stamp_ns(msg.header.stamp)
+        for point in msg.points:
+            if len(point.positions) < 1 or not finite(point.positions[0]):
+                continue
+            velocity = point.velocities[0] if point.velocities else 0.0
+            acceleration = point.accelerations[0] if point.accelerations else 0.0
+            offset = point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
+            self.references.add(start + offset, ReferenceSample(
+                to_um(point.positions[0]), to_um(velocity), to_um(acceleration)))
+        if self.lockstep:
+            self._try_lockstep()
+
+    def _on_done(self, msg: Header) -> None:
+        self.get_logger().info(f"experiment '{msg.frame_id}' done")
+        if self.lockstep:  # nothing else to do; in real time writing would stall the loop
+            self.write_log()
+
+    # -- the sample -----------------------------------------------------------
+    def _on_timer(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.lockstep:
+            self._due_ns = now
+            self._try_lockstep()
+            return
+        start = time.monotonic()
+        m = self.measurement
+        if m is None:
+            fault = "no measurement yet"
+        elif now - m[0] > self.timeout_ns:
+            fault = f"measurement missing for more than {self.timeout_ns // self.period_ns} periods"
+        else:
+            fault = m[3]
+        reference = self.references.at(now)
+        if reference is None and not fault:
+            fault = "no reference yet"
+        self._compute(now, m, reference, fault)
+        if self._controlling:  # loop timing from the first controlled sample on
+            self.timing.record(start, time.monotonic() - start)
+        self.references.prune(now)
+
+    def _try_lockstep(self) -> None:
+        due, m = self._due_ns, self.measurement
+        if due is None or due <= self._last_computed_ns or m is None or m[0] != due:
+            return
+        reference = self.references.exact(due)
+        if reference is None:
+            return  # the trajectory's point for this sample has not arrived yet: wait
+        start = time.monotonic()
+        self._compute(due, m, reference, m[3])
+        self.timing.record(start, time.monotonic() - start)
+        if due % (1000 * self.period_ns) == 0:
+            self.references.prune(due)
+
+    def _compute(self, t_ns: int, m, reference, fault: str) -> None:
+        self._last_computed_ns = t_ns
+        if fault:
+            u = self._last_good_u if self.hold and self._last_good_u is not None \
+                else self.safe_voltage
+            u = min(max(u, self.u_min), self.u_max)
+            s = math.nan
+            x, v = (m[1], m[2]) if m is not None else (math.nan, math.nan)
+        else:
+            _, x, v, _ = m
+            if self.fault and (not self._controlling or not self.hold):
+                self.law.reset()  # (re)start the law from the measured state
+            self._controlling = True
+            if self.lockstep or not self._elapsed_aware or self._last_update_ns is None:
+                u = self.law.update(x, v, reference)
+            else:  # real time: the law integrates the actual elapsed time
+                dt = min(t_ns - self._last_update_ns, 2 * self.period_ns) / 1e9
+                u = self.law.update(x, v, reference, dt=dt)
+            self._last_update_ns = t_ns
+            u = min(max(u, self.u_min), self.u_max)
+            s = self.law.sliding_variable
+            self._last_good_u = u
+        self._set_fault(fault)
+        msg = self._command_msg
+        msg.header.stamp = ns_stamp(t_ns)
+        msg.effort = [u]
+        self.command_pub.publish(msg)
+        if self._log_path:
+            xd = reference.position if reference is not None else math.nan
+            xd_dot = reference.velocity if reference is not None else math.nan
+            self._samples.append((t_ns, t_ns / 1e9, x, v, u, xd, xd_dot, s, 1 if fault else 0))
+
+    def _set_fault(self, fault: str) -> None:
+        if fault and fault != self.fault:
+            what = "holding the last command" if self.hold else f"{self.safe_voltage} V"
+            self.get_logger().error(f"safe output ({what}): {fault}",
+                                    throttle_duration_sec=1.0)
+        elif not fault and self.fault:
+            self.get_logger().info(f"controlling ({self.fault} before)")
+        changed = bool(fault) != bool(self.fault)
+        self.fault = fault
+        if changed:
+            self._publish_diagnostics(window=False)
+
+    # -- diagnostics, connection, log -----------------------------------------
+    def _publish_diagnostics(self, window: bool = True) -> None:
+        name = self.get_fully_qualified_name()
+        measurement = DiagnosticStatus(
+            level=ERROR if self.fault else OK, name=f"{name}: measurement",
+            message=self.fault or "ok", hardware_id=self.joint)
+        stats = self.timing.report(reset=window)
+        if self.lockstep:
+            elapsed = time.monotonic() - self._wall_start
+            stats["lockstep_samples_per_wall_s"] = self.timing.total_samples / max(elapsed, 1e-9)
+        level = WARN if (not self.lockstep and stats["overruns_total"] > 0) else OK
+        loop = DiagnosticStatus(
+            level=level, name=f"{name}: loop timing", hardware_id=self.joint,
+            message=f"{self._guard.config['timing']} {self._guard.config['law']} "
+                    f"at {stats['target_rate_hz']:g} Hz",
+            values=[KeyValue(key=k, value=f"{v:.6g}") for k, v in stats.items()])
+        array = DiagnosticArray(status=[measurement, loop])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    def _watch_connection(self) -> None:
+        connected = (self.command_pub.get_subscription_count() > 0
+                     and self.count_publishers(self.resolve_topic_name("measured_state")) > 0
+                     and self.count_publishers(self.resolve_topic_name("reference")) > 0)
+        if connected and not self._connected:
+            self.get_logger().info("connected: plant and trajectory found")
+        self._connected = connected
+
+    def write_log(self) -> None:
+        if not self._log_path:
+            return
+        directory = os.path.dirname(self._log_path)
+        if directory:
+            os.makedirs(directory, exist_ok=True)
+        with open(self._log_path, "w", encoding="utf-8") as handle:
+            handle.write(LOG_COLUMNS + "\n")
+            handle.writelines(",".join(map(repr, row)) + "\n" for row in self._samples)
+        with open(self._log_path + ".timing.json", "w", encoding="utf-8") as handle:
+            json.dump(self.timing.summary() | {"timing": self._guard.config["timing"]},
+                      handle, indent=1)
+
+    def close(self) -> None:
+        self.write_log()
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(ControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""trajectory node: publishes an experiment's reference ahead of time, then its end.
+
+``reference`` (trajectory_msgs/JointTrajectory, transient-local): each message covers
+chunk_duration; header.stamp is the ROS time of its first point and point i sits at
+header.stamp + time_from_start, one point per control sample (sample_rate_hz), with
+positions m, velocities m/s, accelerations m/s². Messages are published at least
+``preview`` s ahead of the node's clock, so the controller always holds the point of
+the sample it computes. ``experiment_done`` (std_msgs/Header, transient-local,
+frame_id = experiment name, stamp = the last sample's time) is published once the
+clock has passed the last sample.
+
+The experiment's t = 0 is ROS time ``start_time`` (lockstep: equal to the plant's
+clock_start). If that instant is already past when the controller connects (real
+time), the experiment starts ``start_delay`` s after the connection.
+"""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Duration
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..core.reference import (SineSumReference, StepReference, StepSeriesReference,
+                              TriangleReference, published_complex, sine)
+from .common import DONE_QOS, LATCHED_QOS, ParameterGuard, ns_stamp, run_node, to_m
+
+WALL = Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def build_reference(c: dict):
+    """The core reference (µm) for ``c['experiment']``."""
+    kind = c["experiment"]
+    if kind == "step":
+        return StepReference(c["step.amplitude_um"], c["step.t_step"], c["step.initial_um"],
+                             c["step.duration"])
+    if kind == "step_series":
+        return StepSeriesReference(tuple(c["step_series.levels_um"]), c["step_series.dwell"])
+    if kind == "complex":
+        return published_complex(c["complex.duration"])
+    if kind == "sine":
+        return sine(c["sine.amplitude_um"], c["sine.frequency_hz"], c["sine.offset_um"],
+                    c["sine.duration"])
+    return TriangleReference(c["triangle.low_um"], c["triangle.high_um"],
+                             c["triangle.frequency_hz"], c["triangle.duration"])
+
+
+class TrajectoryNode(Node):
+    def __init__(self) -> None:
+        super().__init__("trajectory")
+        self._guard = ParameterGuard(self, "trajectory", self._configure)
+        c = self._guard.config
+        self.period = 1.0 / c["sample_rate_hz"]
+        self.period_ns = int(round(1e9 * self.period))
+        self.count = int(round(self.reference.duration / self.period)) + 1  # samples 0..n
+        self.chunk = max(1, int(round(c["chunk_duration"] / self.period)))
+        self.preview_ns = int(c["preview"] * 1e9)
+        self.next_index = 0
+        self.start_ns = None
+        self.done = False
+        self.joint = c["joint_name"]
+        self.reference_pub = self.create_publisher(JointTrajectory, "reference", LATCHED_QOS)
+        self.done_pub = self.create_publisher(Header, "experiment_done", DONE_QOS)
+        self.create_timer(0.005, self._tick, clock=WALL)
+
+    def _configure(self, c: dict) -> None:
+        self.reference = build_reference(c)  # raises ParameterError
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.start_ns is None:
+            if self.reference_pub.get_subscription_count() == 0:
+                return
+            c = self._guard.config
+            start = int(round(c["start_time"] * 1e9))
+            self.start_ns = start if start >= now else now + int(c["start_delay"] * 1e9)
+            self.get_logger().info(
+                f"connected: {c['experiment']} of {self.reference.duration:g} s starts at "
+                f"t = {self.start_ns / 1e9:.9f} s ({self.count} samples)")
+        while (self.next_index < self.count and
+               self.start_ns + self.next_index * self.period_ns <= now + self.preview_ns):
+            self._publish_chunk()
+        if self.next_index == 0:
+            self._publish_chunk()  # always one chunk ahead, even before the clock runs
+        end = self.start_ns + (self.count - 1) * self.period_ns
+        if not self.done and now > end:
+            self.done = True
+            header = Header(stamp=ns_stamp(end), frame_id=self._guard.config["experiment"])
+            self.done_pub.publish(header)
+            self.get_logger().info(f"experiment done at t = {end / 1e9:.9f} s")
+
+    def _publish_chunk(self) -> None:
+        first = self.next_index
+        last = min(first + self.chunk, self.count)
+        msg = JointTrajectory()
+        msg.header.stamp = ns_stamp(self.start_ns + first * self.period_ns)
+        msg.joint_names = [self.joint]
+        sample, period = self.reference.sample, self.period
+        points = []
+        for k in range(first, last):
+            ref = sample(k * period)  # the same instants as the offline loop
+            offset = (k - first) * self.period_ns
+            points.append(JointTrajectoryPoint(
+                positions=[to_m(ref.position)], velocities=[to_m(ref.velocity)],
+                accelerations=[to_m(ref.acceleration)],
+                time_from_start=Duration(sec=offset // 1_000_000_000,
+                                         nanosec=offset % 1_000_000_000)))
+        msg.points = points
+        self.reference_pub.publish(msg)
+        self.next_index = last
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(TrajectoryNode, args))
+
+
+if __name__ == "__main__":
+    main()

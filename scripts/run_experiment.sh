@@ -1,0 +1,123 @@
+#!/usr/bin/env bash
+# Run one experiment through the plant, controller and trajectory nodes, without launch.
+#
+#   scripts/run_experiment.sh [-p PRESET] [-e EXPERIMENT] [-o OUT_DIR] [-n NAMESPACE]
+#                             [-t TIMEOUT_S] [-b BIN_DIR] [-s NODE:NAME:=VALUE]...
+#
+#   -p  preset name in config/ (thesis, finite_time, realtime_1khz, pid) or a YAML path
+#   -e  step | step_series | complex | sine | triangle   (default: the preset's)
+#   -o  output directory: samples.csv (+ .timing.json) and one log per node
+#   -n  namespace for the whole stage (lockstep /clock is remapped into it too)
+#   -t  give up after this many seconds (default 600)
+#   -b  directory holding the plant/controller/trajectory executables (default: PATH,
+#       e.g. install/pea_stage/lib/pea_stage after a colcon build, or a venv's bin;
+#       if none is found, or $PYTHON is set: $PYTHON -m pea_stage.nodes.NAME, which
+#       runs the source tree when started from the repository root)
+#   -s  extra parameter for one node, e.g. -s trajectory:step.duration:=5
+#       or -s plant:initial_position_um:=5.0 (repeatable)
+#
+# Starts the three nodes in the background, waits until they report being connected,
+# waits for the trajectory's end of experiment, stops them with SIGTERM and waits.
+# Exit status: 0 if the experiment ended and every node exited 0; 1 otherwise.
+set -u
+
+here=$(cd "$(dirname "$0")/.." && pwd)
+preset=thesis experiment="" out=runs/experiment namespace="" timeout=600 bin=""
+declare -A extra=([plant]="" [controller]="" [trajectory]="")
+while getopts "p:e:o:n:t:b:s:h" opt; do
+  case $opt in
+    p) preset=$OPTARG ;;
+    e) experiment=$OPTARG ;;
+    o) out=$OPTARG ;;
+    n) namespace=${OPTARG#/} ;;
+    t) timeout=$OPTARG ;;
+    b) bin=$OPTARG ;;
+    s) node=${OPTARG%%:*}
+       [[ -v "extra[$node]" ]] || { echo "unknown node in -s $OPTARG" >&2; exit 2; }
+       extra[$node]+=" -p ${OPTARG#*:}" ;;
+    h) sed -n '2,22p' "$0"; exit 0 ;;
+    *) exit 2 ;;
+  esac
+done
+
+if [[ -f $preset ]]; then params=$preset
+elif [[ -f $here/config/$preset.yaml ]]; then params=$here/config/$preset.yaml
+else echo "no preset '$preset' (config/*.yaml or a path)" >&2; exit 2; fi
+
+mkdir -p "$out"
+out=$(cd "$out" && pwd)
+rm -f "$out"/samples.csv "$out"/samples.csv.timing.json "$out"/*.log
+
+launcher() {  # the command that starts node $1
+  if [[ -n $bin ]]; then echo "$bin/$1"
+  elif [[ -z ${PYTHON:-} ]] && command -v "$1" >/dev/null 2>&1; then command -v "$1"
+  else echo "${PYTHON:-python3} -m pea_stage.nodes.$1"; fi
+}
+
+if [[ -n $namespace ]]; then
+  # parameter file sections name nodes by their full name: move them into the namespace
+  sed -E "s#^(plant|controller|trajectory):#/$namespace/\1:#" "$params" >"$out/params.yaml"
+  params=$out/params.yaml
+fi
+ros_args=(--ros-args --params-file "$params")
+if [[ -n $namespace ]]; then
+  ros_args+=(-r "__ns:=/$namespace" -r "/clock:=/$namespace/clock")
+fi
+[[ -n $experiment ]] && extra[trajectory]+=" -p experiment:=$experiment"
+extra[controller]+=" -p sample_log:=$out/samples.csv"
+
+export RCUTILS_LOGGING_BUFFERED_STREAM=0 RCUTILS_COLORIZED_OUTPUT=0 PYTHONUNBUFFERED=1
+declare -A pid
+for node in plant controller trajectory; do
+  # shellcheck disable=SC2086  # word splitting of the launcher and the extra -p args
+  $(launcher $node) "${ros_args[@]}" ${extra[$node]} >"$out/$node.log" 2>&1 &
+  pid[$node]=$!
+done
+
+stop_all() {  # SIGTERM, wait up to 5 s, then SIGKILL (a failure)
+  local node status=0 deadline
+  for node in plant controller trajectory; do kill -TERM "${pid[$node]}" 2>/dev/null; done
+  for node in plant controller trajectory; do
+    deadline=$((SECONDS + 5))
+    while kill -0 "${pid[$node]}" 2>/dev/null && ((SECONDS < deadline)); do sleep 0.05; done
+    if kill -0 "${pid[$node]}" 2>/dev/null; then
+      echo "$node did not stop within 5 s of SIGTERM: killed" >&2
+      kill -KILL "${pid[$node]}" 2>/dev/null; wait "${pid[$node]}" 2>/dev/null; status=1
+    else
+      wait "${pid[$node]}"; local code=$?
+      if ((code != 0)); then echo "$node exited with $code (log: $out/$node.log)" >&2; status=1; fi
+    fi
+  done
+  return $status
+}
+trap 'stop_all; exit 1' INT TERM
+
+alive() {
+  local node
+  for node in plant controller trajectory; do
+    if ! kill -0 "${pid[$node]}" 2>/dev/null; then
+      echo "$node stopped early (log: $out/$node.log):" >&2; tail -5 "$out/$node.log" >&2
+      return 1
+    fi
+  done
+}
+
+deadline=$((SECONDS + timeout))
+state=connecting
+while :; do
+  if ! alive; then stop_all; exit 1; fi
+  if [[ $state == connecting ]] &&
+     grep -qs "connected:" "$out/plant.log" && grep -qs "connected:" "$out/controller.log" &&
+     grep -qs "connected:" "$out/trajectory.log"; then
+    state=running; echo "connected: running $(grep -o 'connected: .*' "$out/trajectory.log")"
+  fi
+  if grep -qs "experiment done" "$out/trajectory.log"; then
+    # the controller writes its samples when it sees the end; give it a moment
+    for _ in $(seq 40); do grep -qs "done" "$out/controller.log" && break; sleep 0.05; done
+    break
+  fi
+  if ((SECONDS >= deadline)); then echo "timed out after $timeout s ($state)" >&2; stop_all; exit 1; fi
+  sleep 0.1
+done
+if stop_all; then echo "done: $out/samples.csv"; exit 0; fi
+exit 1

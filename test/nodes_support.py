@@ -1,0 +1,140 @@
+"""Helpers for the ROS node tests: isolated domain, node processes, a listener node.
+
+Every test process gets its own ROS_DOMAIN_ID (from its pid) and localhost-only
+discovery, so parallel runs and other suites on the machine do not cross-talk.
+Nodes run from the source tree (``python -m pea_stage.nodes.NAME``, cwd = the repo).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)  # 10..99: below the ephemeral ports
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+
+
+def node_env() -> dict:
+    env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def start_node(name: str, *ros_args: str, ignore_sigint: bool = False,
+               log: Path | None = None) -> subprocess.Popen:
+    """Start ``pea_stage.nodes.<name>`` with ``--ros-args`` + ros_args."""
+    def preexec():
+        if ignore_sigint:  # what a node started with & from a script inherits
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    out = open(log, "w") if log else subprocess.PIPE  # noqa: SIM115
+    return subprocess.Popen(
+        [sys.executable, "-m", f"pea_stage.nodes.{name}", "--ros-args", *ros_args],
+        cwd=ROOT, env=node_env(), stdout=out, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=preexec)
+
+
+def wait_for_line(path: Path, text: str, timeout: float = 30.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def run_experiment(out: Path, preset: str, *params: str, experiment: str | None = None,
+                   namespace: str | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    cmd = [str(ROOT / "scripts" / "run_experiment.sh"), "-p", preset, "-o", str(out),
+           "-t", str(int(timeout))]
+    if experiment:
+        cmd += ["-e", experiment]
+    if namespace:
+        cmd += ["-n", namespace]
+    for p in params:
+        cmd += ["-s", p]
+    env = dict(node_env(), PYTHON=sys.executable)
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=timeout + 30)
+
+
+def load_samples(path: Path) -> dict[str, np.ndarray]:
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    out = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+    with open(path) as handle:  # stamps exactly (float64 would round large ns values)
+        next(handle)
+        out["stamp_ns"] = np.array([int(line.split(",", 1)[0]) for line in handle])
+    return out
+
+
+class Listener:
+    """An rclpy node in the test process, spun in a background thread."""
+
+    def __init__(self, name: str = "test_listener") -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - shutting down
+                if not self._running:
+                    return
+                raise
+
+    def collect(self, msg_type, topic: str, qos=10) -> list:
+        messages: list = []
+
+        def keep(msg):
+            with self.lock:
+                messages.append(msg)
+        self.node.create_subscription(msg_type, topic, keep, qos)
+        return messages
+
+    def wait(self, predicate, timeout: float = 20.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate():
+                    return True
+            time.sleep(0.02)
+        with self.lock:
+            return predicate()
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(2.0)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def stop(process: subprocess.Popen, sig=signal.SIGTERM, timeout: float = 5.0) -> int:
+    if process.poll() is None:
+        process.send_signal(sig)
+    try:
+        return process.wait(timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        return -9

@@ -1,0 +1,100 @@
+"""Lockstep simulated time through plant, controller and trajectory = the offline loop.
+
+The nodes run from the orchestration script (scripts/run_experiment.sh) with the
+thesis preset (10 kHz, sampled NTSMC); the controller's samples.csv is compared with
+pea_stage.core.simulate.simulate_sampled on the same plant, law and reference.
+Runs are shortened (5 s step, 2 s complex) to keep the suite quick.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from nodes_support import load_samples, run_experiment
+from pea_stage.core.gains import THESIS
+from pea_stage.core.metrics import step_metrics, tracking_metrics
+from pea_stage.core.ntsmc import SampledNtsmc
+from pea_stage.core.pid import Pid
+from pea_stage.core.reference import StepReference, published_complex
+from pea_stage.core.simulate import simulate_sampled
+
+PERIOD = 1e-4
+STEP_DURATION = 5.0
+COMPLEX_DURATION = 2.0
+COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
+
+
+def relative(a, b):
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+def ros_run(tmp_path_factory, name, preset, *params, experiment=None):
+    out = tmp_path_factory.mktemp(name)
+    result = run_experiment(out, preset, *params, experiment=experiment)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return load_samples(out / "samples.csv")
+
+
+@pytest.fixture(scope="module")
+def step_run(tmp_path_factory):
+    return ros_run(tmp_path_factory, "step", "thesis", f"trajectory:step.duration:={STEP_DURATION}")
+
+
+@pytest.fixture(scope="module")
+def complex_runs(tmp_path_factory):
+    params = (f"trajectory:complex.duration:={COMPLEX_DURATION}", *COMPLEX_INITIAL)
+    return [ros_run(tmp_path_factory, f"complex{i}", "thesis", *params, experiment="complex")
+            for i in range(2)]
+
+
+def test_the_step_run_has_every_sample_on_the_clock_grid(step_run):
+    n = int(round(STEP_DURATION / PERIOD))
+    assert len(step_run["t"]) == n + 1
+    assert np.all(np.diff(step_run["stamp_ns"]) == 100_000)  # one 100 µs period each
+    assert step_run["stamp_ns"][0] == 1_000_000_000  # plant clock_start = 1 s
+    assert not step_run["fault"].any()
+
+
+def test_lockstep_step_metrics_equal_the_offline_simulator(step_run):
+    offline = simulate_sampled(SampledNtsmc(THESIS, period=PERIOD),
+                               StepReference(10.0, duration=STEP_DURATION), period=PERIOD)
+    t = (step_run["stamp_ns"] - step_run["stamp_ns"][0]) * 1e-9
+    ros = step_metrics(t, step_run["x"], initial=0.0, final=10.0)
+    ref = step_metrics(offline.t, offline.x, initial=0.0, final=10.0)
+    assert math.isfinite(ref.settling_time) and ref.rise_time == pytest.approx(2.5, abs=0.05)
+    for field in ("rise_time", "settling_time", "overshoot_pct"):
+        assert relative(getattr(ros, field), getattr(ref, field)) < 1e-6, field
+    # sample by sample: equal up to the m <-> µm conversion on the wire (1 pm)
+    assert np.max(np.abs(step_run["x"] - offline.x)) < 1e-6  # µm
+    assert np.max(np.abs(step_run["u"] - offline.u)) < 1e-6  # V
+
+
+def test_lockstep_complex_metrics_equal_the_offline_simulator(complex_runs):
+    run = complex_runs[0]
+    offline = simulate_sampled(SampledNtsmc(THESIS, period=PERIOD),
+                               published_complex(COMPLEX_DURATION), period=PERIOD,
+                               x0=5.0, v0=-2.0)
+    assert len(run["x"]) == len(offline.x)
+    t = (run["stamp_ns"] - run["stamp_ns"][0]) * 1e-9
+    for t_start in (0.0, 1.0):
+        ros = tracking_metrics(t, run["x"], run["xd"], t_start=t_start, peak_to_peak=38.0)
+        ref = tracking_metrics(offline.t, offline.x, offline.xd, t_start=t_start,
+                               peak_to_peak=38.0)
+        for field in ("max_error", "rmse", "mae"):
+            assert relative(getattr(ros, field), getattr(ref, field)) < 1e-6, (t_start, field)
+    assert np.max(np.abs(run["x"] - offline.x)) < 1e-6
+
+
+def test_two_identical_lockstep_runs_give_identical_samples(complex_runs):
+    first, second = complex_runs
+    for column in ("stamp_ns", "x", "v", "u", "xd", "xd_dot", "s"):
+        assert np.array_equal(first[column], second[column]), column
+
+
+def test_the_pid_law_runs_in_lockstep_like_offline(tmp_path_factory):
+    run = ros_run(tmp_path_factory, "pid", "pid", "trajectory:step.duration:=0.3")
+    offline = simulate_sampled(Pid(period=PERIOD), StepReference(10.0, duration=0.3),
+                               period=PERIOD)
+    assert np.max(np.abs(run["x"] - offline.x)) < 1e-6
+    assert run["x"][-1] == pytest.approx(10.0, abs=0.05)

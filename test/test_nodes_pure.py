@@ -1,0 +1,76 @@
+"""The ROS-free pieces of the nodes: reference buffer, loop timing, plant backend,
+and the trajectory's experiments built from parameters."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pea_stage.core.model import SimulatedStage, StageModel, TrigDisturbance
+from pea_stage.core.reference import ReferenceSample
+from pea_stage.nodes.backend import SimulatedBackend
+from pea_stage.nodes.loop_timing import LoopTiming
+from pea_stage.nodes.reference_buffer import ReferenceBuffer
+from pea_stage.params import defaults
+
+
+def test_reference_buffer_exact_lookup_interpolation_and_holds():
+    buffer = ReferenceBuffer()
+    buffer.add(1000, ReferenceSample(1.0, 10.0, 100.0))
+    buffer.add(2000, ReferenceSample(3.0, 30.0, 300.0))
+    assert buffer.exact(1000) == (1.0, 10.0, 100.0)
+    assert buffer.exact(1500) is None  # lockstep waits instead of guessing
+    assert buffer.at(1500) == pytest.approx((2.0, 20.0, 200.0))
+    assert buffer.at(0) == (1.0, 0.0, 0.0)  # before the start: first position, at rest
+    assert buffer.at(9000) == (3.0, 0.0, 0.0)  # after the end: last position, at rest
+    assert ReferenceBuffer().at(5) is None
+
+
+def test_reference_buffer_prunes_old_points_but_keeps_the_newest():
+    buffer = ReferenceBuffer(keep_ns=100)
+    for t in range(0, 1000, 10):
+        buffer.add(t, ReferenceSample(float(t), 0.0, 0.0))
+    buffer.prune(2000)
+    assert len(buffer) == 1 and buffer.last_time == 990
+
+
+def test_loop_timing_reports_rate_jitter_and_overruns():
+    timing = LoopTiming(0.001)
+    t = 0.0
+    for k in range(1000):
+        t += 0.001 if k % 100 else 0.003  # every 100th period is late by 2 ms
+        timing.record(t, 0.0001)
+    report = timing.report()
+    assert report["target_rate_hz"] == 1000.0
+    assert report["overruns_total"] == 9  # the first late one precedes the first record
+    assert report["jitter_max_us"] == pytest.approx(2000.0, rel=1e-6)
+    assert report["jitter_p50_us"] == pytest.approx(0.0, abs=1e-6)
+    assert report["achieved_rate_hz"] == pytest.approx(999 / (999e-3 + 9 * 2e-3), rel=1e-9)
+    assert timing.report()["achieved_rate_hz"] == 0.0  # the window was reset
+
+
+def test_simulated_backend_equals_the_core_stage_and_carries_fractions():
+    model, disturbance = StageModel(), TrigDisturbance()
+    backend = SimulatedBackend(model, period=1e-4, substeps=2, disturbance=disturbance, x0=1.0)
+    stage = SimulatedStage(model, period=1e-4, substeps=2, disturbance=disturbance, x0=1.0)
+    backend.apply(2.0)
+    for _ in range(7):
+        backend.advance(0.5e-4)  # half periods: every second call advances one period
+    for _ in range(3):
+        stage.advance(2.0)
+    assert backend.read() == (stage.x, stage.v)
+    with pytest.raises(ValueError):
+        backend.apply(math.nan)
+
+
+@pytest.mark.parametrize("experiment, duration", [
+    ("step", 12.0), ("step_series", 14 * 12.0), ("complex", 16.0), ("sine", 10.0),
+    ("triangle", 10.0),
+])
+def test_every_experiment_is_built_from_parameters(experiment, duration):
+    from pea_stage.nodes.trajectory import build_reference
+
+    reference = build_reference(defaults("trajectory") | {"experiment": experiment})
+    assert reference.duration == duration
+    samples = np.array([reference.sample(t) for t in np.linspace(0, duration, 101)])
+    assert np.all(np.isfinite(samples)) and np.ptp(samples[:, 0]) > 0 or experiment == "step"

@@ -1,0 +1,44 @@
+"""Every node exits with code 0 within 2 s of SIGINT or SIGTERM.
+
+The nodes are started with SIGINT ignored, as a node started with & from a
+non-interactive script is, so the test shows the explicit handlers work.
+"""
+
+import signal
+import time
+
+import pytest
+
+from nodes_support import start_node, wait_for_line
+
+NODES = {
+    "plant": ("-p", "timing:=realtime", "-p", "rate_hz:=200.0"),
+    "controller": ("-p", "timing:=realtime", "-p", "rate_hz:=200.0", "-p", "law:=pid"),
+    "trajectory": (),
+}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_every_node_exits_0_within_2s_of_the_signal(tmp_path, sig):
+    processes = {}
+    for name, args in NODES.items():
+        log = tmp_path / f"{name}.log"
+        processes[name] = (start_node(name, "-r", f"__ns:=/signals_{sig.name.lower()}", *args,
+                                      ignore_sigint=True, log=log), log)
+    try:
+        for name, (process, log) in processes.items():
+            assert wait_for_line(log, "started", timeout=30), log.read_text()
+        time.sleep(0.5)  # spinning
+        for name, (process, log) in processes.items():
+            assert process.poll() is None, log.read_text()
+            start = time.monotonic()
+            process.send_signal(sig)
+            code = process.wait(timeout=10)
+            elapsed = time.monotonic() - start
+            assert code == 0, f"{name}: exit {code}\n{log.read_text()}"
+            assert elapsed < 2.0, f"{name} took {elapsed:.2f} s"
+    finally:
+        for process, _ in processes.values():
+            if process.poll() is None:
+                process.kill()
+                process.wait()

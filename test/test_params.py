@@ -1,0 +1,128 @@
+"""The parameter table (pea_stage.params): types, ranges, presets and docs in sync."""
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pea_stage.core.errors import ParameterError
+from pea_stage.nodes.laws import build_law
+from pea_stage.params import NODES, check, check_all, defaults, markdown_table, specs
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("node", sorted(NODES))
+def test_every_default_passes_its_own_check(node):
+    for spec in NODES[node]:
+        assert check(spec, spec.default) == spec.default or spec.type == "double_array"
+        assert spec.description and spec.unit
+
+
+def test_names_are_unique_per_node():
+    for node, table in NODES.items():
+        names = [spec.name for spec in table]
+        assert len(names) == len(set(names)), node
+
+
+def test_an_integer_is_accepted_for_a_double_and_coerced():
+    spec = specs("controller")["u_max"]
+    value = check(spec, 19)
+    assert value == 19.0 and isinstance(value, float)
+
+
+@pytest.mark.parametrize("value", [True, "1.0", math.nan, math.inf, None, 1e9])
+def test_a_double_refuses_non_numbers_non_finite_and_out_of_range(value):
+    with pytest.raises(ParameterError) as error:
+        check(specs("controller")["u_max"], value)
+    assert error.value.name == "u_max"
+
+
+def test_an_integer_refuses_a_double_and_a_bound():
+    spec = specs("controller")["measurement_timeout_periods"]
+    assert check(spec, 3) == 3
+    for bad in (3.0, 0, True):
+        with pytest.raises(ParameterError):
+            check(spec, bad)
+
+
+def test_choices_and_arrays():
+    assert check(specs("controller")["law"], "pid") == "pid"
+    with pytest.raises(ParameterError, match="ntsmc_1khz"):
+        check(specs("controller")["law"], "lqr")
+    levels = specs("trajectory")["step_series.levels_um"]
+    assert check(levels, [1, 2.5]) == (1.0, 2.5)
+    for bad in ([], [1.0, math.nan], "1,2"):
+        with pytest.raises(ParameterError):
+            check(levels, bad)
+
+
+def test_unknown_names_are_refused_with_the_name():
+    with pytest.raises(ParameterError) as error:
+        check_all("controller", {"ntsmc.c3": 1.0})
+    assert error.value.name == "ntsmc.c3"
+
+
+def test_build_law_accepts_the_defaults_for_every_law():
+    for law in ("ntsmc", "ntsmc_1khz", "pid"):
+        config = defaults("controller") | {"law": law}
+        controller = build_law(config)
+        assert hasattr(controller, "update") and hasattr(controller, "sliding_variable")
+
+
+@pytest.mark.parametrize("change, name", [
+    ({"ntsmc.alpha2": 2.0}, "ntsmc.alpha2"),      # breaks alpha2 = alpha1/(2 - alpha1)
+    ({"ntsmc.c1": 0.0}, "ntsmc.c1"),
+    ({"ntsmc.beta2": 1.5}, "ntsmc.beta2"),
+    ({"u_min": 5.0, "u_max": 1.0}, "u_max"),
+    ({"safe_voltage": 30.0}, "safe_voltage"),
+    ({"law": "ntsmc_1khz", "quasi_static.kp": 0.06}, "quasi_static.kp"),
+    ({"law": "pid", "pid.ki": -1.0}, "pid.ki"),
+    ({"model.a0": 0.0}, "model.a0"),
+])
+def test_build_law_names_the_offending_parameter(change, name):
+    config = defaults("controller") | change
+    with pytest.raises(ParameterError) as error:
+        build_law(config)
+    assert error.value.name == name
+
+
+def _flatten(tree, prefix=""):
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+@pytest.mark.parametrize("preset", sorted(p.name for p in (ROOT / "config").glob("*.yaml")))
+def test_every_preset_parameter_is_declared_and_valid(preset):
+    document = yaml.safe_load((ROOT / "config" / preset).read_text())
+    for node, section in document.items():
+        values = _flatten(section["ros__parameters"])
+        values.pop("use_sim_time", None)
+        checked = check_all(node, values)  # raises on a typo or a bad value
+        if node == "controller":
+            build_law(defaults("controller") | checked)
+
+
+def test_lockstep_presets_agree_between_nodes():
+    for preset in ("thesis.yaml", "finite_time.yaml", "pid.yaml", "realtime_1khz.yaml"):
+        doc = yaml.safe_load((ROOT / "config" / preset).read_text())
+        c, p, t = (doc[n]["ros__parameters"] for n in ("controller", "plant", "trajectory"))
+        assert c["rate_hz"] == p["rate_hz"] == t["sample_rate_hz"], preset
+        assert c["timing"] == p["timing"], preset
+        sim = c["timing"] == "lockstep"
+        assert c.get("use_sim_time", False) is sim and t.get("use_sim_time", False) is sim
+        if sim:
+            assert p["clock_start"] == t["start_time"], preset
+
+
+def test_the_interface_document_lists_every_parameter():
+    text = (ROOT / "docs" / "ros_interface.md").read_text()
+    for node in NODES:
+        for line in markdown_table(node).splitlines()[2:]:
+            assert line in text, f"docs/ros_interface.md is out of date: {line[:60]}"
