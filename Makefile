@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench venv clean
+.PHONY: run test reproduce bench bench-ros bench-recording venv clean
 
 DEPS    := $(VENV)/.deps-installed
 SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml)
@@ -26,14 +26,28 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 	rm -rf build pea_stage.egg-info
 	touch $(STAMP)
 
+# The main job: the offline reproduction, then both published experiments through the
+# ROS graph in lockstep (10 µm step, complex signal), recorded to MCAP, with the
+# tables computed from the recordings and the plots.
 run: $(STAMP)
 	$(BIN)/simulate --preset thesis --out-dir runs/offline
+	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh -o runs/reproduce
+
+# All 14 published steps and the complex signal through the ROS graph (≈ 30 min).
+reproduce: $(STAMP)
+	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh --full -o runs/reproduce_full
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_core.py
+
+bench-ros: $(STAMP)
+	$(BIN)/python scripts/bench_ros.py
+
+bench-recording: $(STAMP)
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python scripts/bench_recording.py --ros
 
 clean:
 	rm -rf $(VENV) build install log runs .pytest_cache

@@ -1,9 +1,9 @@
 """ament_python package set-up for pea_stage.
 
-install_requires names only what is on every platform's package index as plain
-Python (numpy, PyYAML); rclpy and the message packages come from the ROS 2
-installation (package.xml exec_depends) or, in the project's virtual environment,
-from requirements.txt.
+install_requires names only plain Python packages (numpy, PyYAML, and rosbags, mcap,
+matplotlib for recording and analysis); rclpy and the message packages come from the
+ROS 2 installation (package.xml exec_depends) or, in the project's virtual
+environment, from requirements.txt. setup.py never requires the PyPI ROS wheels.
 """
 
 from glob import glob
@@ -22,7 +22,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "PyYAML"],
+    install_requires=["setuptools", "numpy", "PyYAML", "rosbags", "mcap", "matplotlib"],
     zip_safe=True,
     maintainer="pea_stage maintainers",
     maintainer_email="maintainers@pea-stage.org",
@@ -35,6 +35,10 @@ setup(
             "plant = pea_stage.nodes.plant:main",
             "controller = pea_stage.nodes.controller:main",
             "trajectory = pea_stage.nodes.trajectory:main",
+            "recorder = pea_stage.nodes.recorder:main",
+            "replay = pea_stage.nodes.replay:main",
+            "metrics = pea_stage.tools.metrics:main",
+            "published_tables = pea_stage.tools.published_tables:main",
         ],
     },
 )

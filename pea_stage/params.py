@@ -23,6 +23,7 @@ INTEGER = "integer"
 BOOL = "bool"
 STRING = "string"
 DOUBLE_ARRAY = "double_array"
+STRING_ARRAY = "string_array"
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,8 @@ class ParamSpec:
         if self.choices:
             return "one of " + ", ".join(self.choices)
         kind = {DOUBLE: "a finite number", INTEGER: "an integer", BOOL: "true or false",
-                STRING: "a string", DOUBLE_ARRAY: "a non-empty list of finite numbers"}[self.type]
+                STRING: "a string", DOUBLE_ARRAY: "a non-empty list of finite numbers",
+                STRING_ARRAY: "a list of strings"}[self.type]
         bounds = []
         if self.minimum is not None:
             bounds.append(f"{'>' if self.exclusive_minimum else '>='} {self.minimum:g}")
@@ -62,6 +64,15 @@ def check(spec: ParamSpec, value: object) -> object:
         if not isinstance(value, str) or (spec.choices and value not in spec.choices):
             raise bad
         return value
+    if spec.type == STRING_ARRAY:
+        if value is None:  # what `name:=[]` gives: an empty array of no type
+            return ()
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+            raise bad
+        items = list(value)
+        if not all(isinstance(item, str) for item in items):
+            raise bad
+        return tuple(items)
     if spec.type == DOUBLE_ARRAY:
         if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
             raise bad
@@ -128,6 +139,10 @@ PLANT: tuple[ParamSpec, ...] = (
     _d("initial_position_um", 0.0, "µm", "stage position at start", -1e4, 1e4, ro=True),
     _d("initial_velocity_um_s", 0.0, "µm/s", "stage velocity at start", -1e7, 1e7, ro=True),
     U_MIN, U_MAX, JOINT,
+    ParamSpec("start_subscribers", INTEGER, 0, "-", "lockstep: publish the first sample "
+              "only once measured_state has this many subscribers (and 0.5 s more), so "
+              "that a recorder started with the nodes misses nothing", 0, 100,
+              read_only=True),
     _d("resend_period", 0.2, "s (wall)", "lockstep: re-publish /clock and the state when "
        "no command arrived for this long (late joiners, lost messages)", 0.001, 60.0),
 )
@@ -175,8 +190,14 @@ CONTROLLER: tuple[ParamSpec, ...] = (
     _d("diagnostics_period", 1.0, "s (wall)", "period of /diagnostics messages", 0.01, 60.0,
        ro=True),
     JOINT,
+    ParamSpec("start_subscribers", INTEGER, 0, "-", "lockstep: compute the first sample "
+              "only once command has this many matched subscribers (and controller_state "
+              "one less), so that a recorder misses nothing", 0, 100, read_only=True),
+    ParamSpec("publish_controller_state", BOOL, True, "-", "publish controller_state: "
+              "the reference used for each sample (position m, velocity m/s) and the "
+              "sliding variable (effort, m/s²), for recording", read_only=True),
     ParamSpec("sample_log", STRING, "", "path", "if set, write every computed sample "
-              "(t, x, v, u, xd, xd', s in s, µm, µm/s, V, µm/s²) as CSV there at the end of "
+              "(t, x, v, u, xd, xd', s in s, µm, µm/s, V, µm/s², and the wall time) as CSV there at the end of "
               "the experiment and at exit", read_only=True),
 )
 
@@ -216,8 +237,50 @@ TRAJECTORY: tuple[ParamSpec, ...] = (
     JOINT,
 )
 
+RECORDER: tuple[ParamSpec, ...] = (
+    ParamSpec("output", STRING, "", "path", "bag directory to create (refused if it "
+              "exists); empty: runs/bag_<date>_<time>", read_only=True),
+    ParamSpec("topics", STRING_ARRAY,
+              ("measured_state", "command", "controller_state", "reference",
+               "experiment_done", "/diagnostics"), "-",
+              "topics to record (relative names resolve in the recorder's namespace)",
+              read_only=True),
+    ParamSpec("nodes", STRING_ARRAY, ("plant", "controller", "trajectory"), "-",
+              "nodes whose parameters are stored in the bag at the start", read_only=True),
+    ParamSpec("description", STRING, "", "-", "free text stored with the run",
+              read_only=True),
+    ParamSpec("stop_on_done", BOOL, True, "-", "close the bag and exit 0 once "
+              "experiment_done arrived (and linger passed)", read_only=True),
+    _d("linger", 0.5, "s (wall)", "time to keep recording after experiment_done", 0.0,
+       60.0, ro=True),
+    _d("flush_period", 0.5, "s (wall)", "the bag is flushed to disk this often: at most "
+       "this much is lost if the recorder is killed", 0.01, 10.0, ro=True),
+)
+
+REPLAY: tuple[ParamSpec, ...] = (
+    ParamSpec("bag", STRING, "", "path", "bag directory (or .mcap file) to replay",
+              read_only=True),
+    ParamSpec("topics", STRING_ARRAY, (), "-", "topics to publish as recorded; empty: "
+              "every topic but /clock", read_only=True),
+    ParamSpec("remap", STRING_ARRAY, (), "-", "renames, each 'from:=to' (bag topic := "
+              "published topic)", read_only=True),
+    ParamSpec("timing", STRING, "original", "-", "original: at the recorded receive times "
+              "scaled by 1/rate; clock: when the live /clock reaches each message's header "
+              "stamp minus lead (needs use_sim_time:=true)", choices=("original", "clock"),
+              read_only=True),
+    _d("rate", 1.0, "-", "original timing: playback speed factor", 0.0, 1000.0, gt=True,
+       ro=True),
+    _d("lead", 0.2, "s", "clock timing: publish this long before the header stamp",
+       0.0, 60.0, ro=True),
+    ParamSpec("publish_clock", BOOL, False, "-", "original timing: drive /clock with the "
+              "bag's time", read_only=True),
+    ParamSpec("wait_for_subscribers", INTEGER, 0, "-", "original timing: start only when "
+              "every replayed topic has this many subscribers", 0, 100, read_only=True),
+)
+
 NODES: dict[str, tuple[ParamSpec, ...]] = {
     "plant": PLANT, "controller": CONTROLLER, "trajectory": TRAJECTORY,
+    "recorder": RECORDER, "replay": REPLAY,
 }
 
 
@@ -246,7 +309,8 @@ def markdown_table(node: str) -> str:
     for spec in NODES[node]:
         default = spec.default
         if isinstance(default, tuple):
-            default = "[" + ", ".join(f"{v:g}" for v in default) + "]"
+            default = "[" + ", ".join(f"{v:g}" if isinstance(v, float) else str(v)
+                                      for v in default) + "]"
         elif isinstance(default, str):
             default = f'"{default}"'
         elif isinstance(default, float):

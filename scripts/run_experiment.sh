@@ -3,6 +3,7 @@
 #
 #   scripts/run_experiment.sh [-p PRESET] [-e EXPERIMENT] [-o OUT_DIR] [-n NAMESPACE]
 #                             [-t TIMEOUT_S] [-b BIN_DIR] [-s NODE:NAME:=VALUE]...
+#                             [-r BAG] [-y REFERENCE_BAG]
 #
 #   -p  preset name in config/ (thesis, finite_time, realtime_1khz, pid) or a YAML path
 #   -e  step | step_series | complex | sine | triangle   (default: the preset's)
@@ -14,7 +15,11 @@
 #       if none is found, or $PYTHON is set: $PYTHON -m pea_stage.nodes.NAME, which
 #       runs the source tree when started from the repository root)
 #   -s  extra parameter for one node, e.g. -s trajectory:step.duration:=5
-#       or -s plant:initial_position_um:=5.0 (repeatable)
+#       or -s plant:initial_position_um:=5.0 (repeatable; nodes: plant, controller,
+#       trajectory, recorder, replay)
+#   -r  record the run into the bag directory BAG (recorder node, MCAP; must not exist)
+#   -y  no trajectory node: replay the reference and experiment_done of REFERENCE_BAG
+#       into this run (replay node, paced by the live /clock)
 #
 # Starts the three nodes in the background, waits until they report being connected,
 # waits for the trajectory's end of experiment, stops them with SIGTERM and waits.
@@ -23,8 +28,9 @@ set -u
 
 here=$(cd "$(dirname "$0")/.." && pwd)
 preset=thesis experiment="" out=runs/experiment namespace="" timeout=600 bin=""
-declare -A extra=([plant]="" [controller]="" [trajectory]="")
-while getopts "p:e:o:n:t:b:s:h" opt; do
+bag="" reference_bag=""
+declare -A extra=([plant]="" [controller]="" [trajectory]="" [recorder]="" [replay]="")
+while getopts "p:e:o:n:t:b:s:r:y:h" opt; do
   case $opt in
     p) preset=$OPTARG ;;
     e) experiment=$OPTARG ;;
@@ -35,7 +41,9 @@ while getopts "p:e:o:n:t:b:s:h" opt; do
     s) node=${OPTARG%%:*}
        [[ -v "extra[$node]" ]] || { echo "unknown node in -s $OPTARG" >&2; exit 2; }
        extra[$node]+=" -p ${OPTARG#*:}" ;;
-    h) sed -n '2,22p' "$0"; exit 0 ;;
+    r) bag=$OPTARG ;;
+    y) reference_bag=$OPTARG ;;
+    h) sed -n '2,27p' "$0"; exit 0 ;;
     *) exit 2 ;;
   esac
 done
@@ -56,7 +64,7 @@ launcher() {  # the command that starts node $1
 
 if [[ -n $namespace ]]; then
   # parameter file sections name nodes by their full name: move them into the namespace
-  sed -E "s#^(plant|controller|trajectory):#/$namespace/\1:#" "$params" >"$out/params.yaml"
+  sed -E "s#^(plant|controller|trajectory|recorder|replay):#/$namespace/\1:#" "$params" >"$out/params.yaml"
   params=$out/params.yaml
 fi
 ros_args=(--ros-args --params-file "$params")
@@ -66,18 +74,44 @@ fi
 [[ -n $experiment ]] && extra[trajectory]+=" -p experiment:=$experiment"
 extra[controller]+=" -p sample_log:=$out/samples.csv"
 
+# The nodes of this run: the loop (plant, controller) and its reference (trajectory, or
+# a replay of a recorded one); the recorder first, so that it is there from sample 0.
+loop=(plant controller)
+source_node=trajectory
+if [[ -n $reference_bag ]]; then
+  source_node=replay
+  extra[replay]+=" -p bag:=$(realpath "$reference_bag") -p timing:=clock -p use_sim_time:=true"
+  extra[replay]+=" -p topics:=[/reference,/experiment_done]"
+  if [[ -n $namespace ]]; then
+    extra[replay]+=" -p topics:=[/$namespace/reference,/$namespace/experiment_done]"
+  fi
+fi
+nodes=("${loop[@]}" "$source_node")
+if [[ -n $bag ]]; then
+  [[ -e $bag ]] && { echo "$bag exists: refusing to overwrite a bag" >&2; exit 2; }
+  extra[recorder]+=" -p output:=$(realpath -m "$bag")"
+  # the first sample waits until the recorder is matched: on measured_state (plant) and
+  # on command and controller_state (controller)
+  extra[plant]+=" -p start_subscribers:=2"
+  extra[controller]+=" -p start_subscribers:=2"
+  nodes=(recorder "${nodes[@]}")
+fi
+
 export RCUTILS_LOGGING_BUFFERED_STREAM=0 RCUTILS_COLORIZED_OUTPUT=0 PYTHONUNBUFFERED=1
 declare -A pid
-for node in plant controller trajectory; do
+for node in "${nodes[@]}"; do
   # shellcheck disable=SC2086  # word splitting of the launcher and the extra -p args
   $(launcher $node) "${ros_args[@]}" ${extra[$node]} >"$out/$node.log" 2>&1 &
   pid[$node]=$!
+  if [[ $node == recorder ]]; then  # let it subscribe before the others start
+    for _ in $(seq 100); do grep -qs "recording to" "$out/recorder.log" && break; sleep 0.05; done
+  fi
 done
 
 stop_all() {  # SIGTERM, wait up to 5 s, then SIGKILL (a failure)
   local node status=0 deadline
-  for node in plant controller trajectory; do kill -TERM "${pid[$node]}" 2>/dev/null; done
-  for node in plant controller trajectory; do
+  for node in "${nodes[@]}"; do kill -TERM "${pid[$node]}" 2>/dev/null; done
+  for node in "${nodes[@]}"; do
     deadline=$((SECONDS + 5))
     while kill -0 "${pid[$node]}" 2>/dev/null && ((SECONDS < deadline)); do sleep 0.05; done
     if kill -0 "${pid[$node]}" 2>/dev/null; then
@@ -92,9 +126,11 @@ stop_all() {  # SIGTERM, wait up to 5 s, then SIGKILL (a failure)
 }
 trap 'stop_all; exit 1' INT TERM
 
-alive() {
+alive() {  # the recorder and the replay may end by themselves; the others may not
   local node
-  for node in plant controller trajectory; do
+  for node in "${loop[@]}" trajectory recorder; do
+    [[ -v "pid[$node]" ]] || continue
+    [[ $node == recorder ]] && [[ $state == done ]] && continue
     if ! kill -0 "${pid[$node]}" 2>/dev/null; then
       echo "$node stopped early (log: $out/$node.log):" >&2; tail -5 "$out/$node.log" >&2
       return 1
@@ -102,22 +138,36 @@ alive() {
   done
 }
 
+connected() {
+  grep -qs "connected:" "$out/plant.log" && grep -qs "connected:" "$out/controller.log" &&
+    { [[ $source_node == replay ]] || grep -qs "connected:" "$out/trajectory.log"; }
+}
+
 deadline=$((SECONDS + timeout))
 state=connecting
 while :; do
   if ! alive; then stop_all; exit 1; fi
-  if [[ $state == connecting ]] &&
-     grep -qs "connected:" "$out/plant.log" && grep -qs "connected:" "$out/controller.log" &&
-     grep -qs "connected:" "$out/trajectory.log"; then
-    state=running; echo "connected: running $(grep -o 'connected: .*' "$out/trajectory.log")"
+  if [[ $state == connecting ]] && connected; then
+    state=running
+    if [[ $source_node == trajectory ]]; then
+      echo "connected: running $(grep -o 'connected: .*' "$out/trajectory.log")"
+    else
+      echo "connected: replaying the reference of $reference_bag"
+    fi
   fi
-  if grep -qs "experiment done" "$out/trajectory.log"; then
-    # the controller writes its samples when it sees the end; give it a moment
-    for _ in $(seq 40); do grep -qs "done" "$out/controller.log" && break; sleep 0.05; done
+  if grep -qs "experiment '.*' done" "$out/controller.log"; then
+    state=done
+    # the controller writes its samples when it sees the end; the recorder closes its
+    # bag by itself once it has the end too (stop_on_done): give both a moment
+    sleep 0.2
+    if [[ -v "pid[recorder]" ]]; then
+      for _ in $(seq 200); do kill -0 "${pid[recorder]}" 2>/dev/null || break; sleep 0.05; done
+    fi
     break
   fi
   if ((SECONDS >= deadline)); then echo "timed out after $timeout s ($state)" >&2; stop_all; exit 1; fi
   sleep 0.1
 done
+if [[ -n $bag ]]; then echo "bag: $bag"; fi
 if stop_all; then echo "done: $out/samples.csv"; exit 0; fi
 exit 1

@@ -52,9 +52,15 @@ def wait_for_line(path: Path, text: str, timeout: float = 30.0) -> bool:
 
 
 def run_experiment(out: Path, preset: str, *params: str, experiment: str | None = None,
-                   namespace: str | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+                   namespace: str | None = None, timeout: float = 300,
+                   bag: Path | None = None, reference_bag: Path | None = None,
+                   ) -> subprocess.CompletedProcess:
     cmd = [str(ROOT / "scripts" / "run_experiment.sh"), "-p", preset, "-o", str(out),
            "-t", str(int(timeout))]
+    if bag is not None:
+        cmd += ["-r", str(bag)]
+    if reference_bag is not None:
+        cmd += ["-y", str(reference_bag)]
     if experiment:
         cmd += ["-e", experiment]
     if namespace:
@@ -71,7 +77,10 @@ def load_samples(path: Path) -> dict[str, np.ndarray]:
     out = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
     with open(path) as handle:  # stamps exactly (float64 would round large ns values)
         next(handle)
-        out["stamp_ns"] = np.array([int(line.split(",", 1)[0]) for line in handle])
+        lines = handle.readlines()
+    out["stamp_ns"] = np.array([int(line.split(",", 1)[0]) for line in lines])
+    if "wall_ns" in out:
+        out["wall_ns"] = np.array([int(line.rsplit(",", 1)[1]) for line in lines])
     return out
 
 

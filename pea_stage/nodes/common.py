@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.errors import ParameterError
-from ..params import DOUBLE_ARRAY, check, specs
+from ..params import DOUBLE_ARRAY, STRING_ARRAY, check, specs
 
 UM_PER_M = 1e6
 
@@ -77,7 +77,7 @@ class ParameterGuard:
         self._specs = specs(node_kind)
         self._apply = apply
         for spec in self._specs.values():
-            default = list(spec.default) if spec.type == DOUBLE_ARRAY else spec.default
+            default = list(spec.default) if spec.type in (DOUBLE_ARRAY, STRING_ARRAY) else spec.default
             node.declare_parameter(spec.name, default, ParameterDescriptor(
                 description=f"{spec.description} [{spec.unit}]",
                 additional_constraints=spec.allowed(),
@@ -123,7 +123,8 @@ def _executor():
 
 
 def run_node(factory: Callable[[], object], args=None) -> int:
-    """Create the node, spin until SIGINT/SIGTERM or shutdown, clean up; return the code.
+    """Create the node, spin until SIGINT/SIGTERM, shutdown or ``node.finished``, clean
+    up; return the code.
 
     Both signals get explicit handlers: a node started with ``&`` from a non-interactive
     script inherits an ignored SIGINT, and rclpy's own SIGTERM handling exits non-zero.
@@ -143,7 +144,7 @@ def run_node(factory: Callable[[], object], args=None) -> int:
         node.get_logger().info("started")
         executor = _executor()
         executor.add_node(node)
-        while not stopping and rclpy.ok():
+        while not stopping and rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.01)
     except ParameterError as error:
         print(f"[pea_stage] refusing to start: parameter {error}", file=sys.stderr)

@@ -42,7 +42,7 @@ from .reference_buffer import ReferenceBuffer
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
-LOG_COLUMNS = "stamp_ns,t,x,v,u,xd,xd_dot,s,fault"
+LOG_COLUMNS = "stamp_ns,t,x,v,u,xd,xd_dot,s,fault,wall_ns"  # wall_ns: when it was computed
 
 
 class ControllerNode(Node):
@@ -66,6 +66,9 @@ class ControllerNode(Node):
         self._log_path = c["sample_log"]
         self.timing = LoopTiming(self.period_ns / 1e9)
         self.command_pub = self.create_publisher(JointState, "command", SAMPLE_QOS)
+        self.state_pub = self.create_publisher(JointState, "controller_state", SAMPLE_QOS) \
+            if c["publish_controller_state"] else None
+        self._state_msg = JointState(name=[self.joint])
         self._command_msg = JointState(name=[self.joint])
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "measured_state", self._on_measurement, SAMPLE_QOS)
@@ -147,6 +150,8 @@ class ControllerNode(Node):
         due, m = self._due_ns, self.measurement
         if due is None or due <= self._last_computed_ns or m is None or m[0] != due:
             return
+        if self._last_computed_ns < 0 and not self._subscribers_ready():
+            return  # the first sample waits for its recorder (the plant re-sends it)
         reference = self.references.exact(due)
         if reference is None:
             return  # the trajectory's point for this sample has not arrived yet: wait
@@ -155,6 +160,13 @@ class ControllerNode(Node):
         self.timing.record(start, time.monotonic() - start)
         if due % (1000 * self.period_ns) == 0:
             self.references.prune(due)
+
+    def _subscribers_ready(self) -> bool:
+        """start_subscribers matched on command (and, less the plant, controller_state)."""
+        wanted = self._guard.config["start_subscribers"]
+        if self.command_pub.get_subscription_count() < wanted:
+            return False
+        return self.state_pub is None or self.state_pub.get_subscription_count() >= wanted - 1
 
     def _compute(self, t_ns: int, m, reference, fault: str) -> None:
         self._last_computed_ns = t_ns
@@ -183,10 +195,18 @@ class ControllerNode(Node):
         msg.header.stamp = ns_stamp(t_ns)
         msg.effort = [u]
         self.command_pub.publish(msg)
+        xd = reference.position if reference is not None else math.nan
+        xd_dot = reference.velocity if reference is not None else math.nan
+        if self.state_pub is not None:
+            state = self._state_msg
+            state.header.stamp = msg.header.stamp
+            state.position = [to_m(xd)]
+            state.velocity = [to_m(xd_dot)]
+            state.effort = [to_m(s)]
+            self.state_pub.publish(state)
         if self._log_path:
-            xd = reference.position if reference is not None else math.nan
-            xd_dot = reference.velocity if reference is not None else math.nan
-            self._samples.append((t_ns, t_ns / 1e9, x, v, u, xd, xd_dot, s, 1 if fault else 0))
+            self._samples.append((t_ns, t_ns / 1e9, x, v, u, xd, xd_dot, s, 1 if fault else 0,
+                                  time.time_ns()))
 
     def _set_fault(self, fault: str) -> None:
         if fault and fault != self.fault:

@@ -26,6 +26,7 @@ from .backend import SimulatedBackend
 from .common import SAMPLE_QOS, ParameterGuard, finite, ns_stamp, run_node, stamp_ns, to_m
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
+START_SETTLE_S = 0.5  # wall time between the subscribers showing up and the first sample
 
 
 class PlantNode(Node):
@@ -47,8 +48,11 @@ class PlantNode(Node):
             self.clock_pub = self.create_publisher(ClockMsg, "/clock", SAMPLE_QOS)
             self.t_ns = int(round(c["clock_start"] * 1e9))
             self._last_progress = time.monotonic()
+            self._start_subscribers = c["start_subscribers"]
+            self._started = False
+            self._gate_since = None
             self.create_timer(min(c["resend_period"], 0.05), self._resend, clock=WALL)
-            self._publish_sample()
+            self._resend()
         else:
             self._last_wall = time.monotonic()
             self.create_timer(1.0 / c["rate_hz"], self._tick, clock=WALL)
@@ -96,6 +100,19 @@ class PlantNode(Node):
         self.clock_pub.publish(ClockMsg(clock=stamp))
 
     def _resend(self) -> None:
+        if not self._started:  # the first sample waits for its subscribers (e.g. a recorder)
+            now = time.monotonic()
+            if self.state_pub.get_subscription_count() < self._start_subscribers:
+                self._gate_since = None
+                return
+            if self._gate_since is None:
+                self._gate_since = now
+            if self._start_subscribers and now - self._gate_since < START_SETTLE_S:
+                return  # let the other endpoints of those nodes match too
+            self._started = True
+            self._last_progress = now
+            self._publish_sample()
+            return
         if time.monotonic() - self._last_progress >= self._guard.config["resend_period"]:
             self._last_progress = time.monotonic()
             self._publish_sample()

@@ -1,0 +1,1 @@
+"""Offline analysis of recorded runs (no ROS graph): metrics, tables and plots."""

@@ -1,0 +1,195 @@
+"""recorder node: records the experiment's topics into a rosbag2 bag (MCAP storage).
+
+Subscribes (raw, no deserialization) to every topic in ``topics``: the package's own
+topics with their known types at once, any other topic as soon as a publisher shows
+its type. Each message is written with its receive time (wall clock, ns). At start it
+stores the package version, the experiment description and, as they become
+reachable, the parameters of every node in ``nodes`` (through the standard parameter
+services). With ``stop_on_done`` it closes the bag and exits 0 once the
+``experiment_done`` signal arrived and ``linger`` seconds passed. The bag is flushed
+every ``flush_period`` s, so a SIGKILL loses at most that much (see
+:mod:`pea_stage.recording.writer`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import time
+from pathlib import Path
+
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .. import __version__
+from ..core.errors import ParameterError
+from ..recording.errors import BagError
+from ..recording.writer import BagWriter
+from .common import ParameterGuard, run_node
+
+WALL = Clock(clock_type=ClockType.STEADY_TIME)
+KNOWN_TYPES = {
+    "measured_state": "sensor_msgs/msg/JointState",
+    "command": "sensor_msgs/msg/JointState",
+    "controller_state": "sensor_msgs/msg/JointState",
+    "reference": "trajectory_msgs/msg/JointTrajectory",
+    "experiment_done": "std_msgs/msg/Header",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+LATCHED = {"reference", "experiment_done"}
+
+
+def message_class(msgtype: str):
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+def _parameter_value(value) -> object:
+    kinds = {
+        ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
+        ParameterType.PARAMETER_DOUBLE: "double_value", ParameterType.PARAMETER_STRING: "string_value",
+        ParameterType.PARAMETER_BOOL_ARRAY: "bool_array_value",
+        ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
+        ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value",
+        ParameterType.PARAMETER_STRING_ARRAY: "string_array_value",
+    }
+    attribute = kinds.get(value.type)
+    if attribute is None:
+        return None
+    result = getattr(value, attribute)
+    return list(result) if attribute.endswith("array_value") else result
+
+
+class RecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self._guard = ParameterGuard(self, "recorder", lambda c: None)
+        c = self._guard.config
+        output = c["output"] or time.strftime("runs/bag_%Y%m%d_%H%M%S")
+        try:
+            self.writer = BagWriter(output, flush_period=c["flush_period"], custom_data={
+                "pea_stage.version": __version__,
+                "pea_stage.description": c["description"],
+                "pea_stage.started_unix_ns": str(time.time_ns()),
+            }).open()
+        except BagError as error:
+            raise ParameterError("output", output, f"a path where a new bag can be made ({error})")
+        self.get_logger().info(f"recording to {Path(output).resolve()}")
+        self.finished = False
+        self._done_at = None
+        self._linger = c["linger"]
+        self._stop_on_done = c["stop_on_done"]
+        self._pending = {self._resolve(t): t for t in c["topics"]}
+        self._connections = {}
+        self._recording_subscriptions = []
+        self._counts: dict[str, int] = {}
+        self._parameter_nodes = {self._resolve(n): n for n in c["nodes"]}
+        self._parameter_calls = {}
+        self._subscribe_known()
+        self.create_timer(0.2, self._discover, clock=WALL)
+        self.create_timer(0.2, self._snapshot_parameters, clock=WALL)
+        self.create_timer(0.1, self._check_done, clock=WALL)
+        # flush also when no message arrives (the writer flushes on write otherwise)
+        self.create_timer(c["flush_period"], self.writer.flush, clock=WALL)
+
+    def _resolve(self, name: str) -> str:
+        return self.resolve_topic_name(name)
+
+    # -- subscriptions --------------------------------------------------------
+    def _subscribe_known(self) -> None:
+        for resolved, given in list(self._pending.items()):
+            msgtype = KNOWN_TYPES.get(given) or KNOWN_TYPES.get(resolved)
+            if msgtype is not None:
+                self._subscribe(resolved, msgtype, latched=given in LATCHED)
+
+    def _discover(self) -> None:
+        if not self._pending:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self._pending and types:
+                durable = any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                              for info in self.get_publishers_info_by_topic(name))
+                self._subscribe(name, types[0], latched=durable)
+
+    def _subscribe(self, topic: str, msgtype: str, *, latched: bool) -> None:
+        try:
+            cls = message_class(msgtype)
+            connection = self.writer.add_connection(topic, msgtype)
+        except (ImportError, AttributeError, ValueError, BagError) as error:
+            self.get_logger().error(f"cannot record {topic} ({msgtype}): {error}")
+            self._pending.pop(topic, None)
+            return
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100 if latched else 10000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                         else DurabilityPolicy.VOLATILE)
+        write = self.writer.write
+        counts = self._counts
+        counts[topic] = 0
+
+        def on_message(cdr: bytes, connection=connection, topic=topic) -> None:
+            write(connection, time.time_ns(), cdr)
+            counts[topic] += 1
+            if topic.endswith("/experiment_done") and self._done_at is None:
+                self._done_at = time.monotonic()
+
+        self._recording_subscriptions.append(self.create_subscription(cls, topic, on_message, qos, raw=True))
+        self._pending.pop(topic, None)
+        self.get_logger().info(f"recording {topic} [{msgtype}]")
+
+    # -- what ran -------------------------------------------------------------
+    def _snapshot_parameters(self) -> None:
+        for node_name in list(self._parameter_nodes):
+            call = self._parameter_calls.get(node_name)
+            if call is None:
+                lister = self.create_client(ListParameters, f"{node_name}/list_parameters")
+                if not lister.service_is_ready():
+                    self.destroy_client(lister)
+                    continue
+                self._parameter_calls[node_name] = ("list", lister, lister.call_async(
+                    ListParameters.Request()))
+                continue
+            stage, client, future = call
+            if not future.done():
+                continue
+            self.destroy_client(client)
+            if stage == "list":
+                names = list(future.result().result.names)
+                getter = self.create_client(GetParameters, f"{node_name}/get_parameters")
+                self._parameter_calls[node_name] = ("get", getter, getter.call_async(
+                    GetParameters.Request(names=names)))
+                self._parameter_names = getattr(self, "_parameter_names", {})
+                self._parameter_names[node_name] = names
+                continue
+            names = self._parameter_names[node_name]
+            values = {n: json.dumps(_parameter_value(v))
+                      for n, v in zip(names, future.result().values)}
+            self.writer.add_metadata(f"parameters:{node_name}", values,
+                                     custom_key=f"parameters:{node_name}")
+            del self._parameter_nodes[node_name]
+            self.get_logger().info(f"stored the parameters of {node_name}")
+
+    def _check_done(self) -> None:
+        if (self._stop_on_done and self._done_at is not None
+                and time.monotonic() - self._done_at >= self._linger):
+            self.finished = True
+
+    def close(self) -> None:
+        if self._parameter_nodes:
+            self.get_logger().warning(
+                f"no parameters stored for {sorted(self._parameter_nodes)} (not reachable)")
+        self.writer.close()
+        summary = ", ".join(f"{t}: {n}" for t, n in sorted(self._counts.items()))
+        self.get_logger().info(f"bag closed: {self.writer.path} ({summary})")
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(RecorderNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,171 @@
+"""Recording runs of the ROS graph, replaying them, and metrics from the bags (issue 4).
+
+Lockstep runs through scripts/run_experiment.sh with the recorder (-r) and with a
+replayed reference (-y); shortened runs keep the suite quick.
+"""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from nodes_support import ROOT, load_samples, node_env, run_experiment, start_node, stop, wait_for_line
+from pea_stage.analysis.report import report, step_rows
+from pea_stage.analysis.run import RecordedRun
+from pea_stage.core.gains import THESIS
+from pea_stage.core.ntsmc import SampledNtsmc
+from pea_stage.core.reference import StepReference, published_complex
+from pea_stage.core.simulate import simulate_sampled
+from pea_stage.recording.reader import open_bag
+from pea_stage.recording.runs import load_run
+from pea_stage.recording.writer import TYPESTORE
+
+PERIOD = 1e-4
+STEP_S = 5.0
+COMPLEX_S = 1.5
+COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
+
+
+def relative(a, b):
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+@pytest.fixture(scope="module")
+def step_bag(tmp_path_factory):
+    out = tmp_path_factory.mktemp("step")
+    result = run_experiment(out, "thesis", f"trajectory:step.duration:={STEP_S}", bag=out / "bag")
+    assert result.returncode == 0, result.stdout + result.stderr
+    return out
+
+
+def test_recorded_step_reproduces_the_offline_metrics_from_the_bag_alone(step_bag):
+    run = load_run(step_bag / "bag")
+    n = int(round(STEP_S / PERIOD)) + 1
+    assert run.t.size == n  # every sample recorded: messages recorded = samples run
+    offline = simulate_sampled(SampledNtsmc(THESIS, period=PERIOD),
+                               StepReference(10.0, duration=STEP_S), period=PERIOD)
+    mine = step_rows(run)[0]
+    theirs = step_rows(RecordedRun.from_simulation(offline))[0]
+    for key in ("rise_s", "settling_s", "final_error_um"):
+        assert relative(mine[key], theirs[key]) < 1e-6, key
+    np.testing.assert_allclose(run.x, offline.x, rtol=0, atol=1e-6)
+    # s is a difference quotient over one period: it magnifies the m<->µm rounding
+    np.testing.assert_allclose(run.s, offline.s, rtol=1e-6, atol=1e-4)
+
+
+def test_the_bag_records_what_ran(step_bag):
+    bag = open_bag(step_bag / "bag")
+    assert bag.complete
+    assert bag.custom_data["pea_stage.version"]
+    controller = json.loads(bag.custom_data["parameters:/controller"])
+    assert json.loads(controller["ntsmc.alpha1"]) == pytest.approx(7 / 6)
+    trajectory = json.loads(bag.custom_data["parameters:/trajectory"])
+    assert json.loads(trajectory["experiment"]) == "step"
+    assert "parameters:/plant" in bag.custom_data
+    samples = load_samples(step_bag / "samples.csv")
+    assert bag.message_count("/command") == samples["t"].size
+
+
+def test_the_recorded_bag_opens_with_rosbags_anyreader(step_bag):
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([step_bag / "bag"], default_typestore=TYPESTORE) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        commands = [c for c in reader.connections if c.topic == "/command"]
+        first = next(reader.messages(connections=commands))
+        message = reader.deserialize(first[2], first[0].msgtype)
+    assert counts["/command"] == int(round(STEP_S / PERIOD)) + 1
+    assert {"/measured_state", "/controller_state", "/reference", "/experiment_done"} <= set(counts)
+    assert message.header.stamp.sec == 1 and len(message.effort) == 1
+
+
+def test_metrics_cli_prints_the_step_table_and_writes_plots(step_bag, tmp_path):
+    completed = subprocess.run(
+        [sys.executable, "-m", "pea_stage.tools.metrics", str(step_bag / "bag"), "--format",
+         "json", "--plots", str(tmp_path / "plots")], capture_output=True, text=True, timeout=120,
+        cwd=ROOT, env=node_env())
+    assert completed.returncode == 0, completed.stderr
+    document = json.loads(completed.stdout)
+    assert document["kind"] == "step" and document["steps"][0]["step_um"] == 10.0
+    assert document["timing"]["target_rate_hz"] == "10000"
+    for name in ("tracking", "error", "control", "sliding", "phase"):
+        assert (tmp_path / "plots" / f"{name}.png").stat().st_size > 10_000
+
+
+def test_a_recorder_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
+    bag = tmp_path / "killed"
+    log = {name: tmp_path / f"{name}.log" for name in ("recorder", "plant", "controller", "trajectory")}
+    params = ("--params-file", str(ROOT / "config" / "thesis.yaml"))
+    recorder = start_node("recorder", *params, "-p", f"output:={bag}", log=log["recorder"])
+    assert wait_for_line(log["recorder"], "recording to")
+    plant = start_node("plant", *params, "-p", "start_subscribers:=2", log=log["plant"])
+    controller = start_node("controller", *params, "-p", f"sample_log:={tmp_path / 'samples.csv'}",
+                            log=log["controller"])
+    trajectory = start_node("trajectory", *params, "-p", "step.duration:=60.0", log=log["trajectory"])
+    try:
+        assert wait_for_line(log["trajectory"], "connected:", timeout=60)
+        time.sleep(4.0)  # mid-run
+        killed_at_ns = time.time_ns()
+        recorder.send_signal(signal.SIGKILL)
+        recorder.wait(5)
+        time.sleep(0.5)
+    finally:
+        for process in (trajectory, controller, plant, recorder):
+            stop(process)
+    samples = load_samples(tmp_path / "samples.csv")  # every sample the controller computed
+    older = samples["stamp_ns"][samples["wall_ns"] <= killed_at_ns - 1_000_000_000]
+    assert older.size > 500  # the run was well under way
+    recovered = open_bag(bag)
+    assert not recovered.complete  # no summary: the writer never closed
+    run = load_run(bag)
+    # a contiguous prefix from the first sample, holding every sample older than 1 s
+    assert run.t.size >= older.size
+    np.testing.assert_allclose(np.diff(run.t), PERIOD, rtol=1e-6)
+    assert run.t.size < samples["t"].size  # the kill really cut the recording short
+    completed = subprocess.run([sys.executable, "-m", "pea_stage.tools.metrics", str(bag)],
+                               capture_output=True, text=True, timeout=60, cwd=ROOT, env=node_env())
+    assert completed.returncode == 0, completed.stderr
+
+
+def test_replayed_reference_drives_a_run_with_other_gains(tmp_path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    params = (f"trajectory:complex.duration:={COMPLEX_S}", *COMPLEX_INITIAL)
+    result = run_experiment(first, "thesis", *params, experiment="complex", bag=first / "bag")
+    assert result.returncode == 0, result.stdout + result.stderr
+    result = run_experiment(second, "finite_time", *COMPLEX_INITIAL, bag=second / "bag",
+                            reference_bag=first / "bag")
+    assert result.returncode == 0, result.stdout + result.stderr
+    a, b = load_run(first / "bag"), load_run(second / "bag")
+    assert a.t.size == b.t.size == int(round(COMPLEX_S / PERIOD)) + 1
+    np.testing.assert_array_equal(a.xd, b.xd)  # the same recorded reference
+    reference = published_complex()
+    assert a.xd[1234] == pytest.approx(reference.sample(a.t[1234]).position, abs=1e-9)
+    assert report(b)["tracking"]["whole"]["rmse_um"] > 5 * report(a)["tracking"]["whole"]["rmse_um"]
+    completed = subprocess.run(
+        [sys.executable, "-m", "pea_stage.tools.metrics", str(first / "bag"), str(second / "bag"),
+         "--format", "json"], capture_output=True, text=True, timeout=60, cwd=ROOT, env=node_env())
+    assert completed.returncode == 0, completed.stderr
+    difference = json.loads(completed.stdout)["difference_b_minus_a"]
+    assert difference["RMSE µm"] > 0
+
+
+def test_quick_reproduction_prints_the_tables_from_the_recordings(tmp_path):
+    """What CI runs of the reproduction command: 2 and 10 µm steps, 3 s of the complex."""
+    env = dict(node_env(), PYTHON=sys.executable)
+    completed = subprocess.run([str(ROOT / "scripts" / "reproduce.sh"), "--quick", "-o",
+                                str(tmp_path / "reproduce")], capture_output=True, text=True,
+                               timeout=900, cwd=ROOT, env=env)
+    assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
+    out = completed.stdout
+    assert "Step experiment from the recorded runs" in out and "Complex signal" in out
+    rows = {parts[1]: parts for parts in map(str.split, out.splitlines())
+            if parts and parts[0].endswith("/bag") and "/step_" in parts[0]}
+    assert set(rows) == {"2", "10"}
+    for amplitude, published_rise in (("2", 1.77), ("10", 2.5)):
+        assert abs(float(rows[amplitude][2]) - published_rise) < 0.05
+    assert (tmp_path / "reproduce" / "plots" / "tracking.png").is_file()
+    assert "plots:" in out
