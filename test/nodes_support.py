@@ -23,6 +23,14 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
 
 
+PERIOD = 1e-4  # s, the 10 kHz lockstep presets
+COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
+
+
+def relative(a, b):
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
 def node_env() -> dict:
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")

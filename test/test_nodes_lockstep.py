@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from nodes_support import load_samples, run_experiment
+from nodes_support import COMPLEX_INITIAL, PERIOD, load_samples, relative, run_experiment
 from pea_stage.core.gains import THESIS
 from pea_stage.core.metrics import step_metrics, tracking_metrics
 from pea_stage.core.ntsmc import SampledNtsmc
@@ -19,14 +19,8 @@ from pea_stage.core.pid import Pid
 from pea_stage.core.reference import StepReference, published_complex
 from pea_stage.core.simulate import simulate_sampled
 
-PERIOD = 1e-4
 STEP_DURATION = 5.0
 COMPLEX_DURATION = 2.0
-COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
-
-
-def relative(a, b):
-    return abs(a - b) / max(abs(b), 1e-300)
 
 
 def ros_run(tmp_path_factory, name, preset, *params, experiment=None):

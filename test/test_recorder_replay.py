@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from nodes_support import ROOT, load_samples, node_env, run_experiment, start_node, stop, wait_for_line
+from nodes_support import (COMPLEX_INITIAL, PERIOD, ROOT, load_samples, node_env, relative,
+                           run_experiment, start_node, stop, wait_for_line)
 from pea_stage.analysis.report import report, step_rows
 from pea_stage.analysis.run import RecordedRun
 from pea_stage.core.gains import THESIS
@@ -24,14 +25,8 @@ from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import load_run
 from pea_stage.recording.writer import TYPESTORE
 
-PERIOD = 1e-4
 STEP_S = 5.0
 COMPLEX_S = 1.5
-COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
-
-
-def relative(a, b):
-    return abs(a - b) / max(abs(b), 1e-300)
 
 
 @pytest.fixture(scope="module")
