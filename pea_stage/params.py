@@ -263,7 +263,7 @@ REPLAY: tuple[ParamSpec, ...] = (
     ParamSpec("topics", STRING_ARRAY, (), "-", "topics to publish as recorded; empty: "
               "every topic but /clock", read_only=True),
     ParamSpec("remap", STRING_ARRAY, (), "-", "renames, each 'from:=to' (bag topic := "
-              "published topic)", read_only=True),
+              "published topic; 'from=to' on a command line)", read_only=True),
     ParamSpec("timing", STRING, "original", "-", "original: at the recorded receive times "
               "scaled by 1/rate; clock: when the live /clock reaches each message's header "
               "stamp minus lead (needs use_sim_time:=true)", choices=("original", "clock"),

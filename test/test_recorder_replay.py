@@ -164,3 +164,37 @@ def test_quick_reproduction_prints_the_tables_from_the_recordings(tmp_path):
         assert abs(float(rows[amplitude][2]) - published_rise) < 0.05
     assert (tmp_path / "reproduce" / "plots" / "tracking.png").is_file()
     assert "plots:" in out
+
+
+def test_replay_with_original_timing_rate_remap_and_clock(step_bag, tmp_path):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory
+
+    from nodes_support import Listener
+
+    bag = open_bag(step_bag / "bag")
+    span_s = (bag.log_times("/reference")[-1] - bag.log_times("/reference")[0]) / 1e9
+    listener = Listener("replay_listener")
+    latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    chunks = listener.collect(JointTrajectory, "/replayed_reference", latched)
+    clock = listener.collect(Clock, "/clock")
+    try:
+        log = tmp_path / "replay.log"
+        started = time.monotonic()
+        replay = start_node("replay", "-p", f"bag:={step_bag / 'bag'}", "-p", "topics:=[/reference]",
+                            "-p", "remap:=[/reference=/replayed_reference]", "-p", "rate:=4.0",
+                            "-p", "publish_clock:=true", "-p", "wait_for_subscribers:=1", log=log)
+        assert replay.wait(120) == 0, log.read_text()
+        elapsed = time.monotonic() - started
+        assert listener.wait(lambda: len(chunks) == bag.message_count("/reference"), timeout=10)
+    finally:
+        listener.close()
+    assert elapsed > span_s / 4  # paced by the recorded times, four times faster
+    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in bag.messages("/reference")]
+    assert [(c.header.stamp.sec, c.header.stamp.nanosec) for c in chunks] == stamps
+    assert len(clock) > 10
+    recorded_ns = bag.log_times("/reference")
+    clock_ns = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clock]
+    assert recorded_ns[0] <= clock_ns[-1] <= recorded_ns[-1] + 1_000_000_000

@@ -8,7 +8,7 @@
 clock has passed its stamp) —
 the way to feed a recorded reference to a live lockstep plant and controller, which
 then run at their own pace. Topics are chosen with ``topics`` (empty: all but
-/clock) and renamed with ``remap`` entries ``from:=to``. Messages are published as
+/clock) and renamed with ``remap`` entries ``from:=to`` (``from=to`` on a command line). Messages are published as
 recorded (serialized CDR), with the QoS of the package's topics (reference and
 experiment_done latched). It exits 0 when everything is published.
 """
@@ -50,9 +50,10 @@ def header_stamp_ns(msgtype: str, cdr: bytes) -> int | None:
 def parse_remaps(entries) -> dict[str, str]:
     remaps = {}
     for entry in entries:
-        source, sep, target = entry.partition(":=")
+        source, sep, target = entry.partition(":=" if ":=" in entry else "=")
         if not sep or not source or not target:
-            raise ParameterError("remap", entry, "entries of the form from:=to")
+            raise ParameterError("remap", entry, "entries of the form from:=to (or from=to, "
+                                 "which a command line -p accepts)")
         remaps[source] = target
     return remaps
 
