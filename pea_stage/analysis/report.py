@@ -13,6 +13,7 @@ import numpy as np
 
 from ..core.experiments import complex_metrics
 from ..core.metrics import step_metrics
+from ..core.simulate import Run
 from .run import RecordedRun
 
 CHATTER_CUTOFF_HZ = 100.0  # content of u above this is counted as chattering
@@ -45,8 +46,6 @@ def step_rows(run: RecordedRun) -> list[dict]:
 
 
 def tracking_summary(run: RecordedRun) -> dict:
-    from ..core.simulate import Run
-
     as_run = Run(run.t, run.x, run.v, run.u, run.xd, run.xd_dot,
                  run.s if run.s is not None else np.zeros_like(run.t))
     result = complex_metrics(as_run)

@@ -89,6 +89,7 @@ class RecorderNode(Node):
         self._counts: dict[str, int] = {}
         self._parameter_nodes = {self._resolve(n): n for n in c["nodes"]}
         self._parameter_calls = {}
+        self._parameter_names: dict[str, list[str]] = {}
         self._subscribe_known()
         self.create_timer(0.2, self._discover, clock=WALL)
         self.create_timer(0.2, self._snapshot_parameters, clock=WALL)
@@ -162,7 +163,6 @@ class RecorderNode(Node):
                 getter = self.create_client(GetParameters, f"{node_name}/get_parameters")
                 self._parameter_calls[node_name] = ("get", getter, getter.call_async(
                     GetParameters.Request(names=names)))
-                self._parameter_names = getattr(self, "_parameter_names", {})
                 self._parameter_names[node_name] = names
                 continue
             names = self._parameter_names[node_name]

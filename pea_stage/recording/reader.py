@@ -116,7 +116,7 @@ class McapContent:
         try:
             records = _decompress(compression, data, uncompressed_size)
         except BagError:
-            raise
+            raise  # an unsupported compression: its own message
         except Exception as error:  # noqa: BLE001 - corrupt compressed data
             raise BagError(f"corrupt MCAP chunk: {error}") from None
         self._records(records, 0, len(records), top_level=False)
