@@ -32,6 +32,12 @@ UM_PER_M = 1e6
 SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+# Publishers of per-sample topics keep more: a reliable writer drops, for a reader
+# that lags (a recorder a few ms behind), what falls out of its history; 1000 samples
+# is 0.1 s at 10 kHz, 1 s at 1 kHz.
+SAMPLE_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                  reliability=ReliabilityPolicy.RELIABLE,
+                                  durability=DurabilityPolicy.VOLATILE)
 # Reference chunks and the end-of-experiment signal: late joiners get them.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                          reliability=ReliabilityPolicy.RELIABLE,

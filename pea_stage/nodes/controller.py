@@ -34,8 +34,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import ParameterError
 from ..core.reference import ReferenceSample
-from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_QOS, ParameterGuard, finite, ns_stamp,
-                     run_node, stamp_ns, to_m, to_um)
+from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard,
+                     finite, ns_stamp, run_node, stamp_ns, to_m, to_um)
 from .laws import build_law
 from .loop_timing import LoopTiming
 from .reference_buffer import ReferenceBuffer
@@ -65,8 +65,9 @@ class ControllerNode(Node):
         self._samples: list[tuple] = []
         self._log_path = c["sample_log"]
         self.timing = LoopTiming(self.period_ns / 1e9)
-        self.command_pub = self.create_publisher(JointState, "command", SAMPLE_QOS)
-        self.state_pub = self.create_publisher(JointState, "controller_state", SAMPLE_QOS) \
+        self.command_pub = self.create_publisher(JointState, "command", SAMPLE_PUBLISHER_QOS)
+        self.state_pub = self.create_publisher(JointState, "controller_state",
+                                               SAMPLE_PUBLISHER_QOS) \
             if c["publish_controller_state"] else None
         self._state_msg = JointState(name=[self.joint])
         self._command_msg = JointState(name=[self.joint])

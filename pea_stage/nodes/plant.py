@@ -23,7 +23,8 @@ from sensor_msgs.msg import JointState
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
 from .backend import SimulatedBackend
-from .common import SAMPLE_QOS, ParameterGuard, finite, ns_stamp, run_node, stamp_ns, to_m
+from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, finite, ns_stamp,
+                     run_node, stamp_ns, to_m)
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 START_SETTLE_S = 0.5  # wall time between the subscribers showing up and the first sample
@@ -38,7 +39,8 @@ class PlantNode(Node):
         self.period_ns = int(round(1e9 / c["rate_hz"]))
         self.lockstep = c["timing"] == "lockstep"
         self.joint = c["joint_name"]
-        self.state_pub = self.create_publisher(JointState, "measured_state", SAMPLE_QOS)
+        self.state_pub = self.create_publisher(JointState, "measured_state",
+                                               SAMPLE_PUBLISHER_QOS)
         self._state_msg = JointState(name=[self.joint])
         self.create_subscription(JointState, "command", self._on_command, SAMPLE_QOS)
         self.u = 0.0
