@@ -250,9 +250,9 @@ RECORDER: tuple[ParamSpec, ...] = (
     ParamSpec("description", STRING, "", "-", "free text stored with the run",
               read_only=True),
     ParamSpec("stop_on_done", BOOL, True, "-", "close the bag and exit 0 once "
-              "experiment_done arrived (and linger passed)", read_only=True),
-    _d("linger", 0.5, "s (wall)", "time to keep recording after experiment_done", 0.0,
-       60.0, ro=True),
+              "experiment_done arrived and the other topics were quiet for linger", read_only=True),
+    _d("linger", 0.5, "s (wall)", "after experiment_done, close once no other message "
+       "arrived for this long", 0.0, 60.0, ro=True),
     _d("flush_period", 0.5, "s (wall)", "the bag is flushed to disk this often: at most "
        "this much is lost if the recorder is killed", 0.01, 10.0, ro=True),
 )

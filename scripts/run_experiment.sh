@@ -100,8 +100,12 @@ fi
 export RCUTILS_LOGGING_BUFFERED_STREAM=0 RCUTILS_COLORIZED_OUTPUT=0 PYTHONUNBUFFERED=1
 declare -A pid
 for node in "${nodes[@]}"; do
+  # When recording, the lockstep nodes (which run as fast as the CPU lets them) get a
+  # lower priority, so that the recorder keeps up with them on a small machine.
+  priority=()
+  [[ -n $bag && $node != recorder ]] && priority=(nice -n 10)
   # shellcheck disable=SC2086  # word splitting of the launcher and the extra -p args
-  $(launcher $node) "${ros_args[@]}" ${extra[$node]} >"$out/$node.log" 2>&1 &
+  "${priority[@]}" $(launcher $node) "${ros_args[@]}" ${extra[$node]} >"$out/$node.log" 2>&1 &
   pid[$node]=$!
   if [[ $node == recorder ]]; then  # let it subscribe before the others start
     for _ in $(seq 100); do grep -qs "recording to" "$out/recorder.log" && break; sleep 0.05; done

@@ -38,11 +38,13 @@ def node_env() -> dict:
 
 
 def start_node(name: str, *ros_args: str, ignore_sigint: bool = False,
-               log: Path | None = None) -> subprocess.Popen:
+               log: Path | None = None, nice: int = 0) -> subprocess.Popen:
     """Start ``pea_stage.nodes.<name>`` with ``--ros-args`` + ros_args."""
     def preexec():
         if ignore_sigint:  # what a node started with & from a script inherits
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if nice:
+            os.nice(nice)
     out = open(log, "w") if log else subprocess.PIPE  # noqa: SIM115
     return subprocess.Popen(
         [sys.executable, "-m", f"pea_stage.nodes.{name}", "--ros-args", *ros_args],

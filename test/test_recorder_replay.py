@@ -97,10 +97,12 @@ def test_a_recorder_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
     params = ("--params-file", str(ROOT / "config" / "thesis.yaml"))
     recorder = start_node("recorder", *params, "-p", f"output:={bag}", log=log["recorder"])
     assert wait_for_line(log["recorder"], "recording to")
-    plant = start_node("plant", *params, "-p", "start_subscribers:=2", log=log["plant"])
+    # as scripts/run_experiment.sh -r does: the loop at a lower CPU priority
+    plant = start_node("plant", *params, "-p", "start_subscribers:=2", log=log["plant"], nice=10)
     controller = start_node("controller", *params, "-p", f"sample_log:={tmp_path / 'samples.csv'}",
-                            log=log["controller"])
-    trajectory = start_node("trajectory", *params, "-p", "step.duration:=60.0", log=log["trajectory"])
+                            "-p", "start_subscribers:=2", log=log["controller"], nice=10)
+    trajectory = start_node("trajectory", *params, "-p", "step.duration:=60.0",
+                            log=log["trajectory"], nice=10)
     try:
         assert wait_for_line(log["trajectory"], "connected:", timeout=60)
         time.sleep(4.0)  # mid-run

@@ -118,17 +118,18 @@ class ParameterGuard:
         return SetParametersResult(successful=True)
 
 
-def _executor():
-    """rclpy's EventsExecutor (≈ 2× the loop rate of the default one, measured here);
-    PEA_STAGE_EXECUTOR=single selects the SingleThreadedExecutor. Either way the spin
-    loop returns every 0.1 s, so the signal handlers run and the node exits cleanly."""
-    if os.environ.get("PEA_STAGE_EXECUTOR", "events") == "single":
+def _executor(default: str = "events"):
+    """rclpy's EventsExecutor (≈ 2× the loop rate of the default one, measured here) or
+    the SingleThreadedExecutor (``default="single"``, or PEA_STAGE_EXECUTOR=single for
+    every node). Either way the spin loop returns every 10 ms, so the signal handlers
+    run and the node exits cleanly."""
+    if os.environ.get("PEA_STAGE_EXECUTOR", default) == "single":
         return SingleThreadedExecutor()
     from rclpy.experimental import EventsExecutor
     return EventsExecutor()
 
 
-def run_node(factory: Callable[[], object], args=None) -> int:
+def run_node(factory: Callable[[], object], args=None, *, executor: str = "events") -> int:
     """Create the node, spin until SIGINT/SIGTERM, shutdown or ``node.finished``, clean
     up; return the code.
 
@@ -148,10 +149,10 @@ def run_node(factory: Callable[[], object], args=None) -> int:
     try:
         node = factory()
         node.get_logger().info("started")
-        executor = _executor()
-        executor.add_node(node)
+        spinner = _executor(executor)
+        spinner.add_node(node)
         while not stopping and rclpy.ok() and not getattr(node, "finished", False):
-            executor.spin_once(timeout_sec=0.01)
+            spinner.spin_once(timeout_sec=0.01)
     except ParameterError as error:
         print(f"[pea_stage] refusing to start: parameter {error}", file=sys.stderr)
         code = 2

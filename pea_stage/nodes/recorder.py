@@ -6,7 +6,7 @@ its type. Each message is written with its receive time (wall clock, ns). At sta
 stores the package version, the experiment description and, as they become
 reachable, the parameters of every node in ``nodes`` (through the standard parameter
 services). With ``stop_on_done`` it closes the bag and exits 0 once the
-``experiment_done`` signal arrived and ``linger`` seconds passed. The bag is flushed
+``experiment_done`` signal arrived and the other topics were quiet for ``linger`` s. The bag is flushed
 every ``flush_period`` s, so a SIGKILL loses at most that much (see
 :mod:`pea_stage.recording.writer`).
 """
@@ -81,6 +81,7 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording to {Path(output).resolve()}")
         self.finished = False
         self._done_at = None
+        self._last_message_at = 0.0
         self._linger = c["linger"]
         self._stop_on_done = c["stop_on_done"]
         self._pending = {self._resolve(t): t for t in c["topics"]}
@@ -89,6 +90,7 @@ class RecorderNode(Node):
         self._counts: dict[str, int] = {}
         self._parameter_nodes = {self._resolve(n): n for n in c["nodes"]}
         self._parameter_calls = {}
+        self._parameter_clients = {}
         self._parameter_names: dict[str, list[str]] = {}
         self._subscribe_known()
         self.create_timer(0.2, self._discover, clock=WALL)
@@ -135,8 +137,10 @@ class RecorderNode(Node):
         def on_message(cdr: bytes, connection=connection, topic=topic) -> None:
             write(connection, time.time_ns(), cdr)
             counts[topic] += 1
-            if topic.endswith("/experiment_done") and self._done_at is None:
-                self._done_at = time.monotonic()
+            if topic.endswith("/experiment_done"):
+                self._done_at = self._done_at or time.monotonic()
+            else:
+                self._last_message_at = time.monotonic()
 
         self._recording_subscriptions.append(self.create_subscription(cls, topic, on_message, qos, raw=True))
         self._pending.pop(topic, None)
@@ -144,26 +148,26 @@ class RecorderNode(Node):
 
     # -- what ran -------------------------------------------------------------
     def _snapshot_parameters(self) -> None:
+        """Read each node's parameters once its services are up (clients made once)."""
         for node_name in list(self._parameter_nodes):
             call = self._parameter_calls.get(node_name)
             if call is None:
-                lister = self.create_client(ListParameters, f"{node_name}/list_parameters")
-                if not lister.service_is_ready():
-                    self.destroy_client(lister)
-                    continue
-                self._parameter_calls[node_name] = ("list", lister, lister.call_async(
-                    ListParameters.Request()))
+                lister, getter = self._parameter_clients.setdefault(node_name, (
+                    self.create_client(ListParameters, f"{node_name}/list_parameters"),
+                    self.create_client(GetParameters, f"{node_name}/get_parameters")))
+                if lister.service_is_ready() and getter.service_is_ready():
+                    self._parameter_calls[node_name] = ("list", lister.call_async(
+                        ListParameters.Request()))
                 continue
-            stage, client, future = call
+            stage, future = call
             if not future.done():
                 continue
-            self.destroy_client(client)
             if stage == "list":
                 names = list(future.result().result.names)
-                getter = self.create_client(GetParameters, f"{node_name}/get_parameters")
-                self._parameter_calls[node_name] = ("get", getter, getter.call_async(
-                    GetParameters.Request(names=names)))
                 self._parameter_names[node_name] = names
+                getter = self._parameter_clients[node_name][1]
+                self._parameter_calls[node_name] = ("get", getter.call_async(
+                    GetParameters.Request(names=names)))
                 continue
             names = self._parameter_names[node_name]
             values = {n: json.dumps(_parameter_value(v))
@@ -174,9 +178,12 @@ class RecorderNode(Node):
             self.get_logger().info(f"stored the parameters of {node_name}")
 
     def _check_done(self) -> None:
-        if (self._stop_on_done and self._done_at is not None
-                and time.monotonic() - self._done_at >= self._linger):
-            self.finished = True
+        """Finish after experiment_done once the other topics were quiet for linger s
+        (a recorder that lags gets the end of the run before closing)."""
+        if self._stop_on_done and self._done_at is not None:
+            now = time.monotonic()
+            quiet_since = max(self._done_at, self._last_message_at)
+            self.finished = now - quiet_since >= self._linger
 
     def close(self) -> None:
         if self._parameter_nodes:
