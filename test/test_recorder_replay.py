@@ -91,6 +91,17 @@ def test_metrics_cli_prints_the_step_table_and_writes_plots(step_bag, tmp_path):
         assert (tmp_path / "plots" / f"{name}.png").stat().st_size > 10_000
 
 
+def _recorded_so_far(bag) -> int:
+    """The message count of the metadata.yaml the recorder rewrites at every flush."""
+    import yaml
+
+    try:
+        return yaml.safe_load((bag / "metadata.yaml").read_text())[
+            "rosbag2_bagfile_information"]["message_count"]
+    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return 0
+
+
 def test_a_recorder_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
     bag = tmp_path / "killed"
     log = {name: tmp_path / f"{name}.log" for name in ("recorder", "plant", "controller", "trajectory")}
@@ -105,7 +116,11 @@ def test_a_recorder_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
                             log=log["trajectory"], nice=10)
     try:
         assert wait_for_line(log["trajectory"], "connected:", timeout=60)
-        time.sleep(4.0)  # mid-run
+        # mid-run: wait until the bag's running metadata counts a few thousand messages
+        deadline = time.monotonic() + 120
+        while _recorded_so_far(bag) < 6000 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.5)
         killed_at_ns = time.time_ns()
         recorder.send_signal(signal.SIGKILL)
         recorder.wait(5)
