@@ -28,23 +28,23 @@ from ..params import DOUBLE_ARRAY, STRING_ARRAY, check, specs
 
 UM_PER_M = 1e6
 
+def reliable_qos(depth: int, *, latched: bool = False) -> QoSProfile:
+    """Reliable, keep-last ``depth``; ``latched``: transient local (late joiners get it)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
 # Per-sample topics: reliable (lockstep must not lose a sample), a few deep.
-SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+SAMPLE_QOS = reliable_qos(10)
 # Publishers of per-sample topics keep more: a reliable writer drops, for a reader
 # that lags (a recorder a few ms behind), what falls out of its history; 1000 samples
 # is 0.1 s at 10 kHz, 1 s at 1 kHz.
-SAMPLE_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                                  reliability=ReliabilityPolicy.RELIABLE,
-                                  durability=DurabilityPolicy.VOLATILE)
+SAMPLE_PUBLISHER_QOS = reliable_qos(1000)
 # Reference chunks and the end-of-experiment signal: late joiners get them.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DONE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = reliable_qos(20, latched=True)
+DONE_QOS = reliable_qos(1, latched=True)
 
 # Parameters every rclpy node declares itself.
 BUILTIN_PARAMETERS = {"use_sim_time", "start_type_description_service"}

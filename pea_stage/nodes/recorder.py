@@ -22,13 +22,13 @@ from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy
 
 from .. import __version__
 from ..core.errors import ParameterError
 from ..recording.errors import BagError
 from ..recording.writer import BagWriter
-from .common import ParameterGuard, run_node
+from .common import ParameterGuard, reliable_qos, run_node
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 KNOWN_TYPES = {
@@ -126,10 +126,7 @@ class RecorderNode(Node):
             self.get_logger().error(f"cannot record {topic} ({msgtype}): {error}")
             self._pending.pop(topic, None)
             return
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100 if latched else 10000,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                         else DurabilityPolicy.VOLATILE)
+        qos = reliable_qos(100 if latched else 10000, latched=latched)
         write = self.writer.write
         counts = self._counts
         counts[topic] = 0

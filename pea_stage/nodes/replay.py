@@ -21,14 +21,13 @@ import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..core.errors import ParameterError
 from ..recording.errors import BagError
 from ..recording.reader import open_bag
 from ..recording.writer import TYPESTORE
-from .common import ParameterGuard, ns_stamp, run_node
+from .common import ParameterGuard, ns_stamp, reliable_qos, run_node
 from .recorder import LATCHED, message_class
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
@@ -83,10 +82,7 @@ class ReplayNode(Node):
         for topic in chosen:
             msgtype = self.bag.topics[topic]
             latched = topic.rsplit("/", 1)[-1] in LATCHED
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100 if latched else 1000,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                             else DurabilityPolicy.VOLATILE)
+            qos = reliable_qos(100 if latched else 1000, latched=latched)
             publisher = self.create_publisher(message_class(msgtype), remaps.get(topic, topic), qos)
             for log_time, cdr in zip(self.bag.log_times(topic).tolist(), self.bag.raw(topic)):
                 key = log_time
