@@ -1,14 +1,18 @@
 """Helpers for the ROS node tests: isolated domain, node processes, a listener node.
 
-Every test process gets its own ROS_DOMAIN_ID (from its pid) and localhost-only
-discovery, so parallel runs and other suites on the machine do not cross-talk.
+Every test process gets its own ROS_DOMAIN_ID and localhost-only discovery, so
+parallel runs and other suites on the machine do not cross-talk: the domain is held
+by an exclusive lock on a file in the temp directory for the life of the process
+(two pytest processes whose pids agree mod 90 used to share a domain).
 Nodes run from the source tree (``python -m pea_stage.nodes.NAME``, cwd = the repo).
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
+import tempfile
 import subprocess
 import sys
 import threading
@@ -18,7 +22,26 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-os.environ["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)  # 10..99: below the ephemeral ports
+
+
+def _claim_domain(first: int = 10, last: int = 99) -> tuple[int, object]:
+    """An unused ROS_DOMAIN_ID in [first, last] and the open lock file that holds it."""
+    span = last - first + 1
+    for k in range(span):
+        domain = first + (os.getpid() + k) % span
+        lock = open(Path(tempfile.gettempdir()) / f"pea_stage_ros_domain_{domain}.lock", "w")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        return domain, lock
+    raise RuntimeError(f"no free ROS_DOMAIN_ID in [{first}, {last}]: {span} test processes hold them")
+
+
+# 10..99: below the ephemeral ports. The lock is released when the process exits.
+_DOMAIN, _DOMAIN_LOCK = _claim_domain()
+os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
 
