@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 .PHONY: run test reproduce bench bench-ros bench-recording venv clean
 
 DEPS    := $(VENV)/.deps-installed
-SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml)
+SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/baselines/*.yaml)
 
 venv: $(STAMP)
 

@@ -23,6 +23,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/stages", glob("config/stages/*.yaml")),
+        ("share/" + package_name + "/config/baselines", glob("config/baselines/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "rosbags", "mcap", "matplotlib",
                       "tqdm"],

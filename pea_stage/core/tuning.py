@@ -1,0 +1,507 @@
+"""One tuning procedure for every law: a fixed-budget, seeded search on one objective.
+
+The procedure (docs/baselines.md states it with the numbers used):
+
+1. **Cases.** A candidate gain set is run in closed loop (:func:`~pea_stage.core.
+   closed_loop.simulate_position_feedback`: the law sees the measured position
+   only) on each stage of a fixed list, on one reference from one initial state;
+   optionally also on a step from rest, which must stay stable (a constraint).
+2. **Cost of a case.** The RMSE of the true tracking error after ``t_start``, in %
+   of the reference's peak-to-peak, plus a chattering penalty
+   ``CHATTER_WEIGHT · max(0, tv_ratio − CHATTER_FREE_RATIO)``, where ``tv_ratio``
+   is the total variation of u per second over that of the static feedforward
+   xd/(b0/a0) (the least variation that tracks the reference). A case is unstable
+   if the run diverged or its max error after ``t_start`` exceeds
+   ``STABLE_MAX_ERROR_PCT`` % of the peak-to-peak.
+3. **Objective.** Either the worst case cost over the stages, or (``corner_bound_pct``
+   given) the cost on the first, *primary* stage plus ``CORNER_WEIGHT`` times the
+   sum of the amounts by which the other stages' RMSE exceed the bound, plus the
+   largest chattering penalty (at most ``STABLE_COST_CAP``). A candidate unstable
+   on a run costs ``UNSTABLE_COST`` plus ``UNSTABLE_SPAN`` times the fraction of the
+   runs it did not pass (the runs after the failing one are not made): worse than
+   any stable candidate, and graded, so that the local phase can move from an
+   unstable best towards stability.
+4. **Search** over declared ranges (:class:`Parameter`, log-uniform or uniform),
+   with a budget of ``budget`` objective evaluations, exactly: the hand design
+   first, then a Latin hypercube of ``round(global_fraction · budget) − 1`` points
+   (global phase), then batches of ``batch`` Gaussian perturbations of the best
+   point so far in the unit cube, reflected at its faces, with a step that starts
+   at ``LOCAL_SCALE`` of each range and halves after a batch without improvement
+   (local phase). Everything random comes from one ``numpy.random.default_rng(seed)``
+   and the proposals of a batch are drawn before it is evaluated, so the result is
+   the same for the same seed whatever the number of worker processes.
+
+Everything here is plain functions and small dataclasses so that any law can be
+tuned the same way: pass a ``factory(params, period) -> law`` and a search space.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import traceback
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, NamedTuple, Sequence
+
+import numpy as np
+
+from .closed_loop import simulate_position_feedback
+from .errors import ParameterError
+from .metrics import step_metrics
+from .model import StageModel
+from .reference import Reference, StepReference
+
+UNSTABLE_COST = 1000.0  # the least cost of a candidate unstable on any run
+UNSTABLE_SPAN = 100.0  # ... plus this × the fraction of its runs it did not pass
+STABLE_COST_CAP = 999.0  # a stable candidate never costs more than this
+STABLE_MAX_ERROR_PCT = 50.0  # a run whose max error after t_start exceeds this is unstable
+CHATTER_FREE_RATIO = 2.0  # total variation of u up to this multiple of the feedforward's: free
+CHATTER_WEIGHT = 0.01  # % of p-p per unit of tv_ratio above CHATTER_FREE_RATIO
+CORNER_WEIGHT = 10.0  # per % of p-p a corner's RMSE exceeds its bound (bounded objective)
+STEP_LIMIT = 10.0  # a step run stops as lost when |x| exceeds this multiple of the step
+LOCAL_SCALE = 0.15  # the local phase's first step, as a fraction of each range
+LOCAL_SCALE_MIN = 0.01
+# a run stops (lost, unstable) when the true position leaves ±(max |xd| + this × p-p):
+# beyond max |xd| + STABLE_MAX_ERROR_PCT % of p-p it is unstable by definition anyway
+DIVERGENCE_MARGIN = 1.0
+CHATTER_CUTOFF_HZ = 100.0
+
+
+# -- chattering ------------------------------------------------------------------
+
+class Chattering(NamedTuple):
+    """Total variation of u per second (V/s) and the fraction of the energy of
+    u − mean(u) (Hann window) above ``cutoff_hz``."""
+
+    tv_per_s: float
+    hf_fraction: float
+
+
+def chattering_index(u, period: float, *, cutoff_hz: float = CHATTER_CUTOFF_HZ) -> Chattering:
+    """The chattering index of a sampled control u (V, one value per period)."""
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 1 or u.size < 3:
+        raise ParameterError("u", f"shape {u.shape}", "a 1-D array of at least 3 samples")
+    if not np.all(np.isfinite(u)):
+        return Chattering(math.inf, math.nan)
+    duration = (u.size - 1) * period
+    tv = float(np.sum(np.abs(np.diff(u)))) / duration
+    # a Hann window: a record that is not a whole number of periods of the reference
+    # then leaks (almost) nothing above the cut-off
+    spectrum = np.abs(np.fft.rfft((u - np.mean(u)) * np.hanning(u.size))) ** 2
+    spectrum[1:(u.size + 1) // 2] *= 2.0  # one-sided: the bins that stand for ±f
+    frequencies = np.fft.rfftfreq(u.size, period)
+    total = float(np.sum(spectrum[1:]))
+    high = float(np.sum(spectrum[frequencies > cutoff_hz]))
+    rounding = (1e-12 * max(1.0, float(np.max(np.abs(u))))) ** 2 * u.size
+    return Chattering(tv, high / total if total > rounding else 0.0)
+
+
+# -- one closed-loop case ----------------------------------------------------------
+
+@dataclass(frozen=True)
+class TrackingCase:
+    """One tracking run, errors after ``t_start`` on the true position."""
+
+    rmse_pct: float
+    max_pct: float
+    tv_u_per_s: float
+    tv_ratio: float
+    hf_fraction: float
+    u_rms_v: float
+    stable: bool
+    diverged: bool
+    at_limit_fraction: float = 0.0  # of the samples after t_start with u at u_min or u_max
+
+    @property
+    def cost(self) -> float:
+        """RMSE % + the chattering penalty (stable cases only)."""
+        return self.rmse_pct + CHATTER_WEIGHT * max(0.0, self.tv_ratio - CHATTER_FREE_RATIO)
+
+
+def tracking_case(law, stage, reference: Reference, *, period: float, x0: float = 0.0,
+                  v0: float = 0.0, t_start: float = 0.2, duration: float | None = None,
+                  model: StageModel = StageModel(), peak_to_peak: float | None = None,
+                  return_run: bool = False):
+    """Run ``law`` on ``stage`` (fresh: it is reset) and measure the case.
+
+    ``peak_to_peak`` defaults to max − min of the reference over the run. The run
+    stops as lost once |x| exceeds max |xd| + DIVERGENCE_MARGIN × p-p (+ |x0|)."""
+    total = reference.duration if duration is None else duration
+    xd = np.array([reference.sample(k * period).position
+                   for k in range(int(round(total / period)) + 1)])
+    if peak_to_peak is None:
+        peak_to_peak = float(np.max(xd) - np.min(xd))
+    if not peak_to_peak > 0.0:
+        raise ParameterError("peak_to_peak", peak_to_peak, "> 0 µm")
+    limit = float(np.max(np.abs(xd))) + DIVERGENCE_MARGIN * peak_to_peak + abs(x0)
+    run = simulate_position_feedback(law, reference, stage, period=period, duration=duration,
+                                     x0=x0, v0=v0, limit_um=limit)
+    window = run.t >= t_start - 1e-12
+    if np.count_nonzero(window) < 3:
+        raise ParameterError("t_start", t_start, "a time leaving at least 3 samples in the run")
+    if run.diverged:
+        case = TrackingCase(math.inf, math.inf, math.inf, math.inf, math.nan, math.inf,
+                            False, True)
+    else:
+        error = run.error[window]
+        u = run.u[window]
+        rmse = 100.0 * float(np.sqrt(np.mean(error**2))) / peak_to_peak
+        worst = 100.0 * float(np.max(np.abs(error))) / peak_to_peak
+        chatter = chattering_index(u, period)
+        feedforward = chattering_index(run.xd[window] / model.static_gain, period)
+        ratio = chatter.tv_per_s / feedforward.tv_per_s if feedforward.tv_per_s > 0 else math.inf
+        limits = [v for v in (getattr(law, "u_min", None), getattr(law, "u_max", None))
+                  if v is not None]
+        at_limit = float(np.mean(np.any([np.abs(u - v) <= 1e-9 * max(1.0, abs(v))
+                                         for v in limits], axis=0))) if limits else 0.0
+        case = TrackingCase(rmse, worst, chatter.tv_per_s, ratio, chatter.hf_fraction,
+                            float(np.sqrt(np.mean(u**2))), worst <= STABLE_MAX_ERROR_PCT,
+                            False, at_limit)
+    return (case, run) if return_run else case
+
+
+@dataclass(frozen=True)
+class StepCase:
+    """A step from rest at 0: settling time to ±band (s, NaN if not settled within
+    the run), overshoot (% of the step), chattering, stability."""
+
+    settling_s: float
+    overshoot_pct: float
+    tv_u_per_s: float
+    hf_fraction: float
+    stable: bool
+    diverged: bool
+
+
+def step_case(law, stage, *, amplitude: float = 10.0, period: float, duration: float = 1.0,
+              band: float = 0.02, return_run: bool = False):
+    """A step of ``amplitude`` µm at t = 0 from rest at 0 µm, on the true position.
+    Stable: not diverged (|x| beyond STEP_LIMIT × the step) and the error over the
+    last 10 % of the run below half the step."""
+    reference = StepReference(amplitude, t_step=0.0, duration=duration)
+    run = simulate_position_feedback(law, reference, stage, period=period, duration=duration,
+                                     limit_um=STEP_LIMIT * abs(amplitude))
+    if run.diverged:
+        case = StepCase(math.nan, math.nan, math.inf, math.nan, False, True)
+    else:
+        metrics = step_metrics(run.t, run.x, initial=0.0, final=amplitude, band=band)
+        tail = run.t >= 0.9 * duration
+        stable = bool(np.max(np.abs(run.error[tail])) < 0.5 * abs(amplitude))
+        chatter = chattering_index(run.u, period)
+        case = StepCase(metrics.settling_time, metrics.overshoot_pct, chatter.tv_per_s,
+                        chatter.hf_fraction, stable, False)
+    return (case, run) if return_run else case
+
+
+# -- the objective -------------------------------------------------------------------
+
+LawFactory = Callable[[Mapping[str, float], float], object]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One evaluation of the objective: the candidate, its value, its tracking
+    cases (one per stage run, in order; fewer than the stages if one was unstable)
+    and its step checks."""
+
+    params: dict
+    value: float
+    cases: tuple[TrackingCase, ...]
+    steps: tuple[StepCase, ...] = ()
+
+
+@dataclass(frozen=True)
+class TrackingObjective:
+    """The cost of ``factory(params, period)`` on ``reference`` from (x0, v0),
+    errors after ``t_start``, over ``stages`` (objects with
+    ``build(model, period=...)``, e.g. StageConfig).
+
+    ``corner_bound_pct`` None: the worst case cost over the stages. A number: the
+    first stage is the *primary* one and the rest are *corners* that bound it:
+    cost = primary cost + ``CORNER_WEIGHT`` · Σ max(0, corner RMSE − bound) +
+    the largest chattering penalty of all stages (the issue's form: best on the
+    primary stage, within the bound on every corner).
+
+    ``step_stages``: stages on which a step of ``step_um`` from rest (``step_duration``
+    s) must stay stable (a constraint, not a cost). A candidate unstable on any
+    run costs UNSTABLE_COST + UNSTABLE_SPAN × the fraction of runs not passed, and
+    the runs after it are skipped; the order is: the primary stage, the steps, the
+    other stages.
+    """
+
+    factory: LawFactory
+    stages: tuple
+    reference: Reference
+    period: float
+    x0: float = 0.0
+    v0: float = 0.0
+    t_start: float = 0.2
+    duration: float | None = None
+    model: StageModel = StageModel()
+    corner_bound_pct: float | None = None
+    step_stages: tuple = ()
+    step_um: float = 10.0
+    step_duration: float = 1.0
+
+    def value(self, cases) -> float:
+        """The cost of a candidate stable on every run."""
+        if self.corner_bound_pct is None:
+            return min(STABLE_COST_CAP, max(c.cost for c in cases))
+        primary, corners = cases[0], cases[1:]
+        chatter = max(c.cost - c.rmse_pct for c in cases)
+        excess = sum(max(0.0, c.rmse_pct - self.corner_bound_pct) for c in corners)
+        return min(STABLE_COST_CAP, primary.rmse_pct + CORNER_WEIGHT * excess + chatter)
+
+    @property
+    def runs(self) -> int:
+        return len(self.stages) + len(self.step_stages)
+
+    def _unstable(self, params, cases, steps) -> Evaluation:
+        passed = len(cases) + len(steps) - 1  # the last run made is the failing one
+        failed = (self.runs - max(passed, 0)) / self.runs
+        return Evaluation(params, UNSTABLE_COST + UNSTABLE_SPAN * failed, tuple(cases),
+                          tuple(steps))
+
+    def _tracking(self, law, config) -> TrackingCase:
+        stage = config.build(self.model, period=self.period)
+        return tracking_case(law, stage, self.reference, period=self.period, x0=self.x0,
+                             v0=self.v0, t_start=self.t_start, duration=self.duration,
+                             model=self.model)
+
+    def __call__(self, params: Mapping[str, float]) -> Evaluation:
+        params = dict(params)
+        if not self.stages:
+            raise ParameterError("stages", self.stages, "at least one stage")
+        try:
+            law = self.factory(params, self.period)
+        except ParameterError:  # a candidate the law refuses is as bad as an unstable one
+            return Evaluation(params, UNSTABLE_COST + UNSTABLE_SPAN, ())
+        cases, steps = [], []
+        cases.append(self._tracking(law, self.stages[0]))
+        if not cases[0].stable:
+            return self._unstable(params, cases, steps)
+        for config in self.step_stages:
+            step = step_case(law, config.build(self.model, period=self.period),
+                             amplitude=self.step_um, period=self.period,
+                             duration=self.step_duration)
+            steps.append(step)
+            if not step.stable:
+                return self._unstable(params, cases, steps)
+        for config in self.stages[1:]:
+            cases.append(self._tracking(law, config))
+            if not cases[-1].stable:
+                return self._unstable(params, cases, steps)
+        return Evaluation(params, self.value(cases), tuple(cases), tuple(steps))
+
+
+# -- the search --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Parameter:
+    """A tuned parameter: its range [low, high] and whether it is searched
+    log-uniformly (``log``, needs low > 0) or uniformly."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.low) and math.isfinite(self.high) and self.low < self.high):
+            raise ParameterError(f"{self.name}.high", self.high,
+                                 f"a finite bound > low = {self.low}")
+        if self.log and not self.low > 0.0:
+            raise ParameterError(f"{self.name}.low", self.low, "> 0 for a log-uniform range")
+
+    def value(self, unit: float) -> float:
+        """The value at ``unit`` ∈ [0, 1] of the range."""
+        if self.log:
+            return float(self.low * (self.high / self.low) ** unit)
+        return float(self.low + (self.high - self.low) * unit)
+
+    def unit(self, value: float) -> float:
+        """The position of ``value`` in the range, in [0, 1] (clipped)."""
+        if self.log:
+            u = math.log(value / self.low) / math.log(self.high / self.low)
+        else:
+            u = (value - self.low) / (self.high - self.low)
+        return min(max(u, 0.0), 1.0)
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """The best candidate, its value, and every evaluation in order (``budget`` of
+    them)."""
+
+    best: dict
+    value: float
+    evaluations: tuple[Evaluation, ...]
+    seed: int
+    budget: int
+    best_index: int = field(default=0)
+
+    @property
+    def best_evaluation(self) -> Evaluation:
+        return self.evaluations[self.best_index]
+
+
+def latin_hypercube(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+    """n points in [0, 1]^dim, one in each of n equal strata of every axis."""
+    points = np.empty((n, dim))
+    for j in range(dim):
+        points[:, j] = (rng.permutation(n) + rng.random(n)) / n
+    return points
+
+
+def _reflect(unit: np.ndarray) -> np.ndarray:
+    """Fold values into [0, 1] by reflection at the faces."""
+    folded = np.mod(unit, 2.0)
+    return np.where(folded > 1.0, 2.0 - folded, folded)
+
+
+def _params(space: Sequence[Parameter], unit) -> dict:
+    return {p.name: p.value(float(u)) for p, u in zip(space, unit)}
+
+
+_WORKER_OBJECTIVE = None  # the objective in a worker process (inherited by fork, not pickled)
+
+
+def _install(objective) -> None:
+    global _WORKER_OBJECTIVE
+    _WORKER_OBJECTIVE = objective
+
+
+def _guarded_call(params):
+    """The objective in a worker process: an exception comes back as its text (an
+    exception that cannot be pickled would otherwise hang the pool)."""
+    try:
+        return _WORKER_OBJECTIVE(params)
+    except Exception:  # noqa: BLE001 - re-raised in the parent with its traceback
+        return _Failure(traceback.format_exc())
+
+
+@dataclass(frozen=True)
+class _Failure:
+    text: str
+
+
+def _evaluate(objective, candidates: list[dict], pool) -> list[Evaluation]:
+    if pool is None:
+        return [objective(c) for c in candidates]
+    results = pool.map(_guarded_call, candidates, chunksize=1)
+    for params, result in zip(candidates, results):
+        if isinstance(result, _Failure):
+            raise RuntimeError(f"the objective failed in a worker process for {params}:\n"
+                               f"{result.text}")
+    return results
+
+
+def search(objective: Callable[[Mapping[str, float]], Evaluation], space: Sequence[Parameter],
+           *, budget: int, seed: int, initial: Mapping[str, float] | None = None,
+           global_fraction: float = 0.5, batch: int = 4, workers: int = 1,
+           progress: Callable[[int, Evaluation], None] | None = None) -> SearchResult:
+    """Minimise ``objective`` over ``space`` with exactly ``budget`` evaluations.
+
+    ``initial`` (the hand design; its missing names take the middle of their range)
+    is the first evaluation. ``workers`` > 1 evaluates each batch in that many
+    processes; the result does not depend on it. ``progress(i, evaluation)`` is
+    called after every evaluation.
+    """
+    space = tuple(space)
+    names = [p.name for p in space]
+    if len(set(names)) != len(names) or not names:
+        raise ParameterError("space", names, "at least one parameter, names unique")
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 2:
+        raise ParameterError("budget", budget, "an integer >= 2 (evaluations)")
+    if not 0.0 < global_fraction <= 1.0:
+        raise ParameterError("global_fraction", global_fraction, "in (0, 1]")
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ParameterError("batch", batch, "an integer >= 1")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("workers", workers, "an integer >= 1")
+    if initial is not None:
+        unknown = sorted(set(initial) - set(names))
+        if unknown:
+            raise ParameterError("initial", unknown[0], f"one of {', '.join(names)}")
+    rng = np.random.default_rng(seed)
+    n_global = min(budget, max(1, int(round(global_fraction * budget))))
+    dim = len(space)
+    start = np.array([p.unit(initial[p.name]) if initial and p.name in initial else 0.5
+                      for p in space])
+    global_units = np.vstack([start[np.newaxis, :],
+                              latin_hypercube(n_global - 1, dim, rng)]) if n_global > 1 \
+        else start[np.newaxis, :]
+    evaluations: list[Evaluation] = []
+    units: list[np.ndarray] = []
+
+    def record(batch_units, pool):
+        results = _evaluate(objective, [_params(space, u) for u in batch_units], pool)
+        for u, evaluation in zip(batch_units, results):
+            units.append(np.asarray(u))
+            evaluations.append(evaluation)
+            if progress is not None:
+                progress(len(evaluations) - 1, evaluation)
+
+    pool = (multiprocessing.get_context("fork").Pool(workers, initializer=_install,
+                                                     initargs=(objective,))
+            if workers > 1 else None)
+    try:
+        record(list(global_units), pool)
+        scale = LOCAL_SCALE
+        best = min(range(len(evaluations)), key=lambda i: (evaluations[i].value, i))
+        while len(evaluations) < budget:
+            size = min(batch, budget - len(evaluations))
+            proposals = [_reflect(units[best] + scale * rng.standard_normal(dim))
+                         for _ in range(size)]
+            before = evaluations[best].value
+            record(proposals, pool)
+            best = min(range(len(evaluations)), key=lambda i: (evaluations[i].value, i))
+            if not evaluations[best].value < before:
+                scale = max(LOCAL_SCALE_MIN, 0.5 * scale)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    best = min(range(len(evaluations)), key=lambda i: (evaluations[i].value, i))
+    return SearchResult(dict(evaluations[best].params), evaluations[best].value,
+                        tuple(evaluations), seed, budget, best)
+
+
+def tune(factory: LawFactory, space: Sequence[Parameter], stages, reference: Reference, *,
+         period: float, budget: int, seed: int, initial: Mapping[str, float] | None = None,
+         x0: float = 0.0, v0: float = 0.0, t_start: float = 0.2,
+         duration: float | None = None, model: StageModel = StageModel(),
+         corner_bound_pct: float | None = None, step_stages=(), step_um: float = 10.0,
+         step_duration: float = 1.0, workers: int = 1, progress=None) -> SearchResult:
+    """The whole procedure: :class:`TrackingObjective` minimised by :func:`search`."""
+    objective = TrackingObjective(factory, tuple(stages), reference, period, x0, v0, t_start,
+                                  duration, model, corner_bound_pct, tuple(step_stages),
+                                  step_um, step_duration)
+    return search(objective, space, budget=budget, seed=seed, initial=initial,
+                  workers=workers, progress=progress)
+
+
+__all__ = [
+    "CHATTER_CUTOFF_HZ",
+    "CHATTER_FREE_RATIO",
+    "CHATTER_WEIGHT",
+    "CORNER_WEIGHT",
+    "Chattering",
+    "Evaluation",
+    "Parameter",
+    "STABLE_MAX_ERROR_PCT",
+    "SearchResult",
+    "StepCase",
+    "TrackingCase",
+    "TrackingObjective",
+    "STABLE_COST_CAP",
+    "UNSTABLE_COST",
+    "UNSTABLE_SPAN",
+    "chattering_index",
+    "latin_hypercube",
+    "search",
+    "step_case",
+    "tracking_case",
+    "tune",
+]

@@ -1,0 +1,370 @@
+#!/usr/bin/env python3
+"""Tune the baselines by one procedure and budget, write their presets, measure them.
+
+The baselines (pea_stage.core.baselines, all from the measured position only):
+``pid_ff`` (PID + static feedforward + anti-windup, derivative on a filtered
+difference), ``irc_pi`` (integral resonant control of the first mode + outer PI),
+``sign_smc`` (first-order sign SMC). For each law and rate:
+
+1. tuning (pea_stage.core.tuning.tune): the same search (budget, seed, global and
+   local phases) over the ranges declared in spaces() below, on the same objective:
+   the complex signal from x(0) = 5 µm, x'(0) = −2 µm/s, errors from T_START to
+   TUNE_DURATION (one whole period of the signal after the transient); cost = RMSE
+   (% of p-p) on `realistic` + 10 × the excess of each corner's RMSE (a0, a1, b0
+   ±10 %, one sample of delay, the second mode) over CORNER_BOUND_PCT + chattering
+   penalty; unstable on any of them, or on the 10 µm step on `realistic`, = 100;
+   the hand design (initial()) is the first candidate;
+2. the tuned gains go to config/baselines/<law>_<rate>hz.yaml (``gains`` is a plain
+   mapping of gain names to values, with the objective value beside it);
+3. the report: every law on REPORT_STAGES, the complex signal over REPORT_DURATION
+   (errors after T_START) and a 10 µm step from rest (STEP_DURATION), with
+   chattering index and stability; and for the linear laws the closed-loop poles,
+   damping and bandwidth from the discrete closed-loop matrices.
+
+Usage:
+  scripts/tune_baselines.py [--laws pid_ff irc_pi sign_smc] [--rates 10000 1000]
+      [--budget 160] [--seed 7] [--workers 2] [--no-tune] [--quick]
+      [--config-dir config/baselines] [--json runs/baselines/results.json]
+``--no-tune`` measures the presets already in --config-dir. ``--quick``: the report
+runs 3 s of the complex signal and the realistic stage only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run from the source tree
+
+import yaml  # noqa: E402
+
+from pea_stage.core import damping  # noqa: E402
+from pea_stage.core.baselines import BASELINE_LAWS, make_baseline  # noqa: E402
+from pea_stage.core.model import StageModel  # noqa: E402
+from pea_stage.core.position_pid import PositionPid, PositionPidGains  # noqa: E402
+from pea_stage.core.reference import published_complex  # noqa: E402
+from pea_stage.core.tuning import (CHATTER_FREE_RATIO, CHATTER_WEIGHT,  # noqa: E402
+                                   CORNER_WEIGHT, Parameter, UNSTABLE_COST, UNSTABLE_SPAN,
+                                   step_case, tracking_case, tune)
+from pea_stage.stages import load_stage  # noqa: E402
+
+MODEL = StageModel()
+G = MODEL.static_gain
+# the primary stage first, then issue 7's corners (the ones the robust NTSMC must meet)
+TUNING_STAGES = ("realistic", "realistic_delay", "realistic_mode2", "realistic_b0_plus10",
+                 "realistic_b0_minus10", "realistic_a0_plus10", "realistic_a0_minus10",
+                 "realistic_a1_plus10", "realistic_a1_minus10")
+STEP_STAGES = TUNING_STAGES  # the 10 µm step must stay stable on each (a constraint)
+CORNER_BOUND_PCT = 0.4  # issue 7: complex-signal RMSE <= 0.4 % of p-p on every corner
+REPORT_STAGES = ("nominal", "realistic", "realistic_a0_plus10", "realistic_a0_minus10",
+                 "realistic_a1_plus10", "realistic_a1_minus10", "realistic_b0_plus10",
+                 "realistic_b0_minus10", "realistic_delay", "realistic_mode2")
+X0, V0 = 5.0, -2.0  # the published initial state of the complex-signal experiment
+T_START = 0.2
+TUNE_DURATION = 2.2
+REPORT_DURATION = 15.5
+QUICK_DURATION = 3.0
+STEP_UM = 10.0
+STEP_DURATION = 1.0
+P2P_UM = 38.0  # the complex signal's peak-to-peak (12 + 6 + 1 sines)
+
+
+def spaces(rate_hz: float) -> dict[str, tuple[Parameter, ...]]:
+    """The declared search ranges (log-uniform). Frequencies that must stay below
+    Nyquist are capped at 0.4·fs (derivative filter) or 0.3·fs (observer)."""
+    fs = float(rate_hz)
+    return {
+        "pid_ff": (
+            Parameter("kp", 1e-3, 1.0),                       # V/µm
+            Parameter("ki", 1.0, 3000.0),                     # V/(µm·s)
+            Parameter("kd", 1e-8, 3e-4),                      # V·s/µm
+            Parameter("derivative_cutoff_hz", 50.0, 0.4 * fs),
+        ),
+        "irc_pi": (
+            Parameter("irc_gain", 3.0, 6000.0),               # V/(µm·s); ωn/g ≈ 600
+            Parameter("feedthrough", 1.05 * G, 8.0 * G),      # µm/V
+            # the outer PI acts on the damped loop (static gain 1): the same loop-gain
+            # ranges as the PID's kp·g and ki·g
+            Parameter("kp", 1e-3 * G, 1.0 * G),               # 1
+            Parameter("ki", 1.0 * G, 3000.0 * G),             # 1/s
+        ),
+        "sign_smc": (
+            Parameter("lam", 10.0, 1e4),                      # 1/s
+            # V: from a tenth of the matched disturbance it must dominate to slide (the
+            # drive's gain is 0.85-1.43 x nominal with the hysteresis, so |Δ|/b0 is
+            # up to ≈ 0.43 x 3.8 V ≈ 1.6 V on the complex signal, ≈ 2 V with b0 ± 10 %)
+            Parameter("k_switch", 0.2, 5.0),
+            Parameter("observer_bandwidth_hz", 20.0, 0.3 * fs),
+        ),
+    }
+
+
+def initial(law: str, rate_hz: float) -> dict:
+    """The hand designs, each the first candidate of its search."""
+    return {
+        "pid_ff": {"kp": 1e-3, "ki": 10.0, "kd": 1e-8,
+                   "derivative_cutoff_hz": min(1000.0, 0.2 * rate_hz)},   # SPEC 5's I + FF
+        "irc_pi": {"irc_gain": 540.0, "feedthrough": 1.5 * G, "kp": 1e-3 * G, "ki": 300.0},
+        # found by hand: stable on every corner and step at 10 kHz; at 1 kHz no point of
+        # a small grid (λ 10-100, K 0.2-0.5, ω_o 20-150 Hz) is, this one gets furthest
+        "sign_smc": ({"lam": 2000.0, "k_switch": 0.2, "observer_bandwidth_hz": 300.0}
+                     if rate_hz >= 5000.0 else
+                     {"lam": 10.0, "k_switch": 0.2, "observer_bandwidth_hz": 50.0}),
+    }[law]
+
+
+SLEW_V_PER_S = load_stage("realistic").drive.slew_rate_v_per_s  # the drive's (sign_smc)
+
+
+def factory(name: str, params, period: float):
+    return make_baseline(name, params, period=period, model=MODEL, slew_rate=SLEW_V_PER_S)
+
+
+def preset_path(config_dir: Path, law: str, rate_hz: float) -> Path:
+    return config_dir / f"{law}_{int(rate_hz)}hz.yaml"
+
+
+def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float) -> None:
+    best = result.best_evaluation
+    document = {
+        "law": law,
+        "rate_hz": float(rate_hz),
+        "gains": {k: float(f"{v:.6g}") for k, v in result.best.items()},
+        "tuning": {
+            "objective": round(float(result.value), 6),
+            "stable_on_every_run": bool(result.value < UNSTABLE_COST),
+            "per_stage_rmse_pct": {s: round(c.rmse_pct, 6)
+                                   for s, c in zip(TUNING_STAGES, best.cases)},
+            "worst_rmse_pct": round(max(c.rmse_pct for c in best.cases), 6),
+            "corner_bound_pct": CORNER_BOUND_PCT,
+            "budget": result.budget,
+            "seed": result.seed,
+            "best_index": result.best_index,
+            "stages": list(TUNING_STAGES),
+            "reference": f"published complex signal from x(0) = {X0} um, x'(0) = {V0} um/s",
+            "window_s": [T_START, TUNE_DURATION],
+        },
+    }
+    header = (f"# Baseline preset: {law} at {rate_hz:g} Hz, tuned by scripts/tune_baselines.py\n"
+              f"# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values\n"
+              f"# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective\n"
+              f"# (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the\n"
+              f"# search that found it ({result.budget} evaluations, {seconds:.0f} s).\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + yaml.safe_dump(document, sort_keys=False))
+
+
+def read_preset(path: Path) -> dict:
+    document = yaml.safe_load(path.read_text())
+    if not isinstance(document, dict) or not isinstance(document.get("gains"), dict):
+        raise SystemExit(f"{path}: expected a mapping with a 'gains' mapping, found {document!r}")
+    return document
+
+
+# -- the report ----------------------------------------------------------------------
+
+def _case(task):
+    law, gains, rate_hz, stage_name, kind, duration = task
+    period = 1.0 / rate_hz
+    controller = factory(law, gains, period)
+    stage = load_stage(stage_name).build(MODEL, period=period)
+    if kind == "complex":
+        case = tracking_case(controller, stage, published_complex(duration), period=period,
+                             x0=X0, v0=V0, t_start=T_START, model=MODEL, peak_to_peak=P2P_UM)
+        return {"law": law, "stage": stage_name, "reference": "complex", "rate_hz": rate_hz,
+                "rmse_pct": case.rmse_pct, "max_pct": case.max_pct, "settling_s": None,
+                "overshoot_pct": None, "tv_u_per_s": case.tv_u_per_s,
+                "hf_fraction": case.hf_fraction, "tv_ratio": case.tv_ratio,
+                "at_limit_pct": 100.0 * case.at_limit_fraction, "stable": case.stable}
+    case = step_case(controller, stage, amplitude=STEP_UM, period=period, duration=STEP_DURATION)
+    return {"law": law, "stage": stage_name, "reference": f"step_{STEP_UM:g}um",
+            "rate_hz": rate_hz, "rmse_pct": None, "max_pct": None,
+            "settling_s": case.settling_s, "overshoot_pct": case.overshoot_pct,
+            "tv_u_per_s": case.tv_u_per_s, "hf_fraction": case.hf_fraction,
+            "tv_ratio": None, "at_limit_pct": None, "stable": case.stable}
+
+
+def linear_summary(law: str, gains: dict, rate_hz: float, *,
+                   feedforward: bool = True) -> dict | None:
+    """Closed-loop poles and bandwidths of a linear law on the linear stage."""
+    if law not in ("pid_ff", "irc_pi"):
+        return None
+    if feedforward:
+        controller = make_baseline(law, gains, period=1.0 / rate_hz, model=MODEL)
+    else:  # the PID as a pure feedback loop (the anchor's PI)
+        controller = PositionPid(PositionPidGains.from_mapping(gains), period=1.0 / rate_hz,
+                                 feedforward=False, model=MODEL)
+    period = controller.period
+    m, _, _ = damping.closed_loop_matrices(controller, MODEL)
+    zeta, f_zeta = damping.least_damped(m, period)
+    corners = {}
+    for name, model, delay in (
+            ("a0+10%", StageModel(MODEL.a1, MODEL.a0 * 1.1, MODEL.b0), 0),
+            ("a0-10%", StageModel(MODEL.a1, MODEL.a0 * 0.9, MODEL.b0), 0),
+            ("b0+10%", StageModel(MODEL.a1, MODEL.a0, MODEL.b0 * 1.1), 0),
+            ("b0-10%", StageModel(MODEL.a1, MODEL.a0, MODEL.b0 * 0.9), 0),
+            ("b0x0.6", StageModel(MODEL.a1, MODEL.a0, MODEL.b0 * 0.6), 0),
+            ("delay1", MODEL, 1)):
+        mc, _, _ = damping.closed_loop_matrices(controller, model, delay_samples=delay)
+        corners[name] = damping.spectral_radius(mc)
+    b0_low = StageModel(MODEL.a1, MODEL.a0, MODEL.b0 * 0.9)
+    return {
+        "spectral_radius": damping.spectral_radius(m),
+        "least_damping": zeta, "least_damping_hz": f_zeta,
+        "tracking_bandwidth_hz": damping.closed_loop_bandwidth(controller, MODEL),
+        "feedback_bandwidth_hz": damping.feedback_bandwidth(controller, MODEL),
+        "feedback_bandwidth_b0_minus10_hz": damping.feedback_bandwidth(controller, b0_low),
+        "sensitivity_at_4_5_hz": float(abs(damping.sensitivity(controller, [4.5], MODEL)[0])),
+        "corner_spectral_radius": corners,
+    }
+
+
+def _fmt(value, digits=3) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "**no**"
+    if isinstance(value, float) and not math.isfinite(value):
+        return "∞" if value > 0 else "nan"
+    return f"{value:.{digits}g}" if abs(value) >= 1000 else f"{value:.{digits}f}"
+
+
+def markdown_tables(rows: list[dict], rates, laws) -> str:
+    out = []
+    for rate in rates:
+        out.append(f"\n### {rate / 1000:g} kHz\n")
+        out.append("| law | stage | complex RMSE % | max % | u at limit % | step settling s | "
+                   "overshoot % | TV(u) V/s | u energy >100 Hz | stable |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|")
+        for law in laws:
+            for stage in dict.fromkeys(r["stage"] for r in rows):
+                cx = [r for r in rows if r["law"] == law and r["stage"] == stage
+                      and r["rate_hz"] == rate and r["reference"] == "complex"]
+                st = [r for r in rows if r["law"] == law and r["stage"] == stage
+                      and r["rate_hz"] == rate and r["reference"] != "complex"]
+                if not cx or not st:
+                    continue
+                c, s = cx[0], st[0]
+                out.append(f"| {law} | {stage} | {_fmt(c['rmse_pct'])} | {_fmt(c['max_pct'])} | "
+                           f"{_fmt(c['at_limit_pct'], 1)} | "
+                           f"{_fmt(s['settling_s'], 4)} | {_fmt(s['overshoot_pct'], 2)} | "
+                           f"{_fmt(c['tv_u_per_s'], 1)} | {c['hf_fraction']:.2e} | "
+                           f"{_fmt(c['stable'] and s['stable'])} |")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--laws", nargs="+", default=list(BASELINE_LAWS),
+                        choices=list(BASELINE_LAWS))
+    parser.add_argument("--rates", nargs="+", type=float, default=[10000.0, 1000.0])
+    parser.add_argument("--budget", type=int, default=160)
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--no-tune", action="store_true")
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--config-dir", type=Path, default=ROOT / "config" / "baselines")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+
+    tuning_log = {}
+    if not args.no_tune:
+        reference = published_complex(TUNE_DURATION)
+        stages = tuple(load_stage(s) for s in TUNING_STAGES)
+        step_stages = tuple(load_stage(s) for s in STEP_STAGES)
+        for rate in args.rates:
+            space = spaces(rate)
+            for law in args.laws:
+                start = time.perf_counter()
+                result = tune(functools.partial(factory, law), space[law], stages, reference,
+                              period=1.0 / rate, budget=args.budget, seed=args.seed,
+                              initial=initial(law, rate), x0=X0, v0=V0, t_start=T_START,
+                              model=MODEL, corner_bound_pct=CORNER_BOUND_PCT,
+                              step_stages=step_stages, step_um=STEP_UM,
+                              step_duration=STEP_DURATION, workers=args.workers)
+                seconds = time.perf_counter() - start
+                unstable = sum(e.value >= UNSTABLE_COST for e in result.evaluations)
+                first = result.evaluations[0].value
+                write_preset(preset_path(args.config_dir, law, rate), law, rate, result,
+                             seconds=seconds)
+                tuning_log[f"{law}@{rate:g}"] = {
+                    "objective_pct": result.value, "hand_design_pct": first,
+                    "best_index": result.best_index, "unstable_candidates": unstable,
+                    "gains": result.best, "seconds": seconds}
+                def shown(value):
+                    return f"{value:.4f}" + (" (unstable)" if value >= UNSTABLE_COST else " %")
+
+                print(f"tuned {law} at {rate:g} Hz: objective {shown(result.value)} "
+                      f"(hand design {shown(first)}), best at evaluation {result.best_index} "
+                      f"of {result.budget}, {unstable} unstable candidates, {seconds:.0f} s; "
+                      f"gains {json.dumps({k: float(f'{v:.4g}') for k, v in result.best.items()})}",
+                      flush=True)
+
+    presets = {(law, rate): read_preset(preset_path(args.config_dir, law, rate))["gains"]
+               for rate in args.rates for law in args.laws}
+    stages = ("realistic",) if args.quick else REPORT_STAGES
+    duration = QUICK_DURATION if args.quick else REPORT_DURATION
+    tasks = [(law, presets[(law, rate)], rate, stage, kind, duration)
+             for rate in args.rates for law in args.laws for stage in stages
+             for kind in ("complex", "step")]
+    start = time.perf_counter()
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as pool:
+            rows = list(pool.map(_case, tasks))
+    else:
+        rows = [_case(t) for t in tasks]
+    print(f"\nReport: complex signal {duration:g} s from x(0) = {X0} µm (errors after "
+          f"{T_START} s, % of {P2P_UM:g} µm p-p), {STEP_UM:g} µm step from rest "
+          f"({STEP_DURATION:g} s, ±2 % settling); chattering: total variation of u per "
+          f"second and the fraction of u's energy above 100 Hz (complex signal). "
+          f"{len(tasks)} runs in {time.perf_counter() - start:.0f} s.")
+    print(markdown_tables(rows, args.rates, args.laws))
+    linear = {}
+    print("\nLinear analysis (discrete closed loop, nominal linear stage unless named):")
+    print("| law | rate kHz | spectral radius | least damped ζ (Hz) | y/xd ±3 dB Hz | "
+          "sensitivity −3 dB Hz (nominal / b0 −10 %) | sensitivity at 4.5 Hz | spectral radius a0±10 %, "
+          "b0±10 %, b0×0.6, 1-sample delay |")
+    print("|---|---|---|---|---|---|---|---|")
+    rows_linear = [(f"{law} (tuned)", law, presets[(law, rate)], rate, True)
+                   for rate in args.rates for law in args.laws]
+    # the anchor of issue 7 (Teo et al. 2014: PID ≈ 26 Hz, damping + tracking ≈ 255 Hz):
+    # a PI at ki = 30 V/(µm·s) without feedforward, and the IRC + PI hand design
+    rows_linear += [("PI ki=30, no FF (anchor)", "pid_ff", {"ki": 30.0, "kp": 0.0}, rate, False)
+                    for rate in args.rates]
+    rows_linear += [("irc_pi (hand design)", "irc_pi", initial("irc_pi", rate), rate, True)
+                    for rate in args.rates]
+    for label, law, gains, rate, feedforward in rows_linear:
+        if law not in args.laws:
+            continue
+        summary = linear_summary(law, gains, rate, feedforward=feedforward)
+        if summary is not None:
+            linear[f"{label}@{rate:g}"] = summary
+            corners = ", ".join(f"{v:.4f}" for v in summary["corner_spectral_radius"].values())
+            print(f"| {label} | {rate / 1000:g} | {summary['spectral_radius']:.4f} | "
+                  f"{summary['least_damping']:.3f} ({summary['least_damping_hz']:.0f}) | "
+                  f"{summary['tracking_bandwidth_hz']:.1f} | "
+                  f"{summary['feedback_bandwidth_hz']:.1f} / "
+                  f"{summary['feedback_bandwidth_b0_minus10_hz']:.1f} | "
+                  f"{summary['sensitivity_at_4_5_hz']:.4f} | {corners} |")
+    print(f"\nObjective: RMSE % on {TUNING_STAGES[0]} + {CORNER_WEIGHT:g} × Σ max(0, RMSE % − "
+          f"{CORNER_BOUND_PCT}) over {', '.join(TUNING_STAGES[1:])} + {CHATTER_WEIGHT} × "
+          f"max(0, TV ratio − {CHATTER_FREE_RATIO:g}); unstable on any run (or on a 10 µm "
+          f"step) = {UNSTABLE_COST:g} + {UNSTABLE_SPAN:g} × the fraction of runs not passed.")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"rows": rows, "linear": linear, "tuning": tuning_log,
+                                         "budget": args.budget, "seed": args.seed},
+                                        indent=1, default=float))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
