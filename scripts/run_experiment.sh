@@ -9,7 +9,9 @@
 #   -e  step | step_series | complex | sine | triangle   (default: the preset's)
 #   -o  output directory: samples.csv (+ .timing.json) and one log per node
 #   -n  namespace for the whole stage (lockstep /clock is remapped into it too)
-#   -t  give up after this many seconds (default 600)
+#   -t  give up after this many seconds without progress (default 600): connecting,
+#       or with the trajectory's sample count unchanged (its "progress:" lines), so a
+#       slow run on a loaded machine goes on and a stuck one stops
 #   -b  directory holding the plant/controller/trajectory executables (default: PATH,
 #       e.g. install/pea_stage/lib/pea_stage after a colcon build, or a venv's bin;
 #       if none is found, or $PYTHON is set: $PYTHON -m pea_stage.nodes.NAME, which
@@ -196,7 +198,13 @@ connected() {
 
 deadline=$((SECONDS + timeout))
 state=connecting
+marker="" checked=0
 while :; do
+  if ((SECONDS > checked)); then  # once a second: has the run moved on?
+    checked=$SECONDS
+    now=$(grep -o 'progress: [0-9]*/' "$out/$source_node.log" 2>/dev/null | tail -1)
+    if [[ -n $now && $now != "$marker" ]]; then marker=$now; deadline=$((SECONDS + timeout)); fi
+  fi
   if ! alive; then stop_all; exit 1; fi
   if [[ $state == connecting ]] && connected; then
     state=running
@@ -218,7 +226,10 @@ while :; do
     if [[ $source_node == trajectory ]]; then stop_progress 5; else stop_progress 0; fi
     break
   fi
-  if ((SECONDS >= deadline)); then echo "timed out after $timeout s ($state)" >&2; stop_all; exit 1; fi
+  if ((SECONDS >= deadline)); then
+    echo "timed out: no progress for $timeout s ($state${marker:+, last ${marker%/}})" >&2
+    stop_all; exit 1
+  fi
   sleep 0.1
 done
 if [[ -n $bag ]]; then echo "bag: $bag"; fi

@@ -47,6 +47,7 @@ os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
 
 
 PERIOD = 1e-4  # s, the 10 kHz lockstep presets
+SCRIPT_HANG_S = 3600  # a script still running after this long is hung, however loaded
 COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
 
 
@@ -101,8 +102,10 @@ def run_experiment(out: Path, preset: str, *params: str, experiment: str | None 
     for p in params:
         cmd += ["-s", p]
     env = dict(node_env(), PYTHON=sys.executable)
+    # ``timeout`` is the script's: seconds without progress (a slow run on a loaded
+    # machine goes on, a stuck one stops). The bound here only catches a hung script.
     return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=timeout + 30)
+                          timeout=max(timeout + 30, SCRIPT_HANG_S))
 
 
 def load_samples(path: Path) -> dict[str, np.ndarray]:

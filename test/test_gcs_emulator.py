@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from polling import WAIT_S, wait_for
 
 from pea_stage.backends.gcs_emulator import (Faults, GcsEmulator, ScheduledFault,
                                              VoltageRecord, admin_command,
@@ -22,17 +23,6 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 
 ROOT = Path(__file__).resolve().parents[1]
-WAIT_S = 20.0  # generous: the machine is shared
-
-
-def wait_for(condition, timeout=WAIT_S, what="condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.01)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 class Wire:

@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+from polling import WAIT_S, wait_for
 
 from pea_stage.backends import pi_gcs
 from pea_stage.backends.base import BackendInfo
@@ -19,19 +20,8 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 
 GAIN = StageModel().static_gain
-WAIT_S = 20.0
 # quick recovery for the tests: 3 tries, 0 / 10 / 20 ms apart
 FAST = dict(reconnect_tries=3, reconnect_backoff_s=0.01, reconnect_backoff_max_s=0.02)
-
-
-def wait_for(condition, timeout=WAIT_S, what="condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.005)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture

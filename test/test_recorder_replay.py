@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from nodes_support import (COMPLEX_INITIAL, PERIOD, ROOT, load_samples, node_env, relative,
-                           run_experiment, start_node, stop, wait_for_line)
+from nodes_support import (COMPLEX_INITIAL, PERIOD, ROOT, SCRIPT_HANG_S, load_samples, node_env,
+                           relative, run_experiment, start_node, stop, wait_for_line)
 from pea_stage.analysis.report import report, step_rows
 from pea_stage.analysis.run import RecordedRun
 from pea_stage.core.gains import THESIS
@@ -235,7 +235,8 @@ def test_quick_reproduction_prints_the_tables_from_the_recordings(tmp_path):
     env = dict(node_env(), PYTHON=sys.executable)
     completed = subprocess.run([str(ROOT / "scripts" / "reproduce.sh"), "--quick", "-o",
                                 str(tmp_path / "reproduce")], capture_output=True, text=True,
-                               timeout=900, cwd=ROOT, env=env)
+                               timeout=SCRIPT_HANG_S, cwd=ROOT, env=env)  # its runs time
+    # out by themselves when they stop making progress (run_experiment.sh -t)
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
     out = completed.stdout
     assert "Step experiment from the recorded runs" in out and "Complex signal" in out
