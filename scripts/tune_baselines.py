@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
-"""Tune the baselines by one procedure and budget, write their presets, measure them.
+"""Tune the baselines and the robust NTSMC by one procedure and budget, write their presets, measure them.
 
 The baselines (pea_stage.core.baselines, all from the measured position only):
 ``pid_ff`` (PID + static feedforward + anti-windup, derivative on a filtered
 difference), ``irc_pi`` (integral resonant control of the first mode + outer PI),
-``sign_smc`` (first-order sign SMC). For each law and rate:
+``sign_smc`` (first-order sign SMC); and ``robust_ntsmc`` (pea_stage.core.robust_ntsmc,
+the law the baselines are compared with: tuned the same way, over the design parameters
+of RobustDesign, into config/robust/). For each law and rate:
 
 1. tuning (pea_stage.core.tuning.tune): the same search (budget, seed, global and
    local phases) over the ranges declared in spaces() below, on the same objective:
@@ -12,26 +14,32 @@ difference), ``irc_pi`` (integral resonant control of the first mode + outer PI)
    TUNE_DURATION (one whole period of the signal after the transient); cost = RMSE
    (% of p-p) on `realistic` + 10 × the excess of each corner's RMSE (a0, a1, b0
    ±10 %, one sample of delay, the second mode) over CORNER_BOUND_PCT + chattering
-   penalty; unstable on any of them, or on the 10 µm step on `realistic`, = 100;
+   penalty + 0.1 × the relative excess of the 10 µm step's overshoot over 2 % and of
+   its ±2 % settling time over 20 ms on each stage (issue 7's step specification;
+   ``--tracking-only`` leaves it out); unstable on any of them, or on the 10 µm step,
+   = 1000 + 100 × the fraction of runs not passed;
    the hand design (initial()) is the first candidate;
-2. the tuned gains go to config/baselines/<law>_<rate>hz.yaml (``gains`` is a plain
-   mapping of gain names to values, with the objective value beside it);
+2. the tuned gains go to config/baselines/<law>_<rate>hz.yaml (robust_ntsmc:
+   config/robust/) (``gains`` is a plain mapping of gain names to values, with the
+   objective value beside it);
 3. the report: every law on REPORT_STAGES, the complex signal over REPORT_DURATION
    (errors after T_START) and a 10 µm step from rest (STEP_DURATION), with
    chattering index and stability; and for the linear laws the closed-loop poles,
    damping and bandwidth from the discrete closed-loop matrices.
 
 Usage:
-  scripts/tune_baselines.py [--laws pid_ff irc_pi sign_smc] [--rates 10000 1000]
+  scripts/tune_baselines.py [--laws pid_ff irc_pi sign_smc robust_ntsmc] [--rates 10000 1000]
       [--budget 160] [--seed 7] [--workers 2] [--no-tune] [--quick]
-      [--config-dir config/baselines] [--json runs/baselines/results.json]
-``--no-tune`` measures the presets already in --config-dir. ``--quick``: the report
+      [--config-dir DIR] [--json runs/baselines/results.json]
+``--no-tune`` measures the presets already in --config-dir (default: config/robust for
+robust_ntsmc, config/baselines for the others). ``--quick``: the report
 runs 3 s of the complex signal and the realistic stage only.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import math
@@ -50,8 +58,11 @@ from pea_stage.core.baselines import BASELINE_LAWS, make_baseline  # noqa: E402
 from pea_stage.core.model import StageModel  # noqa: E402
 from pea_stage.core.position_pid import PositionPid, PositionPidGains  # noqa: E402
 from pea_stage.core.reference import published_complex  # noqa: E402
+from pea_stage.core.robust_ntsmc import (ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign,  # noqa: E402
+                                         RobustNtsmc)
 from pea_stage.core.tuning import (CHATTER_FREE_RATIO, CHATTER_WEIGHT,  # noqa: E402
-                                   CORNER_WEIGHT, Parameter, UNSTABLE_COST, UNSTABLE_SPAN,
+                                   CORNER_WEIGHT, STEP_WEIGHT, Parameter, UNSTABLE_COST,
+                                   UNSTABLE_SPAN,
                                    step_case, tracking_case, tune)
 from pea_stage.stages import load_stage  # noqa: E402
 
@@ -63,6 +74,8 @@ TUNING_STAGES = ("realistic", "realistic_delay", "realistic_mode2", "realistic_b
                  "realistic_a1_plus10", "realistic_a1_minus10")
 STEP_STAGES = TUNING_STAGES  # the 10 µm step must stay stable on each (a constraint)
 CORNER_BOUND_PCT = 0.4  # issue 7: complex-signal RMSE <= 0.4 % of p-p on every corner
+STEP_OVERSHOOT_BOUND_PCT = 2.0  # issue 7: steps settle within ±2 % in <= 20 ms with
+STEP_SETTLING_BOUND_S = 0.02  # <= 2 % overshoot
 REPORT_STAGES = ("nominal", "realistic", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10", "realistic_b0_plus10",
                  "realistic_b0_minus10", "realistic_delay", "realistic_mode2")
@@ -103,7 +116,29 @@ def spaces(rate_hz: float) -> dict[str, tuple[Parameter, ...]]:
             Parameter("k_switch", 0.2, 5.0),
             Parameter("observer_bandwidth_hz", 20.0, 0.3 * fs),
         ),
+        # the robust NTSMC's design parameters (RobustDesign; the discretisation, the
+        # observer's order and the reaching law's shape stay those of the preset)
+        "robust_ntsmc": ((
+            Parameter("control_bandwidth_hz", 50.0, 1500.0),  # Hz, ω_c/2π
+            Parameter("damping", 0.5, 5.0),                   # ζ
+            Parameter("exponent_n", 0.5, 1.0, log=False),     # N = α1 (< 1: finite time)
+            Parameter("error_scale_um", 0.01, 10.0),          # µm
+            Parameter("observer_bandwidth_hz", 100.0, 0.3 * fs),
+            Parameter("b0_scale", 0.7, 2.5),                  # assumed b0 / nominal b0
+        ) if fs >= 5000.0 else (  # quasi-static (1 kHz): the observer stays <= 29 Hz
+            Parameter("control_bandwidth_hz", 5.0, 200.0),
+            Parameter("damping", 0.5, 5.0),
+            Parameter("exponent_n", 0.5, 1.0, log=False),
+            Parameter("error_scale_um", 0.01, 10.0),
+            Parameter("observer_bandwidth_hz", 1.0, 29.0),
+            Parameter("b0_scale", 0.7, 1.5),
+        )),
     }
+
+
+def robust_preset(rate_hz: float) -> RobustDesign:
+    """The robust NTSMC's hand design at this rate (docs/robust_ntsmc.md)."""
+    return ROBUST_10KHZ if rate_hz >= 5000.0 else ROBUST_1KHZ
 
 
 def initial(law: str, rate_hz: float) -> dict:
@@ -117,21 +152,37 @@ def initial(law: str, rate_hz: float) -> dict:
         "sign_smc": ({"lam": 2000.0, "k_switch": 0.2, "observer_bandwidth_hz": 300.0}
                      if rate_hz >= 5000.0 else
                      {"lam": 10.0, "k_switch": 0.2, "observer_bandwidth_hz": 50.0}),
+        "robust_ntsmc": {p.name: getattr(robust_preset(rate_hz), p.name)
+                         for p in spaces(rate_hz)["robust_ntsmc"]},
     }[law]
 
 
 SLEW_V_PER_S = load_stage("realistic").drive.slew_rate_v_per_s  # the drive's (sign_smc)
 
 
+LAWS = (*BASELINE_LAWS, "robust_ntsmc")
+LIMITS_V = load_stage("realistic").drive.amplifier_limits_v
+
+
 def factory(name: str, params, period: float):
+    if name == "robust_ntsmc":
+        rate_hz = 1.0 / period
+        design = dataclasses.replace(robust_preset(rate_hz), **dict(params))
+        return RobustNtsmc(design, MODEL, period=period, u_min=LIMITS_V[0], u_max=LIMITS_V[1],
+                           slew_rate=SLEW_V_PER_S)
     return make_baseline(name, params, period=period, model=MODEL, slew_rate=SLEW_V_PER_S)
 
 
-def preset_path(config_dir: Path, law: str, rate_hz: float) -> Path:
-    return config_dir / f"{law}_{int(rate_hz)}hz.yaml"
+def default_config_dir(law: str) -> Path:
+    return ROOT / "config" / ("robust" if law == "robust_ntsmc" else "baselines")
 
 
-def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float) -> None:
+def preset_path(config_dir: Path | None, law: str, rate_hz: float) -> Path:
+    return (config_dir or default_config_dir(law)) / f"{law}_{int(rate_hz)}hz.yaml"
+
+
+def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float,
+                 step_spec: bool = True) -> None:
     best = result.best_evaluation
     document = {
         "law": law,
@@ -144,6 +195,12 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
                                    for s, c in zip(TUNING_STAGES, best.cases)},
             "worst_rmse_pct": round(max(c.rmse_pct for c in best.cases), 6),
             "corner_bound_pct": CORNER_BOUND_PCT,
+            "step_overshoot_bound_pct": STEP_OVERSHOOT_BOUND_PCT if step_spec else None,
+            "step_settling_bound_s": STEP_SETTLING_BOUND_S if step_spec else None,
+            "step_overshoot_pct": {s: round(c.overshoot_pct, 4)
+                                   for s, c in zip(STEP_STAGES, best.steps)},
+            "step_settling_s": {s: round(c.settling_s, 6)
+                                for s, c in zip(STEP_STAGES, best.steps)},
             "budget": result.budget,
             "seed": result.seed,
             "best_index": result.best_index,
@@ -152,9 +209,13 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
             "window_s": [T_START, TUNE_DURATION],
         },
     }
-    header = (f"# Baseline preset: {law} at {rate_hz:g} Hz, tuned by scripts/tune_baselines.py\n"
+    built_by = ("the RobustDesign fields for pea_stage.core.robust_ntsmc.RobustNtsmc (the "
+                "others: the preset's)" if law == "robust_ntsmc"
+                else "pea_stage.core.baselines.make_baseline")
+    header = (f"# {'Robust NTSMC' if law == 'robust_ntsmc' else 'Baseline'} preset: {law} at "
+              f"{rate_hz:g} Hz, tuned by scripts/tune_baselines.py\n"
               f"# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values\n"
-              f"# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective\n"
+              f"# for {built_by}; 'tuning' records the objective\n"
               f"# (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the\n"
               f"# search that found it ({result.budget} evaluations, {seconds:.0f} s).\n")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -262,17 +323,23 @@ def markdown_tables(rows: list[dict], rates, laws) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--laws", nargs="+", default=list(BASELINE_LAWS),
-                        choices=list(BASELINE_LAWS))
+    parser.add_argument("--laws", nargs="+", default=list(LAWS), choices=list(LAWS))
     parser.add_argument("--rates", nargs="+", type=float, default=[10000.0, 1000.0])
     parser.add_argument("--budget", type=int, default=160)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--no-tune", action="store_true")
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--config-dir", type=Path, default=ROOT / "config" / "baselines")
+    parser.add_argument("--config-dir", type=Path, default=None,
+                        help="where presets are written and read (default: config/robust "
+                             "for robust_ntsmc, config/baselines for the others)")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--tracking-only", action="store_true",
+                        help="leave the step specification out of the objective")
     args = parser.parse_args(argv)
+    step_bounds = {} if args.tracking_only else dict(
+        step_overshoot_bound_pct=STEP_OVERSHOOT_BOUND_PCT,
+        step_settling_bound_s=STEP_SETTLING_BOUND_S)
 
     tuning_log = {}
     if not args.no_tune:
@@ -288,12 +355,13 @@ def main(argv=None) -> int:
                               initial=initial(law, rate), x0=X0, v0=V0, t_start=T_START,
                               model=MODEL, corner_bound_pct=CORNER_BOUND_PCT,
                               step_stages=step_stages, step_um=STEP_UM,
-                              step_duration=STEP_DURATION, workers=args.workers)
+                              step_duration=STEP_DURATION, workers=args.workers,
+                              **step_bounds)
                 seconds = time.perf_counter() - start
                 unstable = sum(e.value >= UNSTABLE_COST for e in result.evaluations)
                 first = result.evaluations[0].value
                 write_preset(preset_path(args.config_dir, law, rate), law, rate, result,
-                             seconds=seconds)
+                             seconds=seconds, step_spec=not args.tracking_only)
                 tuning_log[f"{law}@{rate:g}"] = {
                     "objective_pct": result.value, "hand_design_pct": first,
                     "best_index": result.best_index, "unstable_candidates": unstable,
@@ -355,7 +423,12 @@ def main(argv=None) -> int:
                   f"{summary['sensitivity_at_4_5_hz']:.4f} | {corners} |")
     print(f"\nObjective: RMSE % on {TUNING_STAGES[0]} + {CORNER_WEIGHT:g} × Σ max(0, RMSE % − "
           f"{CORNER_BOUND_PCT}) over {', '.join(TUNING_STAGES[1:])} + {CHATTER_WEIGHT} × "
-          f"max(0, TV ratio − {CHATTER_FREE_RATIO:g}); unstable on any run (or on a 10 µm "
+          f"max(0, TV ratio − {CHATTER_FREE_RATIO:g})"
+          + ("" if args.tracking_only else
+             f" + {STEP_WEIGHT:g} × Σ over the {STEP_UM:g} µm steps of the relative excess "
+             f"over {STEP_OVERSHOOT_BOUND_PCT:g} % overshoot and {STEP_SETTLING_BOUND_S * 1e3:g} "
+             f"ms settling")
+          + f"; unstable on any run (or on a 10 µm "
           f"step) = {UNSTABLE_COST:g} + {UNSTABLE_SPAN:g} × the fraction of runs not passed.")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,7 @@ from pea_stage.core.closed_loop import MeasuredStage
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import NO_DISTURBANCE, SimulatedStage, StageModel
 from pea_stage.core.reference import published_complex
-from pea_stage.core.tuning import (CORNER_WEIGHT, UNSTABLE_COST, UNSTABLE_SPAN, Evaluation,
+from pea_stage.core.tuning import (CORNER_WEIGHT, STEP_WEIGHT, UNSTABLE_COST, UNSTABLE_SPAN, Evaluation,
                                    Parameter, TrackingObjective, chattering_index,
                                    latin_hypercube, search, step_case, tracking_case, tune)
 
@@ -186,6 +186,24 @@ def test_step_stages_are_a_stability_constraint():
     assert hater.cases[0].stable  # fine on the complex signal
     assert not hater.steps[0].stable
     assert hater.value == pytest.approx(UNSTABLE_COST + 0.5 * UNSTABLE_SPAN)  # passed 1 of 2
+
+
+def test_step_bounds_add_a_graded_penalty_for_overshoot_and_settling():
+    reference = published_complex(0.5)
+    common = dict(x0=5.0, v0=-2.0, t_start=0.2, step_stages=(ExactStage(),))
+    free = TrackingObjective(pid_factory, (ExactStage(),), reference, T, **common)({"ki": 10.0})
+    step = free.steps[0]
+    assert step.overshoot_pct > 10.0  # the static feedforward overshoots a raw step
+    bounded = TrackingObjective(pid_factory, (ExactStage(),), reference, T, **common,
+                                step_overshoot_bound_pct=2.0,
+                                step_settling_bound_s=0.02)({"ki": 10.0})
+    expected = STEP_WEIGHT * ((step.overshoot_pct - 2.0) / 2.0
+                              + max(0.0, step.settling_s - 0.02) / 0.02)
+    assert bounded.value == pytest.approx(free.value + expected)
+    loose = TrackingObjective(pid_factory, (ExactStage(),), reference, T, **common,
+                              step_overshoot_bound_pct=10 * step.overshoot_pct,
+                              step_settling_bound_s=10.0)({"ki": 10.0})
+    assert loose.value == pytest.approx(free.value)  # within the bounds: no penalty
 
 
 def test_cases_measure_tracking_and_steps():

@@ -2,32 +2,54 @@
 # (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
 # for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 367 s).
+# search that found it (160 evaluations, 779 s).
 law: irc_pi
 rate_hz: 10000.0
 gains:
-  irc_gain: 11.0088
-  feedthrough: 33.9278
-  kp: 0.0195799
-  ki: 4760.88
+  irc_gain: 355.242
+  feedthrough: 6.92726
+  kp: 1.40891
+  ki: 568.438
 tuning:
-  objective: 0.007622
+  objective: 4.045281
   stable_on_every_run: true
   per_stage_rmse_pct:
-    realistic: 0.007622
-    realistic_delay: 0.0167
-    realistic_mode2: 0.007608
-    realistic_b0_plus10: 0.005851
-    realistic_b0_minus10: 0.340292
-    realistic_a0_plus10: 0.263441
-    realistic_a0_minus10: 0.006034
-    realistic_a1_plus10: 0.007641
-    realistic_a1_minus10: 0.00768
-  worst_rmse_pct: 0.340292
+    realistic: 0.198531
+    realistic_delay: 0.183741
+    realistic_mode2: 0.198532
+    realistic_b0_plus10: 0.10237
+    realistic_b0_minus10: 0.503093
+    realistic_a0_plus10: 0.440633
+    realistic_a0_minus10: 0.10111
+    realistic_a1_plus10: 0.198539
+    realistic_a1_minus10: 0.198499
+  worst_rmse_pct: 0.503093
   corner_bound_pct: 0.4
+  step_overshoot_bound_pct: 2.0
+  step_settling_bound_s: 0.02
+  step_overshoot_pct:
+    realistic: 4.7862
+    realistic_delay: 5.6467
+    realistic_mode2: 4.7876
+    realistic_b0_plus10: 17.675
+    realistic_b0_minus10: 0.2576
+    realistic_a0_plus10: 0.257
+    realistic_a0_minus10: 19.7001
+    realistic_a1_plus10: 4.6352
+    realistic_a1_minus10: 4.959
+  step_settling_s:
+    realistic: 0.005916
+    realistic_delay: 0.009404
+    realistic_mode2: 0.005918
+    realistic_b0_plus10: 0.012247
+    realistic_b0_minus10: 0.011042
+    realistic_a0_plus10: 0.010431
+    realistic_a0_minus10: 0.012426
+    realistic_a1_plus10: 0.005907
+    realistic_a1_minus10: 0.005922
   budget: 160
   seed: 7
-  best_index: 113
+  best_index: 137
   stages:
   - realistic
   - realistic_delay

@@ -2,32 +2,54 @@
 # (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
 # for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 31 s).
+# search that found it (160 evaluations, 125 s).
 law: irc_pi
 rate_hz: 1000.0
 gains:
-  irc_gain: 66.2647
-  feedthrough: 8.66711
-  kp: 5.0179
-  ki: 3284.96
+  irc_gain: 3.01251
+  feedthrough: 40.4899
+  kp: 2.69195
+  ki: 210.087
 tuning:
-  objective: 0.023141
+  objective: 7.113071
   stable_on_every_run: true
   per_stage_rmse_pct:
-    realistic: 0.023141
-    realistic_delay: 0.20253
-    realistic_mode2: 0.023254
-    realistic_b0_plus10: 0.016136
-    realistic_b0_minus10: 0.330076
-    realistic_a0_plus10: 0.255742
-    realistic_a0_minus10: 0.016204
-    realistic_a1_plus10: 0.023247
-    realistic_a1_minus10: 0.023239
-  worst_rmse_pct: 0.330076
+    realistic: 0.227428
+    realistic_delay: 0.197028
+    realistic_mode2: 0.230353
+    realistic_b0_plus10: 0.184994
+    realistic_b0_minus10: 0.470683
+    realistic_a0_plus10: 0.410843
+    realistic_a0_minus10: 0.183417
+    realistic_a1_plus10: 0.227408
+    realistic_a1_minus10: 0.227331
+  worst_rmse_pct: 0.470683
   corner_bound_pct: 0.4
+  step_overshoot_bound_pct: 2.0
+  step_settling_bound_s: 0.02
+  step_overshoot_pct:
+    realistic: 11.3134
+    realistic_delay: 20.7688
+    realistic_mode2: 11.249
+    realistic_b0_plus10: 14.9811
+    realistic_b0_minus10: 9.0089
+    realistic_a0_plus10: 13.5598
+    realistic_a0_minus10: 18.4713
+    realistic_a1_plus10: 10.9007
+    realistic_a1_minus10: 11.6859
+  step_settling_s:
+    realistic: 0.039287
+    realistic_delay: 0.037668
+    realistic_mode2: 0.039304
+    realistic_b0_plus10: 0.041124
+    realistic_b0_minus10: 0.039134
+    realistic_a0_plus10: 0.039243
+    realistic_a0_minus10: 0.038561
+    realistic_a1_plus10: 0.039209
+    realistic_a1_minus10: 0.041158
   budget: 160
   seed: 7
-  best_index: 124
+  best_index: 150
   stages:
   - realistic
   - realistic_delay

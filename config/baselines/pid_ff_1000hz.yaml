@@ -2,32 +2,54 @@
 # (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
 # for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 28 s).
+# search that found it (160 evaluations, 37 s).
 law: pid_ff
 rate_hz: 1000.0
 gains:
-  kp: 0.00101144
-  ki: 15.8732
-  kd: 1.04474e-08
-  derivative_cutoff_hz: 167.222
+  kp: 0.00100378
+  ki: 12.7927
+  kd: 1.61327e-08
+  derivative_cutoff_hz: 167.077
 tuning:
-  objective: 3.901833
+  objective: 43.418002
   stable_on_every_run: true
   per_stage_rmse_pct:
-    realistic: 0.273234
-    realistic_delay: 0.166743
-    realistic_mode2: 0.27615
-    realistic_b0_plus10: 0.14182
-    realistic_b0_minus10: 0.611395
-    realistic_a0_plus10: 0.551465
-    realistic_a0_minus10: 0.35717
-    realistic_a1_plus10: 0.27316
-    realistic_a1_minus10: 0.273158
-  worst_rmse_pct: 0.611395
+    realistic: 0.335264
+    realistic_delay: 0.216441
+    realistic_mode2: 0.338952
+    realistic_b0_plus10: 0.174225
+    realistic_b0_minus10: 0.709624
+    realistic_a0_plus10: 0.649772
+    realistic_a0_minus10: 0.172685
+    realistic_a1_plus10: 0.335289
+    realistic_a1_minus10: 0.33519
+  worst_rmse_pct: 0.709624
   corner_bound_pct: 0.4
+  step_overshoot_bound_pct: 2.0
+  step_settling_bound_s: 0.02
+  step_overshoot_pct:
+    realistic: 80.7888
+    realistic_delay: 80.4225
+    realistic_mode2: 75.8647
+    realistic_b0_plus10: 99.0643
+    realistic_b0_minus10: 62.6169
+    realistic_a0_plus10: 65.617
+    realistic_a0_minus10: 96.3165
+    realistic_a1_plus10: 79.6875
+    realistic_a1_minus10: 83.0516
+  step_settling_s:
+    realistic: 0.061114
+    realistic_delay: 0.028303
+    realistic_mode2: 0.059445
+    realistic_b0_plus10: 0.08
+    realistic_b0_minus10: 0.058081
+    realistic_a0_plus10: 0.058082
+    realistic_a0_minus10: 0.137312
+    realistic_a1_plus10: 0.059053
+    realistic_a1_minus10: 0.082065
   budget: 160
   seed: 7
-  best_index: 142
+  best_index: 150
   stages:
   - realistic
   - realistic_delay

@@ -33,6 +33,20 @@ def error_feedback(gains: NtsmcGains, e1: float, e2: float) -> float:
     return gains.c1 * sig(e1, gains.alpha1) + gains.c2 * sig(e2, gains.alpha2)
 
 
+def sampled_sliding_variable(e2: float, reference_acceleration: float, previous,
+                             period: float) -> tuple[float, float]:
+    """The sampled surface and the reference acceleration at the middle of the hold.
+
+    ``previous``: ``(e2, feedback, xd'')`` of the last sample (None at the first).
+    s_k = (e2_k − e2_{k−1})/T + feedback_{k−1} (µm/s²; 0 at the first sample) and
+    xd''_{k+1/2} ≈ 1.5 xd''_k − 0.5 xd''_{k−1} (µm/s²)."""
+    if previous is None:
+        return 0.0, reference_acceleration
+    e2_previous, feedback_previous, acceleration_previous = previous
+    return ((e2 - e2_previous) / period + feedback_previous,
+            1.5 * reference_acceleration - 0.5 * acceleration_previous)
+
+
 class ContinuousNtsmc:
     """The published law in continuous time (for an ODE integrator)."""
 
@@ -107,14 +121,8 @@ class SampledNtsmc:
         mean_velocity = self.velocity_scale * v
         e2 = mean_velocity - reference.velocity
         feedback = gains.c1 * sig(e1, gains.alpha1) + gains.c2 * sig(e2, gains.alpha2)
-        previous = self._previous
-        if previous is None:
-            s = 0.0
-            reference_acceleration = reference.acceleration
-        else:
-            e2_previous, feedback_previous, acceleration_previous = previous
-            s = (e2 - e2_previous) / period + feedback_previous
-            reference_acceleration = 1.5 * reference.acceleration - 0.5 * acceleration_previous
+        s, reference_acceleration = sampled_sliding_variable(
+            e2, reference.acceleration, self._previous, period)
         self.sliding_variable = s
         self.u_r += period * (
             -gains.k1 * sig(s, gains.beta1) - gains.k2 * sig(s, gains.beta2) - gains.eta2 * sgn(s)

@@ -59,6 +59,7 @@ from .errors import ParameterError
 from .estimators import ExtendedStateObserver, discretise_zoh
 from .gains import NtsmcGains
 from .model import StageModel
+from .ntsmc import sampled_sliding_variable
 from .reference import ReferenceSample
 
 
@@ -319,14 +320,8 @@ class RobustNtsmc:
         e1 = xh - reference.position
         e2 = vh - reference.velocity
         feedback = -implicit_feedback(e1, e2, period, g)
-        previous = self._previous
-        if previous is None:
-            s = 0.0
-            reference_acceleration = reference.acceleration
-        else:
-            e2_previous, feedback_previous, acceleration_previous = previous
-            s = (e2 - e2_previous) / period + feedback_previous
-            reference_acceleration = 1.5 * reference.acceleration - 0.5 * acceleration_previous
+        s, reference_acceleration = sampled_sliding_variable(
+            e2, reference.acceleration, self._previous, period)
         self.sliding_variable = s
         u_r = self.u_r + (implicit_reaching_step(s, period, g) - s) if self._reaching else self.u_r
         self._previous = (e2, feedback, reference.acceleration)

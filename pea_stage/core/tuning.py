@@ -58,6 +58,7 @@ STABLE_MAX_ERROR_PCT = 50.0  # a run whose max error after t_start exceeds this 
 CHATTER_FREE_RATIO = 2.0  # total variation of u up to this multiple of the feedforward's: free
 CHATTER_WEIGHT = 0.01  # % of p-p per unit of tv_ratio above CHATTER_FREE_RATIO
 CORNER_WEIGHT = 10.0  # per % of p-p a corner's RMSE exceeds its bound (bounded objective)
+STEP_WEIGHT = 0.1  # % of p-p per bound a step's overshoot or settling time exceeds its bound
 STEP_LIMIT = 10.0  # a step run stops as lost when |x| exceeds this multiple of the step
 LOCAL_SCALE = 0.15  # the local phase's first step, as a fraction of each range
 LOCAL_SCALE_MIN = 0.01
@@ -224,7 +225,11 @@ class TrackingObjective:
     primary stage, within the bound on every corner).
 
     ``step_stages``: stages on which a step of ``step_um`` from rest (``step_duration``
-    s) must stay stable (a constraint, not a cost). A candidate unstable on any
+    s) must stay stable (a constraint). With ``step_overshoot_bound_pct`` and/or
+    ``step_settling_bound_s``, each step also adds ``STEP_WEIGHT`` times the relative
+    amount by which its overshoot (% of the step) and its ±2 % settling time exceed
+    those bounds (a step that does not settle within the run counts as settling at
+    its end): a graded penalty that makes the step specification part of the cost. A candidate unstable on any
     run costs UNSTABLE_COST + UNSTABLE_SPAN × the fraction of runs not passed, and
     the runs after it are skipped; the order is: the primary stage, the steps, the
     other stages.
@@ -243,15 +248,33 @@ class TrackingObjective:
     step_stages: tuple = ()
     step_um: float = 10.0
     step_duration: float = 1.0
+    step_overshoot_bound_pct: float | None = None
+    step_settling_bound_s: float | None = None
 
-    def value(self, cases) -> float:
+    def step_penalty(self, steps) -> float:
+        """STEP_WEIGHT × Σ over the steps of the relative excesses over the bounds."""
+        total = 0.0
+        for step in steps:
+            if self.step_overshoot_bound_pct is not None:
+                bound = self.step_overshoot_bound_pct
+                total += max(0.0, step.overshoot_pct - bound) / bound
+            if self.step_settling_bound_s is not None:
+                bound = self.step_settling_bound_s
+                settling = step.settling_s if math.isfinite(step.settling_s) \
+                    else self.step_duration
+                total += max(0.0, settling - bound) / bound
+        return STEP_WEIGHT * total
+
+    def value(self, cases, steps=()) -> float:
         """The cost of a candidate stable on every run."""
+        penalty = self.step_penalty(steps)
         if self.corner_bound_pct is None:
-            return min(STABLE_COST_CAP, max(c.cost for c in cases))
+            return min(STABLE_COST_CAP, max(c.cost for c in cases) + penalty)
         primary, corners = cases[0], cases[1:]
         chatter = max(c.cost - c.rmse_pct for c in cases)
         excess = sum(max(0.0, c.rmse_pct - self.corner_bound_pct) for c in corners)
-        return min(STABLE_COST_CAP, primary.rmse_pct + CORNER_WEIGHT * excess + chatter)
+        return min(STABLE_COST_CAP,
+                   primary.rmse_pct + CORNER_WEIGHT * excess + chatter + penalty)
 
     @property
     def runs(self) -> int:
@@ -292,7 +315,7 @@ class TrackingObjective:
             cases.append(self._tracking(law, config))
             if not cases[-1].stable:
                 return self._unstable(params, cases, steps)
-        return Evaluation(params, self.value(cases), tuple(cases), tuple(steps))
+        return Evaluation(params, self.value(cases, steps), tuple(cases), tuple(steps))
 
 
 # -- the search --------------------------------------------------------------------
@@ -473,11 +496,14 @@ def tune(factory: LawFactory, space: Sequence[Parameter], stages, reference: Ref
          x0: float = 0.0, v0: float = 0.0, t_start: float = 0.2,
          duration: float | None = None, model: StageModel = StageModel(),
          corner_bound_pct: float | None = None, step_stages=(), step_um: float = 10.0,
-         step_duration: float = 1.0, workers: int = 1, progress=None) -> SearchResult:
+         step_duration: float = 1.0, step_overshoot_bound_pct: float | None = None,
+         step_settling_bound_s: float | None = None, workers: int = 1,
+         progress=None) -> SearchResult:
     """The whole procedure: :class:`TrackingObjective` minimised by :func:`search`."""
     objective = TrackingObjective(factory, tuple(stages), reference, period, x0, v0, t_start,
                                   duration, model, corner_bound_pct, tuple(step_stages),
-                                  step_um, step_duration)
+                                  step_um, step_duration, step_overshoot_bound_pct,
+                                  step_settling_bound_s)
     return search(objective, space, budget=budget, seed=seed, initial=initial,
                   workers=workers, progress=progress)
 
@@ -491,6 +517,7 @@ __all__ = [
     "Evaluation",
     "Parameter",
     "STABLE_MAX_ERROR_PCT",
+    "STEP_WEIGHT",
     "SearchResult",
     "StepCase",
     "TrackingCase",
