@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 from .core.errors import ParameterError
 from .core.gains import THESIS
+from .core.robust_ntsmc import DISCRETISATIONS, ROBUST_10KHZ
 
 DOUBLE = "double"
 INTEGER = "integer"
@@ -124,6 +125,129 @@ MODEL = (
     _d("model.b0", 5.876e7, "µm/(V·s²)", "input gain of the stage model", 0, gt=True),
 )
 
+def _i(name, default, unit, description, lo=None, hi=None, *, ro=True):
+    return ParamSpec(name, INTEGER, int(default), unit, description, lo, hi, read_only=ro)
+
+
+def _s(name, default, description, choices=(), *, unit="-", ro=True):
+    return ParamSpec(name, STRING, default, unit, description, choices=choices, read_only=ro)
+
+
+# The plant's backend, its options (each backend's own constructor options) and the
+# safety layer between every command and the backend (pea_stage/backends/safety.py).
+PLANT_BACKEND: tuple[ParamSpec, ...] = (
+    _s("backend", "sim", "stage backend: sim (the simulated stage), pi_gcs (a PI "
+       "controller over GCS 2), nidaqmx (an NI-DAQmx analog chain) or any entry point "
+       "of the group pea_stage.backends; an unknown name stops the node (exit 2) with "
+       "the list of available ones. Hardware backends need timing realtime"),
+    _s("stage", "nominal", "backend sim: nominal (the published model, exact state: "
+       "position and velocity), or a stage preset of config/stages (e.g. realistic: "
+       "position only), or a stage YAML path"),
+    _d("safe_voltage", 0.0, "V", "the voltage every safe state ramps to (watchdog, "
+       "e-stop, fault, deactivation, exit); must lie within the effective limits "
+       "(u_min..u_max ∩ the backend's)", -1000, 1000, ro=True),
+    _d("safety.slew_rate", 1.0e6, "V/s", "largest rate of change of the voltage the "
+       "backend gets (the default lets the published 10 kHz runs through unchanged: "
+       "≤ 25 V per 0.1 ms; set your amplifier's for hardware)", 0.0, 1e9, gt=True, ro=True),
+    _i("safety.watchdog_periods", 500, "periods", "no fresh command for this many "
+       "periods (default: 0.5 s at 1 kHz, longer than the stalls a loaded machine "
+       "gives) → state safe, ramp to safe_voltage; the next command resumes from the "
+       "present output (lockstep: simulated time, which only advances with commands; "
+       "realtime: the plant's loop time, its own stalls counted as 10 periods at most)",
+       1, 10_000_000),
+    _d("safety.position_min_um", -1e6, "µm", "lowest plausible measured position "
+       "(intersected with the backend's sensor range); outside → fault", -1e9, 1e9, ro=True),
+    _d("safety.position_max_um", 1e6, "µm", "highest plausible measured position "
+       "(intersected with the backend's sensor range); outside → fault", -1e9, 1e9, ro=True),
+    _d("safety.max_speed_um_s", 0.0, "µm/s", "a measurement farther than max_speed·Δt + "
+       "jump_tolerance from the last good one → fault (0: no check)", 0.0, 1e12, ro=True),
+    _d("safety.jump_tolerance_um", 0.0, "µm", "see safety.max_speed_um_s (noise margin)",
+       0.0, 1e6, ro=True),
+    _i("safety.measurement_timeout_periods", 0, "periods", "realtime: no measurement "
+       "for this many periods → fault (0: off)", 0, 10_000_000),
+    _i("safety.stuck_periods", 0, "periods", "this many identical positions in a row → "
+       "fault \"sensor stuck\" (0: off; only for a noisy sensor; ≥ 2)", 0, 10_000_000),
+    _i("safety.resume_periods", 10, "periods", "with safety.auto_resume: consecutive "
+       "good measurements that clear a fault", 1, 10_000_000),
+    ParamSpec("safety.auto_resume", BOOL, True, "-", "a fault clears by itself after "
+              "safety.resume_periods good measurements (false: it needs ~/reset)",
+              read_only=True),
+    _d("recovery_backoff_s", 0.1, "s (wall)", "after a backend fault: the first "
+       "on_error retry waits this long, then twice as long each time", 0.0, 60.0, ro=True),
+    _d("recovery_backoff_max_s", 5.0, "s (wall)", "the longest wait between two on_error "
+       "retries", 0.0, 600.0, ro=True),
+    _d("diagnostics_period", 1.0, "s (wall)", "period of the plant's /diagnostics "
+       "(also sent at every safety state change)", 0.01, 60.0, ro=True),
+    # pi_gcs (pea_stage/backends/pi_gcs.py PiGcsOptions)
+    _s("pi_gcs.host", "127.0.0.1", "pi_gcs: controller's TCP host"),
+    _i("pi_gcs.port", 50000, "-", "pi_gcs: controller's TCP port", 1, 65535),
+    _s("pi_gcs.serial_port", "", "pi_gcs: RS-232 device instead of TCP (empty: TCP)"),
+    _i("pi_gcs.baudrate", 115200, "Bd", "pi_gcs: RS-232 baud rate", 300, 4_000_000),
+    _s("pi_gcs.axis", "1", "pi_gcs: GCS axis for SVO/SVA/POS?"),
+    _i("pi_gcs.channel", 1, "-", "pi_gcs: sensor and piezo channel for TSP?/VOL?/VMA?/VMI?",
+       1, 1000),
+    _s("pi_gcs.sensor_query", "TSP?", "pi_gcs: position query", ("TSP?", "POS?")),
+    _d("pi_gcs.timeout_s", 0.25, "s", "pi_gcs: time-out of every query", 0.0, 60.0, gt=True,
+       ro=True),
+    _d("pi_gcs.connect_timeout_s", 1.0, "s", "pi_gcs: time-out of a connection attempt",
+       0.0, 60.0, gt=True, ro=True),
+    _i("pi_gcs.reconnect_tries", 4, "-", "pi_gcs: reconnection attempts per on_error "
+       "(the first at once)", 0, 100),
+    _d("pi_gcs.reconnect_backoff_s", 0.05, "s", "pi_gcs: wait before the second attempt, "
+       "doubling", 0.0, 60.0, ro=True),
+    _d("pi_gcs.reconnect_backoff_max_s", 1.0, "s", "pi_gcs: longest wait between attempts",
+       0.0, 600.0, ro=True),
+    _d("pi_gcs.stall_timeout_s", 0.05, "s", "pi_gcs: a position unchanged this long (and "
+       "pi_gcs.stall_reads reads) is a stalled sensor (0: off)", 0.0, 60.0, ro=True),
+    _i("pi_gcs.stall_reads", 100, "-", "pi_gcs: see pi_gcs.stall_timeout_s", 2, 100_000),
+    _d("pi_gcs.max_rate_hz", 1000.0, "Hz", "pi_gcs: the loop rate the link holds, reported "
+       "as the backend's limit (rate_hz above it is refused)", 0.0, 100000.0, gt=True,
+       ro=True),
+    # nidaqmx (pea_stage/backends/nidaqmx_backend.py DaqOptions; its rate is rate_hz)
+    _s("nidaqmx.ao_channel", "Dev1/ao0", "nidaqmx: AO channel to the amplifier input"),
+    _s("nidaqmx.ai_channel", "Dev1/ai0", "nidaqmx: AI channel from the sensor module"),
+    ParamSpec("nidaqmx.ao_range_v", DOUBLE_ARRAY, (-10.0, 10.0), "V", "nidaqmx: AO range "
+              "[low, high]", -10.5, 10.5, read_only=True),
+    ParamSpec("nidaqmx.ai_range_v", DOUBLE_ARRAY, (-10.0, 10.0), "V", "nidaqmx: AI range "
+              "[low, high]", -10.5, 10.5, read_only=True),
+    _s("nidaqmx.ai_terminal", "default", "nidaqmx: AI terminal configuration",
+       ("default", "rse", "nrse", "diff", "pseudo_diff")),
+    _d("nidaqmx.amplifier_gain", 10.0, "V/V", "nidaqmx: piezo volts per amplifier-input "
+       "volt", 0.0, 1000.0, gt=True, ro=True),
+    ParamSpec("nidaqmx.piezo_limits_v", DOUBLE_ARRAY, (-20.0, 120.0), "V", "nidaqmx: "
+              "[low, high] at the piezo (divided by the gain, intersected with the AO "
+              "range)", -10000, 10000, read_only=True),
+    _d("nidaqmx.sensor_um_per_v", 10.0, "µm/V", "nidaqmx: position per sensor-module volt",
+       -10000, 10000, ro=True),
+    _d("nidaqmx.sensor_offset_um", 0.0, "µm", "nidaqmx: position at 0 V from the sensor",
+       -10000, 10000, ro=True),
+    ParamSpec("nidaqmx.sensor_output_v", DOUBLE_ARRAY, (-10.5, 10.5), "V", "nidaqmx: the "
+              "sensor module's output span [low, high] (intersected with the AI range)",
+              -10.5, 10.5, read_only=True),
+    _d("nidaqmx.timeout_s", 0.1, "s", "nidaqmx: per read / write", 0.001, 10.0, ro=True),
+    _s("nidaqmx.ao_clock_source", "", "nidaqmx: AO sample clock terminal (empty: the AI "
+       "task's)"),
+)
+
+# Real-time options of a node's loop (pea_stage/nodes/rt_options.py), applied in the
+# thread that spins it at start; a refused option is a warning, never fatal. Shared:
+# a node splices *RT_OPTIONS into its tuple and defines start_realtime() (common.run_node
+# calls it), as the plant does.
+RT_OPTIONS: tuple[ParamSpec, ...] = (
+    _i("rt.sched_fifo_priority", 0, "-", "SCHED_FIFO priority of the loop's thread "
+       "(1..99; 0: off; needs CAP_SYS_NICE or an rtprio limit, else refused with a "
+       "warning)", 0, 99),
+    _s("rt.cpu_affinity", "", "CPUs for the loop's thread, a string such as '1' or "
+       "'0,2-3' (quoted on the command line: rt.cpu_affinity:=\"'1'\"; empty: off; a "
+       "CPU not available is refused with a warning)"),
+    ParamSpec("rt.lock_memory", BOOL, False, "-", "mlockall(MCL_CURRENT | MCL_FUTURE) at "
+              "start (needs CAP_IPC_LOCK or a memlock limit, else refused with a warning)",
+              read_only=True),
+    _s("rt.gc", "default", "garbage collector in the loop: default, freeze (collect once, "
+       "then scan only what the loop allocates) or disable (bounded runs only)",
+       ("default", "freeze", "disable")),
+)
+
 PLANT: tuple[ParamSpec, ...] = (
     TIMING,
     _d("rate_hz", 10000.0, "Hz", "lockstep: samples per simulated second (one period per "
@@ -152,18 +276,80 @@ PLANT: tuple[ParamSpec, ...] = (
     _d("resend_period", 0.2, "s (wall)", "lockstep: re-publish /clock and the state when "
        "no command arrived for this long, then at doubling intervals up to 2 s (late "
        "joiners, lost messages; a finished run goes quiet)", 0.001, 60.0),
+    *PLANT_BACKEND,
+    *RT_OPTIONS,
+)
+
+CONTROLLER_LAWS = ("ntsmc", "ntsmc_1khz", "pid", "robust_ntsmc", "pid_ff", "irc_pi",
+                   "sign_smc")
+_R = ROBUST_10KHZ
+ROBUST: tuple[ParamSpec, ...] = (
+    _d("robust.control_bandwidth_hz", _R.control_bandwidth_hz, "Hz", "robust_ntsmc: "
+       "ω_c/2π of the linearised error dynamics e'' + 2ζω_c e' + ω_c² e = 0", 0.0, 1e5,
+       gt=True),
+    _d("robust.damping", _R.damping, "-", "robust_ntsmc: ζ of those error dynamics", 0.0,
+       100.0, gt=True),
+    _d("robust.exponent_n", _R.exponent_n, "-", "robust_ntsmc: N = α1, α2 = N/(2 − N); "
+       "0 < N <= 1 (N < 1: finite time)", 0.0, 1.0, gt=True),
+    _d("robust.error_scale_um", _R.error_scale_um, "µm", "robust_ntsmc: the error at "
+       "which the power-law gains equal the linear ones (ω_c², 2ζω_c)", 0.0, 1e4, gt=True),
+    _d("robust.observer_bandwidth_hz", _R.observer_bandwidth_hz, "Hz", "robust_ntsmc: "
+       "ω_o/2π of the extended state observer, all poles at exp(−ω_o T) (quasi_static: "
+       "the static disturbance observer, <= 29 Hz)", 0.0, 1e5, gt=True),
+    ParamSpec("robust.extended_states", INTEGER, _R.extended_states, "-", "robust_ntsmc: "
+              "extended states of the observer: 1 (f) or 2 (f and f')", 1, 2),
+    _d("robust.k1", _R.k1, "-", "robust_ntsmc: reaching gain of sig^β1(s) (0 with k2 = "
+       "eta2 = 0: reaching law off)", 0.0, 1e9),
+    _d("robust.k2", _R.k2, "-", "robust_ntsmc: reaching gain of sig^β2(s)", 0.0, 1e9),
+    _d("robust.rho3", _R.rho3, "-", "robust_ntsmc: β1 = 1 − 1/ρ3, β2 = 1 + 1/ρ3, ρ3 > 1",
+       1.0, 1e6, gt=True),
+    _d("robust.eta2", _R.eta2, "µm/s³", "robust_ntsmc: switching gain of the reaching "
+       "law (implicit: no chattering)", 0.0, 1e9),
+    _d("robust.b0_scale", _R.b0_scale, "-", "robust_ntsmc: the input gain the law "
+       "assumes, as a factor of model.b0", 0.0, 100.0, gt=True),
+    ParamSpec("robust.discretisation", STRING, _R.discretisation, "-", "robust_ntsmc: "
+              "dynamic (the fast loop, ≈ 10 kHz) or quasi_static (a rate below twice the "
+              "522 Hz resonance, e.g. 1 kHz)", choices=DISCRETISATIONS),
+)
+# The tuned baselines at 10 kHz (config/baselines/*_10000hz.yaml, written by
+# scripts/tune_baselines.py; test_params checks these defaults against them).
+BASELINES: tuple[ParamSpec, ...] = (
+    _d("pid_ff.kp", 0.00138042, "V/µm", "pid_ff: proportional gain", 0.0, 1e3),
+    _d("pid_ff.ki", 52.0871, "V/(µm·s)", "pid_ff: integral gain", 0.0, 1e6),
+    _d("pid_ff.kd", 6.34323e-05, "V·s/µm", "pid_ff: derivative gain, on the filtered "
+       "difference of the measured position", 0.0, 1e3),
+    _d("pid_ff.derivative_cutoff_hz", 3070.93, "Hz", "pid_ff: cut-off of that filter "
+       "(below Nyquist)", 0.0, 1e5, gt=True),
+    _d("irc_pi.irc_gain", 355.242, "V/(µm·s)", "irc_pi: gain k of the IRC integrator",
+       0.0, 1e7, gt=True),
+    _d("irc_pi.feedthrough", 6.92726, "µm/V", "irc_pi: feedthrough D' (> the static "
+       "gain b0/a0)", 0.0, 1e4, gt=True),
+    _d("irc_pi.kp", 1.40891, "-", "irc_pi: proportional gain of the outer PI", 0.0, 1e3),
+    _d("irc_pi.ki", 568.438, "1/s", "irc_pi: integral gain of the outer PI", 0.0, 1e7),
+    _d("sign_smc.lam", 6260.29, "1/s", "sign_smc: λ of s = e' + λe", 0.0, 1e7, gt=True),
+    _d("sign_smc.k_switch", 0.656046, "V", "sign_smc: switching gain K of −K·sgn(s)",
+       0.0, 1e3, gt=True),
+    _d("sign_smc.observer_bandwidth_hz", 248.688, "Hz", "sign_smc: ω_o/2π of its "
+       "velocity observer", 0.0, 1e5, gt=True),
 )
 
 CONTROLLER: tuple[ParamSpec, ...] = (
     ParamSpec("law", STRING, "ntsmc", "-",
               "ntsmc: sampled NTSMC, exact-ZOH design for ≈ 10 kHz; ntsmc_1khz: "
-              "quasi-static NTSMC design stable at 1 kHz; pid: PID baseline",
-              choices=("ntsmc", "ntsmc_1khz", "pid")),
+              "quasi-static NTSMC design stable at 1 kHz; pid: PID baseline (these three "
+              "need a measured velocity; pid only with pid.kd > 0); from the measured "
+              "position alone: robust_ntsmc (robust NTSMC with an extended state "
+              "observer), pid_ff (PID + feedforward + anti-windup), irc_pi (integral "
+              "resonant control + outer PI), sign_smc (first-order sign SMC)",
+              choices=CONTROLLER_LAWS),
     TIMING,
+    *RT_OPTIONS,
     _d("rate_hz", 10000.0, "Hz", "control rate: the law's period 1/rate_hz (realtime: a "
        "wall-clock timer; lockstep: must equal the plant's rate_hz, the measurement stamps "
        "are one period apart)", 1.0, 100000.0, ro=True),
     U_MIN, U_MAX,
+    _d("slew_rate", 0.0, "V/s", "the drive's slew-rate limit, for the laws that limit "
+       "their own output rate to it (robust_ntsmc, sign_smc); 0: none", 0.0, 1e9),
     *(_d(f"ntsmc.{name}", value, unit, text, lo)
       for name, value, unit, text, lo in (
           ("c1", THESIS.c1, "1/s²·µm^(1-α1)", "error gain, > 0", 0.0),
@@ -185,6 +371,8 @@ CONTROLLER: tuple[ParamSpec, ...] = (
     _d("pid.kd", 0.0, "V·s/µm", "pid: derivative gain (on x' − xd')", 0.0, 1e3),
     ParamSpec("pid.feedforward", BOOL, False, "-", "pid: add the static feedforward "
               "xd/(b0/a0)"),
+    *ROBUST,
+    *BASELINES,
     *MODEL,
     ParamSpec("measurement_timeout_periods", INTEGER, 10, "periods", "realtime: a "
               "measurement older than this many control periods is missing → safe output",

@@ -58,7 +58,8 @@ def flatten(tree: dict, prefix: str = "") -> dict[str, object]:
 
 
 def node_parameters(path: Path, node: str) -> dict[str, object]:
-    """The flattened ``ros__parameters`` of ``node`` (merged over a ``/**`` section)."""
+    """The flattened ``ros__parameters`` of ``node`` (merged over a ``/**`` section; a
+    ``/**/node`` section, the node in any namespace, counts as the node's)."""
     try:
         document = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as error:
@@ -66,7 +67,7 @@ def node_parameters(path: Path, node: str) -> dict[str, object]:
     if not isinstance(document, dict):
         raise PresetError(f"{path}: expected a mapping of node names, found {type(document).__name__}")
     parameters: dict[str, object] = {}
-    for key in ("/**", node, "/" + node):
+    for key in ("/**", "/**/" + node, node, "/" + node):
         section = document.get(key)
         if isinstance(section, dict):
             parameters.update(flatten(section.get("ros__parameters") or {}))

@@ -8,7 +8,8 @@ import yaml
 
 from pea_stage.core.errors import ParameterError
 from pea_stage.nodes.laws import build_law
-from pea_stage.params import NODES, check, check_all, defaults, markdown_table, specs
+from pea_stage.params import (CONTROLLER_LAWS, NODES, check, check_all, defaults,
+                              markdown_table, specs)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,7 +66,7 @@ def test_unknown_names_are_refused_with_the_name():
 
 
 def test_build_law_accepts_the_defaults_for_every_law():
-    for law in ("ntsmc", "ntsmc_1khz", "pid"):
+    for law in CONTROLLER_LAWS:
         config = defaults("controller") | {"law": law}
         controller = build_law(config)
         assert hasattr(controller, "update") and hasattr(controller, "sliding_variable")
@@ -136,3 +137,30 @@ def test_the_interface_document_lists_every_parameter():
     for node in NODES:
         for line in markdown_table(node).splitlines()[2:]:
             assert line in text, f"docs/ros_interface.md is out of date: {line[:60]}"
+
+
+@pytest.mark.parametrize("law", ["pid_ff", "irc_pi", "sign_smc"])
+def test_the_baseline_defaults_are_the_tuned_10khz_presets(law):
+    """params.py repeats config/baselines/<law>_10000hz.yaml: no drift between them."""
+    preset = yaml.safe_load((ROOT / "config" / "baselines" / f"{law}_10000hz.yaml").read_text())
+    declared = {name[len(law) + 1:]: value for name, value in defaults("controller").items()
+                if name.startswith(law + ".")}
+    assert declared == {name: float(value) for name, value in preset["gains"].items()}
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "config" / "controller").glob("*.yaml")),
+                         ids=lambda p: p.name)
+def test_every_controller_params_file_is_declared_valid_and_builds_its_law(path):
+    document = yaml.safe_load(path.read_text())
+    assert list(document) == ["/**/controller"]  # the controller in any namespace
+    checked = check_all("controller", _flatten(document["/**/controller"]["ros__parameters"]))
+    law, rate = path.stem.rsplit("_", 1)
+    assert checked["law"] == law and checked["rate_hz"] == {"10khz": 1e4, "1khz": 1e3}[rate]
+    controller = build_law(defaults("controller") | checked)
+    assert controller.period == pytest.approx(1.0 / checked["rate_hz"])
+
+
+def test_the_controller_params_files_cover_every_position_only_law_and_rate():
+    names = {p.name for p in (ROOT / "config" / "controller").glob("*.yaml")}
+    assert names == {f"{law}_{rate}.yaml" for law in ("robust_ntsmc", "pid_ff", "irc_pi",
+                                                      "sign_smc") for rate in ("10khz", "1khz")}

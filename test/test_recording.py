@@ -33,9 +33,11 @@ def joint_state(k, position=(), velocity=(), effort=()):
 
 
 def write_run(path, n=2000, *, topics=("measured_state", "command", "controller_state"),
-              duration=None, **options):
+              duration=None, velocity=True, early_commands=0, **options):
     """A synthetic 10 kHz step run: x follows a first-order lag to 10 µm. ``duration``:
-    record trajectory parameters saying the experiment lasts that long (s)."""
+    record trajectory parameters saying the experiment lasts that long (s). ``velocity``
+    False: a position-only plant (empty velocity). ``early_commands``: that many commands
+    (the safe output of a real-time controller) before the first measurement."""
     t = np.arange(n) * PERIOD_NS / 1e9
     x = 10e-6 * (1 - np.exp(-t / 0.02))
     custom = {"pea_stage.description": "synthetic"}
@@ -45,9 +47,12 @@ def write_run(path, n=2000, *, topics=("measured_state", "command", "controller_
     with BagWriter(path, custom_data=custom, **options) as writer:
         connections = {name: writer.add_connection(f"/{name}", "sensor_msgs/msg/JointState")
                        for name in topics}
+        for k in range(-early_commands, 0):
+            writer.write(connections["command"], 0, joint_state(k, effort=[0.0]))
         for k in range(n):
             if "measured_state" in connections:
-                writer.write(connections["measured_state"], k, joint_state(k, [x[k]], [0.0]))
+                writer.write(connections["measured_state"], k,
+                             joint_state(k, [x[k]], [0.0] if velocity else []))
             if "command" in connections:
                 writer.write(connections["command"], k, joint_state(k, effort=[1.8]))
             if "controller_state" in connections:
@@ -101,6 +106,27 @@ def test_load_run_aligns_samples_in_core_units(tmp_path):
     np.testing.assert_allclose(run.t, t, atol=1e-12)
     np.testing.assert_allclose(run.x, x * 1e6, rtol=1e-12)
     assert np.all(run.u == 1.8) and np.all(run.xd == 10.0)
+
+
+def test_a_position_only_run_reads_nan_velocity_and_early_commands_are_dropped(tmp_path):
+    bag = tmp_path / "run"
+    t, x = write_run(bag, velocity=False, early_commands=3)
+    run = load_run(bag)
+    assert run.t.size == t.size  # the 3 commands before the first measurement are no samples
+    np.testing.assert_allclose(run.x, x * 1e6, rtol=1e-12)
+    assert np.all(np.isnan(run.v)) and np.all(run.u == 1.8)
+    with pytest.raises(BagError, match=r"measured_state messages have no position\[0\]"):
+        load_run(_without_positions(tmp_path / "broken"))
+
+
+def _without_positions(path):
+    with BagWriter(path) as writer:
+        state = writer.add_connection("/measured_state", "sensor_msgs/msg/JointState")
+        command = writer.add_connection("/command", "sensor_msgs/msg/JointState")
+        for k in range(10):
+            writer.write(state, k, joint_state(k, [], []))
+            writer.write(command, k, joint_state(k, effort=[1.0]))
+    return path
 
 
 def test_a_file_cut_short_is_recovered_up_to_the_last_flush(tmp_path):

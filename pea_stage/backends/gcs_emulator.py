@@ -100,7 +100,9 @@ class Faults:
     """Faults to inject; all off by default.
 
     drop: close every connection now and each new one at once while set.
-    delay_ms: every reply waits this long before it is sent.
+    delay_ms: every reply is sent this long after its query (in order); the commands
+    themselves are executed on arrival, as on a link whose replies are slow (a
+    client that times out and sends ``SVA`` without waiting still moves the stage).
     garbage: every reply is replaced by a line of random printable characters.
     error: every ERR? answers this code while set (0: off); see also
     :meth:`GcsEmulator.inject_error` for a one-shot code.
@@ -361,6 +363,9 @@ class GcsSession:
         self._buffer = ""
         self._rng = rng or random.Random(0)
         self.commands = 0
+        self._outbox: list[tuple[float, bytes]] = []  # delayed replies, in order
+        self._outbox_ready = threading.Condition()
+        self._courier: threading.Thread | None = None
         device = controller
         self._axis_queries = {
             "SVO?": lambda: device.servo,
@@ -410,15 +415,45 @@ class GcsSession:
 
     def _reply(self, text: str) -> None:
         faults = self._faults()
-        if faults.delay_ms:
-            self._sleep(faults.delay_ms / 1000.0)
         if faults.garbage:
             rng = self._rng
             size = max(4, len(text) - 1)
             # "~" first: never a number nor an item a client asked for
             text = "~" + "".join(rng.choice("#$%&*+-/<>?@^_~xyzQW0123456789.=")
                                  for _ in range(size - 1)) + "\n"
-        self._send(text.encode("cp1252", errors="replace"))
+        data = text.encode("cp1252", errors="replace")
+        with self._outbox_ready:
+            if not faults.delay_ms and not self._outbox:
+                self._send(data)
+                return
+            # late: the courier thread sends it when due (after those queued before it)
+            self._outbox.append((time.monotonic() + faults.delay_ms / 1000.0, data))
+            self._outbox_ready.notify()
+            if self._courier is None:
+                self._courier = threading.Thread(target=self._deliver, daemon=True,
+                                                 name="gcs_emulator.delayed_replies")
+                self._courier.start()
+
+    def _deliver(self) -> None:
+        """The courier: every delayed reply at its time, in order; ends with the link."""
+        while True:
+            with self._outbox_ready:
+                while not self._outbox:
+                    if not self._outbox_ready.wait(5.0):
+                        self._courier = None
+                        return
+                due, data = self._outbox[0]
+            wait = due - time.monotonic()
+            if wait > 0 and self._sleep(wait):  # the sleep returns True: the server stops
+                return
+            with self._outbox_ready:
+                self._outbox.pop(0)
+                try:
+                    self._send(data)
+                except OSError:  # the client went away: drop what is left
+                    self._outbox.clear()
+                    self._courier = None
+                    return
 
     # the commands
     def _execute(self, line: str) -> str | None:

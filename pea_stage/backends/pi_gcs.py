@@ -38,7 +38,11 @@ Life cycle (:mod:`.base`):
   0.05, 0.1, 0.2 s), each checked by ``*IDN?`` against the identity read at
   configure (another controller is refused for good) and by ``ERR?``. If the fault
   stopped an active loop, the safe voltage is sent as soon as the link allows, so
-  the last command does not stay applied. True: configured again, call
+  the last command does not stay applied (``recovery_voltage="safe"``, the default;
+  a jump). With ``recovery_voltage="hold"`` (the plant's) nothing is sent and the
+  caller ramps: :meth:`PiGcsBackend.emergency_write` (``SVA`` without waiting for a
+  reply) while the connection is open, :meth:`PiGcsBackend.activate_from_present`
+  (servo off, then ``SVA?``) after a reconnection. True: configured again, call
   ``activate`` to resume. It blocks for at most the sum of the delays plus, per
   attempt, ``connect_timeout_s`` + 3 × ``timeout_s`` (a handshake that times out
   waits for CSV?, *IDN? and *IDN? again): 0.35 + 4 × 1.75 = 7.35 s with the
@@ -77,6 +81,7 @@ from .errors import BackendError, BackendFault, BackendUnavailable
 
 SENSOR_QUERIES = ("TSP?", "POS?")
 IO_WAITS = ("select", "spin")
+RECOVERY_VOLTAGES = ("safe", "hold")
 PIPYTHON_HINT = ("the pi_gcs backend needs PI's pipython package (pipython==2.11.0.6 on "
                  "Python 3.11; pyserial too for RS-232): pip install 'pipython==2.11.0.6'")
 
@@ -114,7 +119,12 @@ class PiGcsOptions:
     emulator's realistic stage: 1 nm RMS, 2.3 nm LSB) repeats a reading with a
     probability up to 0.75, so 100 equal reads happen by chance about once in 3e12.
     max_rate_hz: the loop rate reported in BackendInfo (measure it with
-    scripts/bench_gcs.py).
+    scripts/bench_gcs.py). recovery_voltage: what on_error leaves on the controller
+    after a fault stopped an active loop: "safe" sends the safe voltage as soon as the
+    link allows (a jump from wherever the output was); "hold" sends nothing and leaves
+    the ramp to the caller (the plant's loop: :meth:`PiGcsBackend.emergency_write`
+    while the link is down, then :meth:`PiGcsBackend.activate_from_present` and a
+    slew-limited ramp from the voltage VOL? reads).
     """
 
     host: str = "127.0.0.1"
@@ -134,6 +144,7 @@ class PiGcsOptions:
     stall_reads: int = 100
     max_rate_hz: float = 1000.0
     io_wait: str = "select"
+    recovery_voltage: str = "safe"
 
     def __post_init__(self) -> None:
         _check("host", self.host, "a host name or IP address",
@@ -170,6 +181,8 @@ class PiGcsOptions:
                lambda v: _real(v) and 0 < v <= 100_000)
         _check("io_wait", self.io_wait, f"one of {', '.join(IO_WAITS)}",
                lambda v: v in IO_WAITS)
+        _check("recovery_voltage", self.recovery_voltage,
+               f"one of {', '.join(RECOVERY_VOLTAGES)}", lambda v: v in RECOVERY_VOLTAGES)
 
     @classmethod
     def from_mapping(cls, values: dict) -> "PiGcsOptions":
@@ -398,6 +411,8 @@ class PiGcsBackend:
         self._stall = _Stall()
         self._safe_pending = False   # a fault stopped an active loop: safe voltage owed
         self._closed = False
+        self.emergency_voltage: float | None = None  # the last emergency_write (unconfirmed)
+        self.output_voltage: float | None = None     # VOL? at the last activate_from_present
 
     # -- life cycle ----------------------------------------------------------------
     def configure(self) -> BackendInfo:
@@ -453,6 +468,61 @@ class PiGcsBackend:
         self._safe_pending = False
         self._stall = _Stall()
         self.active = True
+
+    def activate_from_present(self) -> float:
+        """Like :meth:`activate`, but without sending any voltage: servo off, then the
+        voltage the controller holds (``SVA? axis``, its open-loop value; ``VOL?``, the
+        output, kept in :attr:`output_voltage`), returned, V. The caller ramps from
+        there (the plant's loop, at its slew limit)."""
+        link = self._ready(configured=True)
+        o = self.options
+        self._call(f"SVO {o.axis} 0", link.commands.SVO, o.axis, False)
+        servo = self._call("SVO?", link.commands.qSVO, o.axis)[o.axis]
+        if servo:
+            raise DeviceFault(f"pi_gcs: servo still on after SVO {o.axis} 0 "
+                              f"({self.identity})", recoverable=False)
+        # SVA? (the open-loop value the controller was last given), not VOL? (the
+        # amplifier's output, which lags and is quantized): a ramp from SVA? continues
+        # the command sequence without a step; VOL? is logged beside it
+        try:
+            present = float(self._call(f"SVA? {o.axis}", link.commands.qSVA,
+                                       o.axis)[o.axis])
+            output = float(self._call(f"VOL? {o.channel}", link.commands.qVOL,
+                                      o.channel)[o.channel])
+        except (KeyError, TypeError, ValueError):
+            raise self._broke(ConnectionFault(
+                f"pi_gcs: SVA?/VOL? answered no voltage")) from None
+        if not math.isfinite(present):
+            raise self._broke(ConnectionFault(
+                f"pi_gcs: SVA? {o.axis} answered {present!r}: expected a finite voltage"))
+        self.output_voltage = output
+        self._safe_pending = False
+        self._stall = _Stall()
+        self.last_voltage = present
+        self.active = True
+        return present
+
+    def emergency_write(self, u: float) -> bool:
+        """After a fault: ``SVA axis u`` sent without waiting for any reply (no ERR?),
+        while the connection is still open, so a safe-voltage ramp reaches the
+        controller even when its replies are late or garbled or it reports an error
+        code. False (nothing sent) when the connection is gone, or ``u`` is not finite
+        or outside the controller's limits. The byte stream may be out of step
+        afterwards: on_error rebuilds the link as usual."""
+        link, info = self._link, self.info
+        if self._closed or link is None or info is None:
+            return False
+        if isinstance(u, bool) or not isinstance(u, (int, float)) or not math.isfinite(u) \
+                or not info.u_min <= u <= info.u_max:
+            return False
+        if not getattr(link.gateway, "connected", True):
+            return False
+        try:
+            link.gateway.send(f"SVA {self.options.axis} {float(u):.12g}\n")
+        except Exception:  # noqa: BLE001 - a broken link: nothing was sent
+            return False
+        self.emergency_voltage = float(u)
+        return True
 
     def read(self) -> Measurement:
         link = self._ready()
@@ -578,6 +648,9 @@ class PiGcsBackend:
         """After a fault in an active loop: the safe voltage (the loop has stopped, the
         last command must not stay applied). False if it could not be sent."""
         if not self._safe_pending:
+            return True
+        if self.options.recovery_voltage == "hold":  # the caller ramps (VOL? first)
+            self._safe_pending = False
             return True
         try:
             self._send_voltage(self.options.safe_voltage_v)

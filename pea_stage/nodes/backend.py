@@ -1,9 +1,10 @@
-"""The plant node's stage backend: the interface and the simulated stage.
+"""The plant's former stage backend: the simulated nominal stage behind ``apply`` /
+``advance`` / ``read``.
 
-A backend holds the voltage it was last given (zero-order hold) and reports the
-measured state. The plant node only talks to this interface, so a richer simulation
-or a real DAC/ADC driver plugs in without touching the plant's ROS wiring or the
-controller. Units: µm, µm/s, V, s. Pure Python (no rclpy).
+The plant node no longer uses it: it drives the backends of :mod:`pea_stage.backends`
+(life cycle, safety layer; ``backend: sim`` is :class:`~pea_stage.backends.sim.SimBackend`).
+Kept as the reference the tests compare ``SimBackend`` with (test/test_sim_backend.py:
+the two give bit-identical states). Units: µm, µm/s, V, s. Pure Python (no rclpy).
 """
 
 from __future__ import annotations

@@ -139,6 +139,48 @@ class ParameterGuard:
         return SetParametersResult(successful=True)
 
 
+def parse_cpu_list(text: str) -> list[int]:
+    """CPU numbers from ``rt.cpu_affinity`` text: "" → [], "1" → [1], "0,2-3" → [0, 2, 3]."""
+    cpus: list[int] = []
+    for part in (p.strip() for p in str(text).split(",")):
+        if not part:
+            continue
+        low, dash, high = part.partition("-")
+        try:
+            first, last = int(low), int(high) if dash else int(low)
+        except ValueError:
+            raise ParameterError("rt.cpu_affinity", text, "CPU numbers such as '1' or "
+                                 "'0,2-3' (empty: off)") from None
+        if first < 0 or last < first:
+            raise ParameterError("rt.cpu_affinity", text, "CPU numbers >= 0, ranges low-high")
+        cpus.extend(range(first, last + 1))
+    return sorted(set(cpus))
+
+
+def rt_request(c: dict) -> dict:
+    """The keyword arguments of rt_options.apply_options from a node's rt.* parameters
+    (params.RT_OPTIONS), checked (ParameterError: expected vs found)."""
+    from .rt_options import check_options
+    request = dict(sched_fifo_priority=c["rt.sched_fifo_priority"],
+                   cpu_affinity=parse_cpu_list(c["rt.cpu_affinity"]),
+                   lock_memory=c["rt.lock_memory"], gc_mode=c["rt.gc"])
+    check_options(**request)
+    return request
+
+
+def apply_rt_options(node, c: dict) -> list:
+    """Apply the rt.* options asked for to the calling thread (the one that spins the
+    node's loop) and log each outcome, a refused one as a warning (never fatal)."""
+    from .rt_options import apply_options
+    outcomes = apply_options(**rt_request(c))
+    for outcome in outcomes:
+        if outcome.applied:
+            node.get_logger().info(outcome.line())
+        else:
+            node.get_logger().warning(outcome.line())
+    return outcomes
+
+
 def _executor(default: str = "events"):
     """rclpy's EventsExecutor (≈ 2× the loop rate of the default one, measured here) or
     the SingleThreadedExecutor (``default="single"``, or PEA_STAGE_EXECUTOR=single for
@@ -176,6 +218,9 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
     code = 0
     try:
         node = factory()
+        start_realtime = getattr(node, "start_realtime", None)
+        if callable(start_realtime):  # the rt hook: options applied in the spinning thread
+            start_realtime()
         node.get_logger().info("started")
         spinner = _executor(executor)
         spinner.add_node(node)

@@ -1,6 +1,7 @@
 """controller node: runs the chosen control law at rate_hz.
 
-Subscribes ``measured_state`` (sensor_msgs/JointState, m, m/s), ``reference``
+Subscribes ``measured_state`` (sensor_msgs/JointState, m, m/s; the velocity may be
+an empty list: a position-only sensor), ``reference``
 (trajectory_msgs/JointTrajectory, points ahead of time) and ``experiment_done``
 (std_msgs/Header); publishes ``command`` (sensor_msgs/JointState, effort[0] = V,
 stamped with the sample time) and ``/diagnostics``.
@@ -16,6 +17,11 @@ non-finite or of the wrong length gives the safe output and a diagnostics ERROR:
 safe_output = hold keeps the last command computed from good data (the stage stays
 where it was; the law continues when good data returns), safe_output = fixed sends
 safe_voltage (the law restarts from the measured state when good data returns).
+A position-only measurement (no velocity) is accepted for the laws that estimate the
+velocity (robust_ntsmc, pid_ff, irc_pi, sign_smc: they get v = NaN; pid with pid.kd = 0
+gets v = 0, which it does not use); for a law that needs a measured velocity it is the
+same kind of fault: safe output, one error line naming the law and the fix, and
+diagnostics ERROR until ``law`` is changed to one that estimates it.
 """
 
 from __future__ import annotations
@@ -36,8 +42,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard,
-                     finite, run_node, settle_sim_time, stamp_ns, to_m, to_um)
-from .laws import build_law
+                     apply_rt_options, finite, rt_request, run_node, settle_sim_time, stamp_ns,
+                     to_m, to_um)
+from .laws import build_law, needs_velocity, velocity_refusal
 from .loop_timing import LoopTiming
 from .reference_buffer import ReferenceBuffer
 from .reference_cdr import ChunkCodec
@@ -91,11 +98,22 @@ class ControllerNode(Node):
         self._controlling = False
         self._wall_start = time.monotonic()
 
+    def start_realtime(self) -> None:
+        """run_node's rt hook, in the thread that spins the loop: apply the rt.*
+        options asked for; each outcome logged (a refused one as a warning) and shown
+        in /diagnostics."""
+        self.rt_outcomes = apply_rt_options(self, self._guard.config)
+
     def _configure(self, c: dict) -> None:
+        rt_request(c)  # a malformed rt.* value stops the node (exit 2)
         law = build_law(c)  # raises ParameterError naming the parameter
         self._elapsed_aware = "dt" in inspect.signature(law.update).parameters
         self._last_update_ns = None
         self.law, self.u_min, self.u_max = law, c["u_min"], c["u_max"]
+        # position-only measurements: refused for a law that needs the velocity, else
+        # v = NaN (the law estimates it) or 0 for pid with kd = 0 (it multiplies 0)
+        self._velocity_refusal = velocity_refusal(c["law"]) if needs_velocity(c) else ""
+        self._no_velocity = 0.0 if c["law"] == "pid" else math.nan
         self.safe_voltage = c["safe_voltage"]
         self.hold = c["safe_output"] == "hold"
         self._last_good_u = None
@@ -105,9 +123,14 @@ class ControllerNode(Node):
     def _on_measurement(self, msg: JointState) -> None:
         t = stamp_ns(msg.header.stamp)
         position, velocity = msg.position, msg.velocity
-        if len(position) != 1 or len(velocity) != 1:
-            self.measurement = (t, 0.0, 0.0, "wrong array length "
-                                f"(position {len(position)}, velocity {len(velocity)})")
+        if len(position) != 1 or len(velocity) > 1:
+            self.measurement = (t, 0.0, 0.0, "wrong array length (position "
+                                f"{len(position)}, velocity {len(velocity)}; expected 1 "
+                                "and 1, or 1 and 0 from a position-only sensor)")
+        elif not velocity:  # position only: v = NaN marks it (a measured NaN is refused)
+            self.measurement = (t, to_um(position[0]), math.nan,
+                                "" if math.isfinite(position[0]) else
+                                "NaN or inf in the measurement")
         elif not finite(position[0], velocity[0]):
             self.measurement = (t, 0.0, 0.0, "NaN or inf in the measurement")
         else:
@@ -203,6 +226,8 @@ class ControllerNode(Node):
 
     def _compute(self, t_ns: int, m, reference, fault: str) -> None:
         self._last_computed_ns = t_ns
+        if not fault and m[2] != m[2] and self._velocity_refusal:  # position only
+            fault = self._velocity_refusal
         if fault:
             u = self._last_good_u if self.hold and self._last_good_u is not None \
                 else self.safe_voltage
@@ -211,6 +236,8 @@ class ControllerNode(Node):
             x, v = (m[1], m[2]) if m is not None else (math.nan, math.nan)
         else:
             _, x, v, _ = m
+            if v != v:  # position only
+                v = self._no_velocity
             if self.fault and (not self._controlling or not self.hold):
                 self.law.reset()  # (re)start the law from the measured state
             self._controlling = True
@@ -250,8 +277,13 @@ class ControllerNode(Node):
     def _set_fault(self, fault: str) -> None:
         if fault and fault != self.fault:
             what = "holding the last command" if self.hold else f"{self.safe_voltage} V"
-            self.get_logger().error(f"safe output ({what}): {fault}",
-                                    throttle_duration_sec=1.0)
+            if fault == self._velocity_refusal:  # a configuration error: always said
+                # (its own call site: the throttle below is per call site and would
+                # swallow it right after a transient fault such as "no reference yet")
+                self.get_logger().error(f"safe output ({what}): {fault}")
+            else:
+                self.get_logger().error(f"safe output ({what}): {fault}",
+                                        throttle_duration_sec=1.0)
         elif not fault and self.fault:
             self.get_logger().info(f"controlling ({self.fault} before)")
         changed = bool(fault) != bool(self.fault)
@@ -274,7 +306,10 @@ class ControllerNode(Node):
             level=level, name=f"{name}: loop timing", hardware_id=self.joint,
             message=f"{self._guard.config['timing']} {self._guard.config['law']} "
                     f"at {stats['target_rate_hz']:g} Hz",
-            values=[KeyValue(key=k, value=f"{v:.6g}") for k, v in stats.items()])
+            values=[KeyValue(key=k, value=f"{v:.6g}") for k, v in stats.items()]
+            + [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else
+                                                     "refused: ") + o.detail)
+               for o in getattr(self, "rt_outcomes", ())])
         array = DiagnosticArray(status=[measurement, loop])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)

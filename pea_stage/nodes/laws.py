@@ -2,22 +2,68 @@
 
 Pure Python (no rclpy), so the validation the controller node runs on a live change
 is testable on its own. Raises :class:`ParameterError` naming the offending parameter.
+
+Laws and the measurement they need (:func:`needs_velocity`): ``ntsmc``,
+``ntsmc_1khz`` and ``pid`` with ``pid.kd`` > 0 use the measured velocity;
+``robust_ntsmc``, ``pid_ff``, ``irc_pi`` and ``sign_smc`` estimate it from the
+measured position (the node passes v = NaN when ``measured_state`` carries no
+velocity), and ``pid`` with ``pid.kd`` = 0 does not use it (the node passes 0).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import fields
+
+from ..core.baselines import BASELINE_LAWS, make_baseline
 from ..core.errors import ParameterError
 from ..core.gains import NtsmcGains
 from ..core.model import StageModel
 from ..core.ntsmc import SampledNtsmc
 from ..core.pid import Pid, PidGains
 from ..core.quasi_static import QuasiStaticNtsmc
+from ..core.robust_ntsmc import RobustDesign, RobustNtsmc
 
 GAIN_NAMES = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2")
+ROBUST_NAMES = tuple(field.name for field in fields(RobustDesign))
+VELOCITY_LAWS = ("ntsmc", "ntsmc_1khz", "pid")  # pid: only with pid.kd > 0
+POSITION_ONLY_LAWS = ("robust_ntsmc", *BASELINE_LAWS)
 
 
 def _prefixed(error: ParameterError, prefix: str) -> ParameterError:
     return ParameterError(prefix + error.name, error.value, error.allowed)
+
+
+# names the core gives to what is a prefixed gain parameter of the node
+_CORE_NAMES = {"bandwidth_hz": "observer_bandwidth_hz"}
+
+
+def _renamed(error: ParameterError, prefix: str) -> ParameterError:
+    if error.name in _CORE_NAMES:
+        return ParameterError(prefix + _CORE_NAMES[error.name], error.value, error.allowed)
+    return error
+
+
+def needs_velocity(config: dict) -> bool:
+    """Whether ``config['law']`` needs a measured velocity (pid: only if pid.kd > 0)."""
+    law = config["law"]
+    if law == "pid":
+        return config["pid.kd"] > 0.0
+    return law in VELOCITY_LAWS
+
+
+def velocity_refusal(law: str) -> str:
+    """The one-line reason the controller gives for a law that needs a measured
+    velocity when ``measured_state`` carries position only."""
+    fix = ", ".join(POSITION_ONLY_LAWS[:-1]) + " or " + POSITION_ONLY_LAWS[-1]
+    extra = " (pid.kd > 0 uses it; pid.kd = 0 does not)" if law == "pid" else ""
+    return (f"law {law} needs a measured velocity{extra}; measured_state carries position "
+            f"only (a position-only plant): use law {fix}")
+
+
+def _slew(config: dict) -> float:
+    rate = config.get("slew_rate", 0.0)
+    return math.inf if rate == 0.0 else rate
 
 
 def build_law(config: dict):
@@ -33,13 +79,35 @@ def build_law(config: dict):
     except ParameterError as error:
         raise _prefixed(error, "model.") from None
     law = config["law"]
+    limits = {"u_min": config["u_min"], "u_max": config["u_max"]}
+    if law == "robust_ntsmc":
+        try:
+            design = RobustDesign(**{n: config[f"robust.{n}"] for n in ROBUST_NAMES})
+        except ParameterError as error:
+            raise _prefixed(error, "robust.") from None
+        try:
+            return RobustNtsmc(design, model, period=period, slew_rate=_slew(config),
+                               **limits)
+        except ParameterError as error:  # the observer's bandwidth (u_max, slew_rate:
+            raise _renamed(error, "robust.") from None  # node parameters already)
+    if law in BASELINE_LAWS:
+        _, gains_class = BASELINE_LAWS[law]
+        names = [field.name for field in fields(gains_class)]
+        try:
+            return make_baseline(law, {n: config[f"{law}.{n}"] for n in names},
+                                 period=period, model=model, slew_rate=_slew(config),
+                                 **limits)
+        except ParameterError as error:
+            if error.name in names:
+                raise _prefixed(error, f"{law}.") from None
+            raise _renamed(error, f"{law}.") from None
     if law == "pid":
         try:
             gains = PidGains(config["pid.kp"], config["pid.ki"], config["pid.kd"])
         except ParameterError as error:
             raise _prefixed(error, "pid.") from None
-        return Pid(gains, period=period, u_min=config["u_min"], u_max=config["u_max"],
-                   feedforward=config["pid.feedforward"], model=model)
+        return Pid(gains, period=period, feedforward=config["pid.feedforward"], model=model,
+                   **limits)
     try:
         gains = NtsmcGains.from_mapping({n: config[f"ntsmc.{n}"] for n in GAIN_NAMES})
     except ParameterError as error:
@@ -48,7 +116,6 @@ def build_law(config: dict):
         return SampledNtsmc(gains, model, period=period)
     try:
         return QuasiStaticNtsmc(gains, model, period=period, ki=config["quasi_static.ki"],
-                                kp=config["quasi_static.kp"], u_min=config["u_min"],
-                                u_max=config["u_max"])
+                                kp=config["quasi_static.kp"], **limits)
     except ParameterError as error:
         raise _prefixed(error, "quasi_static.") from None

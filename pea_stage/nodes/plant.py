@@ -1,57 +1,155 @@
-"""plant node: the stage behind a topic interface (simulated backend for now).
+"""plant node: the stage behind a topic interface, on a pluggable backend, behind the
+safety layer.
 
 Subscribes ``command`` (sensor_msgs/JointState, effort[0] = voltage in V), publishes
-``measured_state`` (sensor_msgs/JointState, position m, velocity m/s) and, in
-lockstep, ``/clock``. The voltage is clamped to [u_min, u_max] and held (ZOH).
+``measured_state`` (sensor_msgs/JointState: position m, and velocity m/s when the
+backend measures it; a position-only backend publishes an EMPTY velocity list),
+``/diagnostics`` (``<node>: safety`` and ``<node>: backend``) and, in lockstep,
+``/clock``; services ``~/estop`` and ``~/reset`` (std_srvs/Trigger).
 
-timing = lockstep: the plant owns simulated time. It publishes the state stamped t_k
-and advances exactly one period when the command stamped t_k arrives, so every sample
-is computed from its own measurement; /clock (for the nodes that pace on simulated
-time: trajectory, replay) follows every clock_period of simulated time, with every
-re-send and within 50 ms wall when the loop pauses. timing = realtime: a wall-clock
-timer at rate_hz integrates the elapsed wall time with the latest command and
-publishes the state stamped now.
+Backend (parameter ``backend``): ``sim`` (``stage: nominal | preset | PATH``),
+``pi_gcs``, ``nidaqmx`` or any entry point of the group ``pea_stage.backends``
+(:mod:`pea_stage.backends.registry`). The backend's life cycle, the safety layer,
+fault recovery, the stop ramp and the latency figures are a ROS-free
+:class:`~pea_stage.backends.loop.HardwareLoop`; this node wires topics, services,
+diagnostics and timers onto it, and applies the real-time options ``rt.*`` in the
+thread that spins it (:meth:`PlantNode.start_realtime`, called by ``run_node``). The
+loop drives the backend's life cycle: configure (its
+:class:`~pea_stage.backends.base.BackendInfo`: the effective voltage limits are the
+configured ``u_min``..``u_max`` intersected with the device's), activate, read/write in
+the loop, on_error with back-off after a fault, deactivate and shutdown on exit (the
+output ramps to ``safe_voltage`` at the slew limit first). Every voltage the backend
+gets has passed the :class:`~pea_stage.backends.safety.SafetyLayer` (clamp to the
+effective limits, slew limit, command watchdog, e-stop latch, measurement checks).
+
+timing = lockstep (backend sim, or a plugin that says ``simulated = True``): the plant
+owns simulated time. It publishes the state stamped t_k and advances exactly one
+period when the command stamped t_k arrives, so every sample is computed from its own
+measurement; /clock (for the nodes that pace on simulated time: trajectory, replay)
+follows every clock_period of simulated time, with every re-send and within 50 ms
+wall when the loop pauses. The safety layer runs on simulated time (its watchdog
+cannot fire: time only advances with commands). timing = realtime: a wall-clock
+timer at rate_hz (at most the backend's max_rate_hz) reads the backend, runs the
+safety layer and writes the voltage; a command is written when it arrives. A
+simulation integrates the elapsed wall time; the safety layer runs on the loop's own
+time, in which a stall of this process counts as STALL_PERIODS periods at most (the
+controller is not blamed for the plant's stall).
 """
 
 from __future__ import annotations
 
+import math
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
+from ..backends import registry
+from ..backends.errors import BackendError
+from ..backends.loop import HardwareLoop, LoopConfig
+from ..backends.safety import SafetyConfig, effective_limits
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
-from .backend import SimulatedBackend
-from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, finite, ns_stamp,
-                     run_node, settle_sim_time, stamp_ns, to_m)
+from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, apply_rt_options,
+                     finite, ns_stamp, rt_request, run_node, settle_sim_time, stamp_ns, to_m)
+from .rt_options import RtOutcome
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 START_SETTLE_S = 0.5  # wall time between the subscribers showing up and the first sample
 RESEND_MAX_S = 2.0  # lockstep: the longest wait between two re-sends without progress
 STALL_PERIODS = 10  # realtime: a tick later than this many periods is logged as a stall
+CLOSE_RAMP_MAX_S = 1.5  # on exit: the longest ramp to the safe voltage before deactivate()
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+PI_GCS_KEYS = ("host", "port", "serial_port", "baudrate", "axis", "channel", "sensor_query",
+               "timeout_s", "connect_timeout_s", "reconnect_tries", "reconnect_backoff_s",
+               "reconnect_backoff_max_s", "stall_timeout_s", "stall_reads", "max_rate_hz")
+NIDAQMX_KEYS = ("ao_channel", "ai_channel", "ao_range_v", "ai_range_v", "ai_terminal",
+                "amplifier_gain", "piezo_limits_v", "sensor_um_per_v", "sensor_offset_um",
+                "sensor_output_v", "timeout_s", "ao_clock_source")
+
+
+class BackendRefused(ParameterError):
+    """The backend named by the ``backend`` parameter cannot start (exit 2)."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        super().__init__("backend", name, "a backend that starts")
+        self.reason = reason
+
+    def __str__(self) -> str:
+        return f"backend = {self.value!r} cannot start: {self.reason}"
+
+
+def backend_options(c: dict) -> dict:
+    """The keyword options of backend ``c["backend"]`` from the node's parameters."""
+    name = c["backend"]
+    if name == "sim":
+        return dict(stage=c["stage"], rate_hz=c["rate_hz"], substeps=c["substeps"],
+                    model=StageModel(c["model.a1"], c["model.a0"], c["model.b0"]),
+                    disturbance=TrigDisturbance(c["disturbance.cos_gain"],
+                                                c["disturbance.sin_gain"]),
+                    x0=c["initial_position_um"], v0=c["initial_velocity_um_s"],
+                    safe_voltage=c["safe_voltage"], start_time=c["clock_start"])
+    if name == "pi_gcs":
+        options = {key: c[f"pi_gcs.{key}"] for key in PI_GCS_KEYS}
+        options["serial_port"] = options["serial_port"] or None
+        options["stall_timeout_s"] = options["stall_timeout_s"] or None
+        options["safe_voltage_v"] = c["safe_voltage"]
+        options["recovery_voltage"] = "hold"  # the loop ramps from VOL? after a fault
+        return options
+    if name == "nidaqmx":
+        options = {key: c[f"nidaqmx.{key}"] for key in NIDAQMX_KEYS}
+        return {**options, "rate_hz": c["rate_hz"], "safe_voltage": c["safe_voltage"]}
+    # a plugin: the loop rate and the safe voltage (its own settings are its business)
+    return {"rate_hz": c["rate_hz"], "safe_voltage": c["safe_voltage"]}
+
+
+def safety_config(c: dict) -> SafetyConfig:
+    """The safety layer's configuration from the node's parameters."""
+    return SafetyConfig(
+        period=1.0 / c["rate_hz"], u_min=c["u_min"], u_max=c["u_max"],
+        safe_voltage=c["safe_voltage"], slew_rate=c["safety.slew_rate"],
+        watchdog_periods=c["safety.watchdog_periods"],
+        position_min=c["safety.position_min_um"], position_max=c["safety.position_max_um"],
+        max_speed=c["safety.max_speed_um_s"] or None,
+        jump_tolerance=c["safety.jump_tolerance_um"],
+        measurement_timeout_periods=(c["safety.measurement_timeout_periods"]
+                                     if c["timing"] == "realtime" else 0),
+        stuck_periods=c["safety.stuck_periods"], resume_periods=c["safety.resume_periods"],
+        auto_resume=c["safety.auto_resume"])
 
 
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
-        self.backend = None
+        self.loop: HardwareLoop | None = None
+        self.diag_pub = None
+        self.lockstep = True
+        self._m = None  # lockstep: the last measurement (the one of t_k, re-sent as is)
+        self.rt_outcomes: list[RtOutcome] = []
         self._guard = ParameterGuard(self, "plant", self._configure)
         c = self._guard.config
         self.period_ns = int(round(1e9 / c["rate_hz"]))
-        self.lockstep = c["timing"] == "lockstep"
+        self.period = 1.0 / c["rate_hz"]
         # lockstep: the plant's own t_k stamps everything (sim time not needed);
         # real time: measurements are stamped with the wall clock
         settle_sim_time(self, c["timing"], None if self.lockstep else False)
         self.joint = c["joint_name"]
         self.state_pub = self.create_publisher(JointState, "measured_state",
                                                SAMPLE_PUBLISHER_QOS)
-        # reused, updated in place (no per-sample setter checks)
-        self._state_msg = JointState(name=[self.joint], position=[0.0], velocity=[0.0])
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # reused, updated in place (no per-sample setter checks); position only: an
+        # empty velocity list (the contract of docs/ros_interface.md)
+        self._velocity = bool(self.loop.info.measures_velocity)
+        self._state_msg = JointState(name=[self.joint], position=[0.0],
+                                     velocity=[0.0] if self._velocity else [])
         self.create_subscription(JointState, "command", self._on_command, SAMPLE_QOS)
-        self.u = 0.0
+        self.create_service(Trigger, "~/estop", self._on_estop)
+        self.create_service(Trigger, "~/reset", self._on_reset)
         self.rejected = 0
         self._connected = False
         if self.lockstep:
@@ -69,44 +167,152 @@ class PlantNode(Node):
             self._start_subscribers = c["start_subscribers"]
             self._started = False
             self._gate_since = None
+            # one period before t_0: the first command (for t_0) may move the output
+            self._activate(self.t_ns * 1e-9 - self.period)
+            self._m = self.loop.read(self.t_ns * 1e-9)
             self.create_timer(min(c["resend_period"], 0.05), self._resend, clock=WALL)
             self._resend()
         else:
+            self._loop_t = 0.0  # s, the safety layer's time (see the module's text)
             self._last_wall = time.monotonic()
+            self._activate(0.0)
             self.create_timer(1.0 / c["rate_hz"], self._tick, clock=WALL)
         self.create_timer(0.1, self._watch_connection, clock=WALL)
+        self.create_timer(c["diagnostics_period"], self._publish_diagnostics, clock=WALL)
 
+    # -- configuration ----------------------------------------------------------
     def _configure(self, c: dict) -> None:
         if not c["u_min"] < c["u_max"]:
             raise ParameterError("u_max", c["u_max"], f"> u_min = {c['u_min']}")
-        model = StageModel(c["model.a1"], c["model.a0"], c["model.b0"])
-        disturbance = TrigDisturbance(c["disturbance.cos_gain"], c["disturbance.sin_gain"])
-        if self.backend is None:  # start-up
-            self.backend = SimulatedBackend(
-                model, period=1.0 / c["rate_hz"], substeps=c["substeps"],
-                disturbance=disturbance, x0=c["initial_position_um"],
-                v0=c["initial_velocity_um_s"])
-        self.u_min, self.u_max = c["u_min"], c["u_max"]
+        config = safety_config(c)  # raises ParameterError naming the value
+        if self.loop is None:  # start-up
+            self.lockstep = c["timing"] == "lockstep"
+            rt_request(c)  # a malformed rt.* value stops the node (exit 2)
+            self._start_backend(c, config)
+            return
+        # a live change (u_min, u_max): validate against the device, then apply
+        safety = self.loop.safety
+        limits = effective_limits(config, self.loop.info)
+        safety.config, safety.limits = config, limits
+        self.get_logger().info(f"voltage limits now [{limits.u_min:g}, {limits.u_max:g}] V")
+
+    def _start_backend(self, c: dict, config: SafetyConfig) -> None:
+        name = c["backend"]
+        if name != "sim" and c["stage"] != "nominal":
+            raise ParameterError("stage", c["stage"],
+                                 f"'nominal' with backend {name!r} (stage is for backend sim)")
+        try:
+            registry.load(name)
+        except registry.UnknownBackend:
+            raise ParameterError("backend", name, "one of " + ", ".join(registry.names())
+                                 + " (built in, or entry points of the group "
+                                 f"{registry.GROUP!r})") from None
+        except BackendError as error:
+            raise BackendRefused(name, str(error)) from None
+        try:
+            backend = registry.create(name, backend_options(c))
+        except ParameterError:
+            raise
+        except BackendError as error:
+            raise BackendRefused(name, str(error)) from None
+        simulated = name == "sim" or getattr(backend, "simulated", False) is True
+        if c["timing"] == "lockstep" and not simulated:
+            backend.shutdown()
+            raise ParameterError("timing", "lockstep", f"realtime with backend {name!r} "
+                                 "(hardware runs on the wall clock; lockstep needs a "
+                                 "simulated backend)")
+        loop = HardwareLoop(
+            backend, config,
+            LoopConfig(rate_hz=c["rate_hz"], realtime=not self.lockstep,
+                       recovery_backoff_s=c["recovery_backoff_s"],
+                       recovery_backoff_max_s=max(c["recovery_backoff_max_s"],
+                                                  c["recovery_backoff_s"]),
+                       close_ramp_max_s=CLOSE_RAMP_MAX_S),
+            name=name, log=self._log, on_transition=self._on_transition)
+        try:
+            info = loop.configure()  # shuts the backend down if it raises
+        except BackendError as error:
+            raise BackendRefused(name, str(error)) from None
+        self.loop = loop
+        limits = loop.safety.limits
+        self.get_logger().info(
+            f"backend {name}: {info.description}; voltage limits [{limits.u_min:g}, "
+            f"{limits.u_max:g}] V = configured [{c['u_min']:g}, {c['u_max']:g}] V ∩ device "
+            f"[{info.u_min:g}, {info.u_max:g}] V; sensor range [{limits.position_min:g}, "
+            f"{limits.position_max:g}] µm; safe voltage {limits.safe_voltage:g} V, slew "
+            f"{config.slew_rate:g} V/s, watchdog {config.watchdog_periods} periods; "
+            + ("position and velocity" if info.measures_velocity else
+               "position only (measured_state velocity empty)"))
+
+    def _activate(self, now: float) -> None:
+        try:
+            self.loop.activate(now)
+        except BackendError as error:
+            self.loop.backend.shutdown()
+            raise BackendRefused(self._guard.config["backend"], str(error)) from None
+
+    def start_realtime(self) -> None:
+        """run_node's rt hook, in the thread that spins the loop: apply the rt.*
+        options asked for; each outcome logged (a refused one as a warning) and shown
+        in /diagnostics."""
+        self.rt_outcomes = apply_rt_options(self, self._guard.config)
+
+    # -- safety ---------------------------------------------------------------------
+    def _log(self, level: str, text: str) -> None:
+        logger = self.get_logger()
+        if level == "error":
+            logger.error(text)
+        elif level == "warning":
+            logger.warning(text, throttle_duration_sec=1.0) \
+                if text.startswith("backend still failing") else logger.warning(text)
+        else:
+            logger.info(text)
+
+    def _on_transition(self, transition) -> None:  # noqa: ARG002 (logged by the loop)
+        if self.diag_pub is not None:
+            self._publish_diagnostics()
+
+    def _now(self) -> float:
+        """The safety layer's time now."""
+        if self.lockstep:
+            return self.t_ns * 1e-9
+        return self._loop_t + min(time.monotonic() - self._last_wall,
+                                  STALL_PERIODS * self.period)
+
+    def _on_estop(self, request, response):  # noqa: ARG002
+        ok, message = self.loop.estop(self._now(), "e-stop requested (~/estop)")
+        response.success, response.message = ok, message
+        self.get_logger().error(f"~/estop: {message}")
+        return response
+
+    def _on_reset(self, request, response):  # noqa: ARG002
+        ok, message = self.loop.reset(self._now())
+        response.success, response.message = ok, message
+        self.get_logger().info(f"~/reset: {message}")
+        return response
 
     # -- commands -------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
+        loop = self.loop
         if len(msg.effort) != 1 or not finite(msg.effort[0]):
             self.rejected += 1
+            if len(msg.effort) == 1:  # counted (rejected) by the safety layer too
+                loop.safety.command(float(msg.effort[0]), self._now())
             self.get_logger().warning("ignoring a malformed command (need one finite effort, V)",
                                       throttle_duration_sec=1.0)
             return
-        u = min(max(float(msg.effort[0]), self.u_min), self.u_max)
         if not self.lockstep:
-            self.u = u
-            self.backend.apply(u)
+            arrival = time.time_ns()
+            loop.command(float(msg.effort[0]), self._now())
+            loop.note_command(stamp_ns(msg.header.stamp), arrival, time.time_ns())
             return
         if stamp_ns(msg.header.stamp) != self.t_ns:
             return  # a duplicate or stale command: lockstep waits for the one for t_k
-        self.u = u
-        self.backend.apply(u)
-        self.backend.advance(self.backend.period)
+        m = loop.step_lockstep(self.t_ns * 1e-9, float(msg.effort[0]), self.period)
         self.t_ns += self.period_ns
         self._last_progress = time.monotonic()
+        if m is not None:
+            self._m = m
         self._publish_sample()
 
     # -- lockstep -------------------------------------------------------------
@@ -149,26 +355,34 @@ class PlantNode(Node):
 
     # -- real time ------------------------------------------------------------
     def _tick(self) -> None:
-        now = time.monotonic()
-        elapsed = now - self._last_wall
+        wall = time.monotonic()
+        elapsed = wall - self._last_wall
+        self._last_wall = wall
+        self._loop_t += min(elapsed, STALL_PERIODS * self.period)
         # After a stall of this process the stage has gone on under the held voltage:
-        # integrate all of it (a hardware backend has nothing to do), and say so (one
+        # a simulation integrates all of it (hardware has nothing to do); say so (one
         # line per stall, not throttled: a stall is rare, and each one is news).
-        self.backend.advance(elapsed)
-        if elapsed > STALL_PERIODS * self.period_ns / 1e9:
+        if elapsed > STALL_PERIODS * self.period:
             self.get_logger().warning(
-                f"plant loop stalled for {elapsed * 1e3:.0f} ms (stage integrated over it "
-                f"with the held {self.u:.6g} V)")
-        self._last_wall = now
-        self._publish_state(self.get_clock().now().to_msg())
+                f"plant loop stalled for {elapsed * 1e3:.0f} ms (the stage held "
+                f"{self.loop.u:.6g} V)")
+        m = self.loop.tick(self._loop_t, elapsed)
+        if m is not None:
+            self._publish_state(self.get_clock().now().to_msg(), m)
 
-    def _publish_state(self, stamp) -> None:
-        x, v = self.backend.read()
+    def _publish_state(self, stamp, m=None) -> None:
+        if m is None:
+            m = self._m
+            if m is None:
+                return
         msg = self._state_msg
         msg.header.stamp = stamp
-        msg.position[0] = to_m(x)
-        msg.velocity[0] = to_m(v)
+        msg.position[0] = to_m(m.position)
+        if self._velocity:
+            msg.velocity[0] = to_m(m.velocity)
         self.state_pub.publish(msg)
+        if not self.lockstep:
+            self.loop.note_published(stamp_ns(stamp))
 
     def _watch_connection(self) -> None:
         connected = self.state_pub.get_subscription_count() > 0 and \
@@ -177,9 +391,71 @@ class PlantNode(Node):
             self.get_logger().info("connected: controller subscribed to measured_state")
         self._connected = connected
 
+    # -- diagnostics ----------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        loop = self.loop
+        if loop is None or loop.safety is None or self.diag_pub is None:
+            return
+        name = self.get_fully_qualified_name()
+        status = loop.safety.status()
+        config = loop.safety.config
+        broken = loop.broken is not None
+        safety = DiagnosticStatus(
+            level=bytes([status.level]) if not broken else ERROR,
+            name=f"{name}: safety",
+            hardware_id=self.joint, message=f"{status.state}: {status.reason}",
+            values=[KeyValue(key=k, value=v) for k, v in status.key_values()] + [
+                KeyValue(key="watchdog_periods", value=str(config.watchdog_periods)),
+                KeyValue(key="watchdog_s", value=f"{config.watchdog_periods * self.period:.6g}"),
+                KeyValue(key="rejected_malformed", value=str(self.rejected))])
+        info = loop.info
+        if broken:
+            message = f"fault: {loop.last_fault}" + ("; on_error running" if loop.recovering
+                                                     else "")
+        elif loop.ramping_in:
+            message = f"{info.name}: ramping from the device's voltage to the safe voltage"
+        else:
+            message = f"{info.name}: {info.description}"
+        latency = [KeyValue(key=k, value=(str(v) if k == "latency_samples" else f"{v:.6g}"))
+                   for k, v in (loop.take_latency().items() if not self.lockstep else ())]
+        rt = [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else "REFUSED: ")
+                       + f"{o.requested} ({o.detail})") for o in self.rt_outcomes]
+        safe_after = loop.safe_after_periods
+        backend = DiagnosticStatus(
+            level=ERROR if broken else OK, name=f"{name}: backend",
+            hardware_id=self.joint, message=message,
+            values=[KeyValue(key=k, value=v) for k, v in (
+                ("backend", info.name), ("description", info.description),
+                ("device_u_min_V", f"{info.u_min:.6g}"), ("device_u_max_V", f"{info.u_max:.6g}"),
+                ("position_min_um", f"{info.position_min:.6g}"),
+                ("position_max_um", f"{info.position_max:.6g}"),
+                ("max_rate_hz", f"{info.max_rate_hz:.6g}"),
+                ("measures_velocity", str(bool(info.measures_velocity)).lower()),
+                ("fault", loop.last_fault if broken else ""),
+                ("last_fault", loop.last_fault), ("recoveries", str(loop.recoveries)),
+                ("safe_after_periods", "" if safe_after is None else str(safe_after)),
+                ("u_written_V", f"{loop.u:.6g}"))] + latency + rt)
+        array = DiagnosticArray(status=[safety, backend])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    # -- exit -----------------------------------------------------------------
     def close(self) -> None:
-        x, _ = self.backend.read() if self.backend else (float("nan"), 0.0)
-        self.get_logger().info(f"stopping at x = {x:.6g} µm, u = {self.u:.6g} V")
+        """Ramp to the safe voltage at the slew limit (at most CLOSE_RAMP_MAX_S), then
+        deactivate and shut the backend down: the stage holds the safe voltage before
+        the process ends (SIGINT, SIGTERM, an exception)."""
+        loop = self.loop
+        if loop is None:
+            return
+        ramp = loop.stop(self._now())
+        backend = loop.backend
+        held = getattr(backend, "u", loop.u)
+        try:
+            x = backend.true_state()[0] if hasattr(backend, "true_state") else math.nan
+        except Exception:  # noqa: BLE001
+            x = math.nan
+        self.get_logger().info(f"stopping at x = {x:.6g} µm, u = {held:.6g} V (safe "
+                               f"voltage applied after a ramp of {ramp} period(s))")
 
 
 def main(args=None) -> None:

@@ -44,8 +44,11 @@ def _find_topic(bag: Bag, name: str, namespace: str | None) -> str:
     return matches[0]
 
 
-def _stamped(bag: Bag, topic: str, fields: tuple[str, ...]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Unique header stamps (ns, sorted) and the first element of each field there."""
+def _stamped(bag: Bag, topic: str, fields: tuple[str, ...], *,
+             optional: tuple[str, ...] = ()) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Unique header stamps (ns, sorted) and the first element of each field there;
+    a field in ``optional`` that the messages leave empty reads as NaN (the velocity
+    of a position-only plant's measured_state)."""
     columns = bag.columns(topic)
     if not columns:
         raise BagError(f"{bag.path}: topic {topic} has no messages")
@@ -55,6 +58,9 @@ def _stamped(bag: Bag, topic: str, fields: tuple[str, ...]) -> tuple[np.ndarray,
     for name in fields:
         column = columns.get(name)
         if column is None or column.ndim != 2 or column.shape[1] < 1:
+            if name in optional:
+                values.append(np.full(stamps.size, np.nan))
+                continue
             raise BagError(f"{bag.path}: {topic} messages have no {name}[0]")
         values.append(column[:, 0].astype(float))
     order = np.argsort(stamps, kind="stable")
@@ -159,15 +165,26 @@ def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRu
     command_topic = _find_topic(bag, "command", namespace)
     state_topic = _find_topic(bag, "measured_state", namespace)
     t_ns, (u,) = _stamped(bag, command_topic, ("effort",))
-    state_ns, state = _stamped(bag, state_topic, ("position", "velocity"))
-    x, v = (value * UM_PER_M for value in _align(t_ns, state_ns, state))
+    state_ns, state = _stamped(bag, state_topic, ("position", "velocity"),
+                               optional=("velocity",))
     s = None
     try:
         law_topic = _find_topic(bag, "controller_state", namespace)
     except MissingTopicError:
         law_topic = None
+    law_ns = None
     if law_topic is not None:
         law_ns, law = _stamped(bag, law_topic, ("position", "velocity", "effort"))
+    # real time: the controller may command (its safe output) before the first
+    # measurement or law state is recorded; those commands belong to no sample
+    first = max(state_ns[0], law_ns[0] if law_ns is not None else state_ns[0])
+    if t_ns[0] < first:
+        keep = t_ns >= first
+        if not np.any(keep):
+            raise BagError(f"{bag.path}: every command precedes the first measurement")
+        t_ns, u = t_ns[keep], u[keep]
+    x, v = (value * UM_PER_M for value in _align(t_ns, state_ns, state))
+    if law_ns is not None:
         xd, xd_dot, s = _align(t_ns, law_ns, law)
         xd, xd_dot, s = xd * UM_PER_M, xd_dot * UM_PER_M, s * UM_PER_M
     else:

@@ -2,6 +2,8 @@
 
     simulate [--preset thesis] [--compare finite_time] [--rate-hz 10000]
              [--out-dir DIR] [--format text|markdown] [--check]
+    simulate --law robust_ntsmc|pid_ff|irc_pi|sign_smc [--stage nominal|realistic|PATH]
+             [--rate-hz 10000|1000] [--params FILE] [--out-dir DIR] [--check]
 
 Runs the step experiment (14 amplitudes) and the complex experiment with the
 continuous-time law and with the sampled-data law at ``--rate-hz``, prints each
@@ -10,6 +12,21 @@ table beside the published values with the differences, compares the preset with
 ``results.json`` and ``steps.csv`` to ``--out-dir``. ``--check`` exits 1 when a
 reproduction tolerance of issue 2 is missed. Progress goes to stderr: a bar on a
 terminal, a line every 5 s otherwise (see :mod:`pea_stage.progress`).
+
+With ``--law`` (a law that estimates the velocity from the measured position), the
+law runs through :func:`~pea_stage.core.closed_loop.simulate_position_feedback` on
+``--stage``: ``nominal`` is the published model with an exact position measurement
+(:class:`~pea_stage.core.closed_loop.MeasuredStage` around ``SimulatedStage``), any
+other name or path a stage preset of config/stages (sensor chain, drive, hysteresis,
+…), both with the published disturbance p as the plant node has. The law is built by
+the controller node's own builder from a controller params file (default
+``config/controller/<law>_<10khz|1khz>.yaml``), so the figures are the node's. Cases:
+the published complex signal from x(0) = 5 µm, x'(0) = −2 µm/s (RMSE and max error
+in % of 38 µm p-p after ``--transient`` s, chattering: total variation of u per
+second and the fraction of u's energy above 100 Hz) and steps of 1, 10 and 100 µm
+from rest (settling to ±2 %, overshoot), as in pea_stage.core.tuning; stable as
+defined there. ``--check`` then exits 1 if a case is unstable. The published
+reproduction (no ``--law``) needs a measured velocity: it runs on ``nominal`` only.
 """
 
 from __future__ import annotations
@@ -36,7 +53,16 @@ from ..core.experiments import (
     step_row,
 )
 from ..analysis.tables import Table
-from ..core.model import TrigDisturbance
+from ..core.closed_loop import MeasuredStage
+from ..core.errors import ParameterError
+from ..core.model import SimulatedStage, StageModel, TrigDisturbance
+from ..core.reference import published_complex
+from ..core.tuning import step_case, tracking_case
+from ..nodes.laws import POSITION_ONLY_LAWS, build_law
+from ..params import check_all, defaults
+from ..presets import _search_dirs, node_parameters
+from ..stages import StageError, load_stage
+from .controller_params import SOURCE_CONFIG, file_name
 from ..core.reference import PUBLISHED_STEPS_UM
 from ..presets import PresetError, preset_gains
 from ..progress import Progress
@@ -203,6 +229,155 @@ def write_results(out_dir: Path, document: dict, step_rows: dict[str, list[StepR
                                  r.final_abs_error])
 
 
+# -- position-only laws on a stage (--law) -----------------------------------------
+
+NOMINAL_STAGE = "nominal"
+COMPLEX_X0_UM, COMPLEX_V0_UM_S = 5.0, -2.0
+PEAK_TO_PEAK_UM = 38.0  # the published complex signal's p-p, as in issue 7
+LAW_STEPS_UM = (1.0, 10.0, 100.0)
+
+
+def law_step_duration(rate_hz: float) -> float:
+    """Length of a step run: the 10 kHz laws settle in ms, the 1 kHz ones in 0.1–1 s."""
+    return 0.3 if rate_hz >= 5_000.0 else 1.5
+
+
+def controller_params_path(law: str, rate_hz: float) -> Path:
+    """config/controller/<law>_<10khz|1khz>.yaml (source checkout first)."""
+    if rate_hz not in (10_000.0, 1_000.0):
+        raise PresetError(f"no committed params file for {law} at {rate_hz:g} Hz (there are "
+                          "10000 and 1000 Hz): give --params FILE")
+    name = file_name(law, rate_hz)
+    dirs = [SOURCE_CONFIG, *_search_dirs()]
+    for directory in dirs:
+        if (directory / "controller" / name).is_file():
+            return directory / "controller" / name
+    raise PresetError(f"controller params file {name} not found in "
+                      + ", ".join(str(d / "controller") for d in dirs))
+
+
+def law_config(law: str, rate_hz: float, params: Path | None) -> dict:
+    """The controller's full configuration from a params file, checked and built once."""
+    path = params if params is not None else controller_params_path(law, rate_hz)
+    if not Path(path).is_file():
+        raise PresetError(f"controller params file {str(path)!r} not found")
+    try:
+        values = check_all("controller", node_parameters(Path(path), "controller"))
+    except ParameterError as error:
+        raise PresetError(f"{path}: {error}") from None
+    config = defaults("controller") | values
+    for name, wanted in (("law", law), ("rate_hz", rate_hz)):
+        if config[name] != wanted:
+            raise PresetError(f"{path}: {name} = {config[name]!r}, expected {wanted!r} "
+                              f"(--{name.replace('_', '-')})")
+    try:
+        build_law(config)
+    except ParameterError as error:
+        raise PresetError(f"{path}: {error}") from None
+    return config
+
+
+def make_stage(stage: str, rate_hz: float):
+    """``nominal``: MeasuredStage(SimulatedStage); else the stage preset, built."""
+    period = 1.0 / rate_hz
+    if stage == NOMINAL_STAGE:
+        return MeasuredStage(SimulatedStage(StageModel(), period=period))
+    return load_stage(stage).build(StageModel(), period=period)
+
+
+def _law_job(args) -> dict:
+    config, stage, case, *run = args
+    rate = config["rate_hz"]
+    period = 1.0 / rate
+    law = build_law(config)
+    plant = make_stage(stage, rate)
+    row = {"law": config["law"], "stage": stage, "reference": case, "rate_hz": rate,
+           "rmse_pct": math.nan, "max_pct": math.nan, "settling_s": math.nan,
+           "overshoot_pct": math.nan, "tv_u_per_s": math.nan, "hf_fraction": math.nan}
+    if case.startswith("complex"):
+        duration, transient = run
+        result = tracking_case(law, plant, published_complex(duration), period=period,
+                               x0=COMPLEX_X0_UM, v0=COMPLEX_V0_UM_S, t_start=transient,
+                               peak_to_peak=PEAK_TO_PEAK_UM)
+        row.update(rmse_pct=result.rmse_pct, max_pct=result.max_pct,
+                   tv_u_per_s=result.tv_u_per_s, hf_fraction=result.hf_fraction)
+    else:
+        amplitude = float(case.split("_")[1].removesuffix("um"))
+        result = step_case(law, plant, amplitude=amplitude, period=period,
+                           duration=law_step_duration(rate))
+        row.update(settling_s=result.settling_s, overshoot_pct=result.overshoot_pct,
+                   tv_u_per_s=result.tv_u_per_s, hf_fraction=result.hf_fraction)
+    row["stable"] = bool(result.stable)
+    return row
+
+
+def run_law(config: dict, stage: str, jobs: int, duration: float, transient: float) -> list[dict]:
+    rate = config["rate_hz"]
+    tasks = [(config, stage, "complex", duration, transient)] + \
+        [(config, stage, f"step_{a:g}um") for a in LAW_STEPS_UM]
+    sizes = [int(round(duration * rate)) + 1] + \
+        [int(round(law_step_duration(rate) * rate)) + 1] * len(LAW_STEPS_UM)
+    with ProcessPoolExecutor(max_workers=jobs) as pool, \
+            Progress("simulate", sum(sizes), unit="samples") as progress:
+        futures = {pool.submit(_law_job, task): i for i, task in enumerate(tasks)}
+        rows: list[dict | None] = [None] * len(tasks)
+        for future in as_completed(futures):
+            i = futures[future]
+            rows[i] = future.result()
+            progress.update(sizes[i])
+    return rows
+
+
+def law_table(rows: list[dict], title: str) -> Table:
+    table = Table(title, ["case", "RMSE % p-p", "max % p-p", "settling s", "overshoot %",
+                          "TV u V/s", "u energy >100 Hz", "stable"])
+
+    def cell(value, pattern):
+        return "-" if value is None or (isinstance(value, float) and math.isnan(value)) \
+            else pattern.format(value)
+    for r in rows:
+        table.add([r["reference"], cell(r["rmse_pct"], "{:.4f}"), cell(r["max_pct"], "{:.4f}"),
+                   cell(r["settling_s"], "{:.4f}"), cell(r["overshoot_pct"], "{:.3f}"),
+                   cell(r["tv_u_per_s"], "{:.4g}"), cell(r["hf_fraction"], "{:.3g}"),
+                   "yes" if r["stable"] else "NO"])
+    return table
+
+
+def main_law(args) -> int:
+    try:
+        config = law_config(args.law, args.rate_hz, args.params)
+        make_stage(args.stage, args.rate_hz)  # a bad stage name or file: refused here
+    except (PresetError, StageError) as error:
+        print(f"simulate: {error}", file=sys.stderr)
+        return 2
+    if not (args.duration > args.transient >= 0.0):
+        print(f"simulate: --duration {args.duration:g} must exceed --transient "
+              f"{args.transient:g} >= 0", file=sys.stderr)
+        return 2
+    started = time.monotonic()
+    rows = run_law(config, args.stage, args.jobs, args.duration, args.transient)
+    wall = time.monotonic() - started
+    render = (lambda t: t.markdown()) if args.format == "markdown" else (lambda t: t.text())
+    print(render(law_table(rows, (
+        f"{args.law} at {args.rate_hz:g} Hz on stage {args.stage}, position only "
+        f"(complex signal {args.duration:g} s from x(0) = 5 µm, x'(0) = -2 µm/s, errors "
+        f"after {args.transient:g} s in % of {PEAK_TO_PEAK_UM:g} µm; steps from rest, "
+        f"{law_step_duration(args.rate_hz):g} s, ±2 %)"))))
+    print(f"{len(rows)} runs in {wall:.1f} s wall time")
+    if args.out_dir is not None:
+        args.out_dir.mkdir(parents=True, exist_ok=True)
+        document = {"law": args.law, "stage": args.stage, "rate_hz": args.rate_hz,
+                    "controller": config, "rows": rows}
+        (args.out_dir / "results.json").write_text(json.dumps(document, indent=2,
+                                                               allow_nan=True))
+        print(f"results: {args.out_dir / 'results.json'}")
+    unstable = [r["reference"] for r in rows if not r["stable"]]
+    if unstable:
+        print("unstable: " + ", ".join(unstable), file=sys.stderr)
+        return 1 if args.check else 0
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", default="thesis", help="preset name or YAML path")
@@ -214,8 +389,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--format", choices=("text", "markdown"), default="text")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--check", action="store_true",
-                        help="exit 1 if a reproduction tolerance is missed")
+                        help="exit 1 if a reproduction tolerance is missed (with --law: if "
+                             "a case is unstable)")
+    parser.add_argument("--law", choices=POSITION_ONLY_LAWS, default=None,
+                        help="run this position-only law on --stage instead of the "
+                             "published reproduction")
+    parser.add_argument("--stage", default=NOMINAL_STAGE,
+                        help="nominal (default), a stage preset name (realistic, …) or a "
+                             "stage YAML path")
+    parser.add_argument("--params", type=Path, default=None,
+                        help="with --law: controller params file (default "
+                             "config/controller/<law>_<10khz|1khz>.yaml)")
+    parser.add_argument("--duration", type=float, default=COMPLEX_DURATION_S,
+                        help="with --law: length of the complex-signal run, s")
+    parser.add_argument("--transient", type=float, default=0.2,
+                        help="with --law: errors from this time on, s")
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        print("simulate: --jobs must be >= 1", file=sys.stderr)
+        return 2
+    if args.law is not None:
+        return main_law(args)
+    if args.stage != NOMINAL_STAGE:
+        print(f"simulate: the published reproduction (--preset {args.preset}, law ntsmc) "
+              f"needs a measured velocity; stage {args.stage} measures position only: give "
+              f"--law {', '.join(POSITION_ONLY_LAWS[:-1])} or {POSITION_ONLY_LAWS[-1]}",
+              file=sys.stderr)
+        return 2
     try:
         gains = preset_gains(args.preset)
         compare_gains = preset_gains(args.compare)

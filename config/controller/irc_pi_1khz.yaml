@@ -1,0 +1,17 @@
+# Controller parameters: law irc_pi at 1000 Hz, from the measured position alone.
+# Gains: config/baselines/irc_pi_1000hz.yaml (scripts/tune_baselines.py).
+# Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).
+# Use: controller --ros-args --params-file config/controller/irc_pi_1khz.yaml
+# Written by python -m pea_stage.tools.controller_params: do not edit.
+/**/controller:
+  ros__parameters:
+    law: irc_pi
+    rate_hz: 1000.0
+    u_min: -4.0
+    u_max: 20.0
+    slew_rate: 10000.0
+    irc_pi:
+      irc_gain: 3.01251
+      feedthrough: 40.4899
+      kp: 2.69195
+      ki: 210.087

@@ -1,0 +1,25 @@
+# Controller parameters: law robust_ntsmc at 1000 Hz, from the measured position alone.
+# Gains: config/robust/robust_ntsmc_1000hz.yaml (scripts/tune_baselines.py) over pea_stage.core.robust_ntsmc.ROBUST_1KHZ.
+# Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).
+# Use: controller --ros-args --params-file config/controller/robust_ntsmc_1khz.yaml
+# Written by python -m pea_stage.tools.controller_params: do not edit.
+/**/controller:
+  ros__parameters:
+    law: robust_ntsmc
+    rate_hz: 1000.0
+    u_min: -4.0
+    u_max: 20.0
+    slew_rate: 10000.0
+    robust:
+      control_bandwidth_hz: 122.291
+      damping: 0.91056
+      exponent_n: 0.605821
+      error_scale_um: 0.939047
+      observer_bandwidth_hz: 15.3055
+      extended_states: 2
+      k1: 0.0
+      k2: 0.0
+      rho3: 8.0
+      eta2: 0.2
+      b0_scale: 0.920906
+      discretisation: quasi_static

@@ -1,0 +1,570 @@
+"""The plant's hardware loop, without ROS: a backend's life cycle around read()/write(),
+the safety layer in between, fault recovery with back-off, the ramp to the safe
+voltage on stop, and latency statistics.
+
+ros2_control's pattern: the loop owns the backend (:mod:`.base`) and drives it through
+``configure`` → ``activate`` → ``read``/``write`` every period → ``deactivate`` →
+``shutdown``, with ``on_error`` after a fault. Every voltage the backend gets has
+passed the :class:`~.safety.SafetyLayer`, or is a step of the loop's own ramp from the
+device's present voltage to the safe voltage (after a reconnection), which keeps to
+the same slew limit and voltage limits. The plant node only wires topics, services,
+diagnostics and timers onto it; tests drive it directly with any backend.
+
+Two ways to run it:
+
+* real time (``LoopConfig.realtime``): :meth:`HardwareLoop.tick` once a period reads
+  the backend, runs the safety layer and writes the voltage; :meth:`HardwareLoop.command`
+  applies a command when it arrives.
+* lockstep (a simulation): :meth:`HardwareLoop.step_lockstep` applies the command for
+  ``t_k``, advances one period and reads the measurement of ``t_{k+1}``.
+
+After a backend fault (a :class:`~.errors.BackendError` from read, write or
+activate):
+
+1. the safety layer goes to ``fault`` and its output ramps to the safe voltage; a
+   backend with ``emergency_write(u) -> bool`` (pi_gcs: ``SVA`` sent without waiting
+   for any reply, which works while replies are late or garbled, or the device
+   reports an error code) gets that ramp at once, one step a period, so the stage
+   reaches the safe voltage within ``ramp_periods`` periods of the detection
+   (:attr:`HardwareLoop.safe_after_periods`);
+2. ``on_error`` is tried, the first time at once (after the ramp), then after
+   ``recovery_backoff_s`` doubling up to ``recovery_backoff_max_s``. In real time it
+   runs in a worker thread (``threaded_recovery``), so the node's thread keeps
+   answering its services and publishing diagnostics while a reconnection blocks (up
+   to seconds against an unreachable host); the loop does not touch the backend
+   meanwhile;
+3. on success the backend is activated again. A backend with
+   ``activate_from_present() -> float`` (pi_gcs: servo off, then ``VOL?``) reports
+   the voltage the device holds, and the loop ramps from there to the safe voltage
+   at the slew limit before the safety layer takes over (a dropped link could not
+   take the ramp of step 1: nothing jumps when it comes back); others start at the
+   safe voltage (their ``activate``).
+
+Pure Python (no rclpy). Times: ``now`` in s on the caller's clock (the safety layer's
+time); back-off and worker waits on ``clock`` (monotonic wall time). Units: V, µm, s.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..core.errors import ParameterError
+from .base import BackendInfo, Measurement
+from .errors import BackendError, BackendFault
+from .safety import SafetyConfig, SafetyLayer, State, Transition
+
+LATENCY_WINDOW = 100_000  # latency samples kept between two take_latency() calls
+Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the loop runs (the safety layer has its own :class:`~.safety.SafetyConfig`).
+
+    rate_hz: the loop rate. realtime: wall-clock loop (else lockstep simulation).
+    recovery_backoff_s, recovery_backoff_max_s: on_error retries (s, wall).
+    threaded_recovery: real time: on_error in a worker thread (lockstep: always inline).
+    close_ramp_max_s: on stop, the longest ramp to the safe voltage before deactivate.
+    join_timeout_s: on stop, the longest wait for an on_error still running.
+    """
+
+    rate_hz: float
+    realtime: bool = True
+    recovery_backoff_s: float = 0.1
+    recovery_backoff_max_s: float = 5.0
+    threaded_recovery: bool = True
+    close_ramp_max_s: float = 1.5
+    join_timeout_s: float = 15.0
+
+    def __post_init__(self) -> None:
+        for name, low in (("rate_hz", 0.0), ("recovery_backoff_s", -1.0),
+                          ("recovery_backoff_max_s", -1.0), ("close_ramp_max_s", -1.0),
+                          ("join_timeout_s", -1.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value) or value <= low or (low < 0 and value < 0):
+                raise ParameterError(name, value, "a finite number > 0" if low == 0
+                                     else "a finite number >= 0")
+        if self.recovery_backoff_max_s < self.recovery_backoff_s:
+            raise ParameterError("recovery_backoff_max_s", self.recovery_backoff_max_s,
+                                 f">= recovery_backoff_s = {self.recovery_backoff_s:g} s")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+def _percentiles(x: np.ndarray) -> tuple[float, float, float]:
+    return float(np.percentile(x, 50)), float(np.percentile(x, 99)), float(x.max())
+
+
+class _Worker(threading.Thread):
+    """One on_error call off the loop's thread."""
+
+    def __init__(self, backend, error: Exception) -> None:
+        super().__init__(name="plant.on_error", daemon=True)
+        self._backend, self._error = backend, error
+        self.ok = False
+        self.failure: Exception | None = None
+
+    def run(self) -> None:
+        try:
+            self.ok = bool(self._backend.on_error(self._error))
+        except Exception as failure:  # noqa: BLE001 - reported by the loop
+            self.failure = failure
+
+
+class HardwareLoop:
+    """One backend behind one safety layer (see the module's text).
+
+    ``backend``: a configured-to-be :class:`~.base.StageBackend`; ``safety_config``:
+    the configured limits (intersected with the device's at :meth:`configure`);
+    ``log(level, text)``: where the loop reports (e.g. a ROS logger);
+    ``on_transition``: every safety state change (after it is logged).
+    """
+
+    def __init__(self, backend, safety_config: SafetyConfig, config: LoopConfig, *,
+                 name: str = "backend", log: Log | None = None,
+                 on_transition: Callable[[Transition], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not isinstance(config, LoopConfig):
+            raise ParameterError("config", config, "a LoopConfig")
+        if not isinstance(safety_config, SafetyConfig):
+            raise ParameterError("safety_config", safety_config, "a SafetyConfig")
+        self.backend = backend
+        self.name = name
+        self.config = config
+        self.period = config.period
+        self._safety_config = safety_config
+        self._log = log or (lambda level, text: None)
+        self._on_transition = on_transition
+        self._clock = clock
+        self.info: BackendInfo | None = None
+        self.safety: SafetyLayer | None = None
+        self.active = False
+        self.u: float | None = None         # the last voltage the backend took (V)
+        self.measurement: Measurement | None = None  # the last reading
+        self.measurement_ok = True
+        self.broken: Exception | None = None  # a backend fault not recovered yet
+        self.last_fault = ""
+        self.recoveries = 0
+        self.safe_after_periods: int | None = None  # the last fault's ramp, periods
+        self.ramp_in_periods: int | None = None     # the last ramp from VOL?, periods
+        self._backoff = config.recovery_backoff_s
+        self._next_try = 0.0
+        self._worker: _Worker | None = None
+        self._sent: float | None = None  # the last voltage handed to the backend (V),
+        self._sent_t: float | None = None  # taken or not (a failed write may have
+        #                                    reached the device), and its time
+        self._blind = False          # emergency ramp in progress after a fault
+        self._blind_periods = 0
+        self._fault_t = 0.0
+        self._ramp_in: float | None = None  # ramping from the device's present voltage
+        self._ramp_in_count = 0
+        self._ramp_in_reason = ""
+        self._recovered_from = ""
+        self._published: deque[int] = deque(maxlen=256)   # measurement stamps, ns
+        self._latency: deque[tuple[int, int]] = deque(maxlen=LATENCY_WINDOW)
+
+    # -- life cycle ----------------------------------------------------------------
+    def configure(self) -> BackendInfo:
+        """``backend.configure()`` and the safety layer on its limits. Raises the
+        backend's BackendError, or ParameterError (a rate above the backend's, limits
+        that do not overlap the device's); the backend is shut down then."""
+        try:
+            info = self.backend.configure()
+            if self.config.realtime and \
+                    self.config.rate_hz > info.max_rate_hz * (1 + 1e-9):
+                raise ParameterError("rate_hz", self.config.rate_hz,
+                                     f"<= {info.max_rate_hz:g} Hz, the fastest loop of "
+                                     f"backend {self.name!r} (its max_rate_hz)")
+            self.safety = SafetyLayer(self._safety_config, info,
+                                      on_transition=self._transition)
+        except BaseException:
+            self.backend.shutdown()
+            raise
+        self.info = info
+        self.u = self.safety.limits.safe_voltage
+        return info
+
+    def activate(self, now: float) -> None:
+        """Activate the backend; the safety layer takes over at the safe voltage. A
+        backend that reports its present voltage (``activate_from_present``) is first
+        ramped from there to the safe voltage by :meth:`tick` (commands are ignored
+        meanwhile). Raises BackendError (the caller shuts down)."""
+        if self.safety is None:
+            raise BackendError(f"{self.name}: activate before configure")
+        present = self._activate_backend()
+        self.active = True
+        if present is not None and present != self.safety.limits.safe_voltage:
+            self._start_ramp_in(present, "activation")
+            return
+        self.u = self._sent = self.safety.limits.safe_voltage
+        self._sent_t = now
+        self.safety.activate(now)
+
+    def _activate_backend(self) -> float | None:
+        """activate(), or activate_from_present() (the device's voltage, V)."""
+        from_present = getattr(self.backend, "activate_from_present", None)
+        if from_present is None:
+            self.backend.activate()
+            return None
+        present = float(from_present())
+        return present if math.isfinite(present) else None
+
+    def stop(self, now: float, *, sleep: bool | None = None) -> int:
+        """Ramp to the safe voltage at the slew limit (at most close_ramp_max_s; real
+        time: one step a period of wall time), then deactivate and shut the backend
+        down; safe to call in any state. Returns the ramp's length in periods. An
+        on_error still running is waited for (at most join_timeout_s): the backend is
+        not thread-safe; if it recovered, the backend is activated and ramped from its
+        voltage first. An emergency ramp after a fault, or a ramp from the device's
+        voltage, in progress is finished first. Where no ramp can be sent (the link is
+        down), the backend's own deactivate/shutdown applies the safe voltage if it
+        can (at once)."""
+        backend, safety = self.backend, self.safety
+        sleep = self.config.realtime if sleep is None else sleep
+        ramp = 0
+        worker = self._worker
+        if worker is not None:
+            worker.join(self.config.join_timeout_s)
+            if worker.is_alive():
+                self._log("error", f"{self.name}: on_error still running after "
+                          f"{self.config.join_timeout_s:g} s; shutting down without "
+                          "deactivate")
+                self.active = False
+                return 0
+            self._recovered(now)  # recovered: activated, maybe a ramp from its voltage
+        try:
+            limit = max(1, int(self.config.close_ramp_max_s / self.period))
+            while self._blind and self.broken is not None and ramp < limit:
+                now += self.period  # a fault's emergency ramp: finish it first
+                if sleep:
+                    time.sleep(self.period)
+                self._blind_step(now)
+                ramp += 1
+            while self._ramp_in is not None and ramp < limit and self.broken is None:
+                now += self.period  # a ramp from the device's voltage: finish it first
+                if sleep:
+                    time.sleep(self.period)
+                self._ramp_in_step(now)
+                ramp += 1
+            if safety is not None and self.active and self.broken is None:
+                safety.deactivate(now, "node stopping")
+                while not safety.at_safe and ramp < limit and self.broken is None:
+                    now += self.period
+                    if sleep:
+                        time.sleep(self.period)
+                    self._write(safety.output(now), now)
+                    backend.advance(self.period)
+                    ramp += 1
+            self.active = False
+            if safety is not None:
+                backend.deactivate()
+                self.u = safety.limits.safe_voltage
+        except Exception as error:  # noqa: BLE001 - the shutdown below must still run
+            self._log("error", f"deactivating the backend: {type(error).__name__}: {error}")
+        finally:
+            self.active = False
+            try:
+                backend.shutdown()
+            except Exception as error:  # noqa: BLE001
+                self._log("error", f"backend shutdown: {type(error).__name__}: {error}")
+        return ramp
+
+    # -- the loop --------------------------------------------------------------------
+    def command(self, u, now: float) -> bool:
+        """A command from the controller; real time: written at once when accepted."""
+        accepted = self.safety.command(u, now)
+        if accepted and self.config.realtime:
+            self._write(self.safety.output(now), now)
+        return accepted
+
+    def tick(self, now: float, dt: float) -> Measurement | None:
+        """One real-time period: ``dt`` s (wall) since the last one, ``now`` the safety
+        layer's time. Returns the measurement to publish, or None (a fault, a
+        recovery or a ramp in progress)."""
+        if self._worker is not None:
+            if self._worker.is_alive():
+                self.safety.output(now)  # the layer's timers and ramp go on
+                return None
+            self._recovered(now)
+        if self._ramp_in is not None:
+            self._ramp_in_step(now)
+            return None
+        if self.broken is not None:
+            if self._blind:
+                self._write(self.safety.output(now), now)
+            else:
+                self._recover(now)
+                if self.broken is not None or self._worker is not None:
+                    self.safety.output(now)
+                return None
+            return None
+        self.backend.advance(dt)
+        m = self._measure(now)
+        self._write(self.safety.output(now), now)
+        return m
+
+    def step_lockstep(self, now: float, u: float, period: float) -> Measurement | None:
+        """Lockstep: the command ``u`` for time ``now`` applied, one period simulated,
+        the measurement at ``now + period`` read (None if the backend failed). A
+        simulation recovers at once (on_error inline, no back-off)."""
+        if self.broken is not None:
+            self._next_try = 0.0
+            self._recover(now)
+        self.safety.command(u, now)
+        self._write(self.safety.output(now), now)
+        self.backend.advance(period)
+        return self._measure(now + period)
+
+    def read(self, now: float) -> Measurement | None:
+        """Read the backend and check the reading; None if the backend failed."""
+        return self._measure(now)
+
+    def _measure(self, now: float) -> Measurement | None:
+        if self.broken is not None:
+            return None
+        try:
+            m = self.backend.read()
+        except BackendError as error:
+            self._failed(error, now)
+            return None
+        self.measurement_ok = self.safety.measurement(m, now)
+        self.measurement = m
+        return m
+
+    def _write(self, u: float, now: float) -> None:
+        if self._worker is not None:
+            return  # on_error owns the backend
+        if self.broken is not None:
+            self._blind_step(now)
+            return
+        if u == self.u:
+            return
+        self._sent, self._sent_t = u, now
+        try:
+            self.backend.write(u)
+        except BackendError as error:
+            self._failed(error, now)
+            return
+        self.u = u
+
+    def _toward_safe(self, now: float) -> float:
+        """The next voltage of a ramp from the last one sent to the safe voltage: at
+        most slew_rate × min(Δt, period) from it, within the limits."""
+        limits = self.safety.limits
+        safe, u = limits.safe_voltage, self._sent
+        dt = self.period if self._sent_t is None else min(max(now - self._sent_t, 0.0),
+                                                          self.period)
+        step = self.safety.config.slew_rate * dt
+        u = safe if abs(safe - u) <= step * (1 + 1e-12) else (u + step if safe > u
+                                                                else u - step)
+        return min(max(u, limits.u_min), limits.u_max)
+
+    # -- faults ----------------------------------------------------------------------
+    def _failed(self, error: Exception, now: float) -> None:
+        text = str(error) or type(error).__name__
+        if not isinstance(error, BackendFault):  # a life-cycle error: a bug somewhere
+            text = f"{type(error).__name__}: {text}"
+        self.broken, self.last_fault = error, text
+        self._backoff = self.config.recovery_backoff_s
+        self._next_try = self._clock()  # the first try at once (after the ramp)
+        self._ramp_in = None
+        self._log("error", f"backend fault: {text}; recovering (on_error, back-off from "
+                  f"{self._backoff:g} s)")
+        self.safety.fault(f"backend fault: {text}", now)
+        self._blind = self.active and hasattr(self.backend, "emergency_write") and \
+            self._sent is not None and self._sent != self.safety.limits.safe_voltage
+        self._fault_t = now
+        self.safe_after_periods = None if self._blind else 0
+
+    def _blind_step(self, now: float) -> None:
+        """After a fault: one step of the ramp to the safe voltage from the last
+        voltage sent, at the slew limit, sent without waiting for a reply (the
+        backend's emergency_write)."""
+        if not self._blind:
+            return
+        u = self._toward_safe(now)
+        if u == self._sent and u != self.safety.limits.safe_voltage:
+            return  # no step due (e.g. a second call at the same time)
+        try:
+            sent = bool(self.backend.emergency_write(u))
+        except Exception:  # noqa: BLE001 - the link is gone: recovery will ramp
+            sent = False
+        if not sent:
+            self._blind = False
+            self._log("warning", f"{self.name}: the safe-voltage ramp could not be sent "
+                      f"(the device holds about {self._sent:.6g} V); ramping from the "
+                      "device's voltage after the recovery")
+            return
+        self.u, self._sent, self._sent_t = u, u, now
+        if u == self.safety.limits.safe_voltage:
+            self._blind = False
+            # in periods of the loop's time since the detection
+            self.safe_after_periods = self._blind_periods = \
+                max(0, round((now - self._fault_t) / self.period))
+            self._log("warning", f"{self.name}: safe voltage {u:g} V reached "
+                      f"{self._blind_periods} period(s) after detecting the fault "
+                      "(emergency ramp)")
+
+    def _recover(self, now: float) -> None:
+        """One on_error attempt if due (threaded in real time, else inline)."""
+        if self._clock() < self._next_try:
+            return
+        if self.config.realtime and self.config.threaded_recovery:
+            self._worker = _Worker(self.backend, self.broken)
+            self._worker.start()
+            return
+        worker = _Worker(self.backend, self.broken)
+        worker.run()
+        self._worker = worker
+        self._recovered(now)
+
+    def _recovered(self, now: float) -> None:
+        """The worker's outcome: re-activate (and ramp), or back off."""
+        worker, self._worker = self._worker, None
+        error, ok = self.broken, worker.ok
+        present = None
+        if worker.failure is not None:
+            ok, error = False, worker.failure
+            self.last_fault = (str(error) if isinstance(error, BackendError)
+                               else f"{type(error).__name__}: {error}")
+        if ok:
+            try:
+                present = self._activate_backend()
+            except Exception as failure:  # noqa: BLE001 - a plugin's bug must not kill it
+                ok, error = False, failure
+                self.last_fault = (str(failure) if isinstance(failure, BackendError)
+                                   else f"{type(failure).__name__}: {failure}")
+        if not ok:
+            self.broken = error
+            self._next_try = self._clock() + self._backoff
+            self._log("warning", f"backend still failing ({self.last_fault}); next "
+                      f"on_error in {self._backoff:g} s")
+            self._backoff = min(max(2 * self._backoff, 1e-3),
+                                self.config.recovery_backoff_max_s)
+            return
+        self.broken = None
+        self.recoveries += 1  # counted first: the transitions below publish the status
+        self._recovered_from = self.last_fault
+        self.safety.deactivate(now, f"backend recovered from: {self.last_fault}")
+        if present is not None and present != self.safety.limits.safe_voltage:
+            self._start_ramp_in(present, "reconnecting")
+            return
+        self.u = self._sent = self.safety.limits.safe_voltage  # what activate applied
+        self._resume(now)
+
+    def _resume(self, now: float) -> None:
+        was = self._recovered_from
+        self.safety.activate(now)
+        if not was:
+            return
+        self._recovered_from = ""
+        if not self.safety.config.auto_resume:
+            self.safety.fault(f"backend recovered from: {was}; ~/reset to resume", now)
+        self._log("info", f"backend recovered (recovery {self.recoveries}) from: {was}")
+
+    # -- the ramp from the device's voltage ------------------------------------------
+    def _start_ramp_in(self, present: float, reason: str) -> None:
+        self._ramp_in, self._ramp_in_count, self._ramp_in_reason = present, 0, reason
+        self.u = self._sent = present
+        self._log("warning", f"{self.name}: the device holds {present:.6g} V after "
+                  f"{reason}: ramping to the safe voltage "
+                  f"{self.safety.limits.safe_voltage:g} V at "
+                  f"{self.safety.config.slew_rate:g} V/s")
+
+    def _ramp_in_step(self, now: float) -> None:
+        safe = self.safety.limits.safe_voltage
+        u = self._toward_safe(now)
+        self._ramp_in_count += 1
+        self._sent, self._sent_t = u, now
+        try:
+            self.backend.write(u)
+        except BackendError as error:
+            self._ramp_in = None
+            self._failed(error, now)
+            return
+        self._ramp_in = self.u = u
+        if u == safe:
+            self._ramp_in = None
+            self.ramp_in_periods = self._ramp_in_count
+            self._log("info", f"{self.name}: safe voltage {safe:g} V reached "
+                      f"{self._ramp_in_count} period(s) after {self._ramp_in_reason}")
+            self._resume(now)
+
+    @property
+    def ramping_in(self) -> bool:
+        return self._ramp_in is not None
+
+    @property
+    def recovering(self) -> bool:
+        """True while on_error runs in its worker thread."""
+        return self._worker is not None
+
+    # -- services --------------------------------------------------------------------
+    def estop(self, now: float, reason: str = "e-stop requested") -> tuple[bool, str]:
+        return self.safety.estop(now, reason)
+
+    def reset(self, now: float) -> tuple[bool, str]:
+        """The safety layer's reset, refused while the backend fault or a bad
+        measurement persists."""
+        if self.broken is not None or self._ramp_in is not None:
+            return False, f"refused: the backend fault persists: {self.last_fault}"
+        if self.safety.state is State.FAULT and not self.measurement_ok:
+            return False, (f"refused: the fault persists: "
+                           f"{self.safety.status().last_fault}")
+        return self.safety.reset(now)
+
+    def _transition(self, transition: Transition) -> None:
+        text = f"safety: {transition.old} → {transition.new}: {transition.reason}"
+        if transition.new in (State.ESTOP, State.FAULT):
+            self._log("error", text)
+        elif transition.new is State.SAFE:
+            self._log("warning", text)
+        else:
+            self._log("info", text)
+        if self._on_transition is not None:
+            self._on_transition(transition)
+
+    # -- latency ---------------------------------------------------------------------
+    def note_published(self, stamp_ns: int) -> None:
+        """A measurement was published with this stamp (ns)."""
+        self._published.append(stamp_ns)
+
+    def note_command(self, stamp_ns: int, arrival_ns: int, done_ns: int) -> None:
+        """A command stamped ``stamp_ns`` arrived at ``arrival_ns`` and was written by
+        ``done_ns`` (ns, the stamps' clock): its age at arrival, and the time from the
+        measurement it used (the newest published before its stamp) to the write."""
+        published = self._published
+        i = bisect.bisect_right(published, stamp_ns) if published else 0
+        used = published[i - 1] if i else None
+        self._latency.append((arrival_ns - stamp_ns, done_ns - used if used is not None
+                              else -1))
+
+    def take_latency(self) -> dict[str, float]:
+        """p50/p99/max (µs) of the command age and of measurement→write since the last
+        call, and the number of samples; empty if none."""
+        if not self._latency:
+            return {}
+        data = np.array(self._latency, dtype=float) / 1e3
+        self._latency.clear()
+        out: dict[str, float] = {}
+        for column, key in ((0, "command_age_us"), (1, "measurement_to_write_us")):
+            x = data[:, column]
+            x = x[x >= 0]
+            if x.size:
+                out[f"{key}_p50"], out[f"{key}_p99"], out[f"{key}_max"] = _percentiles(x)
+        out["latency_samples"] = len(data)
+        return out
+
+
+__all__ = ["HardwareLoop", "LoopConfig", "LATENCY_WINDOW"]

@@ -1,0 +1,66 @@
+"""The hardware path recorded: plant (backend pi_gcs) ↔ GCS emulator with the controller
+(config/controller/pid_ff_1khz.yaml) and a step, in real time, started by
+scripts/run_experiment.sh with the recorder, as scripts/bench_hardware.py runs it (a
+short run here). The bag opens, holds the position-only measurements, the commands
+and the plant's latency figures; every voltage the emulator received was within its
+limits and the slew limit. No wall-clock speed is asserted."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from nodes_support import ROOT
+from pea_stage.recording.reader import open_bag
+
+RATE_HZ = 500.0
+
+
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_hardware",
+                                                  ROOT / "scripts" / "bench_hardware.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hardware")
+    figures = bench().run_once(RATE_HZ, 1.5, out, rt=False)
+    assert figures["returncode"] == 0, figures["stderr"]
+    return out, figures
+
+
+def test_the_recorded_run_opens_and_holds_the_loop_and_the_plants_figures(run):
+    out, figures = run
+    bag = open_bag(out / "bag")
+    assert {"/measured_state", "/command", "/controller_state", "/diagnostics"} <= \
+        set(bag.topics)
+    states = bag.columns("/measured_state")
+    assert states["position"].shape[0] > 100
+    assert "velocity" not in states or np.size(states["velocity"]) == 0  # position only
+    x = states["position"][:, 0] * 1e6
+    assert abs(np.median(x[-50:]) - 10.0) < 1.0  # the 10 µm step reached
+    latency = figures["latency_us"]
+    assert set(latency) == {"measurement_to_write_us", "command_age_us"}
+    assert all(0 < p50 <= p99 <= top for p50, p99, top in latency.values())
+    assert figures["plant_rate_hz"] > 0 and figures["plant_jitter_us"][1] >= 0
+    assert figures["voltages_received"] > 100
+    assert figures["voltage_violations"] == []
+    text = (out / "plant.log").read_text()
+    assert "backend pi_gcs:" in text and "stopping at" in text
+
+
+def test_metrics_prints_the_step_table_of_the_recorded_run(run):
+    out, _ = run
+    result = subprocess.run([sys.executable, "-m", "pea_stage.tools.metrics",
+                             str(out / "bag")], cwd=ROOT, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "step µm" in result.stdout and "settling s" in result.stdout
+    print(result.stdout)
