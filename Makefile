@@ -6,10 +6,10 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test reproduce bench bench-ros bench-recording venv clean
+.PHONY: run test reproduce bench bench-ros bench-recording bench-suite venv clean
 
 DEPS    := $(VENV)/.deps-installed
-SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/baselines/*.yaml)
+SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/baselines/*.yaml) $(wildcard config/robust/*.yaml) $(wildcard config/controller/*.yaml)
 
 venv: $(STAMP)
 
@@ -28,10 +28,12 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 
 # The main job: the offline reproduction, then both published experiments through the
 # ROS graph in lockstep (10 µm step, complex signal), recorded to MCAP, with the
-# tables computed from the recordings and the plots.
+# tables computed from the recordings and the plots; then the short benchmark: the
+# robust NTSMC against the baselines on the realistic stage, from position alone.
 run: $(STAMP)
 	$(BIN)/simulate --preset thesis --out-dir runs/offline
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh -o runs/reproduce
+	$(BIN)/benchmark --quick --workers 2 --out-dir runs/benchmark-quick --force
 
 # All 14 published steps and the complex signal through the ROS graph (≈ 30 min).
 reproduce: $(STAMP)
@@ -42,6 +44,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_core.py
+
+# The whole benchmark suite (every law × stage × reference × rate), regenerating
+# docs/benchmark (report.md, results.json, plots).
+bench-suite: $(STAMP)
+	$(BIN)/benchmark --out-dir docs/benchmark --workers 2 --force
 
 bench-ros: $(STAMP)
 	$(BIN)/python scripts/bench_ros.py

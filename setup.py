@@ -24,6 +24,8 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/stages", glob("config/stages/*.yaml")),
         ("share/" + package_name + "/config/baselines", glob("config/baselines/*.yaml")),
+        ("share/" + package_name + "/config/robust", glob("config/robust/*.yaml")),
+        ("share/" + package_name + "/config/controller", glob("config/controller/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "rosbags", "mcap", "matplotlib",
                       "tqdm"],
@@ -46,6 +48,7 @@ setup(
             "characterize = pea_stage.tools.characterize:main",
             "gcs_emulator = pea_stage.tools.gcs_emulator:main",
             "pi_gcs_check = pea_stage.tools.pi_gcs_check:main",
+            "benchmark = pea_stage.tools.benchmark:main",
         ],
         # stage backends of the plant, by name; a lab adds its own in its package
         "pea_stage.backends": [
@@ -54,5 +57,6 @@ setup(
             "nidaqmx = pea_stage.backends.nidaqmx_backend:NidaqmxBackend",
         ],
     },
-    extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"]},
+    extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"], "batch": ["numba"],
+                    "dask": ["dask[distributed]", "distributed"]},
 )

@@ -1,0 +1,355 @@
+"""Monte Carlo robustness (issue 10): N plants drawn from a stage preset's uncertainty,
+every law of the suite on each, the distribution of the figures per law.
+
+The pure part: no files, no processes of its own. :func:`draw_plants` draws the plants,
+:func:`chunk_tasks` splits the work, :func:`run_chunk` runs one chunk through the batch
+loop (:func:`~pea_stage.core.batch.simulate_batch`), :func:`distributions` summarises
+the rows and :func:`monte_carlo` does all of it, in this process or through any
+executor with ``submit(fn, arg)`` (a ``concurrent.futures`` pool, a
+``distributed.Client``); the caller (``benchmark --monte-carlo``) builds the executor.
+
+**The draws.** ``numpy.random.default_rng(seed).spawn(n)`` gives plant i its own
+generator; from it, in this order, one uniform factor per entry of the uncertainty
+(:data:`UNCERTAINTY`, each factor multiplies the preset's value; an entry whose part
+the preset does not have is drawn and not used, so the draws do not depend on the
+preset) and the plant's sensor-noise seed (an integer in [0, 2**32)). Plant i is the
+same for every N ≥ i + 1, and all plants are drawn before the work is split, so the
+chunking and whatever runs the chunks (this process, local processes, a Dask cluster)
+do not change the results (tested bit for bit).
+
+Default ranges (:data:`UNCERTAINTY`), factors on the preset's value, uniform:
+
+* ``model_error.a0``, ``.a1``, ``.b0``: 0.9-1.1 (±10 %, the suite's corners); the
+  controllers keep the nominal model;
+* ``hysteresis.A``: 0.9-1.1; ``hysteresis.beta`` and ``.gamma``: one factor 0.8-1.2
+  for both (beta = gamma stays in the bounded class; the loop width scales with
+  beta + gamma);
+* ``creep.per_decade``: 2/3-4/3 (0.010-0.020 per decade on ``realistic``: SPEC 5's
+  1-2 %);
+* ``sensor.noise_rms_nm``: 0.5-1.5 (0.5-1.5 nm RMS on ``realistic``), and a seed of its
+  own per plant;
+* ``second_mode.frequency_hz``: 0.9-1.1 and ``.damping``: 0.7-1.3 (presets with one).
+
+The drive (DAC, amplifier limits, slew) and the sensor's ADC and delay are not varied.
+
+**The runs.** Each law (a :class:`~pea_stage.analysis.benchmark.LawSpec`) on each
+plant on each reference, exactly as :func:`~pea_stage.analysis.benchmark.
+run_reference` runs one case (same initial state, divergence limit, controller limits;
+tested equal), the figures of :func:`~pea_stage.analysis.benchmark.case_metrics`.
+Default references: the complex signal and the 10 µm step.
+
+**The distributions** (:func:`distribution`), per law × reference × figure: p50, p90,
+p95, p99 (linear interpolation between order statistics, numpy's default), the worst
+and its plant, over all N plants, where a plant whose figure is missing (the run is
+not stable, or the step never settled) counts as worse than any value: a percentile
+that falls on such a plant is None, and so is the worst. ``unstable_fraction``: the
+fraction of plants whose run is not stable (the suite's definition).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Callable, NamedTuple, Sequence
+
+import numpy as np
+
+from ..core.batch import simulate_batch
+from ..core.batch.loop import batch_laws
+from ..core.errors import ParameterError
+from ..core.model import StageModel
+from ..core.stage import StageConfig
+from . import benchmark as bm
+
+PERCENTILES = (50.0, 90.0, 95.0, 99.0)
+DEFAULT_REFERENCES = ("complex", "step_10um")
+DEFAULT_CHUNK = 25
+SEED_BOUND = 2**32
+FIGURES = {  # figure -> families it is computed for
+    "rmse_pct": ("complex", "step", "sine", "triangle"),
+    "max_pct": ("complex", "step", "sine", "triangle"),
+    "settling_s": ("step",),
+    "overshoot_pct": ("step",),
+    "tv_u_per_s": ("complex", "step", "sine", "triangle"),
+}
+ROW_KEYS = ("plant", *(k for k in bm.ROW_KEYS if k not in ("stage", "seconds")))
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """One uniform factor in [low, high] on the preset's value of every field in
+    ``fields`` ("part.name"; one factor shared by them all)."""
+
+    fields: tuple[str, ...]
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        if not self.fields:
+            raise ParameterError("uncertainty.fields", self.fields, "at least one 'part.name'")
+        for name in self.fields:
+            part, _, key = name.partition(".")
+            if part not in StageConfig.PARTS or not key:
+                raise ParameterError("uncertainty.fields", name,
+                                     f"'part.name' with part one of {', '.join(StageConfig.PARTS)}")
+        if not (math.isfinite(self.low) and math.isfinite(self.high) and 0 < self.low <= self.high):
+            raise ParameterError("uncertainty", (self.low, self.high),
+                                 "factors 0 < low <= high, finite")
+
+    @property
+    def label(self) -> str:
+        return " = ".join(self.fields)
+
+
+UNCERTAINTY = (
+    Uncertainty(("model_error.a0",), 0.9, 1.1),
+    Uncertainty(("model_error.a1",), 0.9, 1.1),
+    Uncertainty(("model_error.b0",), 0.9, 1.1),
+    Uncertainty(("hysteresis.A",), 0.9, 1.1),
+    Uncertainty(("hysteresis.beta", "hysteresis.gamma"), 0.8, 1.2),
+    Uncertainty(("creep.per_decade",), 2.0 / 3.0, 4.0 / 3.0),
+    Uncertainty(("sensor.noise_rms_nm",), 0.5, 1.5),
+    Uncertainty(("second_mode.frequency_hz",), 0.9, 1.1),
+    Uncertainty(("second_mode.damping",), 0.7, 1.3),
+)
+
+
+class Plant(NamedTuple):
+    """Plant ``index``: its stage configuration, the factors drawn (by the
+    uncertainty's label) and its sensor-noise seed."""
+
+    index: int
+    config: StageConfig
+    factors: dict
+    sensor_seed: int
+
+    def to_dict(self) -> dict:
+        return {"plant": self.index, "sensor_seed": self.sensor_seed, "factors": dict(self.factors)}
+
+
+def _check_count(name: str, value, least: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+        raise ParameterError(name, value, f"an integer >= {least}")
+    return int(value)
+
+
+def draw_plants(base: StageConfig, n: int, seed: int,
+                uncertainty: Sequence[Uncertainty] = UNCERTAINTY) -> list[Plant]:
+    """N plants around ``base`` (see the module text for the draws)."""
+    n = _check_count("n", n, 1)
+    seed = _check_count("seed", seed, 0)
+    uncertainty = tuple(uncertainty)
+    for entry in uncertainty:
+        for name in entry.fields:
+            part_name, _, key = name.partition(".")
+            part = getattr(base, part_name)
+            if part is not None and key not in {f.name for f in fields(part)}:
+                raise ParameterError("uncertainty.fields", name,
+                                     f"a field of {part_name} "
+                                     f"({', '.join(f.name for f in fields(part))})")
+    plants = []
+    for index, rng in enumerate(np.random.default_rng(seed).spawn(n)):
+        drawn = [float(rng.uniform(entry.low, entry.high)) for entry in uncertainty]
+        sensor_seed = int(rng.integers(0, SEED_BOUND))
+        changes: dict = {}
+        factors = {}
+        for entry, factor in zip(uncertainty, drawn):
+            by_part: dict = {}
+            for name in entry.fields:
+                part_name, _, key = name.partition(".")
+                by_part.setdefault(part_name, []).append(key)
+            for part_name, keys in by_part.items():  # one replace per part: beta = gamma
+                part = changes.get(part_name, getattr(base, part_name))
+                if part is None:
+                    continue
+                try:
+                    changes[part_name] = replace(part, **{k: getattr(part, k) * factor
+                                                          for k in keys})
+                except ParameterError as error:
+                    raise ParameterError(f"plant {index}: {error.name}", error.value,
+                                         f"{error.allowed} (narrow the uncertainty)") from None
+                factors[entry.label] = factor
+        changes["sensor"] = replace(changes.get("sensor", base.sensor), seed=sensor_seed)
+        try:
+            config = base.with_parts(**changes)
+        except ParameterError as error:
+            raise ParameterError(f"plant {index}: {error.name}", error.value,
+                                 f"{error.allowed} (narrow the uncertainty)") from None
+        plants.append(Plant(index, config, factors, sensor_seed))
+    return plants
+
+
+class ChunkTask(NamedTuple):
+    """One law on a chunk of plants on one reference (the unit of work)."""
+
+    law: bm.LawSpec
+    reference: str
+    settings: bm.Settings
+    plants: tuple  # ((index, StageConfig), ...)
+    backend: str = "auto"
+
+    @property
+    def samples(self) -> int:
+        duration = bm.reference_spec(self.reference, self.settings).duration_s
+        return (int(round(duration * self.law.rate_hz)) + 1) * len(self.plants)
+
+
+def check_law(spec: bm.LawSpec) -> None:
+    """Raise ParameterError if the batch loop cannot run ``spec`` (e.g. the robust law
+    with the quasi-static discretisation, the 1 kHz preset, or the published ntsmc)."""
+    if spec.law == bm.REFERENCE_LAW:
+        raise ParameterError("law", spec.law, f"one of {', '.join(bm.LAWS)} (the published "
+                             f"{bm.REFERENCE_LAW} is state feedback on the nominal stage only)")
+    controller, _ = bm.build_law(spec)
+    batch_laws([controller])
+
+
+def chunk_tasks(plants: Sequence[Plant], laws: Sequence[bm.LawSpec],
+                references: Sequence[str] = DEFAULT_REFERENCES,
+                settings: bm.Settings = bm.Settings(), *, chunk: int = DEFAULT_CHUNK,
+                backend: str = "auto") -> list[ChunkTask]:
+    """The work, law by law, reference by reference, ``chunk`` plants at a time."""
+    chunk = _check_count("chunk", chunk, 1)
+    if not laws:
+        raise ParameterError("laws", list(laws), "at least one law")
+    if not references:
+        raise ParameterError("references", list(references), "at least one reference")
+    for name in references:
+        bm.reference_spec(name, settings)
+    for spec in laws:
+        check_law(spec)
+    pairs = tuple((p.index, p.config) for p in plants)
+    return [ChunkTask(spec, reference, settings, pairs[start:start + chunk], backend)
+            for spec in laws for reference in references
+            for start in range(0, len(pairs), chunk)]
+
+
+def run_chunk(task: ChunkTask) -> list[dict]:
+    """The rows (:data:`ROW_KEYS`) of one chunk, plant by plant."""
+    spec = bm.reference_spec(task.reference, task.settings)
+    rate = float(task.law.rate_hz)
+    period = 1.0 / rate
+    model = StageModel()
+    stages = [config.build(model, period=period) for _, config in task.plants]
+    laws = [bm.build_law(task.law, model)[0] for _ in task.plants]
+    run = simulate_batch(laws, spec.reference, stages, period=period, duration=spec.duration_s,
+                         x0=spec.x0, v0=spec.v0, limit_um=spec.divergence_limit_um,
+                         backend=task.backend)
+    rows = []
+    for i, (index, _) in enumerate(task.plants):
+        x, xd, u = (np.ascontiguousarray(a[i]) for a in (run.x, run.xd, run.u))
+        metrics = bm.case_metrics(run.t, x, xd, u, spec, period=period,
+                                  diverged=bool(run.diverged[i]))
+        row = dict(plant=index, law=task.law.law, reference=spec.name, family=spec.family,
+                   rate_hz=rate, **metrics, window_start_s=spec.window_start_s,
+                   duration_s=spec.duration_s, peak_to_peak_um=spec.peak_to_peak_um,
+                   samples=int(run.t.size))
+        rows.append({key: row[key] for key in ROW_KEYS})
+    return rows
+
+
+# -- the distributions ----------------------------------------------------------------
+
+def percentile(values: Sequence, q: float) -> float | None:
+    """The q-th percentile (linear between order statistics, numpy's default method)
+    where None or non-finite values rank above every number; None if it falls on one."""
+    if not 0.0 <= q <= 100.0:
+        raise ParameterError("q", q, "a percentile in [0, 100]")
+    ranked = sorted(math.inf if v is None or not math.isfinite(v) else float(v) for v in values)
+    if not ranked:
+        raise ParameterError("values", [], "at least one value")
+    h = (len(ranked) - 1) * q / 100.0
+    lo, hi = math.floor(h), math.ceil(h)
+    if not math.isfinite(ranked[hi]):
+        return None
+    if lo == hi:
+        return ranked[lo]
+    return ranked[lo] + (h - lo) * (ranked[hi] - ranked[lo])
+
+
+def distribution(rows: Sequence[dict], figure: str) -> dict:
+    """p50 ... p99, worst and worst_plant, missing (plants without the figure) of
+    ``figure`` over ``rows`` (see the module text)."""
+    values = [row[figure] if row["stable"] else None for row in rows]
+    out = {f"p{q:g}": percentile(values, q) for q in PERCENTILES}
+    missing = [row["plant"] for row, v in zip(rows, values) if v is None]
+    if missing:
+        out["worst"], out["worst_plant"] = None, missing[0]
+    else:
+        worst = max(range(len(rows)), key=lambda i: values[i])
+        out["worst"], out["worst_plant"] = float(values[worst]), rows[worst]["plant"]
+    out["missing"] = len(missing)
+    return out
+
+
+def distributions(rows: Sequence[dict]) -> dict:
+    """{law: {reference: {"n", "unstable_fraction", "unstable_plants", figure: ...}}}
+    in the order the rows come."""
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault(row["law"], {}).setdefault(row["reference"], []).append(row)
+    out: dict = {}
+    for law, by_reference in groups.items():
+        for reference, group in by_reference.items():
+            unstable = [r["plant"] for r in group if not r["stable"]]
+            entry = {"n": len(group), "unstable_fraction": len(unstable) / len(group),
+                     "unstable_plants": unstable}
+            for figure, families in FIGURES.items():
+                if group[0]["family"] in families:
+                    entry[figure] = distribution(group, figure)
+            out.setdefault(law, {})[reference] = entry
+    return out
+
+
+# -- all of it ----------------------------------------------------------------------------
+
+@dataclass
+class MonteCarloResult:
+    """The plants, the rows (law, reference, plant order) and their distributions."""
+
+    plants: list
+    rows: list
+    distributions: dict
+    uncertainty: tuple = UNCERTAINTY
+
+    def document(self) -> dict:
+        """The JSON-able results (no timings: equal for equal inputs)."""
+        return {"uncertainty": [{"fields": list(u.fields), "low": u.low, "high": u.high}
+                                for u in self.uncertainty],
+                "plants": [p.to_dict() for p in self.plants],
+                "distributions": self.distributions, "rows": self.rows}
+
+
+def monte_carlo(base: StageConfig, laws: Sequence[bm.LawSpec], n: int, *, seed: int = 1,
+                references: Sequence[str] = DEFAULT_REFERENCES,
+                settings: bm.Settings = bm.Settings(), chunk: int = DEFAULT_CHUNK,
+                uncertainty: Sequence[Uncertainty] = UNCERTAINTY, backend: str = "auto",
+                executor=None, on_chunk: Callable[[ChunkTask], None] | None = None
+                ) -> MonteCarloResult:
+    """Draw N plants around ``base`` and run every law on each on every reference.
+
+    ``executor``: None (in this process) or an object whose ``submit(fn, task)``
+    returns a future with ``result()`` (``concurrent.futures`` pools,
+    ``distributed.Client``); the chunks are submitted at once and collected in order.
+    ``on_chunk(task)`` is called as each chunk's rows arrive.
+    """
+    uncertainty = tuple(uncertainty)
+    plants = draw_plants(base, n, seed, uncertainty)
+    tasks = chunk_tasks(plants, laws, references, settings, chunk=chunk, backend=backend)
+    if executor is None:
+        results = (run_chunk(task) for task in tasks)
+    else:
+        futures = [executor.submit(run_chunk, task) for task in tasks]
+        results = (future.result() for future in futures)
+    rows = []
+    for task, chunk_rows in zip(tasks, results):
+        rows.extend(chunk_rows)
+        if on_chunk is not None:
+            on_chunk(task)
+    return MonteCarloResult(plants, rows, distributions(rows), uncertainty)
+
+
+__all__ = ["ChunkTask", "DEFAULT_CHUNK", "DEFAULT_REFERENCES", "FIGURES", "MonteCarloResult",
+           "PERCENTILES", "Plant", "ROW_KEYS", "UNCERTAINTY", "Uncertainty", "check_law",
+           "chunk_tasks", "distribution", "distributions", "draw_plants", "monte_carlo",
+           "percentile", "run_chunk"]
