@@ -10,10 +10,12 @@ The controller runs in the root namespace so that the params files load as they 
 (their section is ``controller:``); the test process has a ROS domain of its own.
 """
 
+import dataclasses
 import math
 import time
 
 import pytest
+import yaml
 
 from nodes_support import ROOT, Listener, start_node, stop, wait_for_line
 
@@ -181,8 +183,11 @@ def test_robust_ntsmc_closes_a_lockstep_loop_from_position_alone_as_offline(tmp_
 
     period_ns, samples, start_ns = 100_000, 1000, 1_000_000_000
     reference = StepReference(10.0, duration=samples * 1e-4)
+    # the law of the params file the node loads (the tuned design over ROBUST_10KHZ)
+    document = yaml.safe_load(PARAMS_10KHZ.read_text())["/**/controller"]["ros__parameters"]
+    design = dataclasses.replace(ROBUST_10KHZ, **document["robust"])
     offline = simulate_position_feedback(
-        RobustNtsmc(ROBUST_10KHZ, StageModel(), period=1e-4, u_min=-4.0, u_max=20.0,
+        RobustNtsmc(design, StageModel(), period=1e-4, u_min=-4.0, u_max=20.0,
                     slew_rate=1e4),
         reference, MeasuredStage(SimulatedStage(period=1e-4)), period=1e-4)
     assert not offline.diverged
