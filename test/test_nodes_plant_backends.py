@@ -480,9 +480,7 @@ EMU_STEP = EMU_SLEW / EMU_RATE_HZ
 
 
 def controller_args(ns, out):
-    text = (ROOT / "config" / "controller" / "pid_ff_1khz.yaml").read_text()
-    params = out / "controller.yaml"
-    params.write_text(text.replace("controller:", f"{ns}/controller:", 1))
+    params = ROOT / "config" / "controller" / "pid_ff_1khz.yaml"  # /**/controller: any ns
     return ("--params-file", str(params), "-r", f"__ns:={ns}", "-p", "timing:=realtime",
             "-p", f"rate_hz:={EMU_RATE_HZ}", "-p", f"sample_log:={out / 'samples.csv'}")
 
