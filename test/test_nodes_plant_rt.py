@@ -29,7 +29,10 @@ def test_each_rt_option_is_applied_or_refused_and_reported(tmp_path):
             assert ("[INFO]" in line and "applied" in line) or \
                 ("[WARN]" in line and "REFUSED" in line), line
         assert text.index("rt option") < text.index("started")  # before the loop runs
-        values = wait_until(lambda: (s := rig.backend_status()) and s[2], what="diagnostics")
+        # the first backend status can go out before the options are applied (a safety
+        # transition during configure publishes one at once): wait for one that has them
+        values = wait_until(lambda: (s := rig.backend_status()) and "rt.gc" in s[2] and s[2],
+                            what="diagnostics with the rt options")
         assert values["rt.cpu_affinity"].startswith("REFUSED: 4095 (CPU 4095 not available")
         assert values["rt.gc"].startswith("applied: freeze")
         assert {"rt.sched_fifo_priority", "rt.lock_memory"} <= set(values)
