@@ -135,13 +135,17 @@ def test_wire_format_and_error_codes(emulator, wire):
 
 
 def test_stage_follows_the_voltage_in_real_time(emulator, wire):
+    device = emulator.controller
     wire.send("SVO 1 0\nSVA 1 2.0\n")
+    applied = device.now()
     gain = StageModel().static_gain
-    position = wait_for(lambda: (lambda p: p if abs(p - 2.0 * gain) < 1e-3 * gain else None)(
-        float(wire.query("TSP? 1").split("=")[1])), what="the static response to 2 V")
+    # 0.3 s of stage time: the 522 Hz mode rings with a 11 ms time constant, so the stage
+    # has settled (on a loaded machine two queries can be far apart in stage time)
+    wait_for(lambda: device.now() > applied + 0.3, what="0.3 s of stage time after 2 V")
+    position = float(wire.query("TSP? 1").split("=")[1])
+    assert position == pytest.approx(2.0 * gain, abs=1e-3 * gain)  # the static response
     assert float(wire.query("POS? 1").split("=")[1]) == pytest.approx(position, abs=0.01)
     assert float(wire.query("VOL? 1").split("=")[1]) == 2.0
-    device = emulator.controller
     t0, x0 = device.now(), device.true_position
     wire.send("SVA 1 0\n")
     wait_for(lambda: abs(device.true_position) < 1e-3 * gain, what="the return to 0 µm")
