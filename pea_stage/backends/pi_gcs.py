@@ -456,15 +456,19 @@ class PiGcsBackend:
                         f"{o.channel}, position by {o.sensor_query}")
         return self.info
 
-    def activate(self) -> None:
+    def _servo_off(self):
+        """Servo off on the axis (open-loop voltage control), checked; the link."""
         link = self._ready(configured=True)
         o = self.options
         self._call(f"SVO {o.axis} 0", link.commands.SVO, o.axis, False)
-        servo = self._call("SVO?", link.commands.qSVO, o.axis)[o.axis]
-        if servo:
+        if self._call("SVO?", link.commands.qSVO, o.axis)[o.axis]:
             raise DeviceFault(f"pi_gcs: servo still on after SVO {o.axis} 0 "
                               f"({self.identity})", recoverable=False)
-        self._send_voltage(o.safe_voltage_v)
+        return link
+
+    def activate(self) -> None:
+        self._servo_off()
+        self._send_voltage(self.options.safe_voltage_v)
         self._safe_pending = False
         self._stall = _Stall()
         self.active = True
@@ -474,13 +478,8 @@ class PiGcsBackend:
         voltage the controller holds (``SVA? axis``, its open-loop value; ``VOL?``, the
         output, kept in :attr:`output_voltage`), returned, V. The caller ramps from
         there (the plant's loop, at its slew limit)."""
-        link = self._ready(configured=True)
+        link = self._servo_off()
         o = self.options
-        self._call(f"SVO {o.axis} 0", link.commands.SVO, o.axis, False)
-        servo = self._call("SVO?", link.commands.qSVO, o.axis)[o.axis]
-        if servo:
-            raise DeviceFault(f"pi_gcs: servo still on after SVO {o.axis} 0 "
-                              f"({self.identity})", recoverable=False)
         # SVA? (the open-loop value the controller was last given), not VOL? (the
         # amplifier's output, which lags and is quantized): a ramp from SVA? continues
         # the command sequence without a step; VOL? is logged beside it
