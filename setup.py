@@ -26,6 +26,7 @@ setup(
         ("share/" + package_name + "/config/baselines", glob("config/baselines/*.yaml")),
         ("share/" + package_name + "/config/robust", glob("config/robust/*.yaml")),
         ("share/" + package_name + "/config/controller", glob("config/controller/*.yaml")),
+        ("share/" + package_name + "/config/tuned", glob("config/tuned/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "rosbags", "mcap", "matplotlib",
                       "tqdm"],
@@ -49,6 +50,7 @@ setup(
             "gcs_emulator = pea_stage.tools.gcs_emulator:main",
             "pi_gcs_check = pea_stage.tools.pi_gcs_check:main",
             "benchmark = pea_stage.tools.benchmark:main",
+            "tune = pea_stage.tools.tune:main",
         ],
         # stage backends of the plant, by name; a lab adds its own in its package
         "pea_stage.backends": [
@@ -57,6 +59,6 @@ setup(
             "nidaqmx = pea_stage.backends.nidaqmx_backend:NidaqmxBackend",
         ],
     },
-    extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"], "batch": ["numba"],
+    extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"], "batch": ["numba"], "tune": ["optuna"],
                     "dask": ["dask[distributed]", "distributed"]},
 )

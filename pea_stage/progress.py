@@ -146,10 +146,13 @@ class Progress:
         self._stop = threading.Event()
         self._lines = 0  # lines printed (lines mode)
         self._bar = None
+        # k/M prefixes for big counts (samples, bytes); whole numbers for small ones
+        # (trials, chunks), which unit_scale would write as "52.0"
+        self._scale = total is None or total >= 1000
         if self.mode == "bar":
             self._bar = _bar_class()(
                 self._rate,
-                total=total, desc=desc, unit=self.unit, unit_scale=True, file=self.stream,
+                total=total, desc=desc, unit=self.unit, unit_scale=self._scale, file=self.stream,
                 mininterval=BAR_REFRESH_S, delay=max(self.delay, 1e-6), leave=leave,
                 ncols=_terminal_size(self.stream)[0], nrows=_terminal_size(self.stream)[1],
                 bar_format="{desc}: {percentage:3.0f}%|{bar:10}| {n_fmt}/{total_fmt}, {rate_fmt}, "
@@ -250,7 +253,7 @@ class Progress:
                 fmt += ", ETA {remaining}"
             return tqdm.format_meter(
                 n, total, time.monotonic() - self._start, prefix=self.desc, unit=self.unit,
-                unit_scale=True, rate=self._rate(), bar_format=fmt, postfix=self._postfix())
+                unit_scale=self._scale, rate=self._rate(), bar_format=fmt, postfix=self._postfix())
 
     def _due(self) -> bool:
         return time.monotonic() - self._start >= self.delay

@@ -53,6 +53,7 @@ sys.path.insert(0, str(ROOT))  # run from the source tree
 
 import yaml  # noqa: E402
 
+from pea_stage.analysis.gain_search import search_space  # noqa: E402
 from pea_stage.core import damping  # noqa: E402
 from pea_stage.core.baselines import BASELINE_LAWS, make_baseline  # noqa: E402
 from pea_stage.core.model import StageModel  # noqa: E402
@@ -90,50 +91,9 @@ P2P_UM = 38.0  # the complex signal's peak-to-peak (12 + 6 + 1 sines)
 
 
 def spaces(rate_hz: float) -> dict[str, tuple[Parameter, ...]]:
-    """The declared search ranges (log-uniform). Frequencies that must stay below
-    Nyquist are capped at 0.4·fs (derivative filter) or 0.3·fs (observer)."""
-    fs = float(rate_hz)
-    return {
-        "pid_ff": (
-            Parameter("kp", 1e-3, 1.0),                       # V/µm
-            Parameter("ki", 1.0, 3000.0),                     # V/(µm·s)
-            Parameter("kd", 1e-8, 3e-4),                      # V·s/µm
-            Parameter("derivative_cutoff_hz", 50.0, 0.4 * fs),
-        ),
-        "irc_pi": (
-            Parameter("irc_gain", 3.0, 6000.0),               # V/(µm·s); ωn/g ≈ 600
-            Parameter("feedthrough", 1.05 * G, 8.0 * G),      # µm/V
-            # the outer PI acts on the damped loop (static gain 1): the same loop-gain
-            # ranges as the PID's kp·g and ki·g
-            Parameter("kp", 1e-3 * G, 1.0 * G),               # 1
-            Parameter("ki", 1.0 * G, 3000.0 * G),             # 1/s
-        ),
-        "sign_smc": (
-            Parameter("lam", 10.0, 1e4),                      # 1/s
-            # V: from a tenth of the matched disturbance it must dominate to slide (the
-            # drive's gain is 0.85-1.43 x nominal with the hysteresis, so |Δ|/b0 is
-            # up to ≈ 0.43 x 3.8 V ≈ 1.6 V on the complex signal, ≈ 2 V with b0 ± 10 %)
-            Parameter("k_switch", 0.2, 5.0),
-            Parameter("observer_bandwidth_hz", 20.0, 0.3 * fs),
-        ),
-        # the robust NTSMC's design parameters (RobustDesign; the discretisation, the
-        # observer's order and the reaching law's shape stay those of the preset)
-        "robust_ntsmc": ((
-            Parameter("control_bandwidth_hz", 50.0, 1500.0),  # Hz, ω_c/2π
-            Parameter("damping", 0.5, 5.0),                   # ζ
-            Parameter("exponent_n", 0.5, 1.0, log=False),     # N = α1 (< 1: finite time)
-            Parameter("error_scale_um", 0.01, 10.0),          # µm
-            Parameter("observer_bandwidth_hz", 100.0, 0.3 * fs),
-            Parameter("b0_scale", 0.7, 2.5),                  # assumed b0 / nominal b0
-        ) if fs >= 5000.0 else (  # quasi-static (1 kHz): the observer stays <= 29 Hz
-            Parameter("control_bandwidth_hz", 5.0, 200.0),
-            Parameter("damping", 0.5, 5.0),
-            Parameter("exponent_n", 0.5, 1.0, log=False),
-            Parameter("error_scale_um", 0.01, 10.0),
-            Parameter("observer_bandwidth_hz", 1.0, 29.0),
-            Parameter("b0_scale", 0.7, 1.5),
-        )),
-    }
+    """The declared search ranges of every law (pea_stage.analysis.gain_search, which
+    the Monte Carlo search of `tune` uses too)."""
+    return {law: search_space(law, rate_hz) for law in LAWS}
 
 
 def robust_preset(rate_hz: float) -> RobustDesign:

@@ -112,7 +112,7 @@ def test_a_bad_setting_is_said_once_and_the_default_used(monkeypatch):
     assert lines[0] == ("progress: PEA_STAGE_PROGRESS='sometimes' is invalid: expected one of "
                         "auto, bar, lines, off; using auto")
     # said once; then the lines of the default for a StringIO (no terminal)
-    assert all(line.startswith("demo: 10.0/10.0 samples (100 %)") for line in lines[1:])
+    assert all(line.startswith("demo: 10/10 samples (100 %)") for line in lines[1:])
     monkeypatch.setenv("PEA_STAGE_PROGRESS_INTERVAL", "soon")
     other = io.StringIO()
     assert Progress("demo", 10, stream=other).interval == 5.0

@@ -340,6 +340,28 @@ def dask_client(address: str, timeout_s: float = 30.0):
                              f"{type(error).__name__}: {error}") from None
 
 
+def monte_carlo_executor(workers: int, dask: str | None):
+    """(executor for :func:`~pea_stage.analysis.monte_carlo.monte_carlo`, the object to
+    close after, where the work runs): a Dask cluster at ``dask``, ``workers`` local
+    processes, or this process (None). BenchmarkError if the cluster is unreachable."""
+    if dask is not None:
+        client = dask_client(dask)
+        count = len(client.scheduler_info().get("workers", {}))
+        return _DaskSubmitter(client), client, f"a Dask cluster at {dask} ({count} worker(s))"
+    if workers > 1:
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
+        return pool, pool, f"{workers} local processes"
+    return None, None, "one process"
+
+
+def close_executor(owner) -> None:
+    """Shut down what :func:`monte_carlo_executor` made (a pool or a client), if any."""
+    if isinstance(owner, ProcessPoolExecutor):
+        owner.shutdown(cancel_futures=True)
+    elif owner is not None:  # a distributed.Client: close it, leave the cluster running
+        owner.close()
+
+
 def _monte_carlo_selection(args, p):
     """(base config, law specs, references, settings, rate) of a Monte Carlo run, or exit 2."""
     for flag, value in (("--stages", args.stages),):
@@ -399,22 +421,10 @@ def monte_carlo_main(args, p, argv) -> int:
         plants = mc.draw_plants(base, args.monte_carlo, args.seed)
     except ParameterError as error:
         p.error(f"--stage {stage}: {error}")
-    client = pool = None
-    executor = None
-    if args.dask is not None:
-        try:
-            client = dask_client(args.dask)
-        except BenchmarkError as error:
-            p.error(str(error))
-        workers = len(client.scheduler_info().get("workers", {}))
-        where = f"a Dask cluster at {args.dask} ({workers} worker(s))"
-        executor = _DaskSubmitter(client)
-    elif args.workers > 1:
-        pool = ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("fork"))
-        where = f"{args.workers} local processes"
-        executor = pool
-    else:
-        where = "one process"
+    try:
+        executor, owner, where = monte_carlo_executor(args.workers, args.dask)
+    except BenchmarkError as error:
+        p.error(str(error))
     tasks = mc.chunk_tasks(plants, specs, references, settings, chunk=chunk, backend=backend)
     started = time.perf_counter()
     started_utc = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
@@ -436,10 +446,7 @@ def monte_carlo_main(args, p, argv) -> int:
               file=sys.stderr)
         return 1
     finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-        if client is not None:
-            client.close()
+        close_executor(owner)
     wall = time.perf_counter() - started
     header = {
         "command": "benchmark" + ("" if not argv else " " + shlex.join(argv)),
@@ -457,7 +464,7 @@ def monte_carlo_main(args, p, argv) -> int:
         "executor": where,
         "workers": args.workers if args.dask is None else None,
         "dask": args.dask,
-        "wall_time_s": round(wall, 1),
+        "wall_time_s": round(wall, 3),
         "started_utc": started_utc,
         "law_sources": {s.law: s.source for s in specs},
         "law_gains": {s.law: dict(s.gains) for s in specs},
@@ -577,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
         "versions": _versions(),
         "seed": args.seed,
         "workers": args.workers,
-        "wall_time_s": round(wall, 1),
+        "wall_time_s": round(wall, 3),
         "started_utc": started_utc,
         "cases": len(cases),
         "quick": bool(args.quick),

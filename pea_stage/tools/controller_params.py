@@ -76,20 +76,24 @@ def law_gains(law: str, rate_hz: float, baselines: Path | None = None) -> tuple[
     return dict(document["gains"]), note + ")"
 
 
-def parameters(law: str, rate_hz: float, baselines: Path | None = None) -> dict:
-    """The controller's parameters for ``law`` at ``rate_hz``, checked against the
-    parameter table (flat names)."""
-    gains, _ = law_gains(law, rate_hz, baselines)
+def parameters(law: str, rate_hz: float, baselines: Path | None = None, *,
+               gains: dict | None = None) -> dict:
+    """The controller's parameters for ``law`` at ``rate_hz`` (the tuned preset's gains,
+    or ``gains``), checked against the parameter table (flat names)."""
+    if gains is None:
+        gains, _ = law_gains(law, rate_hz, baselines)
     prefix = "robust" if law == "robust_ntsmc" else law
     flat = {"law": law, "rate_hz": rate_hz, **DRIVE,
             **{f"{prefix}.{name}": value for name, value in gains.items()}}
     return check_all("controller", flat)
 
 
-def render(law: str, rate_hz: float, baselines: Path | None = None) -> str:
-    """The text of the parameter file (a comment, then the YAML)."""
-    flat = parameters(law, rate_hz, baselines)
-    _, source = law_gains(law, rate_hz, baselines)
+def render_parameters(law: str, rate_hz: float, gains: dict, *, source: str,
+                      use: str, written_by: str) -> str:
+    """The text of a controller parameter file for ``law`` with ``gains`` (a comment
+    naming where the gains come from, how to use the file and what wrote it, then the
+    YAML). Raises ParameterError if a gain is not a parameter of the controller."""
+    flat = parameters(law, rate_hz, gains=gains)
     section: dict = {}
     for name, value in flat.items():
         head, _, tail = name.partition(".")
@@ -104,10 +108,17 @@ def render(law: str, rate_hz: float, baselines: Path | None = None) -> str:
               "position alone.\n"
               f"# Gains: {source}.\n"
               "# Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).\n"
-              f"# Use: controller --ros-args --params-file config/controller/"
-              f"{file_name(law, rate_hz)}\n"
-              "# Written by python -m pea_stage.tools.controller_params: do not edit.\n")
+              f"# Use: controller --ros-args --params-file {use}\n"
+              f"# Written by {written_by}.\n")
     return header + body
+
+
+def render(law: str, rate_hz: float, baselines: Path | None = None) -> str:
+    """The text of the committed parameter file of ``law`` at ``rate_hz``."""
+    gains, source = law_gains(law, rate_hz, baselines)
+    return render_parameters(law, rate_hz, gains, source=source,
+                             use=f"config/controller/{file_name(law, rate_hz)}",
+                             written_by="python -m pea_stage.tools.controller_params: do not edit")
 
 
 def expected_files(baselines: Path | None = None) -> dict[str, str]:

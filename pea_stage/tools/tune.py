@@ -1,0 +1,212 @@
+"""tune: search a law's gains on a Monte Carlo set of plants, write a controller
+parameter file, and compare it with the starting gains on a fresh Monte Carlo set.
+
+    tune LAW [--rate 10000] [--stage realistic] [--plants 32] [--plant-seed 1]
+         [--budget 60] [--seed 7] [--workers N | --dask ADDRESS]
+         [--evaluate 200] [--evaluate-seed 2] [--out FILE.yaml] [--force]
+
+LAW is one of the laws the batch loop runs (robust_ntsmc at 10 kHz, pid_ff, irc_pi,
+sign_smc). The search (:mod:`pea_stage.analysis.gain_search`): ``--budget`` trials of
+optuna's TPE sampler seeded with ``--seed`` over the law's declared ranges, the first
+trial the shipped preset (config/robust or config/baselines); each trial runs the law on
+the same ``--plants`` plants drawn around ``--stage`` with ``--plant-seed``, on the
+complex signal (3 s) and the 10 µm step (0.5 s); objective: p95 of the complex-signal
+RMSE (% of p-p) + chattering penalty + step-specification penalty, unstable runs worse
+than anything stable. The same budget, plants and seeds for every law make their
+results comparable.
+
+Writes ``--out`` (default ``runs/tune/<law>_<rate>hz.yaml``), a parameter file the
+controller loads as it is (``controller --ros-args --params-file FILE``), and beside it
+``FILE.json`` (every trial, the best, the evaluation) and ``FILE.md`` (the evaluation
+table). It refuses to overwrite them without ``--force``. The evaluation
+(``--evaluate N``, 0 to skip): the starting and the tuned gains on N plants drawn with
+``--evaluate-seed`` (not the tuning set), the complex signal's full 15.5 s and the 10 µm
+step (1 s), their distributions side by side. Progress goes to stderr. Exit status: 0
+done, 1 a run failed, 2 bad arguments or presets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from ..analysis import benchmark as bm
+from ..analysis import gain_search as gs
+from ..analysis import monte_carlo as mc
+from ..analysis.monte_carlo_report import distribution_table
+from ..core.errors import ParameterError
+from ..progress import Progress
+from ..stages import StageError, load_stage
+from .benchmark import (BenchmarkError, _positive_int, _rate, _seed, _versions,
+                        close_executor, law_spec, monte_carlo_executor)
+from .controller_params import render_parameters
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tune", description=__doc__.split("\n\n")[0])
+    p.add_argument("law", choices=bm.LAWS, help="the law whose gains are searched")
+    p.add_argument("--rate", type=_rate, default=10_000.0, help="control rate, Hz")
+    p.add_argument("--stage", default="realistic", help="stage preset the plants are drawn around")
+    p.add_argument("--plants", type=_positive_int, default=32, help="plants of the tuning set")
+    p.add_argument("--plant-seed", type=_seed, default=1, help="seed of the tuning set's draws")
+    p.add_argument("--budget", type=_positive_int, default=60, help="trials (objective evaluations)")
+    p.add_argument("--seed", type=_seed, default=7, help="the sampler's seed")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, default=1,
+                       help="local processes that run the Monte Carlo chunks")
+    where.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler that runs them")
+    p.add_argument("--chunk", type=_positive_int, default=None,
+                   help="plants per chunk (default: plants / workers, at most "
+                        f"{mc.DEFAULT_CHUNK})")
+    p.add_argument("--evaluate", type=int, default=200,
+                   help="plants of the evaluation set (0: no evaluation)")
+    p.add_argument("--evaluate-seed", type=_seed, default=2)
+    p.add_argument("--out", type=Path, default=None,
+                   help="the parameter file (default runs/tune/<law>_<rate>hz.yaml)")
+    p.add_argument("--force", action="store_true", help="overwrite the output files")
+    return p
+
+
+def evaluation(base, start_gains: dict, tuned_gains: dict, law: str, rate: float, n: int,
+               seed: int, *, chunk: int, executor, on_chunk=None) -> dict:
+    """The starting and the tuned gains on one fresh Monte Carlo set (full durations),
+    labelled ``<law> (start)`` and ``<law> (tuned)``."""
+    specs = [bm.LawSpec(law, rate, start_gains, "start"), bm.LawSpec(law, rate, tuned_gains, "tuned")]
+    rows = []
+    for spec in specs:
+        result = mc.monte_carlo(base, [spec], n, seed=seed, chunk=chunk, executor=executor,
+                                on_chunk=on_chunk)
+        rows += [{**row, "law": f"{law} ({spec.source})"} for row in result.rows]
+    return {"plants": n, "seed": seed, "settings": bm.Settings().__dict__,
+            "distributions": mc.distributions(rows)}
+
+
+def _table_text(document: dict, *, markdown: bool) -> str:
+    ev = document["evaluation"]
+    out = []
+    for reference in ("complex", "step_10um"):
+        title = (f"{reference.replace('_', ' ')}: {ev['plants']} plants around "
+                 f"{document['stage']} (seed {ev['seed']}, not the tuning set), "
+                 f"{document['rate_hz'] / 1000:g} kHz")
+        table = distribution_table(ev["distributions"], reference, title)
+        out.append(table.markdown() if markdown else table.text())
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if args.evaluate < 0:
+        p.error(f"--evaluate: expected an integer >= 0 (plants), found {args.evaluate}")
+    out = args.out or Path("runs") / "tune" / f"{args.law}_{int(args.rate)}hz.yaml"
+    if out.suffix not in (".yaml", ".yml"):
+        p.error(f"--out: expected a .yaml file name, found {str(out)!r}")
+    outputs = (out, out.with_suffix(".json"), out.with_suffix(".md"))
+    existing = [str(path) for path in outputs if path.exists()]
+    if existing and not args.force:
+        p.error(f"{existing[0]} exists: pass --force to overwrite it (or choose another --out)")
+    try:
+        base = load_stage(args.stage)
+    except StageError as error:
+        p.error(f"--stage: {error}")
+    try:
+        start = law_spec(args.law, args.rate)
+        space = gs.search_space(args.law, args.rate)
+        workers = 1 if args.dask else args.workers
+        chunk = args.chunk or min(mc.DEFAULT_CHUNK, -(-args.plants // workers))
+        objective = gs.MonteCarloObjective(args.law, args.rate, start.gains, base,
+                                           plants=args.plants, seed=args.plant_seed, chunk=chunk)
+    except BenchmarkError as error:
+        p.error(str(error))
+    except ParameterError as error:
+        p.error(f"{args.law} at {args.rate:g} Hz: the batch loop cannot run it: {error}")
+    try:
+        executor, owner, where = monte_carlo_executor(args.workers, args.dask)
+    except BenchmarkError as error:
+        p.error(str(error))
+    objective.executor = executor
+    print(f"tune: {args.law} at {args.rate:g} Hz, {args.budget} trials on {args.plants} plants "
+          f"around {args.stage} (seed {args.plant_seed}), sampler seed {args.seed}, on {where}; "
+          f"start: {start.source}", file=sys.stderr, flush=True)
+    started = time.perf_counter()
+    try:
+        with Progress("tune", total=args.budget, unit="trials") as progress:
+            best = [float("inf")]
+
+            def on_trial(trial: gs.Trial) -> None:
+                best[0] = min(best[0], trial.value)
+                progress.update(1)
+                progress.note(f"best {best[0]:.4g}")
+
+            result = gs.gain_search(objective, space, budget=args.budget, seed=args.seed,
+                                    on_trial=on_trial)
+        search_s = time.perf_counter() - started
+        evaluated = {}
+        if args.evaluate:
+            chunk = min(mc.DEFAULT_CHUNK, -(-args.evaluate // workers))
+            chunks = 2 * len(mc.DEFAULT_REFERENCES) * -(-args.evaluate // chunk)
+            with Progress("evaluate", total=chunks, unit="chunks") as progress:
+                evaluated = evaluation(base, dict(start.gains), result.gains, args.law, args.rate,
+                                       args.evaluate, args.evaluate_seed, chunk=chunk,
+                                       executor=executor, on_chunk=lambda _: progress.update(1))
+    except Exception as error:  # noqa: BLE001 - a run failed: say which, exit 1
+        print(f"tune: a run failed: {type(error).__name__}: {error}", file=sys.stderr)
+        return 1
+    finally:
+        close_executor(owner)
+    wall = time.perf_counter() - started
+    command = "tune" + ("" if not argv else " " + shlex.join(argv))
+    searched = {p_.name: result.gains[p_.name] for p_ in space}
+    document = {
+        "command": command, "versions": _versions(), "law": args.law, "rate_hz": args.rate,
+        "stage": args.stage, "plants": args.plants, "plant_seed": args.plant_seed,
+        "budget": args.budget, "seed": args.seed, "executor": where,
+        "objective": (f"p{gs.QUANTILE:g} complex RMSE % + chattering + step penalties "
+                      "(pea_stage.analysis.gain_search)"),
+        "tuning_settings": gs.TUNING_SETTINGS.__dict__,
+        "start": {"source": start.source, "value": result.start.value,
+                  "figures": result.start.figures._asdict()},
+        "best": {"trial": result.best.number, "value": result.best.value,
+                 "figures": result.best.figures._asdict(), "searched": searched},
+        "gains": result.gains,
+        "space": [{"name": q.name, "low": q.low, "high": q.high, "log": q.log} for q in space],
+        "trials": [{"number": t.number, "params": t.params, "value": t.value,
+                    "figures": t.figures._asdict()} for t in result.trials],
+        "search_s": round(search_s, 1), "wall_time_s": round(wall, 1),
+    }
+    if evaluated:
+        document["evaluation"] = evaluated
+    source = (f"tune (optuna TPE, {args.budget} trials, seed {args.seed}) on {args.plants} "
+              f"plants around {args.stage} (seed {args.plant_seed}): objective "
+              f"{result.best.value:.6g} at trial {result.best.number}, start "
+              f"{result.start.value:.6g} ({start.source})")
+    text = render_parameters(args.law, args.rate, result.gains, source=source, use=str(out),
+                             written_by=command)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    outputs[1].write_text(json.dumps(document, indent=1, allow_nan=False, default=float) + "\n")
+    markdown = [f"# {args.law} at {args.rate:g} Hz tuned by `{command}`", "",
+                f"Objective {result.best.value:.6g} (trial {result.best.number} of "
+                f"{args.budget}), start {result.start.value:.6g}; search {search_s:.1f} s on "
+                f"{where}.", "", "Searched gains: "
+                + ", ".join(f"`{k}` = {v:.6g}" for k, v in searched.items()), ""]
+    if evaluated:
+        markdown.append(_table_text(document, markdown=True))
+    outputs[2].write_text("\n".join(markdown) + "\n")
+    print(f"tune: objective {result.best.value:.6g} at trial {result.best.number} of "
+          f"{args.budget} (start {result.start.value:.6g}) in {search_s:.1f} s")
+    print("tuned gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in searched.items()))
+    if evaluated:
+        print(_table_text(document, markdown=False))
+    print(f"tune: wrote {out}, {outputs[1]} and {outputs[2]}; load it with: controller "
+          f"--ros-args --params-file {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
