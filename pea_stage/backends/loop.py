@@ -25,8 +25,10 @@ activate):
    backend with ``emergency_write(u) -> bool`` (pi_gcs: ``SVA`` sent without waiting
    for any reply, which works while replies are late or garbled, or the device
    reports an error code) gets that ramp at once, one step a period, so the stage
-   reaches the safe voltage within ``ramp_periods`` periods of the detection
-   (:attr:`HardwareLoop.safe_after_periods`);
+   reaches the safe voltage within ``ramp_periods`` periods of the loop after the
+   detection (:attr:`HardwareLoop.safe_after_periods` counts the loop's ticks, which
+   is what the loop guarantees; :attr:`~HardwareLoop.safe_after_s` is the loop time it
+   took, which a stall of the process lengthens);
 2. ``on_error`` is tried, the first time at once (after the ramp), then after
    ``recovery_backoff_s`` doubling up to ``recovery_backoff_max_s``. In real time it
    runs in a worker thread (``threaded_recovery``), so the node's thread keeps
@@ -156,7 +158,8 @@ class HardwareLoop:
         self.broken: Exception | None = None  # a backend fault not recovered yet
         self.last_fault = ""
         self.recoveries = 0
-        self.safe_after_periods: int | None = None  # the last fault's ramp, periods
+        self.safe_after_periods: int | None = None  # the last fault's ramp, loop periods
+        self.safe_after_s: float | None = None      # ... and in s of the loop's time
         self.ramp_in_periods: int | None = None     # the last ramp from VOL?, periods
         self._backoff = config.recovery_backoff_s
         self._next_try = 0.0
@@ -166,7 +169,7 @@ class HardwareLoop:
         #                                    reached the device), and its time
         self._blind = False          # emergency ramp in progress after a fault
         self._blind_periods = 0
-        self._fault_t = 0.0
+        self._fault_t = self._blind_t = 0.0
         self._ramp_in: float | None = None  # ramping from the device's present voltage
         self._ramp_in_count = 0
         self._ramp_in_reason = ""
@@ -384,8 +387,10 @@ class HardwareLoop:
         self.safety.fault(f"backend fault: {text}", now)
         self._blind = self.active and hasattr(self.backend, "emergency_write") and \
             self._sent is not None and self._sent != self.safety.limits.safe_voltage
-        self._fault_t = now
+        self._fault_t = self._blind_t = now
+        self._blind_periods = 0
         self.safe_after_periods = None if self._blind else 0
+        self.safe_after_s = None if self._blind else 0.0
 
     def _blind_step(self, now: float) -> None:
         """After a fault: one step of the ramp to the safe voltage from the last
@@ -396,6 +401,9 @@ class HardwareLoop:
         u = self._toward_safe(now)
         if u == self._sent and u != self.safety.limits.safe_voltage:
             return  # no step due (e.g. a second call at the same time)
+        if now != self._blind_t:  # a period of the loop after the detection's
+            self._blind_periods += 1
+            self._blind_t = now
         try:
             sent = bool(self.backend.emergency_write(u))
         except Exception:  # noqa: BLE001 - the link is gone: recovery will ramp
@@ -409,12 +417,14 @@ class HardwareLoop:
         self.u, self._sent, self._sent_t = u, u, now
         if u == self.safety.limits.safe_voltage:
             self._blind = False
-            # in periods of the loop's time since the detection
-            self.safe_after_periods = self._blind_periods = \
-                max(0, round((now - self._fault_t) / self.period))
+            # in periods of the loop (its ticks: one ramp step each) since the detection,
+            # which the loop guarantees; in seconds of the loop's time, which a stall of
+            # this process lengthens
+            self.safe_after_periods = self._blind_periods
+            self.safe_after_s = now - self._fault_t
             self._log("warning", f"{self.name}: safe voltage {u:g} V reached "
-                      f"{self._blind_periods} period(s) after detecting the fault "
-                      "(emergency ramp)")
+                      f"{self._blind_periods} period(s) ({1e3 * self.safe_after_s:.3g} ms) "
+                      "after detecting the fault (emergency ramp)")
 
     def _recover(self, now: float) -> None:
         """One on_error attempt if due (threaded in real time, else inline)."""
