@@ -410,6 +410,10 @@ TRAJECTORY: tuple[ParamSpec, ...] = (
        0.0, 1e12, ro=True),
     _d("start_delay", 0.5, "s", "real time: lead between connection and the start", 0.0,
        60.0, ro=True),
+    ParamSpec("wait_for_measurement", BOOL, True, "-", "real time: the connection also "
+              "needs the plant's first measured_state, so the start is start_delay after "
+              "both the controller's subscription and a measurement were seen (false: "
+              "after the controller's subscription alone)", read_only=True),
     _d("chunk_duration", 0.05, "s", "each JointTrajectory message covers this much time",
        0.001, 10.0, ro=True),
     _d("preview", 0.2, "s", "publish points at least this far ahead of the node's clock",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import re
 import signal
 import tempfile
 import subprocess
@@ -74,6 +75,15 @@ def start_node(name: str, *ros_args: str, ignore_sigint: bool = False,
         [sys.executable, "-m", f"pea_stage.nodes.{name}", "--ros-args", *ros_args],
         cwd=ROOT, env=node_env(), stdout=out, stderr=subprocess.STDOUT, text=True,
         preexec_fn=preexec)
+
+
+def namespaced_params(path: Path, ns: str, preset: str = "realtime_1khz") -> Path:
+    """``config/<preset>.yaml`` with its node sections moved into the namespace ``ns``
+    (no leading slash), written to ``path`` (as scripts/run_experiment.sh does)."""
+    text = (ROOT / "config" / f"{preset}.yaml").read_text()
+    path.write_text(re.sub(r"^(plant|controller|trajectory):", rf"/{ns}/\1:", text,
+                           flags=re.M))
+    return path
 
 
 def wait_for_line(path: Path, text: str, timeout: float = 30.0) -> bool:

@@ -31,9 +31,9 @@ def bench():
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("hardware")
-    # 4 s: on a loaded machine the plant may connect to the emulator a second or more
-    # after the trajectory has started (the real-time nodes start on their own clocks)
-    figures = bench().run_once(RATE_HZ, 4.0, out, rt=False)
+    # 1.5 s is enough however late the plant connects to the emulator on a loaded
+    # machine: the trajectory starts the step only after the plant's first measurement
+    figures = bench().run_once(RATE_HZ, 1.5, out, rt=False)
     assert figures["returncode"] == 0, figures["stderr"]
     return out, figures
 

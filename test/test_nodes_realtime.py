@@ -50,7 +50,8 @@ import time
 import numpy as np
 import pytest
 
-from nodes_support import ROOT, Listener, load_samples, start_node, stop, wait_for_line
+from nodes_support import (Listener, load_samples, namespaced_params, start_node,
+                           stop, wait_for_line)
 
 NS = "stall_stage"
 AMPLITUDE_UM, FREQUENCY_HZ, DURATION_S = 8.0, 0.2, 15.0
@@ -70,14 +71,6 @@ TIMING_KEYS = {"target_rate_hz", "achieved_rate_hz", "achieved_rate_hz_total",
                "longest_measurement_gap_ms"}
 
 
-def namespaced_params(path):
-    """The preset with its node sections moved into the namespace (as run_experiment.sh)."""
-    text = (ROOT / "config" / "realtime_1khz.yaml").read_text()
-    path.write_text(re.sub(r"^(plant|controller|trajectory):", rf"/{NS}/\1:", text,
-                           flags=re.M))
-    return path
-
-
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """Run the experiment with the four provoked stalls; return what it produced."""
@@ -87,7 +80,7 @@ def run(tmp_path_factory):
     from pea_stage.nodes.common import DONE_QOS
 
     out = tmp_path_factory.mktemp("stalls")
-    params = namespaced_params(out / "params.yaml")
+    params = namespaced_params(out / "params.yaml", NS)
     common = ("--params-file", str(params), "-r", f"__ns:=/{NS}")
     limits = ("-p", f"u_min:={U_MIN}", "-p", f"u_max:={U_MAX}")
     listener = Listener("stall_test")

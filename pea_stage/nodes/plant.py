@@ -3,9 +3,13 @@ safety layer.
 
 Subscribes ``command`` (sensor_msgs/JointState, effort[0] = voltage in V), publishes
 ``measured_state`` (sensor_msgs/JointState: position m, and velocity m/s when the
-backend measures it; a position-only backend publishes an EMPTY velocity list),
-``/diagnostics`` (``<node>: safety`` and ``<node>: backend``) and, in lockstep,
-``/clock``; services ``~/estop`` and ``~/reset`` (std_srvs/Trigger).
+backend measures it; a position-only backend publishes an EMPTY velocity list;
+effort[0] = the voltage the stage held when it was measured, V: the last value written
+to the backend before the read, after the safety layer, so a bag shows what the stage
+got: clamps, slew limit, watchdog and fault ramps; lockstep: the measurement of t_k+1
+carries the command for t_k as applied), ``/diagnostics`` (``<node>: safety`` and
+``<node>: backend``) and, in lockstep, ``/clock``; services ``~/estop`` and
+``~/reset`` (std_srvs/Trigger).
 
 Backend (parameter ``backend``): ``sim`` (``stage: nominal | preset | PATH``),
 ``pi_gcs``, ``nidaqmx`` or any entry point of the group ``pea_stage.backends``
@@ -130,6 +134,7 @@ class PlantNode(Node):
         self.diag_pub = None
         self.lockstep = True
         self._m = None  # lockstep: the last measurement (the one of t_k, re-sent as is)
+        self._m_u = 0.0  # lockstep: the voltage the stage held when self._m was read (V)
         self.rt_outcomes: list[RtOutcome] = []
         self._guard = ParameterGuard(self, "plant", self._configure)
         c = self._guard.config
@@ -146,7 +151,7 @@ class PlantNode(Node):
         # empty velocity list (the contract of docs/ros_interface.md)
         self._velocity = bool(self.loop.info.measures_velocity)
         self._state_msg = JointState(name=[self.joint], position=[0.0],
-                                     velocity=[0.0] if self._velocity else [])
+                                     velocity=[0.0] if self._velocity else [], effort=[0.0])
         self.create_subscription(JointState, "command", self._on_command, SAMPLE_QOS)
         self.create_service(Trigger, "~/estop", self._on_estop)
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -170,6 +175,7 @@ class PlantNode(Node):
             # one period before t_0: the first command (for t_0) may move the output
             self._activate(self.t_ns * 1e-9 - self.period)
             self._m = self.loop.read(self.t_ns * 1e-9)
+            self._m_u = self.loop.u
             self.create_timer(min(c["resend_period"], 0.05), self._resend, clock=WALL)
             self._resend()
         else:
@@ -312,7 +318,7 @@ class PlantNode(Node):
         self.t_ns += self.period_ns
         self._last_progress = time.monotonic()
         if m is not None:
-            self._m = m
+            self._m, self._m_u = m, loop.u  # the voltage written for t_k, then read
         self._publish_sample()
 
     # -- lockstep -------------------------------------------------------------
@@ -366,13 +372,14 @@ class PlantNode(Node):
             self.get_logger().warning(
                 f"plant loop stalled for {elapsed * 1e3:.0f} ms (the stage held "
                 f"{self.loop.u:.6g} V)")
+        held = self.loop.u  # what the stage holds while tick() reads it (then writes)
         m = self.loop.tick(self._loop_t, elapsed)
         if m is not None:
-            self._publish_state(self.get_clock().now().to_msg(), m)
+            self._publish_state(self.get_clock().now().to_msg(), m, held)
 
-    def _publish_state(self, stamp, m=None) -> None:
+    def _publish_state(self, stamp, m=None, u=None) -> None:
         if m is None:
-            m = self._m
+            m, u = self._m, self._m_u
             if m is None:
                 return
         msg = self._state_msg
@@ -380,6 +387,7 @@ class PlantNode(Node):
         msg.position[0] = to_m(m.position)
         if self._velocity:
             msg.velocity[0] = to_m(m.velocity)
+        msg.effort[0] = u  # V, as written to the backend
         self.state_pub.publish(msg)
         if not self.lockstep:
             self.loop.note_published(stamp_ns(stamp))
@@ -434,6 +442,8 @@ class PlantNode(Node):
                 ("fault", loop.last_fault if broken else ""),
                 ("last_fault", loop.last_fault), ("recoveries", str(loop.recoveries)),
                 ("safe_after_periods", "" if safe_after is None else str(safe_after)),
+                ("safe_after_ms", "" if loop.safe_after_s is None
+                 else f"{1e3 * loop.safe_after_s:.4g}"),
                 ("u_written_V", f"{loop.u:.6g}"))] + latency + rt)
         array = DiagnosticArray(status=[safety, backend])
         array.header.stamp = self.get_clock().now().to_msg()

@@ -15,7 +15,13 @@ timing = lockstep: the node's clock is the plant's /clock (use_sim_time is switc
 unless set; set to false explicitly it is refused); timing = realtime: the wall clock.
 The experiment's t = 0 is ROS time ``start_time`` (lockstep: equal to the plant's
 clock_start). If that instant is already past when the controller connects (real
-time), the experiment starts ``start_delay`` s after the connection.
+time), the experiment starts ``start_delay`` s after the connection. In real time
+(with ``wait_for_measurement``, the default) the connection also needs the plant: the
+node subscribes ``measured_state`` (best effort, depth 1: no flow control on the
+plant) until its first message, and the start is ``start_delay`` s after the first
+instant both the controller's subscription and a measurement were seen, so a plant
+that comes up late does not miss the start of a step; it logs one line while it
+waits. Lockstep is unchanged (the plant's /clock paces everything).
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ from __future__ import annotations
 from builtin_interfaces.msg import Duration
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -35,6 +43,15 @@ from .reference_cdr import ChunkCodec
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 PROGRESS_PERIOD_S = 2.0  # wall s between two progress lines in the log
+# real time: the plant's first measurement is all that is needed (the plant publishes
+# reliable; a best-effort reader of depth 1 matches it and never holds it back)
+FIRST_MEASUREMENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                   reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def seconds(t_ns: int) -> str:
+    """ns as exact decimal seconds (a float loses the last digits of a wall-clock time)."""
+    return f"{'-' if t_ns < 0 else ''}{abs(t_ns) // 1_000_000_000}.{abs(t_ns) % 1_000_000_000:09d}"
 
 
 def build_reference(c: dict):
@@ -74,23 +91,51 @@ class TrajectoryNode(Node):
         self._codec = codec if codec.verified else None
         self.reference_pub = self.create_publisher(JointTrajectory, "reference", LATCHED_QOS)
         self.done_pub = self.create_publisher(Header, "experiment_done", DONE_QOS)
+        # real time: the start also waits for the plant's first measurement
+        self._measured = False
+        self._waiting_logged = False
+        self._measurement_sub = None
+        if c["timing"] == "realtime" and c["wait_for_measurement"]:
+            self._measurement_sub = self.create_subscription(
+                JointState, "measured_state", self._on_measurement, FIRST_MEASUREMENT_QOS)
         self.create_timer(0.005, self._tick, clock=WALL)
         self.create_timer(PROGRESS_PERIOD_S, self._report_progress, clock=WALL)
 
     def _configure(self, c: dict) -> None:
         self.reference = build_reference(c)  # raises ParameterError
 
+    def _on_measurement(self, msg: JointState) -> None:  # noqa: ARG002
+        self._measured = True
+
+    def _waiting_for_the_plant(self) -> bool:
+        """Real time: True until the plant's first measured_state has arrived (one log
+        line says so); then the subscription is dropped."""
+        if self._measurement_sub is None:
+            return False
+        if not self._measured:
+            if not self._waiting_logged:
+                self._waiting_logged = True
+                self.get_logger().info(
+                    "controller subscribed; waiting for the plant's measured_state on "
+                    f"{self._measurement_sub.topic_name} before the experiment starts")
+            return True
+        self.destroy_subscription(self._measurement_sub)
+        self._measurement_sub = None
+        return False
+
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.start_ns is None:
             if self.reference_pub.get_subscription_count() == 0:
+                return
+            if self._waiting_for_the_plant():
                 return
             c = self._guard.config
             start = int(round(c["start_time"] * 1e9))
             self.start_ns = start if start >= now else now + int(c["start_delay"] * 1e9)
             self.get_logger().info(
                 f"connected: {c['experiment']} of {self.reference.duration:g} s starts at "
-                f"t = {self.start_ns / 1e9:.9f} s ({self.count} samples)")
+                f"t = {seconds(self.start_ns)} s ({self.count} samples)")
         while (self.next_index < self.count and
                self.start_ns + self.next_index * self.period_ns <= now + self.preview_ns):
             self._publish_chunk()
@@ -101,7 +146,7 @@ class TrajectoryNode(Node):
             self.done = True
             header = Header(stamp=ns_stamp(end), frame_id=self._guard.config["experiment"])
             self.done_pub.publish(header)
-            self.get_logger().info(f"experiment done at t = {end / 1e9:.9f} s")
+            self.get_logger().info(f"experiment done at t = {seconds(end)} s")
 
     def _report_progress(self) -> None:
         """Log where the experiment is (scripts/run_experiment.sh shows it)."""

@@ -2,10 +2,16 @@
 
 Topics (names relative to the stage's namespace, see docs/ros_interface.md):
 ``command`` (required: one sample per computed control period, effort[0] = V),
-``measured_state`` (required: position m, velocity m/s), ``controller_state``
-(optional: the reference the law used, position m / velocity m/s, and the sliding
-variable in effort, m/s²). Samples are aligned on the command stamps: the state with
-the same stamp (lockstep) or the latest one before it (real time).
+``measured_state`` (required: position m, velocity m/s, and in effort the voltage the
+stage held when it was measured, V; bags recorded before the plant published it have
+no effort: NaN), ``controller_state`` (optional: the reference the law used, position
+m / velocity m/s, and the sliding variable in effort, m/s²). Samples are aligned on
+the command stamps: the state with the same stamp (lockstep) or the latest one before
+it (real time). :func:`load_run` gives a :class:`BagRun`: the commanded voltage ``u``
+and the applied one ``u_applied`` side by side; :func:`measured_states` and
+:func:`commands` give the two topics on their own stamps (the plant's measurements go
+on after the last command, e.g. the watchdog's ramp to the safe voltage when the
+controller died).
 
 Every run read from a bag carries its :class:`~pea_stage.analysis.run.Completeness`:
 whether the file was closed, how many messages it held against what metadata.yaml
@@ -17,6 +23,7 @@ recorded reference point).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,6 +33,50 @@ from .cdr import deserialize
 from .reader import Bag, open_bag
 
 UM_PER_M = 1e6
+
+
+@dataclass
+class BagRun(RecordedRun):
+    """A :class:`~pea_stage.analysis.run.RecordedRun` read from a bag, with the voltage
+    the plant applied.
+
+    u_applied: V, shape (n,) like t: the voltage the stage held at the first
+    measurement stamped after t[k], i.e. sample k's command after the plant's safety
+    layer (clamp, slew limit, ramps). Lockstep: exactly that; real time: a measurement
+    taken before the command arrived carries the previous one. NaN where no
+    measurement follows, and everywhere for a bag whose measured_state has no effort
+    (recorded before the plant published it).
+    """
+
+    u_applied: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        n = self.t.shape[0]
+        applied = np.full(n, np.nan) if self.u_applied is None else \
+            np.asarray(self.u_applied, dtype=float)
+        if applied.shape != (n,):
+            raise ValueError(f"u_applied: expected shape ({n},) like t, found {applied.shape}")
+        self.u_applied = applied
+
+
+@dataclass(frozen=True)
+class MeasuredStates:
+    """Every measured_state of a bag on its own header stamps (sorted, re-sends dropped).
+
+    stamp_ns: int64 ns; x: µm; v: µm/s (NaN: a position-only plant); u_applied: V, the
+    voltage the stage held when measured (NaN: a bag recorded before the plant
+    published it).
+    """
+
+    stamp_ns: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    u_applied: np.ndarray
+
+    @property
+    def has_applied_voltage(self) -> bool:
+        return bool(np.isfinite(self.u_applied).any())
 
 
 def _find_topic(bag: Bag, name: str, namespace: str | None) -> str:
@@ -158,15 +209,39 @@ def completeness(bag: Bag, t_ns: np.ndarray, namespace: str | None = None) -> Co
                         expected_end_from=source, period_s=period_s)
 
 
-def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRun:
+def _bag(bag_or_path) -> Bag:
+    return bag_or_path if isinstance(bag_or_path, Bag) else open_bag(bag_or_path)
+
+
+def _states(bag: Bag, namespace: str | None) -> tuple[np.ndarray, list[np.ndarray]]:
+    """measured_state: stamps and [position, velocity, effort] (the last two optional)."""
+    return _stamped(bag, _find_topic(bag, "measured_state", namespace),
+                    ("position", "velocity", "effort"), optional=("velocity", "effort"))
+
+
+def measured_states(bag, *, namespace: str | None = None) -> MeasuredStates:
+    """The plant's measurements of bag ``bag`` (a path or an open :class:`Bag`), with
+    the applied voltage, on their own stamps (BagError/MissingTopicError if unusable)."""
+    bag = _bag(bag)
+    stamps, (x, v, u) = _states(bag, namespace)
+    return MeasuredStates(stamps, x * UM_PER_M, v * UM_PER_M, u)
+
+
+def commands(bag, *, namespace: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The controller's commands of bag ``bag``: header stamps (int64 ns, sorted,
+    duplicates dropped) and the commanded voltage (V)."""
+    bag = _bag(bag)
+    stamps, (u,) = _stamped(bag, _find_topic(bag, "command", namespace), ("effort",))
+    return stamps, u
+
+
+def load_run(path, *, namespace: str | None = None, progress=None) -> BagRun:
     """Read the run recorded in bag ``path`` (BagError/MissingTopicError if unusable);
     ``progress(bytes read, bytes in the file)`` follows the reading of the file."""
     bag = open_bag(path, progress=progress)
     command_topic = _find_topic(bag, "command", namespace)
-    state_topic = _find_topic(bag, "measured_state", namespace)
     t_ns, (u,) = _stamped(bag, command_topic, ("effort",))
-    state_ns, state = _stamped(bag, state_topic, ("position", "velocity"),
-                               optional=("velocity",))
+    state_ns, (*state, effort) = _states(bag, namespace)
     s = None
     try:
         law_topic = _find_topic(bag, "controller_state", namespace)
@@ -189,10 +264,15 @@ def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRu
         xd, xd_dot, s = xd * UM_PER_M, xd_dot * UM_PER_M, s * UM_PER_M
     else:
         xd, xd_dot = _reference_from_chunks(bag, t_ns, namespace)
+    # the applied voltage of sample k: the effort of the first measurement after t_k
+    after = np.searchsorted(state_ns, t_ns, side="right")
+    u_applied = np.full(t_ns.size, np.nan)
+    follows = after < state_ns.size
+    u_applied[follows] = effort[after[follows]]
     t = (t_ns - t_ns[0]) / 1e9
-    return RecordedRun(t, x, v, xd, xd_dot, u, s, experiment=experiment_of(bag),
-                       timing=_timing(bag), source=str(bag.path),
-                       completeness=completeness(bag, t_ns, namespace))
+    return BagRun(t, x, v, xd, xd_dot, u, s, experiment=experiment_of(bag),
+                  timing=_timing(bag), source=str(bag.path),
+                  completeness=completeness(bag, t_ns, namespace), u_applied=u_applied)
 
 
 def _reference_from_chunks(bag: Bag, t_ns: np.ndarray, namespace) -> tuple[np.ndarray, np.ndarray]:
