@@ -8,8 +8,9 @@ test holds the plant back for PLANT_LATE_S more (the provoked late start), then 
 it. Asserted from what the plant and the trajectory published (reference chunks,
 measurements), with their stamps: the experiment's t = 0 is at least start_delay after
 the plant was launched (before this change it was start_delay after the controller
-subscribed, seconds before the plant existed); the plant's measurements before the
-step show the stage at rest at 0 µm, and it makes the whole step. (The step is not at
+subscribed, seconds before the plant existed); the controller's samples (its sample
+log: the measurements it controlled with) before the step show the stage at rest at
+0 µm, and it makes the whole step. (The step is not at
 t = 0: before the first reference point the controller holds that point's position,
 so a step at t = 0 would begin when the first chunk arrives, start_delay before t = 0.)
 With wait_for_measurement false the start is fixed without any plant (the escape
@@ -27,7 +28,12 @@ from nodes_support import (Listener, load_samples, namespaced_params, start_node
                            wait_for_line)
 
 NS = "late_plant"
-START_DELAY_S = 1.0
+# the lead between the connection and t = 0 must cover DDS discovery between the late
+# plant and the controller: the trajectory sees the plant's first measurement, the
+# controller may find the plant's participant up to one announcement period (≈ 3 s)
+# later (a soak run saw the first controlled sample 3.4 s after the trajectory's start
+# was fixed with a 1 s lead)
+START_DELAY_S = 4.0
 PLANT_LATE_S = 3.0
 STEP_AT_S = 0.5
 DURATION_S = 5.0  # the step settles (±2 %) 3.91 s after STEP_AT_S with ntsmc_1khz
