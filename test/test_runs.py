@@ -8,7 +8,7 @@ import pytest
 from pea_stage.analysis.run import RecordedRun
 from pea_stage.recording.errors import MissingTopicError
 from pea_stage.recording.reader import open_bag
-from pea_stage.recording.runs import BagRun, commands, load_run, measured_states
+from pea_stage.recording.runs import commands, load_run, measured_states
 from pea_stage.recording.writer import TYPESTORE, BagWriter
 
 JointState = TYPESTORE.types["sensor_msgs/msg/JointState"]
@@ -55,7 +55,7 @@ def write_lockstep(path, n=50, *, effort=True, namespace=""):
 def test_a_run_carries_the_applied_voltage_beside_the_commanded_one(tmp_path):
     u, applied = write_lockstep(tmp_path / "bag")
     run = load_run(tmp_path / "bag")
-    assert isinstance(run, BagRun) and isinstance(run, RecordedRun)
+    assert isinstance(run, RecordedRun)
     np.testing.assert_array_equal(run.u, u)
     np.testing.assert_array_equal(run.u_applied, applied)  # the clamp shows
     assert np.any(run.u_applied < run.u)
@@ -106,5 +106,5 @@ def test_the_last_sample_has_no_applied_voltage_when_no_measurement_follows(tmp_
 def test_a_bag_run_refuses_an_applied_series_of_another_length():
     t = np.arange(4.0)
     with pytest.raises(ValueError, match=r"u_applied: expected shape \(4,\) like t, found \(3,\)"):
-        BagRun(t, t, t, t, t, t, u_applied=np.zeros(3))
-    assert np.all(np.isnan(BagRun(t, t, t, t, t, t).u_applied))
+        RecordedRun(t, t, t, t, t, t, u_applied=np.zeros(3))
+    assert np.all(np.isnan(RecordedRun(t, t, t, t, t, t).u_applied))

@@ -73,6 +73,11 @@ class RecordedRun:
     none. ``experiment`` describes what ran (kind, amplitudes, …); ``timing`` holds
     the last loop-timing diagnostics (key → value) when the run had them;
     ``completeness`` whether the bag held the whole run (None: not from a bag).
+    ``u_applied``: V, like t: the voltage the stage held at the first measurement
+    stamped after t[k], i.e. sample k's command after the plant's safety layer (clamp,
+    slew limit, ramps); lockstep: exactly that; real time: a measurement taken before
+    the command arrived carries the previous one. NaN where unknown: no measurement
+    follows, a bag recorded before the plant published it, or a run not from a bag.
     """
 
     t: np.ndarray
@@ -86,10 +91,14 @@ class RecordedRun:
     timing: dict[str, str] = field(default_factory=dict)
     source: str = ""
     completeness: Completeness | None = None
+    u_applied: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = np.shape(self.t)[0]
-        for name in ("x", "v", "xd", "xd_dot", "u") + (("s",) if self.s is not None else ()):
+        if self.u_applied is None:
+            self.u_applied = np.full(n, np.nan)
+        for name in ("x", "v", "xd", "xd_dot", "u", "u_applied") + \
+                (("s",) if self.s is not None else ()):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (n,):
                 raise ValueError(f"{name}: expected shape ({n},) like t, found {value.shape}")

@@ -7,8 +7,8 @@ stage held when it was measured, V; bags recorded before the plant published it 
 no effort: NaN), ``controller_state`` (optional: the reference the law used, position
 m / velocity m/s, and the sliding variable in effort, m/s²). Samples are aligned on
 the command stamps: the state with the same stamp (lockstep) or the latest one before
-it (real time). :func:`load_run` gives a :class:`BagRun`: the commanded voltage ``u``
-and the applied one ``u_applied`` side by side; :func:`measured_states` and
+it (real time). :func:`load_run` gives the commanded voltage ``u`` and the applied one
+``u_applied`` side by side; :func:`measured_states` and
 :func:`commands` give the two topics on their own stamps (the plant's measurements go
 on after the last command, e.g. the watchdog's ramp to the safe voltage when the
 controller died).
@@ -33,31 +33,6 @@ from .cdr import deserialize
 from .reader import Bag, open_bag
 
 UM_PER_M = 1e6
-
-
-@dataclass
-class BagRun(RecordedRun):
-    """A :class:`~pea_stage.analysis.run.RecordedRun` read from a bag, with the voltage
-    the plant applied.
-
-    u_applied: V, shape (n,) like t: the voltage the stage held at the first
-    measurement stamped after t[k], i.e. sample k's command after the plant's safety
-    layer (clamp, slew limit, ramps). Lockstep: exactly that; real time: a measurement
-    taken before the command arrived carries the previous one. NaN where no
-    measurement follows, and everywhere for a bag whose measured_state has no effort
-    (recorded before the plant published it).
-    """
-
-    u_applied: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        n = self.t.shape[0]
-        applied = np.full(n, np.nan) if self.u_applied is None else \
-            np.asarray(self.u_applied, dtype=float)
-        if applied.shape != (n,):
-            raise ValueError(f"u_applied: expected shape ({n},) like t, found {applied.shape}")
-        self.u_applied = applied
 
 
 @dataclass(frozen=True)
@@ -235,7 +210,7 @@ def commands(bag, *, namespace: str | None = None) -> tuple[np.ndarray, np.ndarr
     return stamps, u
 
 
-def load_run(path, *, namespace: str | None = None, progress=None) -> BagRun:
+def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRun:
     """Read the run recorded in bag ``path`` (BagError/MissingTopicError if unusable);
     ``progress(bytes read, bytes in the file)`` follows the reading of the file."""
     bag = open_bag(path, progress=progress)
@@ -270,9 +245,9 @@ def load_run(path, *, namespace: str | None = None, progress=None) -> BagRun:
     follows = after < state_ns.size
     u_applied[follows] = effort[after[follows]]
     t = (t_ns - t_ns[0]) / 1e9
-    return BagRun(t, x, v, xd, xd_dot, u, s, experiment=experiment_of(bag),
-                  timing=_timing(bag), source=str(bag.path),
-                  completeness=completeness(bag, t_ns, namespace), u_applied=u_applied)
+    return RecordedRun(t, x, v, xd, xd_dot, u, s, experiment=experiment_of(bag),
+                       timing=_timing(bag), source=str(bag.path),
+                       completeness=completeness(bag, t_ns, namespace), u_applied=u_applied)
 
 
 def _reference_from_chunks(bag: Bag, t_ns: np.ndarray, namespace) -> tuple[np.ndarray, np.ndarray]:
