@@ -78,16 +78,13 @@ def preset(rate_hz: float, port: int, duration: float, rt: bool, slew: float) ->
 
 
 def _stamps_s(bag: Path) -> tuple[np.ndarray, list[dict]]:
-    """measured_state stamps (s) and the plant's backend diagnostics from the bag."""
+    """measured_state stamps (s) and the plant's backend diagnostics from the bag
+    (BagError naming the topic if the bag holds no measurement)."""
     from pea_stage.recording.reader import open_bag
+    from pea_stage.recording.runs import measured_states
 
     recorded = open_bag(bag)
-    topic = next(t for t in recorded.topics if t.endswith("measured_state"))
-    columns = recorded.columns(topic)
-    stamp_keys = [k for k in columns if "stamp" in k]
-    sec = next(columns[k] for k in stamp_keys if k.endswith("sec") and "nano" not in k)
-    nsec = next(columns[k] for k in stamp_keys if k.endswith("nanosec"))
-    stamps = np.asarray(sec, dtype=float) + np.asarray(nsec, dtype=float) * 1e-9
+    stamps = measured_states(recorded).stamp_ns * 1e-9
     diagnostics = []
     if "/diagnostics" in recorded.topics:
         for msg in recorded.messages("/diagnostics"):

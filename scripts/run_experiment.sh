@@ -146,20 +146,6 @@ export RCUTILS_LOGGING_BUFFERED_STREAM=0 RCUTILS_COLORIZED_OUTPUT=0 PYTHONUNBUFF
 # In a log the progress starts at once (its lines show the wait for the nodes too); on a
 # terminal after the "connected:" line (a bar and this script's lines would share a line).
 [[ -t 2 ]] || start_progress "$source_node"
-declare -A pid
-for node in "${nodes[@]}"; do
-  # When recording, the lockstep nodes (which run as fast as the CPU lets them) get a
-  # lower priority, so that the recorder keeps up with them on a small machine.
-  priority=()
-  [[ -n $bag && $node != recorder ]] && priority=(nice -n 10)
-  # shellcheck disable=SC2086  # word splitting of the launcher and the extra -p args
-  "${priority[@]}" $(launcher $node) "${ros_args[@]}" ${extra[$node]} >"$out/$node.log" 2>&1 &
-  pid[$node]=$!
-  if [[ $node == recorder ]]; then  # let it subscribe before the others start
-    for _ in $(seq 100); do grep -qs "recording to" "$out/recorder.log" && break; sleep 0.05; done
-  fi
-done
-
 stop_all() {  # SIGTERM, wait up to 5 s, then SIGKILL (a failure)
   local node status=0 deadline
   stop_progress 0
@@ -178,6 +164,59 @@ stop_all() {  # SIGTERM, wait up to 5 s, then SIGKILL (a failure)
   return $status
 }
 trap 'stop_all; exit 1' INT TERM
+
+started_alive() {  # the recorder and the loop, before the source node starts
+  local node
+  for node in recorder "${loop[@]}"; do
+    kill -0 "${pid[$node]}" 2>/dev/null && continue
+    echo "$node stopped early (log: $out/$node.log)" >&2; return 1
+  done
+}
+
+recorder_has_the_loop() {  # real time, recording: before the experiment starts, the
+  # recorder has received every topic the loop publishes from its first tick on
+  # (measured_state, and the controller's topics from its "loop:" line); DDS discovery
+  # can take seconds, and an experiment started before it would be missing from the bag.
+  # Lockstep needs no wait: plant and controller hold their first sample until
+  # start_subscribers are matched. Returns 1 if a node stopped or $timeout s passed.
+  local line topics topic deadline=$((SECONDS + timeout))
+  while ! line=$(grep -s -m1 "]: loop: " "$out/controller.log"); do
+    started_alive || return 1
+    ((SECONDS < deadline)) || { echo "timed out: the controller did not start" >&2; return 1; }
+    sleep 0.05
+  done
+  [[ $line == *"loop: realtime "* ]] || return 0
+  IFS=', ' read -r -a topics <<<"measured_state ${line##*publishes }"
+  for topic in "${topics[@]}"; do
+    until grep -qs "receiving .*/$topic\$" "$out/recorder.log"; do
+      started_alive || return 1
+      if ((SECONDS >= deadline)); then
+        echo "timed out: the recorder received no $topic in $timeout s (log: $out/recorder.log)" >&2
+        return 1
+      fi
+      sleep 0.05
+    done
+  done
+  echo "recording: the recorder receives ${topics[*]}"
+}
+
+declare -A pid
+for node in "${nodes[@]}"; do
+  if [[ -n $bag && $node == "$source_node" ]] && ! recorder_has_the_loop; then
+    nodes=("${!pid[@]}"); stop_all; exit 1
+  fi
+  # When recording, the lockstep nodes (which run as fast as the CPU lets them) get a
+  # lower priority, so that the recorder keeps up with them on a small machine.
+  priority=()
+  [[ -n $bag && $node != recorder ]] && priority=(nice -n 10)
+  # shellcheck disable=SC2086  # word splitting of the launcher and the extra -p args
+  "${priority[@]}" $(launcher $node) "${ros_args[@]}" ${extra[$node]} >"$out/$node.log" 2>&1 &
+  pid[$node]=$!
+  if [[ $node == recorder ]]; then  # let it subscribe before the others start
+    for _ in $(seq 100); do grep -qs "recording to" "$out/recorder.log" && break; sleep 0.05; done
+  fi
+done
+
 
 alive() {  # the recorder and the replay may end by themselves; the others may not
   local node
@@ -232,6 +271,19 @@ while :; do
   fi
   sleep 0.1
 done
-if [[ -n $bag ]]; then echo "bag: $bag"; fi
-if stop_all; then echo "done: $out/samples.csv"; exit 0; fi
-exit 1
+stop_all; status=$?
+if [[ -n $bag ]]; then
+  # a bag without the loop's samples is a failed run, whatever the exit codes said
+  closed=$(grep -o 'bag closed: .*' "$out/recorder.log")
+  if [[ -z $closed ]]; then
+    echo "the recorder did not close its bag (log: $out/recorder.log)" >&2; status=1
+  elif ! [[ $closed =~ measured_state:\ [1-9] ]]; then
+    echo "the bag holds no measured_state message: nothing of the loop was recorded" \
+         "(log: $out/recorder.log)" >&2
+    status=1
+  else
+    echo "bag: $bag"
+  fi
+fi
+if ((status == 0)); then echo "done: $out/samples.csv"; fi
+exit $status

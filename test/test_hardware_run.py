@@ -66,3 +66,26 @@ def test_metrics_prints_the_step_table_of_the_recorded_run(run):
     assert result.returncode == 0, result.stderr
     assert "step µm" in result.stdout and "settling s" in result.stdout
     print(result.stdout)
+
+
+def test_a_bag_without_measurements_is_said_plainly_not_a_stop_iteration(tmp_path):
+    from pea_stage.recording.errors import BagError
+    from pea_stage.recording.writer import BagWriter
+
+    with BagWriter(tmp_path / "bag") as writer:  # the topic is there, no message came
+        writer.add_connection("/measured_state", "sensor_msgs/msg/JointState")
+    with pytest.raises(BagError, match="measured_state has no messages"):
+        bench()._stamps_s(tmp_path / "bag")
+
+
+def test_a_real_time_run_starts_only_once_the_recorder_has_the_loop(tmp_path):
+    from nodes_support import run_experiment
+
+    # the recorder told to leave measured_state out: the experiment never starts, and
+    # the script says what the recorder did not get (-t 8: seconds without progress)
+    result = run_experiment(tmp_path, "realtime_1khz", "trajectory:step.duration:=0.2",
+                            "recorder:topics:=[command,reference,experiment_done]",
+                            bag=tmp_path / "bag", timeout=8)
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "the recorder received no measured_state in 8 s" in result.stderr
+    assert not (tmp_path / "trajectory.log").exists()  # the experiment was not started

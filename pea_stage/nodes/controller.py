@@ -97,6 +97,11 @@ class ControllerNode(Node):
         self._connected = False
         self._controlling = False
         self._wall_start = time.monotonic()
+        published = "command" + (", controller_state" if self.state_pub is not None else "")
+        # real time publishes from the first tick on: scripts/run_experiment.sh waits for
+        # a recorder to receive these topics before it starts the experiment
+        self.get_logger().info(f"loop: {c['timing']} {c['law']} at {c['rate_hz']:g} Hz, "
+                               f"publishes {published}")
 
     def start_realtime(self) -> None:
         """run_node's rt hook, in the thread that spins the loop: apply the rt.*

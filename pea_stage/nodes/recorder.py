@@ -135,6 +135,8 @@ class RecorderNode(Node):
         def on_message(cdr: bytes, connection=connection, topic=topic) -> None:
             write(connection, time.time_ns(), cdr)
             counts[topic] += 1
+            if counts[topic] == 1:  # scripts/run_experiment.sh waits for these lines
+                self.get_logger().info(f"receiving {topic}")
             if topic.endswith("/experiment_done"):
                 self._done_at = self._done_at or time.monotonic()
             else:
