@@ -41,6 +41,7 @@ setup(
             "simulate = pea_stage.tools.simulate:main",
             "plant = pea_stage.nodes.plant:main",
             "controller = pea_stage.nodes.controller:main",
+            "stage = pea_stage.nodes.stage:main",
             "trajectory = pea_stage.nodes.trajectory:main",
             "recorder = pea_stage.nodes.recorder:main",
             "replay = pea_stage.nodes.replay:main",

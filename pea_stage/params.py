@@ -481,9 +481,47 @@ REPLAY: tuple[ParamSpec, ...] = (
               "every replayed topic has this many subscribers", 0, 100, read_only=True),
 )
 
+def _named(table: tuple[ParamSpec, ...], keep) -> tuple[ParamSpec, ...]:
+    return tuple(spec for spec in table if keep(spec.name))
+
+
+FAST_LAWS = ("robust_ntsmc", "pid_ff", "irc_pi", "sign_smc")
+_EXPERIMENT_PREFIXES = ("step.", "step_series.", "complex.", "sine.", "triangle.")
+_LIVE_LAW_PREFIXES = ("robust.", "pid_ff.", "irc_pi.", "sign_smc.")
+# The in-process fast loop (nodes/stage.py): the controller's position-only laws and
+# limits, the trajectory's experiments and the plant's initial state, declared there
+# once and taken here by name; only the gains change live (at a sample boundary).
+STAGE: tuple[ParamSpec, ...] = (
+    ParamSpec("law", STRING, "robust_ntsmc", "-", "the position-only law the fast loop "
+              "runs (compiled): robust_ntsmc (dynamic discretisation), pid_ff, irc_pi, "
+              "sign_smc", choices=FAST_LAWS, read_only=True),
+    *(replace(spec, read_only=not spec.name.startswith(_LIVE_LAW_PREFIXES)
+              or spec.name == "robust.discretisation")
+      for spec in _named(CONTROLLER, lambda n: n in (
+          "rate_hz", "u_min", "u_max", "slew_rate", "safe_voltage", "diagnostics_period",
+          "joint_name") or n.startswith(_LIVE_LAW_PREFIXES + ("model.", "rt.")))),
+    *_named(TRAJECTORY, lambda n: n == "experiment" or n.startswith(_EXPERIMENT_PREFIXES)),
+    *_named(PLANT, lambda n: n in ("initial_position_um", "initial_velocity_um_s")),
+    _s("stage", "realistic", "the simulated stage: a preset of config/stages (name) or a "
+       "stage YAML path"),
+    _d("spin_us", 50.0, "µs", "the loop sleeps (absolute, CLOCK_MONOTONIC) to this long "
+       "before each deadline, then spins to it", 0.0, 1e6, ro=True),
+    _d("late_threshold_us", 10.0, "µs", "a sample woken later than this after its "
+       "deadline counts as late", 0.0, 1e6, ro=True),
+    ParamSpec("samples_per_message", INTEGER, 100, "-", "records per message on samples "
+              "(std_msgs/Float64MultiArray; docs/ros_interface.md)", 1, 100000,
+              read_only=True),
+    ParamSpec("state_decimation", INTEGER, 10, "-", "measured_state carries every n-th "
+              "sample (10 at 10 kHz: 1 kHz for live viewers; samples carries all)", 1,
+              100000, read_only=True),
+    ParamSpec("start_subscribers", INTEGER, 0, "-", "start the experiment only once "
+              "samples has this many matched subscribers (and 0.5 s more), so that a "
+              "recorder misses nothing", 0, 100, read_only=True),
+)
+
 NODES: dict[str, tuple[ParamSpec, ...]] = {
     "plant": PLANT, "controller": CONTROLLER, "trajectory": TRAJECTORY,
-    "recorder": RECORDER, "replay": REPLAY,
+    "recorder": RECORDER, "replay": REPLAY, "stage": STAGE,
 }
 
 

@@ -37,6 +37,7 @@ KNOWN_TYPES = {
     "controller_state": "sensor_msgs/msg/JointState",
     "reference": "trajectory_msgs/msg/JointTrajectory",
     "experiment_done": "std_msgs/msg/Header",
+    "samples": "std_msgs/msg/Float64MultiArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",
 }

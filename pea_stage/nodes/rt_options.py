@@ -46,6 +46,20 @@ class RtOutcome(NamedTuple):
         return f"rt option {self.option} = {self.requested}: {verdict} ({self.detail})"
 
 
+PR_SET_TIMERSLACK = 29  # <linux/prctl.h>
+
+
+def tight_timer_slack() -> bool:
+    """Set the calling thread's timer slack to 1 ns (the default 50 µs of a normal
+    thread delays every wake-up from an absolute sleep by up to that; SCHED_FIFO
+    threads have none). True if the kernel took it."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 def check_options(sched_fifo_priority: int = 0, cpu_affinity: Sequence[int] = (),
                   lock_memory: bool = False, gc_mode: str = "default") -> None:
     """Raise :class:`ParameterError` (expected vs found) for a malformed request."""

@@ -1,0 +1,385 @@
+"""The fast loop: read → safety → law → write at a fixed rate in one compiled call.
+
+:class:`FastLoop` runs a position-only law on a simulated realistic stage in a
+thread that does not hold the GIL: one numba ``njit(nogil=True)`` call runs every
+sample of the experiment, paced on absolute CLOCK_MONOTONIC deadlines
+(:mod:`~pea_stage.backends.rt_clock`: an absolute sleep to ``spin_us`` before each
+deadline, then a spin). The law and the stage are the batch loop's per-run
+kernels (:mod:`pea_stage.core.batch.scalar`, ``LAW_KINDS``), so the samples equal
+:func:`~pea_stage.core.batch.loop.simulate_batch`'s for the same law, stage and
+seed, whatever the pacing (tested).
+
+Per sample k, at deadline t0 + k·T:
+  read the sensor sample y_k → the reference point k (missing: a fault) → the law
+  (u_k, s_k) → the safety layer: a non-finite u, an e-stop or a missing reference
+  ramps the output to ``safe_voltage`` at the slew limit and keeps it there (the
+  law is no longer updated: the loop stays safe until the run ends); otherwise u is
+  clamped to [u_min, u_max] and to ±slew_rate·T from the last output → write u_k
+  (the stage holds it for the period) → the record of sample k into the ring.
+
+A late sample (woken after its deadline) is computed as any other, with the
+law's nominal period: the stage has held u_{k−1} for longer, and the law sees
+that as a small delay, which its margin covers; the alternative, a dt stretched
+by the lateness, would change the law's discretisation at every wake-up jitter.
+Late samples are counted (lateness > ``late_threshold_us``) and their lateness is
+in each record.
+
+Parameter changes are double-buffered: :meth:`FastLoop.set_law` writes the new
+law's tables into the inactive slot and flips the slot index; the loop reads the
+index once per sample, so a change takes effect whole at one sample boundary
+(:attr:`FastLoop.applied_at`), the law's state carries over, and the safety
+layer's slew limit bounds the output's step.
+
+Records (the ring's columns, :data:`FIELDS`): k; t (s from the first deadline);
+y (µm, measured); x (µm, the simulated true position); xd (µm); u (V, written);
+s (the law's sliding variable or error); lateness, latency (read → write) and the
+law's execution time (µs); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
+non-finite law output). The ring holds ``ring_size`` samples; :meth:`drain` hands
+out the new ones (a reader that falls behind by more than the ring loses the
+oldest, and :attr:`lost` counts them).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.batch import scalar
+from ..core.batch.baselines import irc_update_run, sign_update_run
+from ..core.batch.jit import numba
+from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
+from ..core.batch.stage import BatchStage
+from ..core.errors import ParameterError
+from . import rt_clock
+
+FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault")
+(F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT) = range(len(FIELDS))
+FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT = 1, 2, 3
+# ctrl: the int64 words the loop and Python share
+(C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
+ C_DONE, C_T0) = range(10)
+CTRL_WORDS = 10
+# safety: the float64 words of the in-loop safety layer
+S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
+_KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
+
+
+def _njit(function):
+    return numba.njit(nogil=True, cache=True)(function) if numba is not None else function
+
+
+_now_ns = rt_clock.monotonic_ns
+
+
+@_njit
+def _wait_until(deadline, spin_ns, ts):
+    """Sleep (absolute) to spin_ns before ``deadline``, spin to it; the wake time."""
+    wake = deadline - spin_ns
+    if wake - _now_ns(ts) > 0:
+        rt_clock.sleep_until_ns(wake, ts)
+    now = _now_ns(ts)
+    while now < deadline:
+        now = _now_ns(ts)
+    return now
+
+
+@_njit
+def _law(kind, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ):
+    if kind == 0:
+        return scalar.robust_update(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+    if kind == 1:
+        return scalar.pid_update(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+    if kind == 2:
+        return irc_update_run(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+    return sign_update_run(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+
+
+@_njit
+def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2, gamma2,
+         gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history, slot_now, safety,
+         ctrl, ring, ts):
+    """Every sample of the run (module text); returns when done or told to stop."""
+    rows = ring.shape[0]
+    hist_rows = history.shape[0]
+    u_last = 0.0
+    fault = 0
+    active = ctrl[C_ACTIVE]
+    t0 = _now_ns(ts) + 2 * period_ns
+    ctrl[C_T0] = t0
+    for k in range(count):
+        if ctrl[C_STOP] != 0:
+            break
+        deadline = t0 + k * period_ns
+        woke = _wait_until(deadline, spin_ns, ts) if paced else _now_ns(ts)
+        lateness = woke - deadline if paced else 0
+        if lateness > safety[S_LATE_NS]:
+            ctrl[C_LATE] += 1
+        if k == ctrl[C_SWITCH_AT]:
+            ctrl[C_ACTIVE] = 1 - ctrl[C_ACTIVE]
+        if ctrl[C_ACTIVE] != active:  # a parameter change, whole, at this boundary
+            active = ctrl[C_ACTIVE]
+            ctrl[C_APPLIED_AT] = k
+        # read
+        y = SS[scalar.MEASURED, 0]
+        x_true = SS[scalar.X1, 0] + SS[scalar.X2, 0]
+        t_read = _now_ns(ts)
+        s = math.nan
+        if fault == 0:
+            if ctrl[C_ESTOP] != 0:
+                fault = FAULT_ESTOP
+            elif k >= ctrl[C_REF_VALID]:
+                fault = FAULT_REFERENCE
+        # law
+        if fault == 0:
+            u = _law(kind, y, ref[0, k], ref[1, k], ref[2, k], t, law_samples[0] == 0,
+                     LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ)
+            law_samples[0] += 1
+            s = LS[s_row, 0]
+            if not math.isfinite(u):
+                fault = FAULT_OUTPUT
+        t_law = _now_ns(ts)
+        # safety: clamp and slew, or the ramp to the safe voltage
+        step = safety[S_MAX_STEP]
+        target = u if fault == 0 else safety[S_SAFE]
+        target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
+        u = min(max(target, u_last - step), u_last + step)
+        u_last = u
+        # write: the stage holds u for the period and gives its next sensor sample
+        t_write = _now_ns(ts)
+        slot = (slot_now[0] + 1) % hist_rows
+        scalar.stage_step(0, u, noise[k], slot, substeps, dt, SP, SM, SS, z, history)
+        slot_now[0] = slot
+        row = ring[k % rows]
+        row[F_K] = k
+        row[F_T] = k * period_ns * 1e-9
+        row[F_Y] = y
+        row[F_X] = x_true
+        row[F_XD] = ref[0, k] if k < ref.shape[1] else math.nan
+        row[F_U] = u
+        row[F_S] = s
+        row[F_LATE] = lateness * 1e-3
+        row[F_LATENCY] = (t_write - t_read) * 1e-3
+        row[F_LAW] = (t_law - t_read) * 1e-3
+        row[F_FAULT] = fault
+        ctrl[C_WRITTEN] = k + 1
+    ctrl[C_DONE] = 1
+
+
+@_njit
+def _bare(count, period_ns, spin_ns, lateness, ts):
+    """The pacing alone: the machine's limit for the same deadlines (lateness in ns)."""
+    t0 = _now_ns(ts) + 2 * period_ns
+    for k in range(count):
+        deadline = t0 + k * period_ns
+        lateness[k] = _wait_until(deadline, spin_ns, ts) - deadline
+
+
+def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float = 50.0,
+                     thread_setup=None) -> np.ndarray:
+    """Run the bare paced loop in a thread (``thread_setup()`` first, e.g. rt options);
+    the lateness of every deadline, µs."""
+    count = int(round(duration_s * rate_hz))
+    lateness = np.zeros(count, dtype=np.int64)
+    ts = np.zeros(2, np.int64)
+    period_ns, spin_ns = int(round(1e9 / rate_hz)), int(spin_us * 1e3)
+    _bare(2, period_ns, spin_ns, lateness[:2], ts)  # compile outside the timing
+
+    def body():
+        if thread_setup is not None:
+            thread_setup()
+        _bare(count, period_ns, spin_ns, lateness, ts)
+
+    worker = threading.Thread(target=body, name="bare loop")
+    worker.start()
+    worker.join()
+    return lateness * 1e-3
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """The in-loop safety layer: output range (V), slew rate (V/s; inf: none), the
+    safe voltage it ramps to on a fault (V), and the lateness above which a sample
+    counts as late (µs)."""
+
+    u_min: float
+    u_max: float
+    slew_rate: float = math.inf
+    safe_voltage: float = 0.0
+    late_threshold_us: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.u_min) and math.isfinite(self.u_max)
+                and self.u_min < self.u_max):
+            raise ParameterError("u_max", self.u_max, f"a finite voltage > u_min = {self.u_min}")
+        if not self.u_min <= self.safe_voltage <= self.u_max:
+            raise ParameterError("safe_voltage", self.safe_voltage,
+                                 f"within [u_min, u_max] = [{self.u_min}, {self.u_max}]")
+        if not self.slew_rate > 0.0:
+            raise ParameterError("slew_rate", self.slew_rate, "a rate > 0 V/s (inf: none)")
+        if not self.late_threshold_us >= 0.0:
+            raise ParameterError("late_threshold_us", self.late_threshold_us, ">= 0 µs")
+
+
+class FastLoop:
+    """One experiment of ``law`` (a single-run position-only law: LAW_KINDS) on the
+    simulated ``stage`` (RealisticStage / MeasuredStage) against ``reference``
+    (an object with ``sample(t)`` and ``duration``), at the law's rate.
+
+    ``start()`` runs it in its own thread (``thread_setup()`` first there: rt
+    options); ``drain()`` returns the new records; ``set_law()`` changes the
+    gains live; ``estop()``; ``stop()``; ``join()``. ``paced=False`` runs as fast as
+    it can (the offline run of the same samples). The law and stage objects are not
+    modified.
+    """
+
+    def __init__(self, law, stage, reference, *, limits: SafetyLimits, x0: float = 0.0,
+                 v0: float = 0.0, spin_us: float = 50.0, paced: bool = True,
+                 ring_size: int = 1 << 16) -> None:
+        self.batch = batch_laws([law])
+        self.kind = self.batch.kind
+        self.period = self.batch.period
+        self.rate_hz = 1.0 / self.period
+        self.stage = BatchStage([stage])
+        if self.stage.period != self.period:
+            raise ParameterError("stage's period", self.stage.period,
+                                 f"the law's period {self.period} s")
+        self.count = int(round(reference.duration / self.period)) + 1
+        self.reference = np.array([tuple(reference.sample(k * self.period))
+                                   for k in range(self.count)]).T.copy()  # (3, n)
+        self.stage.reset(np.array([x0]), np.array([v0]))
+        self.batch.reset()
+        noise = [self.stage.draw_noise(min(NOISE_CHUNK, self.count - k0))[0]
+                 for k0 in range(0, self.count, NOISE_CHUNK)]  # the batch loop's draws
+        self.noise = np.concatenate(noise)
+        table, phi, gamma, gain, state, z, samples = self.batch.scalar_args()
+        self._tables = [np.stack([a, a]) for a in (table, phi, gamma, gain)]
+        self._state = (state, z, samples)
+        self.limits = limits
+        self._safety = np.array([limits.u_min, limits.u_max, limits.slew_rate * self.period,
+                                 limits.safe_voltage, limits.late_threshold_us * 1e3])
+        self.ctrl = np.zeros(CTRL_WORDS, dtype=np.int64)
+        self.ctrl[C_REF_VALID] = self.count
+        self.ctrl[C_SWITCH_AT] = -1
+        self.ring = np.full((int(ring_size), len(FIELDS)), np.nan)
+        self.spin_ns = int(spin_us * 1e3)
+        self.paced = bool(paced)
+        self._read = 0
+        self.lost = 0
+        self._changed = False
+        self._thread: threading.Thread | None = None
+        self.error: BaseException | None = None
+        self._compile()
+
+    def _compile(self) -> None:
+        """Compile the loop for these tables before the run (a run of no sample; numba
+        caches it on disk, the first compilation takes seconds)."""
+        args = list(self._args())
+        args[1] = 0
+        _run(*args)
+        self.ctrl[C_DONE] = self.ctrl[C_T0] = 0
+
+    # -- control --------------------------------------------------------------
+    def _args(self):
+        s_row = LAW_KINDS[self.kind][4]
+        stage, s = self.stage, self.stage.state
+        return (_KIND_INDEX[self.kind], self.count, int(round(self.period * 1e9)), self.spin_ns,
+                self.paced, self.reference, self.noise, self.period, s_row, *self._tables,
+                *self._state, stage.arrays.substeps, stage.arrays.dt, stage.table, stage.modes,
+                s.table, s.z, s.history, s.slot, self._safety, self.ctrl, self.ring,
+                np.zeros(2, np.int64))
+
+    def start(self, thread_setup=None) -> "FastLoop":
+        args = self._args()
+
+        def body():
+            try:
+                if thread_setup is not None:
+                    thread_setup()
+                _run(*args)
+            except BaseException as error:  # noqa: BLE001 - handed to the owner
+                self.error = error
+                self.ctrl[C_DONE] = 1
+
+        self._thread = threading.Thread(target=body, name="fast loop", daemon=True)
+        self._thread.start()
+        return self
+
+    def run(self) -> "FastLoop":
+        """Run to the end in the calling thread."""
+        _run(*self._args())
+        return self
+
+    def join(self, timeout: float | None = None) -> bool:
+        if self._thread is not None:
+            self._thread.join(timeout)
+            return not self._thread.is_alive()
+        return True
+
+    def stop(self) -> None:
+        self.ctrl[C_STOP] = 1
+
+    def estop(self) -> None:
+        self.ctrl[C_ESTOP] = 1
+
+    @property
+    def done(self) -> bool:
+        return bool(self.ctrl[C_DONE])
+
+    @property
+    def written(self) -> int:
+        return int(self.ctrl[C_WRITTEN])
+
+    @property
+    def t0_ns(self) -> int:
+        """CLOCK_MONOTONIC of sample 0's deadline (ns; 0 before the start)."""
+        return int(self.ctrl[C_T0])
+
+    @property
+    def late_samples(self) -> int:
+        return int(self.ctrl[C_LATE])
+
+    @property
+    def applied_at(self) -> int:
+        """The sample from which the last set_law's tables are in effect (-1: none yet)."""
+        return int(self.ctrl[C_APPLIED_AT]) if self._changed else -1
+
+    def set_law(self, law, *, at_sample: int | None = None) -> None:
+        """Take ``law``'s gains (a law of the same kind and period, already validated
+        by its constructor) from the next sample boundary, or from ``at_sample``
+        (the offline twin of a live change)."""
+        batch = batch_laws([law])
+        batch.reset()  # (its state is not used: the running law's carries over)
+        if batch.kind != self.kind or batch.period != self.period:
+            raise ParameterError("law", f"{batch.kind} at {batch.period} s",
+                                 f"{self.kind} at {self.period} s (the running law)")
+        inactive = 1 - int(self.ctrl[C_ACTIVE])
+        for slots, new in zip(self._tables, batch.scalar_args()[:4]):
+            slots[inactive] = new
+        self._changed = True
+        if at_sample is None:
+            self.ctrl[C_ACTIVE] = inactive
+        else:
+            self.ctrl[C_SWITCH_AT] = int(at_sample)
+
+    # -- records ----------------------------------------------------------------
+    def drain(self) -> np.ndarray:
+        """The records written since the last drain, (n, len(FIELDS)), oldest first.
+
+        While the loop runs, the newest record is left for the next drain (its
+        words may still be in flight); once done, everything is handed out."""
+        written = self.written
+        end = written if self.done else max(written - 1, self._read)
+        rows = self.ring.shape[0]
+        start = max(self._read, end - rows)
+        self.lost += start - self._read
+        self._read = end
+        if end <= start:
+            return np.empty((0, len(FIELDS)))
+        index = np.arange(start, end) % rows
+        return self.ring[index].copy()
+
+
+__all__ = ["FIELDS", "FastLoop", "SafetyLimits", "bare_lateness_us"]

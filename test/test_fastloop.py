@@ -1,0 +1,142 @@
+"""The fast loop (ROS-free): the same samples as the offline batch loop whatever the
+pacing, a live gain change whole at one stated sample within the slew limit, the
+e-stop and a missing reference ramping to the safe voltage, the ring's hand-out.
+No wall-clock speed is asserted (scripts/bench_fastloop.py measures it)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from pea_stage.backends.fastloop import (C_REF_VALID, F_FAULT, F_K, F_U, F_X, F_Y,
+                                         FAULT_ESTOP, FAULT_REFERENCE, FastLoop, SafetyLimits,
+                                         bare_lateness_us)
+from pea_stage.core.batch.loop import simulate_batch
+from pea_stage.core.errors import ParameterError
+from pea_stage.core.model import StageModel
+from pea_stage.core.position_pid import PositionPid
+from pea_stage.core.reference import published_complex
+from pea_stage.core.robust_ntsmc import RobustDesign, RobustNtsmc
+from pea_stage.stages import load_stage
+
+PERIOD = 1e-4
+LIMITS = dict(u_min=-4.0, u_max=20.0)
+SLEW = 1e4  # V/s
+
+
+def stage():
+    return load_stage("realistic").build(StageModel(), period=PERIOD)
+
+
+def robust(**changes):
+    return RobustNtsmc(replace(RobustDesign(), **changes), StageModel(), period=PERIOD,
+                       slew_rate=SLEW, **LIMITS)
+
+
+def limits(**changes):
+    return SafetyLimits(**(LIMITS | {"slew_rate": SLEW} | changes))
+
+
+@pytest.mark.parametrize("make_law", [robust, lambda: PositionPid(period=PERIOD, **LIMITS)],
+                         ids=["robust_ntsmc", "pid_ff"])
+@pytest.mark.parametrize("paced", [False, True], ids=["unpaced", "paced"])
+def test_the_loop_gives_the_offline_samples_whatever_the_pacing(make_law, paced):
+    reference = published_complex(0.2)
+    loop = FastLoop(make_law(), stage(), reference, limits=limits(), x0=5.0, v0=-2.0,
+                    paced=paced)
+    loop.start().join(timeout=60)
+    assert loop.done and loop.error is None
+    records = loop.drain()
+    offline = simulate_batch([make_law()], reference, [stage()], period=PERIOD, x0=5.0, v0=-2.0)
+    assert records.shape[0] == offline.t.size == loop.count
+    np.testing.assert_array_equal(records[:, F_K], np.arange(loop.count))
+    np.testing.assert_array_equal(records[:, F_U], offline.u[0])
+    np.testing.assert_array_equal(records[:, F_Y], offline.y[0])
+    np.testing.assert_array_equal(records[:, F_X], offline.x[0])
+    assert not np.any(records[:, F_FAULT])
+
+
+def test_a_live_gain_change_takes_effect_whole_at_the_sample_it_states():
+    reference = published_complex(0.6)
+    new = robust(control_bandwidth_hz=150.0, observer_bandwidth_hz=300.0)
+    loop = FastLoop(robust(), stage(), reference, limits=limits(), x0=5.0, v0=-2.0).start()
+    drained = []
+    while loop.written < 1000:  # change it while the loop runs
+        time.sleep(0.005)
+    loop.set_law(new)
+    while not loop.done:
+        drained.append(loop.drain())
+        time.sleep(0.01)
+    loop.join(timeout=10)
+    drained.append(loop.drain())
+    records = np.concatenate(drained)
+    at = loop.applied_at
+    assert 1000 <= at < loop.count
+    np.testing.assert_array_equal(records[:, F_K], np.arange(loop.count))  # none lost
+    assert np.max(np.abs(np.diff(records[:, F_U]))) <= SLEW * PERIOD * (1 + 1e-12)
+    # the offline twin: the same change scheduled at that sample gives every sample
+    twin = FastLoop(robust(), stage(), reference, limits=limits(), x0=5.0, v0=-2.0,
+                    paced=False)
+    twin.set_law(new, at_sample=at)
+    twin.run()
+    np.testing.assert_array_equal(twin.drain()[:, F_U], records[:, F_U])
+    # and the old gains hold up to that sample, not one after
+    unchanged = FastLoop(robust(), stage(), reference, limits=limits(), x0=5.0, v0=-2.0,
+                         paced=False).run().drain()
+    np.testing.assert_array_equal(unchanged[:at, F_U], records[:at, F_U])
+    assert not np.array_equal(unchanged[at:at + 50, F_U], records[at:at + 50, F_U])
+
+
+def test_a_gain_change_of_another_law_or_period_is_refused():
+    loop = FastLoop(robust(), stage(), published_complex(0.01), limits=limits(), paced=False)
+    with pytest.raises(ParameterError, match="robust_ntsmc at 0.0001 s"):
+        loop.set_law(PositionPid(period=PERIOD, **LIMITS))
+    with pytest.raises(ParameterError, match="the running law"):
+        loop.set_law(RobustNtsmc(period=2 * PERIOD, slew_rate=SLEW, **LIMITS))
+
+
+@pytest.mark.parametrize("fault", ["estop", "reference"])
+def test_a_fault_ramps_to_the_safe_voltage_at_the_slew_limit_and_stays(fault):
+    safe = 1.0
+    loop = FastLoop(robust(), stage(), published_complex(0.1), x0=5.0, v0=-2.0,
+                    limits=limits(safe_voltage=safe, slew_rate=2e3), paced=False)
+    if fault == "reference":
+        loop.ctrl[C_REF_VALID] = 300  # the reference ends there
+    else:
+        loop.estop()
+    records = loop.run().drain()
+    u, faults = records[:, F_U], records[:, F_FAULT]
+    first = int(np.argmax(faults != 0))
+    assert faults[first] == (FAULT_REFERENCE if fault == "reference" else FAULT_ESTOP)
+    assert np.all(faults[first:] == faults[first])  # stays safe
+    assert np.max(np.abs(np.diff(u))) <= 2e3 * PERIOD * (1 + 1e-12)
+    assert u[-1] == pytest.approx(safe, abs=1e-12)
+
+
+def test_the_ring_hands_out_every_record_once_and_counts_what_a_slow_reader_lost():
+    loop = FastLoop(robust(), stage(), published_complex(0.05), limits=limits(), paced=False,
+                    ring_size=128)
+    loop.run()
+    records = loop.drain()
+    assert records.shape[0] == 128 and loop.lost == loop.count - 128
+    np.testing.assert_array_equal(records[:, F_K], np.arange(loop.count - 128, loop.count))
+    assert loop.drain().shape[0] == 0
+
+
+def test_limits_are_checked_with_expected_and_found():
+    with pytest.raises(ParameterError, match="safe_voltage.*within"):
+        SafetyLimits(u_min=0.0, u_max=1.0, safe_voltage=2.0)
+    with pytest.raises(ParameterError, match="u_max"):
+        SafetyLimits(u_min=1.0, u_max=1.0)
+    with pytest.raises(ParameterError, match="slew_rate"):
+        SafetyLimits(u_min=0.0, u_max=1.0, slew_rate=0.0)
+
+
+def test_the_bare_loop_reports_the_lateness_of_every_deadline():
+    lateness = bare_lateness_us(10_000.0, 0.05)
+    assert lateness.shape == (500,) and np.all(lateness >= 0.0)
+    assert math.isfinite(float(lateness.max()))
