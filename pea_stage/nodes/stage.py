@@ -67,6 +67,7 @@ class StageNode(Node):
         super().__init__("stage")
         self.loop: FastLoop | None = None
         self._law = None
+        self._change_from: int | None = None  # the sample count when gains were changed
         self._guard = ParameterGuard(self, "stage", self._configure)
         c = self._guard.config
         try:
@@ -112,8 +113,8 @@ class StageNode(Node):
     def _configure(self, c: dict) -> None:
         law = build_law(c)  # raises ParameterError naming the parameter
         if self.loop is not None:
-            self.loop.set_law(law)  # whole, at the next sample boundary
-            self.get_logger().info("gains changed: in effect from the next sample")
+            self._change_from = self.loop.written  # whole, at the next sample boundary
+            self.loop.set_law(law)
         self._law = law
 
     def _on_estop(self, request, response):  # noqa: ARG002
@@ -147,6 +148,9 @@ class StageNode(Node):
     def _tick(self) -> None:
         if not self._started and not self._start_when_subscribed():
             return
+        if self._change_from is not None and self.loop.applied_at >= self._change_from:
+            self.get_logger().info(f"gains changed: in effect from sample {self.loop.applied_at}")
+            self._change_from = None
         done = self.loop.done
         records = self.loop.drain()
         if records.size:
