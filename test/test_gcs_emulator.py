@@ -15,10 +15,10 @@ from pathlib import Path
 import pytest
 from polling import WAIT_S, wait_for
 
-from pea_stage.backends.gcs_emulator import (Faults, GcsEmulator, ScheduledFault,
-                                             VoltageRecord, admin_command,
-                                             parse_fault_assignments, parse_fault_spec,
-                                             voltage_violations)
+from pea_stage.backends.gcs_emulator import GcsEmulator, admin_command, voltage_violations
+from pea_stage.backends.gcs_faults import (Faults, ScheduledFault, parse_fault_assignments,
+                                           parse_fault_spec)
+from pea_stage.backends.gcs_protocol import VoltageRecord
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 

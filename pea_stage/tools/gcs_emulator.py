@@ -30,7 +30,8 @@ import signal
 import sys
 import threading
 
-from ..backends.gcs_emulator import DEFAULT_PORT, Faults, GcsEmulator, parse_fault_spec
+from ..backends.gcs_emulator import DEFAULT_PORT, GcsEmulator
+from ..backends.gcs_faults import Faults, parse_fault_spec
 from ..core.errors import ParameterError
 from ..stages import StageError
 
