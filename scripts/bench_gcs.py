@@ -63,10 +63,10 @@ def pipython_commands(port: int, wait: bool):
     from pipython.pidevice.gcscommands import GCSCommands
     from pipython.pidevice.gcsmessages import GCSMessages
 
-    from pea_stage.backends import pi_gcs
+    from pea_stage.backends import pi_gcs_transport
 
-    _, GCSError, _, _, PISocket, codepage = pi_gcs._import_pipython()
-    Socket = pi_gcs._socket_class(PISocket, GCSError, codepage)
+    _, GCSError, _, _, PISocket, codepage = pi_gcs_transport.import_pipython()
+    Socket = pi_gcs_transport.socket_class(PISocket, GCSError, codepage)
     gateway = Socket("127.0.0.1", port, connect_timeout=2.0, wait=wait)
     messages = GCSMessages(gateway)
     messages.timeout = 5000

@@ -3,9 +3,10 @@ open-loop voltage control over GCS 2, through pipython's own gateway classes.
 
 pipython is optional: it is imported when the backend is configured, and without it
 :meth:`PiGcsBackend.configure` raises :class:`~.errors.BackendUnavailable` naming
-the package. The connection is pipython's ``PISocket`` (TCP) or ``PISerial`` (RS-232)
-under ``GCSMessages`` and ``GCSCommands``, PI's documented way to talk to a
-controller without its vendor library (``GCSDevice(...).ConnectTCPIP()`` needs it).
+the package. The connection (:mod:`.pi_gcs_transport`) is pipython's ``PISocket`` (TCP) or
+``PISerial`` (RS-232) under ``GCSMessages`` and ``GCSCommands``, PI's documented way
+to talk to a controller without its vendor library (``GCSDevice(...).ConnectTCPIP()``
+needs it); the options are :class:`~.pi_gcs_options.PiGcsOptions`.
 
 Life cycle (:mod:`.base`):
 
@@ -52,16 +53,6 @@ Life cycle (:mod:`.base`):
   ``shutdown``: the safe voltage if it is owed and the link works, then close; safe
   in any state, idempotent.
 
-Waiting for a reply: pipython's gateways poll a non-blocking port in a tight loop,
-which takes a whole core while it waits. ``io_wait="select"`` (the default) waits in
-``select()`` instead (pipython's code path throughout, only the gateway's ``read``
-overridden), and reports a connection closed by the controller at once instead of
-at the time-out; ``io_wait="spin"`` keeps pipython's own loop. The gateway
-subclasses also add a connect time-out, a ``flush`` that ends on a closed
-connection (pipython's loops for ever there) and keep out of pipython's class-wide
-connection-callback list (a GCSCommands whose handshake failed would stay in it and
-break every later connection in the process).
-
 Not thread-safe: one thread (the plant's loop) calls the backend.
 
 Units: µm, V, s.
@@ -70,313 +61,36 @@ Units: µm, V, s.
 from __future__ import annotations
 
 import math
-import select
-import socket
 import time
 from dataclasses import dataclass, fields
 
-from ..core.errors import ParameterError
+from . import pi_gcs_transport as transport
 from .base import BackendInfo, Measurement
 from .errors import BackendError, BackendFault, BackendUnavailable
-
-SENSOR_QUERIES = ("TSP?", "POS?")
-IO_WAITS = ("select", "spin")
-RECOVERY_VOLTAGES = ("safe", "hold")
-PIPYTHON_HINT = ("the pi_gcs backend needs PI's pipython package (pipython==2.11.0.6 on "
-                 "Python 3.11; pyserial too for RS-232): pip install 'pipython==2.11.0.6'")
-
-
-# -- options --------------------------------------------------------------------------
-def _check(name: str, value, allowed: str, ok) -> None:
-    try:
-        good = ok(value)
-    except (TypeError, ValueError):
-        good = False
-    if not good:
-        raise ParameterError(f"pi_gcs.{name}", value, allowed)
-
-
-def _real(value) -> bool:
-    return (not isinstance(value, bool) and isinstance(value, (int, float))
-            and math.isfinite(value))
-
-
-def _integer(value) -> bool:
-    return not isinstance(value, bool) and isinstance(value, int)
-
-
-@dataclass(frozen=True, kw_only=True)
-class PiGcsOptions:
-    """How to reach the controller and drive it (every field keyword-only).
-
-    host, port: TCP (PI's default port 50000); serial_port (e.g. /dev/ttyUSB0) and
-    baudrate select RS-232 instead. axis: the GCS axis for SVO/SVA/POS?; channel: the
-    sensor and piezo channel for TSP?, VOL?, VMA?, VMI?. sensor_query: "TSP?" or
-    "POS?". timeout_s: per query. safe_voltage_v: what activate, deactivate and
-    shutdown apply. stall_timeout_s, stall_reads: a position unchanged for this long
-    and this many reads is a stalled sensor (None: not checked, e.g. a noiseless
-    simulation). Both are needed: a 16-bit sensor whose noise is below one LSB (the
-    emulator's realistic stage: 1 nm RMS, 2.3 nm LSB) repeats a reading with a
-    probability up to 0.75, so 100 equal reads happen by chance about once in 3e12.
-    max_rate_hz: the loop rate reported in BackendInfo (measure it with
-    scripts/bench_gcs.py). recovery_voltage: what on_error leaves on the controller
-    after a fault stopped an active loop: "safe" sends the safe voltage as soon as the
-    link allows (a jump from wherever the output was); "hold" sends nothing and leaves
-    the ramp to the caller (the plant's loop: :meth:`PiGcsBackend.emergency_write`
-    while the link is down, then :meth:`PiGcsBackend.activate_from_present` and a
-    slew-limited ramp from the voltage VOL? reads).
-    """
-
-    host: str = "127.0.0.1"
-    port: int = 50000
-    serial_port: str | None = None
-    baudrate: int = 115200
-    axis: str = "1"
-    channel: int = 1
-    sensor_query: str = "TSP?"
-    timeout_s: float = 0.25
-    connect_timeout_s: float = 1.0
-    reconnect_tries: int = 4
-    reconnect_backoff_s: float = 0.05
-    reconnect_backoff_max_s: float = 1.0
-    safe_voltage_v: float = 0.0
-    stall_timeout_s: float | None = 0.05
-    stall_reads: int = 100
-    max_rate_hz: float = 1000.0
-    io_wait: str = "select"
-    recovery_voltage: str = "safe"
-
-    def __post_init__(self) -> None:
-        _check("host", self.host, "a host name or IP address",
-               lambda v: isinstance(v, str) and v.strip() and " " not in v)
-        _check("port", self.port, "an integer TCP port in 1..65535",
-               lambda v: _integer(v) and 1 <= v <= 65535)
-        _check("serial_port", self.serial_port, "null (TCP) or a serial device name",
-               lambda v: v is None or (isinstance(v, str) and v.strip()))
-        _check("baudrate", self.baudrate, "an integer baud rate in 300..4000000",
-               lambda v: _integer(v) and 300 <= v <= 4_000_000)
-        _check("axis", self.axis, "a GCS axis identifier such as '1' or 'A' (no spaces)",
-               lambda v: isinstance(v, str) and v and not any(c.isspace() for c in v))
-        _check("channel", self.channel, "an integer channel >= 1",
-               lambda v: _integer(v) and v >= 1)
-        _check("sensor_query", self.sensor_query, f"one of {', '.join(SENSOR_QUERIES)}",
-               lambda v: v in SENSOR_QUERIES)
-        _check("timeout_s", self.timeout_s, "a time-out in (0, 60] s",
-               lambda v: _real(v) and 0 < v <= 60)
-        _check("connect_timeout_s", self.connect_timeout_s, "a time-out in (0, 60] s",
-               lambda v: _real(v) and 0 < v <= 60)
-        _check("reconnect_tries", self.reconnect_tries, "an integer number of tries in 0..100",
-               lambda v: _integer(v) and 0 <= v <= 100)
-        _check("reconnect_backoff_s", self.reconnect_backoff_s, "a delay in 0..60 s",
-               lambda v: _real(v) and 0 <= v <= 60)
-        _check("reconnect_backoff_max_s", self.reconnect_backoff_max_s,
-               f"a delay in reconnect_backoff_s = {self.reconnect_backoff_s}..600 s",
-               lambda v: _real(v) and self.reconnect_backoff_s <= v <= 600)
-        _check("safe_voltage_v", self.safe_voltage_v, "a finite voltage", _real)
-        _check("stall_timeout_s", self.stall_timeout_s, "null (off) or a time in (0, 60] s",
-               lambda v: v is None or (_real(v) and 0 < v <= 60))
-        _check("stall_reads", self.stall_reads, "an integer number of reads in 2..100000",
-               lambda v: _integer(v) and 2 <= v <= 100_000)
-        _check("max_rate_hz", self.max_rate_hz, "a rate in (0, 100000] Hz",
-               lambda v: _real(v) and 0 < v <= 100_000)
-        _check("io_wait", self.io_wait, f"one of {', '.join(IO_WAITS)}",
-               lambda v: v in IO_WAITS)
-        _check("recovery_voltage", self.recovery_voltage,
-               f"one of {', '.join(RECOVERY_VOLTAGES)}", lambda v: v in RECOVERY_VOLTAGES)
-
-    @classmethod
-    def from_mapping(cls, values: dict) -> "PiGcsOptions":
-        """Options from a mapping (e.g. node parameters); an unknown key is an error."""
-        known = [f.name for f in fields(cls)]
-        for key in values:
-            if key not in known:
-                raise ParameterError("pi_gcs", key, f"one of {', '.join(known)}")
-        return cls(**values)
-
-    def reconnect_delays(self) -> tuple[float, ...]:
-        """The wait before each reconnection attempt, s: 0, b, 2b, 4b, ... ≤ max."""
-        return tuple(0.0 if i == 0 else min(self.reconnect_backoff_s * 2 ** (i - 1),
-                                            self.reconnect_backoff_max_s)
-                     for i in range(self.reconnect_tries))
-
-    @property
-    def where(self) -> str:
-        return (f"serial {self.serial_port} at {self.baudrate} Bd" if self.serial_port
-                else f"TCP {self.host}:{self.port}")
-
-
-# -- faults -----------------------------------------------------------------------------
-class ConnectionFault(BackendFault):
-    """The link failed: lost connection, time-out, garbled reply; a reconnect may help."""
-
-
-class DeviceFault(BackendFault):
-    """The controller reported a GCS error code (``code``, with pipython's text)."""
+from .pi_gcs_options import PiGcsOptions
+from .pi_gcs_transport import ConnectionFault, DeviceFault, Link
 
 
 class SensorStalled(BackendFault):
     """The position has not changed for longer than the stall time-out."""
 
 
-# -- pipython ---------------------------------------------------------------------------
-_PIPYTHON: tuple | None = None
-_SOCKETS: dict = {}
+_PIPYTHON: tuple | None = None   # pipython's classes, once loaded
 
 
-def _import_pipython():
-    """pipython's gateway, messages and commands classes; BackendUnavailable without it."""
+def _import_pipython() -> tuple:
+    """pipython's classes (:func:`.pi_gcs_transport.import_pipython`), loaded once;
+    BackendUnavailable without it."""
     global _PIPYTHON
-    if _PIPYTHON is not None:
-        return _PIPYTHON
-    try:
-        from pipython.pidevice.gcscommands import GCSCommands
-        from pipython.pidevice.gcserror import GCSError
-        from pipython.pidevice.gcsmessages import GCSMessages
-        from pipython.pidevice.interfaces.pigateway import PI_CONTROLLER_CODEPAGE, PIGateway
-        from pipython.pidevice.interfaces.pisocket import PISocket
-    except ImportError as error:
-        raise BackendUnavailable(f"{PIPYTHON_HINT} (import failed: {error})") from None
-    _PIPYTHON = (GCSCommands, GCSError, GCSMessages, PIGateway, PISocket,
-                 PI_CONTROLLER_CODEPAGE)
+    if _PIPYTHON is None:
+        _PIPYTHON = transport.import_pipython()
     return _PIPYTHON
 
 
 def gcs_error_text(code: int) -> str:
     """pipython's text for a GCS error code (its own table), e.g. 302 → 'Voltage out of
     limits'; 'unknown error' for a code it does not know."""
-    _, GCSError, *_ = _import_pipython()
-    text = GCSError.translate_error(int(code))  # "<text> <code>", or "<code>" if unknown
-    suffix = f" {int(code)}"
-    return text[: -len(suffix)] if text.endswith(suffix) else "unknown error"
-
-
-def _socket_class(PISocket, GCSError, codepage: str):
-    if PISocket in _SOCKETS:
-        return _SOCKETS[PISocket]
-
-    class WaitingSocket(PISocket):
-        """pipython's PISocket with a connect time-out and, for io_wait="select", a read
-        that waits in select() and reports a closed connection at once."""
-
-        # pipython keeps one class-wide list of connection callbacks and calls all of
-        # them when any gateway connects: a GCSCommands whose handshake failed stays in
-        # it and then breaks every later connection. This backend makes a new
-        # GCSCommands per connection and needs none of them.
-        @classmethod
-        def register_connection_status_changed_callback(cls, callback):
-            pass
-
-        @classmethod
-        def call_connection_status_changed_callback(cls, gateway):
-            pass
-
-        def __init__(self, host, port, *, connect_timeout: float, wait: bool) -> None:
-            self._connect_timeout = connect_timeout
-            self._wait = wait
-            self._slice = 0.01
-            super().__init__(host=host, port=port, autoconnect=False)
-            self.ConnectTCPIP(host, port)
-
-        def settimeout(self, value):
-            super().settimeout(value)
-            self._slice = min(0.01, max(1e-4, value / 1000.0 / 10.0))
-
-        def ConnectTCPIP(self, ipaddress, ipport=50000):  # pipython's name
-            self._host, self._port = ipaddress, ipport
-            self._socket = socket.create_connection((ipaddress, ipport),
-                                                    timeout=self._connect_timeout)
-            self._socket.setblocking(False)
-            self._socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._connected = True
-            try:
-                self.flush()
-            except GCSError:
-                self.close()
-                raise
-            self.call_connection_status_changed_callback(self)
-
-        def flush(self):
-            # pipython's flush loops for ever on a connection the peer has closed
-            while True:
-                try:
-                    received = self._socket.recv(2048)
-                except BlockingIOError:
-                    return
-                except OSError as error:
-                    self._connected = False
-                    raise GCSError(-1, f"connection lost: {error}") from None
-                if not received:
-                    self._connected = False
-                    raise GCSError(-1, "connection closed by the controller")
-
-        def read(self):
-            if not self._wait:
-                return super().read()
-            ready, _, _ = select.select([self._socket], [], [], self._slice)
-            if not ready:
-                return ""
-            try:
-                received = self._socket.recv(2048)
-            except BlockingIOError:
-                return ""
-            except OSError as error:
-                self._connected = False
-                raise GCSError(-1, f"connection lost: {error}") from None
-            if not received:
-                self._connected = False
-                raise GCSError(-1, "connection closed by the controller")
-            return received.decode(encoding=codepage, errors="ignore")
-
-        def close(self):
-            self._connected = False
-            if self._socket is not None:
-                try:
-                    self._socket.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
-                self._socket.close()
-
-    _SOCKETS[PISocket] = WaitingSocket
-    return WaitingSocket
-
-
-def _serial_gateway(options: PiGcsOptions, codepage: str):
-    try:
-        from pipython.pidevice.interfaces.piserial import PISerial
-    except ImportError as error:
-        raise BackendUnavailable(f"RS-232 needs pyserial with pipython: {PIPYTHON_HINT} "
-                                 f"(import failed: {error})") from None
-
-    class WaitingSerial(PISerial):
-        """pipython's PISerial; for io_wait="select" its read waits for the first byte
-        (up to the port's time-out, the query time-out) instead of polling."""
-
-        @classmethod
-        def register_connection_status_changed_callback(cls, callback):
-            pass  # see WaitingSocket
-
-        @classmethod
-        def call_connection_status_changed_callback(cls, gateway):
-            pass
-
-        def read(self):
-            if options.io_wait != "select":
-                return super().read()
-            first = self._ser.read(1)
-            if not first:
-                return ""
-            return (first + self._ser.read_all()).decode(encoding=codepage, errors="ignore")
-
-    return WaitingSerial(port=options.serial_port, baudrate=options.baudrate)
-
-
-# -- the backend -----------------------------------------------------------------------
-@dataclass
-class _Link:
-    gateway: object
-    messages: object
-    commands: object = None
-    idn: str = ""
+    return transport.error_text(_import_pipython()[1], code)
 
 
 @dataclass
@@ -406,7 +120,7 @@ class PiGcsBackend:
         self.identity = ""           # the controller's *IDN? answer, read at configure
         self.reconnects = 0
         self.last_voltage: float | None = None   # the last voltage the controller took
-        self._link: _Link | None = None
+        self._link: Link | None = None
         self._broken: ConnectionFault | None = None   # set: the link must be rebuilt
         self._stall = _Stall()
         self._safe_pending = False   # a fault stopped an active loop: safe voltage owed
@@ -674,52 +388,19 @@ class PiGcsBackend:
             self._disconnect()
 
     # -- internals -----------------------------------------------------------------
-    def _connect(self) -> _Link:
+    def _connect(self) -> Link:
         """A new connection, identified by *IDN?; ConnectionFault if it fails."""
-        GCSCommands, GCSError, GCSMessages, _, PISocket, codepage = _import_pipython()
-        o = self.options
-        try:
-            if o.serial_port:
-                gateway = _serial_gateway(o, codepage)
-            else:
-                Socket = _socket_class(PISocket, GCSError, codepage)
-                gateway = Socket(o.host, o.port, connect_timeout=o.connect_timeout_s,
-                                 wait=o.io_wait == "select")
-        except BackendUnavailable:
-            raise
-        except Exception as error:  # refused, unreachable, no such serial device, ...
-            raise ConnectionFault(f"pi_gcs: cannot connect to {o.where}: {error}") from None
-        messages = GCSMessages(gateway)
-        messages.timeout = max(1, int(round(o.timeout_s * 1000)))
-        link = _Link(gateway, messages)
-        try:
-            # GCSCommands asks CSV? (GCS 2 or GCS 3.0) when it is made; its connection
-            # callback is not registered (see WaitingSocket)
-            commands = GCSCommands(messages)
-            link.commands = commands
-            messages.embederr = True   # a command and its ERR? in one packet
-            link.idn = str(self._call("*IDN?", commands.qIDN, link=link)).strip()
-        except BackendFault:
-            self._disconnect(link)
-            raise
-        except Exception as error:  # noqa: BLE001 - any failure of the handshake
-            self._disconnect(link)
-            raise ConnectionFault(f"pi_gcs: handshake with {o.where} failed: "
-                                  f"{type(error).__name__}: {error}") from None
-        return link
+        return transport.connect(self.options, _import_pipython())
 
-    def _disconnect(self, link: _Link | None = None) -> None:
+    def _disconnect(self, link: Link | None = None) -> None:
         link = self._link if link is None else link
         if link is None:
             return
         if link is self._link:
             self._link = None
-        try:
-            link.gateway.close()
-        except Exception:  # noqa: BLE001 - closing a broken link must not raise
-            pass
+        link.close()
 
-    def _ready(self, configured: bool = False) -> _Link:
+    def _ready(self, configured: bool = False) -> Link:
         if self._closed:
             raise BackendError("pi_gcs: shut down")
         if self._broken is not None:
@@ -733,29 +414,16 @@ class PiGcsBackend:
         self._broken = fault
         return fault
 
-    def _call(self, what: str, function, *args, link: _Link | None = None):
-        """``function(*args)`` through pipython, every failure mapped to a BackendFault:
-        a GCS error code > 0 to DeviceFault (the link stays usable), anything else
-        (time-out, lost connection, garbled reply) to ConnectionFault (link broken)."""
-        _, GCSError, *_ = _import_pipython()
-        where = self.options.where
+    def _call(self, what: str, function, *args):
+        """``function(*args)`` through pipython (:func:`.pi_gcs_transport.call`): a
+        DeviceFault leaves the link usable; a ConnectionFault breaks it (read and write
+        refuse until on_error rebuilds it)."""
         try:
-            return function(*args)
-        except GCSError as error:
-            code = error.val if isinstance(error.val, int) else None
-            if code is not None and code > 0:
-                raise DeviceFault(f"pi_gcs: {what}: controller error {code}: "
-                                  f"{gcs_error_text(code)}", code=code) from None
-            fault = ConnectionFault(f"pi_gcs: {what}: {error.msg} ({where})", code=code)
-        except OSError as error:
-            fault = ConnectionFault(f"pi_gcs: {what}: connection lost: {error} ({where})",
-                                    code=-1)
-        except (ValueError, TypeError, IndexError, AttributeError) as error:
-            fault = ConnectionFault(f"pi_gcs: {what}: unexpected reply: "
-                                    f"{type(error).__name__}: {error} ({where})", code=-1004)
-        if link is not None and link is not self._link:
-            raise fault
-        raise self._broke(fault)
+            return transport.call(what, function, args, GCSError=_import_pipython()[1],
+                                  where=self.options.where)
+        except ConnectionFault as fault:
+            self._broke(fault)
+            raise
 
     def _send_voltage(self, u: float) -> None:
         link = self._ready()

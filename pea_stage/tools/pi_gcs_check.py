@@ -23,7 +23,8 @@ import sys
 import time
 
 from ..backends.errors import BackendFault, BackendUnavailable
-from ..backends.pi_gcs import SENSOR_QUERIES, PiGcsBackend, PiGcsOptions
+from ..backends.pi_gcs import PiGcsBackend
+from ..backends.pi_gcs_options import SENSOR_QUERIES, PiGcsOptions
 from ..core.errors import ParameterError
 
 
