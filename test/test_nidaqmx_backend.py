@@ -10,8 +10,8 @@ import pytest
 
 from pea_stage.backends import registry
 from pea_stage.backends.errors import BackendError, BackendFault, BackendUnavailable
-from pea_stage.backends.nidaqmx_backend import (DaqOptions, DaqPortError, DeviceInfo,
-                                                NidaqmxBackend, NidaqmxPort)
+from pea_stage.backends.nidaqmx_backend import DaqOptions, NidaqmxBackend
+from pea_stage.backends.nidaqmx_port import DaqPortError, DeviceInfo, NidaqmxPort
 from pea_stage.backends.safety import SafetyConfig, SafetyLayer
 from pea_stage.core.errors import ParameterError
 
