@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from reference_stage import SimulatedBackend
 
 from pea_stage.core.model import SimulatedStage, StageModel, TrigDisturbance
 from pea_stage.core.reference import ReferenceSample
-from pea_stage.nodes.backend import SimulatedBackend
 from pea_stage.nodes.loop_timing import LoopTiming
 from pea_stage.nodes.reference_buffer import ReferenceBuffer
 from pea_stage.params import defaults

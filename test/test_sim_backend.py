@@ -4,13 +4,13 @@ rate it reports, and the same numbers as the stages it wraps."""
 import math
 
 import pytest
+from reference_stage import SimulatedBackend
 
 from pea_stage.backends.errors import BackendError, BackendFault, BackendUnavailable
 from pea_stage.backends.safety import SafetyConfig, SafetyLayer
 from pea_stage.backends.sim import SimBackend
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import SimulatedStage, StageModel, TrigDisturbance
-from pea_stage.nodes.backend import SimulatedBackend
 from pea_stage.stages import load_stage
 
 RATE = 10000.0

@@ -1,10 +1,8 @@
-"""The plant's former stage backend: the simulated nominal stage behind ``apply`` /
-``advance`` / ``read``.
+"""The reference simulated stage of the tests: the nominal stage of SPEC section 1
+behind ``apply`` / ``advance`` / ``read``, integrated exactly in steps of ``period``.
 
-The plant node no longer uses it: it drives the backends of :mod:`pea_stage.backends`
-(life cycle, safety layer; ``backend: sim`` is :class:`~pea_stage.backends.sim.SimBackend`).
-Kept as the reference the tests compare ``SimBackend`` with (test/test_sim_backend.py:
-the two give bit-identical states). Units: µm, µm/s, V, s. Pure Python (no rclpy).
+test/test_sim_backend.py compares :class:`~pea_stage.backends.sim.SimBackend` with it
+(the two give bit-identical states). Units: µm, µm/s, V, s. Pure Python (no rclpy).
 """
 
 from __future__ import annotations
@@ -12,11 +10,13 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-from ..core.errors import ParameterError
-from ..core.model import SimulatedStage, StageModel, TrigDisturbance
+from pea_stage.core.errors import ParameterError
+from pea_stage.core.model import SimulatedStage, StageModel, TrigDisturbance
 
 
-class StageBackend(Protocol):
+class SteppedStage(Protocol):
+    """What :class:`SimulatedBackend` offers: a stage stepped by its caller."""
+
     period: float  # s, the smallest time step the backend advances by
 
     def reset(self, x0: float = 0.0, v0: float = 0.0) -> None:
