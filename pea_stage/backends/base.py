@@ -5,13 +5,18 @@ device's limits), ``activate`` (ready to take voltages; the command starts at th
 voltage), ``read`` / ``write`` in the loop, ``deactivate`` (safe voltage, stop taking
 commands), ``on_error`` (try to recover after a :class:`~.errors.BackendFault`) and
 ``shutdown`` (release everything; safe to call in any state, more than once).
-Units: µm, µm/s, V, s. Pure Python (no rclpy).
+
+Optional capabilities, each a runtime-checkable Protocol the loop and the plant node
+test with ``isinstance``: :class:`RecoverableBackend` (``emergency_write``),
+:class:`ResumableBackend` (``activate_from_present``), :class:`SimulatedBackend` (the
+``simulated`` flag that allows lockstep timing) and :class:`TrueStateBackend`
+(``true_state``). Units: µm, µm/s, V, s. Pure Python (no rclpy).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, runtime_checkable
 
 
 class BackendInfo(NamedTuple):
@@ -61,3 +66,37 @@ class StageBackend(Protocol):
 
     def shutdown(self) -> None:
         """Release the device; safe in any state, idempotent."""
+
+
+@runtime_checkable
+class RecoverableBackend(Protocol):
+    """A backend that takes voltages after a fault, before on_error has recovered."""
+
+    def emergency_write(self, u: float) -> bool:
+        """Send ``u`` volts without waiting for any reply; False if nothing was sent
+        (e.g. the connection is gone)."""
+
+
+@runtime_checkable
+class ResumableBackend(Protocol):
+    """A backend that activates without sending a voltage, so the caller can ramp from
+    the voltage the device holds."""
+
+    def activate_from_present(self) -> float:
+        """Like ``activate`` but sending nothing; the device's present voltage, V."""
+
+
+@runtime_checkable
+class SimulatedBackend(Protocol):
+    """A plugin backend that says whether it simulates (``simulated is True``: it runs
+    on the plant's simulated time, so lockstep timing is allowed)."""
+
+    simulated: bool
+
+
+@runtime_checkable
+class TrueStateBackend(Protocol):
+    """A simulation that reports the stage's true state."""
+
+    def true_state(self) -> tuple[float, float]:
+        """The true (position µm, velocity µm/s)."""

@@ -22,9 +22,10 @@ After a backend fault (a :class:`~.errors.BackendError` from read, write or
 activate):
 
 1. the safety layer goes to ``fault`` and its output ramps to the safe voltage; a
-   backend with ``emergency_write(u) -> bool`` (pi_gcs: ``SVA`` sent without waiting
-   for any reply, which works while replies are late or garbled, or the device
-   reports an error code) gets that ramp at once, one step a period, so the stage
+   :class:`~.base.RecoverableBackend` (``emergency_write(u) -> bool``; pi_gcs:
+   ``SVA`` sent without waiting for any reply, which works while replies are late or
+   garbled, or the device reports an error code) gets that ramp at once, one step a
+   period, so the stage
    reaches the safe voltage within ``ramp_periods`` periods of the loop after the
    detection (:attr:`HardwareLoop.safe_after_periods` counts the loop's ticks, which
    is what the loop guarantees; :attr:`~HardwareLoop.safe_after_s` is the loop time it
@@ -35,8 +36,8 @@ activate):
    answering its services and publishing diagnostics while a reconnection blocks (up
    to seconds against an unreachable host); the loop does not touch the backend
    meanwhile;
-3. on success the backend is activated again. A backend with
-   ``activate_from_present() -> float`` (pi_gcs: servo off, then ``VOL?``) reports
+3. on success the backend is activated again. A :class:`~.base.ResumableBackend`
+   (``activate_from_present() -> float``; pi_gcs: servo off, then ``SVA?``) reports
    the voltage the device holds, and the loop ramps from there to the safe voltage
    at the slew limit before the safety layer takes over (a dropped link could not
    take the ramp of step 1: nothing jumps when it comes back); others start at the
@@ -59,7 +60,7 @@ from typing import Callable
 import numpy as np
 
 from ..core.errors import ParameterError
-from .base import BackendInfo, Measurement
+from .base import BackendInfo, Measurement, RecoverableBackend, ResumableBackend
 from .errors import BackendError, BackendFault
 from .safety import SafetyConfig, SafetyLayer, State, Transition
 
@@ -216,11 +217,10 @@ class HardwareLoop:
 
     def _activate_backend(self) -> float | None:
         """activate(), or activate_from_present() (the device's voltage, V)."""
-        from_present = getattr(self.backend, "activate_from_present", None)
-        if from_present is None:
+        if not isinstance(self.backend, ResumableBackend):
             self.backend.activate()
             return None
-        present = float(from_present())
+        present = float(self.backend.activate_from_present())
         return present if math.isfinite(present) else None
 
     def stop(self, now: float, *, sleep: bool | None = None) -> int:
@@ -385,7 +385,7 @@ class HardwareLoop:
         self._log("error", f"backend fault: {text}; recovering (on_error, back-off from "
                   f"{self._backoff:g} s)")
         self.safety.fault(f"backend fault: {text}", now)
-        self._blind = self.active and hasattr(self.backend, "emergency_write") and \
+        self._blind = self.active and isinstance(self.backend, RecoverableBackend) and \
             self._sent is not None and self._sent != self.safety.limits.safe_voltage
         self._fault_t = self._blind_t = now
         self._blind_periods = 0

@@ -53,6 +53,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from ..backends import registry
+from ..backends.base import SimulatedBackend, TrueStateBackend
 from ..backends.errors import BackendError
 from ..backends.loop import HardwareLoop, LoopConfig
 from ..backends.safety import SafetyConfig, effective_limits
@@ -221,7 +222,8 @@ class PlantNode(Node):
             raise
         except BackendError as error:
             raise BackendRefused(name, str(error)) from None
-        simulated = name == "sim" or getattr(backend, "simulated", False) is True
+        simulated = name == "sim" or (isinstance(backend, SimulatedBackend)
+                                      and backend.simulated is True)
         if c["timing"] == "lockstep" and not simulated:
             backend.shutdown()
             raise ParameterError("timing", "lockstep", f"realtime with backend {name!r} "
@@ -461,7 +463,7 @@ class PlantNode(Node):
         backend = loop.backend
         held = getattr(backend, "u", loop.u)
         try:
-            x = backend.true_state()[0] if hasattr(backend, "true_state") else math.nan
+            x = backend.true_state()[0] if isinstance(backend, TrueStateBackend) else math.nan
         except Exception:  # noqa: BLE001
             x = math.nan
         self.get_logger().info(f"stopping at x = {x:.6g} µm, u = {held:.6g} V (safe "
