@@ -23,7 +23,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pea_stage.backends.base import Measurement  # noqa: E402
-from pea_stage.backends.safety import SafetyConfig, SafetyLayer  # noqa: E402
+from pea_stage.backends.safety import SafetyLayer  # noqa: E402
+from pea_stage.backends.safety_config import SafetyConfig  # noqa: E402
 from pea_stage.backends.sim import SimBackend  # noqa: E402
 
 T = 1e-4  # 10 kHz

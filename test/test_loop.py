@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 from pea_stage.backends.base import BackendInfo, Measurement
 from pea_stage.backends.errors import BackendFault
 from pea_stage.backends.loop import HardwareLoop, LoopConfig
-from pea_stage.backends.safety import SafetyConfig, State
+from pea_stage.backends.safety_config import SafetyConfig, State
 from pea_stage.backends.sim import SimBackend
 from pea_stage.core.errors import ParameterError
 

@@ -21,7 +21,7 @@ import pytest
 from pea_stage.backends.gcs_emulator import GcsEmulator, voltage_violations
 from pea_stage.backends.loop import HardwareLoop, LoopConfig
 from pea_stage.backends.pi_gcs import PiGcsBackend, PiGcsOptions
-from pea_stage.backends.safety import SafetyConfig, State
+from pea_stage.backends.safety_config import SafetyConfig, State
 
 RATE = 500.0
 PERIOD = 1.0 / RATE

@@ -12,7 +12,8 @@ from pea_stage.backends import registry
 from pea_stage.backends.errors import BackendError, BackendFault, BackendUnavailable
 from pea_stage.backends.nidaqmx_backend import DaqOptions, NidaqmxBackend
 from pea_stage.backends.nidaqmx_port import DaqPortError, DeviceInfo, NidaqmxPort
-from pea_stage.backends.safety import SafetyConfig, SafetyLayer
+from pea_stage.backends.safety import SafetyLayer
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.errors import ParameterError
 
 

@@ -9,8 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pea_stage.backends.base import BackendInfo, Measurement
-from pea_stage.backends.safety import (DIAGNOSTIC_LEVEL, SafetyConfig, SafetyLayer,
-                                       SafetyStateError, State, effective_limits)
+from pea_stage.backends.safety import SafetyLayer
+from pea_stage.backends.safety_config import (DIAGNOSTIC_LEVEL, SafetyConfig, SafetyStateError,
+                                              State, effective_limits)
 from pea_stage.core.errors import ParameterError
 
 T = 1e-4  # 10 kHz

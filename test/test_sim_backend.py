@@ -7,7 +7,8 @@ import pytest
 from reference_stage import SimulatedBackend
 
 from pea_stage.backends.errors import BackendError, BackendFault, BackendUnavailable
-from pea_stage.backends.safety import SafetyConfig, SafetyLayer
+from pea_stage.backends.safety import SafetyLayer
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.backends.sim import SimBackend
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import SimulatedStage, StageModel, TrigDisturbance

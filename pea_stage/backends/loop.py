@@ -62,7 +62,8 @@ import numpy as np
 from ..core.errors import ParameterError
 from .base import BackendInfo, Measurement, RecoverableBackend, ResumableBackend
 from .errors import BackendError, BackendFault
-from .safety import SafetyConfig, SafetyLayer, State, Transition
+from .safety import SafetyLayer
+from .safety_config import SafetyConfig, State, Transition
 
 LATENCY_WINDOW = 100_000  # latency samples kept between two take_latency() calls
 Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
@@ -70,7 +71,7 @@ Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """How the loop runs (the safety layer has its own :class:`~.safety.SafetyConfig`).
+    """How the loop runs (the safety layer has its own :class:`~.safety_config.SafetyConfig`).
 
     rate_hz: the loop rate. realtime: wall-clock loop (else lockstep simulation).
     recovery_backoff_s, recovery_backoff_max_s: on_error retries (s, wall).

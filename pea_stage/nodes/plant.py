@@ -56,7 +56,7 @@ from ..backends import registry
 from ..backends.base import SimulatedBackend, TrueStateBackend
 from ..backends.errors import BackendError
 from ..backends.loop import HardwareLoop, LoopConfig
-from ..backends.safety import SafetyConfig, effective_limits
+from ..backends.safety_config import SafetyConfig, effective_limits
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
 from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, apply_rt_options,
