@@ -1,6 +1,6 @@
 """The plant's hardware loop, without ROS: a backend's life cycle around read()/write(),
 the safety layer in between, fault recovery with back-off, the ramp to the safe
-voltage on stop, and latency statistics.
+voltage on stop, and latency statistics (:mod:`.loop_latency`).
 
 ros2_control's pattern: the loop owns the backend (:mod:`.base`) and drives it through
 ``configure`` → ``activate`` → ``read``/``write`` every period → ``deactivate`` →
@@ -49,84 +49,28 @@ time); back-off and worker waits on ``clock`` (monotonic wall time). Units: V, �
 
 from __future__ import annotations
 
-import bisect
 import math
-import threading
 import time
-from collections import deque
-from dataclasses import dataclass
 from typing import Callable
-
-import numpy as np
 
 from ..core.errors import ParameterError
 from .base import BackendInfo, Measurement, RecoverableBackend, ResumableBackend
 from .errors import BackendError, BackendFault
+from .loop_config import LoopConfig
+from .loop_latency import LatencyStats
+from .loop_recovery import Backoff, RecoveryWorker
 from .safety import SafetyLayer
 from .safety_config import SafetyConfig, State, Transition
 
-LATENCY_WINDOW = 100_000  # latency samples kept between two take_latency() calls
 Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
 
 
-@dataclass(frozen=True)
-class LoopConfig:
-    """How the loop runs (the safety layer has its own :class:`~.safety_config.SafetyConfig`).
-
-    rate_hz: the loop rate. realtime: wall-clock loop (else lockstep simulation).
-    recovery_backoff_s, recovery_backoff_max_s: on_error retries (s, wall).
-    threaded_recovery: real time: on_error in a worker thread (lockstep: always inline).
-    close_ramp_max_s: on stop, the longest ramp to the safe voltage before deactivate.
-    join_timeout_s: on stop, the longest wait for an on_error still running.
-    """
-
-    rate_hz: float
-    realtime: bool = True
-    recovery_backoff_s: float = 0.1
-    recovery_backoff_max_s: float = 5.0
-    threaded_recovery: bool = True
-    close_ramp_max_s: float = 1.5
-    join_timeout_s: float = 15.0
-
-    def __post_init__(self) -> None:
-        for name, low in (("rate_hz", 0.0), ("recovery_backoff_s", -1.0),
-                          ("recovery_backoff_max_s", -1.0), ("close_ramp_max_s", -1.0),
-                          ("join_timeout_s", -1.0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value) or value <= low or (low < 0 and value < 0):
-                raise ParameterError(name, value, "a finite number > 0" if low == 0
-                                     else "a finite number >= 0")
-        if self.recovery_backoff_max_s < self.recovery_backoff_s:
-            raise ParameterError("recovery_backoff_max_s", self.recovery_backoff_max_s,
-                                 f">= recovery_backoff_s = {self.recovery_backoff_s:g} s")
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate_hz
+def _fault_text(error: Exception) -> str:
+    """A BackendError's text; any other exception (a plugin's bug) with its type."""
+    return str(error) if isinstance(error, BackendError) else f"{type(error).__name__}: {error}"
 
 
-def _percentiles(x: np.ndarray) -> tuple[float, float, float]:
-    return float(np.percentile(x, 50)), float(np.percentile(x, 99)), float(x.max())
-
-
-class _Worker(threading.Thread):
-    """One on_error call off the loop's thread."""
-
-    def __init__(self, backend, error: Exception) -> None:
-        super().__init__(name="plant.on_error", daemon=True)
-        self._backend, self._error = backend, error
-        self.ok = False
-        self.failure: Exception | None = None
-
-    def run(self) -> None:
-        try:
-            self.ok = bool(self._backend.on_error(self._error))
-        except Exception as failure:  # noqa: BLE001 - reported by the loop
-            self.failure = failure
-
-
-class HardwareLoop:
+class HardwareLoop(LatencyStats):
     """One backend behind one safety layer (see the module's text).
 
     ``backend``: a configured-to-be :class:`~.base.StageBackend`; ``safety_config``:
@@ -162,10 +106,10 @@ class HardwareLoop:
         self.recoveries = 0
         self.safe_after_periods: int | None = None  # the last fault's ramp, loop periods
         self.safe_after_s: float | None = None      # ... and in s of the loop's time
-        self.ramp_in_periods: int | None = None     # the last ramp from VOL?, periods
-        self._backoff = config.recovery_backoff_s
-        self._next_try = 0.0
-        self._worker: _Worker | None = None
+        self.ramp_in_periods: int | None = None     # the last ramp from the device, periods
+        self._backoff = Backoff(config.recovery_backoff_s, config.recovery_backoff_max_s,
+                                clock)
+        self._worker: RecoveryWorker | None = None
         self._sent: float | None = None  # the last voltage handed to the backend (V),
         self._sent_t: float | None = None  # taken or not (a failed write may have
         #                                    reached the device), and its time
@@ -176,8 +120,7 @@ class HardwareLoop:
         self._ramp_in_count = 0
         self._ramp_in_reason = ""
         self._recovered_from = ""
-        self._published: deque[int] = deque(maxlen=256)   # measurement stamps, ns
-        self._latency: deque[tuple[int, int]] = deque(maxlen=LATENCY_WINDOW)
+        super().__init__()
 
     # -- life cycle ----------------------------------------------------------------
     def configure(self) -> BackendInfo:
@@ -249,27 +192,20 @@ class HardwareLoop:
             self._recovered(now)  # recovered: activated, maybe a ramp from its voltage
         try:
             limit = max(1, int(self.config.close_ramp_max_s / self.period))
-            while self._blind and self.broken is not None and ramp < limit:
-                now += self.period  # a fault's emergency ramp: finish it first
-                if sleep:
-                    time.sleep(self.period)
-                self._blind_step(now)
-                ramp += 1
-            while self._ramp_in is not None and ramp < limit and self.broken is None:
-                now += self.period  # a ramp from the device's voltage: finish it first
-                if sleep:
-                    time.sleep(self.period)
-                self._ramp_in_step(now)
-                ramp += 1
+            # a fault's emergency ramp, then a ramp from the device's voltage: finish them
+            now, ramp = self._ramp(now, ramp, limit, sleep, self._blind_step,
+                                   lambda: self._blind and self.broken is not None)
+            now, ramp = self._ramp(now, ramp, limit, sleep, self._ramp_in_step,
+                                   lambda: self._ramp_in is not None and self.broken is None)
             if safety is not None and self.active and self.broken is None:
                 safety.deactivate(now, "node stopping")
-                while not safety.at_safe and ramp < limit and self.broken is None:
-                    now += self.period
-                    if sleep:
-                        time.sleep(self.period)
+
+                def step(now: float) -> None:
                     self._write(safety.output(now), now)
                     backend.advance(self.period)
-                    ramp += 1
+
+                now, ramp = self._ramp(now, ramp, limit, sleep, step,
+                                       lambda: not safety.at_safe and self.broken is None)
             self.active = False
             if safety is not None:
                 backend.deactivate()
@@ -283,6 +219,19 @@ class HardwareLoop:
             except Exception as error:  # noqa: BLE001
                 self._log("error", f"backend shutdown: {type(error).__name__}: {error}")
         return ramp
+
+    def _ramp(self, now: float, ramp: int, limit: int, sleep: bool,
+              step: Callable[[float], None], going: Callable[[], bool]) -> tuple[float, int]:
+        """``step(now)`` once a period (real time: sleeping a period) while ``going()``
+        and the ramp is shorter than ``limit`` periods; the time and the ramp's length
+        after it."""
+        while going() and ramp < limit:
+            now += self.period
+            if sleep:
+                time.sleep(self.period)
+            step(now)
+            ramp += 1
+        return now, ramp
 
     # -- the loop --------------------------------------------------------------------
     def command(self, u, now: float) -> bool:
@@ -380,11 +329,10 @@ class HardwareLoop:
         if not isinstance(error, BackendFault):  # a life-cycle error: a bug somewhere
             text = f"{type(error).__name__}: {text}"
         self.broken, self.last_fault = error, text
-        self._backoff = self.config.recovery_backoff_s
-        self._next_try = self._clock()  # the first try at once (after the ramp)
+        self._backoff.restart()  # the first try at once (after the ramp)
         self._ramp_in = None
         self._log("error", f"backend fault: {text}; recovering (on_error, back-off from "
-                  f"{self._backoff:g} s)")
+                  f"{self._backoff.delay:g} s)")
         self.safety.fault(f"backend fault: {text}", now)
         self._blind = self.active and isinstance(self.backend, RecoverableBackend) and \
             self._sent is not None and self._sent != self.safety.limits.safe_voltage
@@ -429,13 +377,13 @@ class HardwareLoop:
 
     def _recover(self, now: float) -> None:
         """One on_error attempt if due (threaded in real time, else inline)."""
-        if self._clock() < self._next_try:
+        if not self._backoff.due():
             return
         if self.config.realtime and self.config.threaded_recovery:
-            self._worker = _Worker(self.backend, self.broken)
+            self._worker = RecoveryWorker(self.backend, self.broken)
             self._worker.start()
             return
-        worker = _Worker(self.backend, self.broken)
+        worker = RecoveryWorker(self.backend, self.broken)
         worker.run()
         self._worker = worker
         self._recovered(now)
@@ -447,22 +395,18 @@ class HardwareLoop:
         present = None
         if worker.failure is not None:
             ok, error = False, worker.failure
-            self.last_fault = (str(error) if isinstance(error, BackendError)
-                               else f"{type(error).__name__}: {error}")
+            self.last_fault = _fault_text(error)
         if ok:
             try:
                 present = self._activate_backend()
             except Exception as failure:  # noqa: BLE001 - a plugin's bug must not kill it
                 ok, error = False, failure
-                self.last_fault = (str(failure) if isinstance(failure, BackendError)
-                                   else f"{type(failure).__name__}: {failure}")
+                self.last_fault = _fault_text(failure)
         if not ok:
             self.broken = error
-            self._next_try = self._clock() + self._backoff
+            wait = self._backoff.failed()
             self._log("warning", f"backend still failing ({self.last_fault}); next "
-                      f"on_error in {self._backoff:g} s")
-            self._backoff = min(max(2 * self._backoff, 1e-3),
-                                self.config.recovery_backoff_max_s)
+                      f"on_error in {wait:g} s")
             return
         self.broken = None
         self.recoveries += 1  # counted first: the transitions below publish the status
@@ -546,36 +490,5 @@ class HardwareLoop:
         if self._on_transition is not None:
             self._on_transition(transition)
 
-    # -- latency ---------------------------------------------------------------------
-    def note_published(self, stamp_ns: int) -> None:
-        """A measurement was published with this stamp (ns)."""
-        self._published.append(stamp_ns)
 
-    def note_command(self, stamp_ns: int, arrival_ns: int, done_ns: int) -> None:
-        """A command stamped ``stamp_ns`` arrived at ``arrival_ns`` and was written by
-        ``done_ns`` (ns, the stamps' clock): its age at arrival, and the time from the
-        measurement it used (the newest published before its stamp) to the write."""
-        published = self._published
-        i = bisect.bisect_right(published, stamp_ns) if published else 0
-        used = published[i - 1] if i else None
-        self._latency.append((arrival_ns - stamp_ns, done_ns - used if used is not None
-                              else -1))
-
-    def take_latency(self) -> dict[str, float]:
-        """p50/p99/max (µs) of the command age and of measurement→write since the last
-        call, and the number of samples; empty if none."""
-        if not self._latency:
-            return {}
-        data = np.array(self._latency, dtype=float) / 1e3
-        self._latency.clear()
-        out: dict[str, float] = {}
-        for column, key in ((0, "command_age_us"), (1, "measurement_to_write_us")):
-            x = data[:, column]
-            x = x[x >= 0]
-            if x.size:
-                out[f"{key}_p50"], out[f"{key}_p99"], out[f"{key}_max"] = _percentiles(x)
-        out["latency_samples"] = len(data)
-        return out
-
-
-__all__ = ["HardwareLoop", "LoopConfig", "LATENCY_WINDOW"]
+__all__ = ["HardwareLoop", "LoopConfig"]
