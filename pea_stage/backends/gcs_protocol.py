@@ -197,22 +197,13 @@ class GcsSession:
 
     # the commands
     def _execute(self, line: str) -> str | None:
-        device = self.device
         if len(line) == 1 and ord(line) < 32:
-            code = ord(line)
-            if code == 24:
-                device.stop("#24")
-                return None
-            if code == 5:
-                return "0\n"
-            if code == 7:
-                return chr(177) + "\n"
-            raise GcsCommandError(ERR_UNKNOWN_COMMAND)
+            return self._control(ord(line))
         words = line.split()
         name, args = words[0].upper(), words[1:]
         if name == "ERR?":
             injected = self._take_injected()
-            code = device.take_error()
+            code = self.device.take_error()
             if injected is not None:
                 return f"{injected}\n"
             sticky = self._faults().error
@@ -229,39 +220,56 @@ class GcsSession:
                 raise GcsCommandError(ERR_PARAM_SYNTAX)
             return f"{AXIS}\n"
         if name in ("SVO", "SVA"):
-            if not args or len(args) % 2:
-                raise GcsCommandError(ERR_PARAM_SYNTAX)
-            pairs = list(zip(args[::2], args[1::2]))
-            for axis, _ in pairs:
-                if axis != AXIS:
-                    raise GcsCommandError(ERR_INVALID_AXIS)
-            for axis, text in pairs:
-                if name == "SVO":
-                    if text not in ("0", "1"):
-                        raise GcsCommandError(ERR_PARAM_SYNTAX)
-                    with device.lock:
-                        device.sync()
-                        device.servo = text == "1"
-                else:
-                    self._voltage(axis, text)
+            self._set(name, args)
             return None
-        if name == "STP":
-            if args:
+        if name in ("STP", "HLT"):
+            if name == "STP" and args:
                 raise GcsCommandError(ERR_PARAM_SYNTAX)
-            device.stop("STP")
-            return None
-        if name == "HLT":
             if any(a != AXIS for a in args):
                 raise GcsCommandError(ERR_INVALID_AXIS)
-            device.stop("HLT")
+            self.device.stop(name)
             return None
-        axis_queries, channel_queries = self._axis_queries, self._channel_queries
-        if name in axis_queries:
+        return self._query(name, args)
+
+    def _control(self, code: int) -> str | None:
+        """A control character: chr(24) stop, chr(5) moving?, chr(7) ready?."""
+        if code == 24:
+            self.device.stop("#24")
+            return None
+        if code == 5:
+            return "0\n"
+        if code == 7:
+            return chr(177) + "\n"
+        raise GcsCommandError(ERR_UNKNOWN_COMMAND)
+
+    def _set(self, name: str, args: list[str]) -> None:
+        """SVO or SVA: axis-value pairs, every axis checked before any is set."""
+        if not args or len(args) % 2:
+            raise GcsCommandError(ERR_PARAM_SYNTAX)
+        pairs = list(zip(args[::2], args[1::2]))
+        for axis, _ in pairs:
+            if axis != AXIS:
+                raise GcsCommandError(ERR_INVALID_AXIS)
+        device = self.device
+        for axis, text in pairs:
+            if name == "SVO":
+                if text not in ("0", "1"):
+                    raise GcsCommandError(ERR_PARAM_SYNTAX)
+                with device.lock:
+                    device.sync()
+                    device.servo = text == "1"
+            else:
+                self._voltage(axis, text)
+
+    def _query(self, name: str, args: list[str]) -> str:
+        """A query of axes (SVO?, SVA?, POS?, TMN?, TMX?) or channels (VOL?, TSP?,
+        VMA?, VMI?): one line per item asked (none: the one axis or channel)."""
+        if name in self._axis_queries:
             if any(a != AXIS for a in args):
                 raise GcsCommandError(ERR_INVALID_AXIS)
-            value = axis_queries[name]()
+            value = self._axis_queries[name]()
             return _lines([f"{AXIS}={_format(value)}" for _ in (args or [AXIS])])
-        if name in channel_queries:
+        if name in self._channel_queries:
             for arg in args:
                 try:
                     ok = int(arg) == CHANNEL
@@ -269,7 +277,7 @@ class GcsSession:
                     ok = False
                 if not ok:
                     raise GcsCommandError(ERR_ILLEGAL_CHANNEL)
-            value = channel_queries[name]()
+            value = self._channel_queries[name]()
             return _lines([f"{CHANNEL}={_format(value)}" for _ in (args or [CHANNEL])])
         raise GcsCommandError(ERR_UNKNOWN_COMMAND)
 
