@@ -77,7 +77,7 @@ def test_closed_loop_matrix_reproduces_the_law_step_by_step(design, period):
             controller = [*law._command, law.disturbance, u]
         else:
             e2, feedback, _ = law._previous
-            controller = [*law.observer._z, u, law.u_r, e2, feedback]
+            controller = [*law.estimate[:law.observer.order], u, law.u_r, e2, feedback]
         states.append(np.array([stage.x, stage.v, *controller]))
         stage.advance(u)
     states = np.array(states)
@@ -238,7 +238,7 @@ def test_limits_hold_u_r_and_tell_the_observer_what_was_applied():
         u = law.update(0.0, math.nan, ReferenceSample(50.0, 0.0, 0.0))  # needs ≈ 9 V
         assert -1.0 <= u <= 2.0
         assert abs(u - previous) <= 5000.0 * T10 + 1e-12
-        assert law.observer._u == u
+        assert law.held_voltage == u
         if law.saturated:
             assert law.u_r == u_r_before
         previous = u

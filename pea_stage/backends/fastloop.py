@@ -49,7 +49,7 @@ import numpy as np
 
 from ..core.batch import scalar
 from ..core.batch.baselines import irc_update_run, sign_update_run
-from ..core.batch.jit import numba
+from ..core.jit import numba
 from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
 from ..core.batch.stage import BatchStage
 from ..core.errors import ParameterError

@@ -56,11 +56,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .estimators import ExtendedStateObserver, discretise_zoh
+from .estimators import EsoEstimate, ExtendedStateObserver, discretise_zoh
 from .gains import NtsmcGains
 from .model import StageModel
-from .ntsmc import sampled_sliding_variable
 from .reference import ReferenceSample
+from . import robust_kernel as kernel
 
 
 DISCRETISATIONS = ("dynamic", "quasi_static")
@@ -164,35 +164,12 @@ def implicit_reaching_step(s: float, period: float, gains: NtsmcGains) -> float:
 
     Backward Euler of u_r' = −g(s) with s = u_r + p, p held over the step: the new
     sliding variable is z and u_r increases by z − s. Unique (the left side is
-    maximal monotone); z = 0 when |s| <= T·η2; |z| <= |s| and sgn z = sgn s.
+    maximal monotone); z = 0 when |s| <= T·η2; |z| <= |s| and sgn z = sgn s. Solved
+    by bracketed Newton iterations (:func:`pea_stage.core.robust_kernel.
+    implicit_reaching_step`, the law's one source).
     """
-    a = abs(s)
-    t = period
-    k1, b1, k2, b2, eta = gains.k1, gains.beta1, gains.k2, gains.beta2, gains.eta2
-    if a <= t * eta:
-        return 0.0
-    target = a - t * eta
-    # φ(m) = m + T(k1 m^β1 + k2 m^β2) − target, increasing and concave then convex:
-    # bracketed Newton (bisection fallback) on [0, target]
-    lo, hi = 0.0, target
-    m = target / (1.0 + t * (k1 + k2))  # the root of the linearised equation
-    for _ in range(100):
-        if m <= 0.0 or not lo <= m <= hi:
-            m = 0.5 * (lo + hi)
-        p1, p2 = m ** b1, m ** b2
-        phi = m + t * (k1 * p1 + k2 * p2) - target
-        if phi > 0.0:
-            hi = m
-        else:
-            lo = m
-        dphi = 1.0 + t * (k1 * b1 * p1 + k2 * b2 * p2) / m
-        step = phi / dphi
-        m_new = m - step
-        if abs(step) <= 1e-14 * max(m, 1e-300) or hi - lo <= 1e-14 * hi:
-            m = min(max(m_new, lo), hi)
-            break
-        m = m_new
-    return math.copysign(m, s)
+    return kernel.implicit_reaching_step(s, period, gains.k1, gains.beta1, gains.k2,
+                                         gains.beta2, gains.eta2)
 
 
 def implicit_feedback(e1: float, e2: float, period: float, gains: NtsmcGains) -> float:
@@ -206,44 +183,11 @@ def implicit_feedback(e1: float, e2: float, period: float, gains: NtsmcGains) ->
     no such cycle (backward Euler is stable for any gain) and keeps the finite-time
     rule. a + c1 sig^α1(e1⁺) + c2 sig^α2(e2⁺) is strictly increasing in a, so the
     root is unique; it lies between 0 and the explicit value, and is found by
-    safeguarded Newton iterations to machine precision.
+    safeguarded Newton iterations to machine precision
+    (:func:`pea_stage.core.robust_kernel.implicit_feedback`).
     """
-    t = period
-    q1 = 0.5 * t * t
-    p1 = e1 + t * e2
-    c1, a1, c2, a2 = gains.c1, gains.alpha1, gains.c2, gains.alpha2
-    m1, m2 = abs(p1), abs(e2)
-    f1 = c1 * m1 ** a1 if m1 else 0.0  # c1 |p1|^α1
-    f2 = c2 * m2 ** a2 if m2 else 0.0
-    explicit = -(math.copysign(f1, p1) + math.copysign(f2, e2))
-    if explicit == 0.0:
-        return 0.0
-    lo, hi = (explicit, 0.0) if explicit < 0.0 else (0.0, explicit)
-    # start from the linear implicit solution with the secant gains at (p1, e2)
-    k1 = f1 / m1 if m1 else 0.0
-    k2 = f2 / m2 if m2 else 0.0
-    a = explicit / (1.0 + k2 * t + k1 * q1)
-    copysign = math.copysign
-    for _ in range(60):
-        r1, r2 = p1 + q1 * a, e2 + t * a
-        n1, n2 = abs(r1), abs(r2)
-        s1 = c1 * n1 ** a1 if n1 else 0.0
-        s2 = c2 * n2 ** a2 if n2 else 0.0
-        value = a + copysign(s1, r1) + copysign(s2, r2)
-        if value > 0.0:
-            hi = a
-        elif value < 0.0:
-            lo = a
-        else:
-            return a
-        slope = 1.0 + (a1 * s1 / n1 * q1 if n1 else 0.0) + (a2 * s2 / n2 * t if n2 else 0.0)
-        candidate = a - value / slope
-        if not lo < candidate < hi:
-            candidate = 0.5 * (lo + hi)
-        if abs(candidate - a) <= 1e-14 * abs(a) or hi - lo <= 1e-15 * abs(a):
-            return candidate
-        a = candidate
-    return a
+    return kernel.implicit_feedback(e1, e2, period, gains.c1, gains.alpha1, gains.c2,
+                                    gains.alpha2)
 
 
 class RobustNtsmc:
@@ -293,47 +237,64 @@ class RobustNtsmc:
             period=self.period, bandwidth_hz=design.observer_bandwidth_hz, b0=self.b0,
             a0=model.a0, a1=model.a1, extended_states=design.extended_states)
         self._static_gain = 2.0 * math.pi * design.observer_bandwidth_hz * self.period
+        self._parameters = kernel.parameter_column(self)
         self.reset()
+
+    @property
+    def reaching(self) -> bool:
+        """k1 = k2 = η2 = 0 switches the reaching law off (u_r stays at its value)."""
+        return self._reaching
 
     def reset(self) -> None:
         self.observer.reset()
-        self.u_r = 0.0
-        self.sliding_variable = 0.0
-        self.saturated = False
-        self._previous: tuple[float, float, float] | None = None  # e2, feedback, xd''
+        self._flat_state = np.zeros(kernel.STATE_SIZE)  # the kernel's: rows, z, count
+        self._state = self._flat_state[:kernel.S_ROWS].reshape(-1, 1)
+        self._z = self._flat_state[kernel.S_ROWS:kernel.S_ROWS + 4].reshape(4, 1)  # x̂ …
         self._command: tuple[float, float, float] | None = None  # x_c, v_c, a_c (quasi-static)
         self.disturbance = 0.0  # f̂ of the quasi-static observer, µm/s²
-        self._last = 0.0  # the last output, V (the drive starts at 0 V)
+
+    # the law's state, one store for both discretisations (the kernel's state column)
+    def _row(index: int, doc: str):  # noqa: N805 - a property factory of the class body
+        def get(self) -> float:
+            return float(self._state[index, 0])
+
+        def put(self, value: float) -> None:
+            self._state[index, 0] = value
+        return property(get, put, doc=doc)
+
+    u_r = _row(kernel.U_R, "u_r, the reaching law's integral (µm/s²)")
+    sliding_variable = _row(kernel.S_ROBUST, "the last sample's sliding variable")
+    _last = _row(kernel.LAST, "the last output, V (the drive starts at 0 V)")
+    held_voltage = _row(kernel.U_HELD, "the voltage the observer was told was applied, V")
+    saturated = property(lambda self: bool(self._state[kernel.SATURATED, 0]),
+                         lambda self, value: self._state.__setitem__(
+                             (kernel.SATURATED, 0), 1.0 if value else 0.0),
+                         doc="whether the last output was at a limit (range or slew)")
+    del _row
+
+    @property
+    def _previous(self) -> tuple[float, float, float] | None:
+        """e2, feedback and xd'' of the last sample (None before the first)."""
+        if not self._flat_state[-1]:
+            return None
+        column = self._state[:, 0]
+        return (float(column[kernel.E2]), float(column[kernel.FEEDBACK]),
+                float(column[kernel.ACCELERATION]))
 
     @property
     def estimate(self):
         """The observer's (x̂, x̂', f̂, f̂') (dynamic discretisation)."""
-        return self.observer.estimate
+        if not self._flat_state[-1]:
+            return EsoEstimate(math.nan, math.nan, math.nan, math.nan)
+        return EsoEstimate(*(float(v) for v in self._z[:, 0]))
 
     def update(self, x: float, v: float, reference: ReferenceSample) -> float:
         """u (V) for the measured position ``x`` (µm); ``v`` is not used."""
         if self.quasi_static:
             return self._update_quasi_static(float(x), reference)
-        g = self.gains
-        period = self.period
-        xh, vh, fh, dfh = self.observer.update(x)
-        e1 = xh - reference.position
-        e2 = vh - reference.velocity
-        feedback = -implicit_feedback(e1, e2, period, g)
-        s, reference_acceleration = sampled_sliding_variable(
-            e2, reference.acceleration, self._previous, period)
-        self.sliding_variable = s
-        u_r = self.u_r + (implicit_reaching_step(s, period, g) - s) if self._reaching else self.u_r
-        self._previous = (e2, feedback, reference.acceleration)
-        model = self.model
-        half = 0.5 * period
-        commanded = reference_acceleration - feedback + u_r
-        u = (commanded + model.a0 * (xh + half * vh) + model.a1 * vh - (fh + half * dfh)) / self.b0
-        u = self._last = self._limit(u)
-        if not self.saturated:
-            self.u_r = u_r
-        self.observer.hold(u)
-        return u
+        return kernel.robust_step(float(x), reference.position, reference.velocity,
+                                  reference.acceleration, self.period, self._parameters,
+                                  self._flat_state)
 
     def _limit(self, u: float) -> float:
         """Clamp to the drive's limits: the slew from the last output, then the range."""

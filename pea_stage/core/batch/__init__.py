@@ -5,7 +5,7 @@ for N runs (each its own stage preset, model error, noise seed, gains, reference
 limits), vectorised across runs with numpy or compiled by numba (``backend``).
 """
 
-from .jit import BACKENDS, available_backends
+from ..jit import BACKENDS, available_backends
 from .baselines import BatchIrc, BatchSign
 from .laws import BatchPid, BatchRobust
 from .loop import LAW_KINDS, BatchRun, batch_laws, simulate_batch

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..damping import IrcPi
 from ..sign_smc import SignSmc
-from .jit import kernel
+from ..jit import kernel
 from .laws import _check, _column, observer_arrays
 from .scalar import _rows
 

@@ -21,8 +21,9 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..position_pid import PositionPid
+from ..robust_kernel import ROBUST_FIELDS, ROBUST_STATE_ROWS
 from ..robust_ntsmc import RobustNtsmc
-from .jit import kernel
+from ..jit import kernel
 
 
 def _column(laws, get) -> np.ndarray:
@@ -90,11 +91,12 @@ class RobustState(NamedTuple):
     acceleration: np.ndarray
     last: np.ndarray      # the last output, V
     samples: np.ndarray   # (1,) int64: updates since reset
-    table: np.ndarray     # (7, N): u_held … last as rows (ROBUST_STATE_ROWS), one memory
+    table: np.ndarray     # (8, N): ROBUST_STATE_ROWS as rows, one memory
 
 
-ROBUST_FIELDS = RobustArrays._fields[:16]  # the per-run numbers, rows of BatchRobust.table
-ROBUST_STATE_ROWS = RobustState._fields[1:8]
+if RobustArrays._fields[:16] != ROBUST_FIELDS or \
+        RobustState._fields[1:8] != ROBUST_STATE_ROWS[:7]:  # the kernel's rows, by name
+    raise RuntimeError("BatchRobust's fields do not match robust_kernel's rows")
 
 
 @kernel
@@ -248,8 +250,8 @@ class BatchRobust:
 
     def reset(self) -> None:
         table = np.zeros((len(ROBUST_STATE_ROWS), self.n))
-        self.state = RobustState(np.zeros((4, self.n)), *table, np.zeros(1, dtype=np.int64),
-                                 table)
+        self.state = RobustState(np.zeros((4, self.n)), *table[:7],
+                                 np.zeros(1, dtype=np.int64), table)
 
     def scalar_args(self):
         """(table, φ, Γ, L, state table, z, samples) for the per-run kernel."""

@@ -30,7 +30,7 @@ from ..sign_smc import SignSmc
 from . import scalar
 from .baselines import (IRC_S, SG_S, BatchIrc, BatchSign, irc_update, irc_update_run,
                         sign_update, sign_update_run)
-from .jit import available_backends, compiled, kernel
+from ..jit import available_backends, compiled, kernel
 from .laws import BatchPid, BatchRobust, pid_update, robust_update
 from .stage import BatchStage, stage_advance
 

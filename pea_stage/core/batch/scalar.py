@@ -21,8 +21,9 @@ from __future__ import annotations
 import math
 
 from ..stage.hysteresis import _bw_evolve, bouc_wen_increment
-from .jit import kernel
-from .laws import PID_FIELDS, ROBUST_FIELDS, ROBUST_STATE_ROWS
+from ..jit import kernel
+from ..robust_kernel import S_ROBUST, robust_update
+from .laws import PID_FIELDS
 from .stage import MODE_FIELDS, PER_RUN_FIELDS, STATE_ROWS
 
 kernel(_bw_evolve)
@@ -45,11 +46,6 @@ def _rows(names: str, fields) -> range:
     "ADC_LO ADC_LSB ADC_MAX DELAY COS_GAIN SIN_GAIN", PER_RUN_FIELDS)
 CX, CV, DX, DV, EZ, FZ, RZ = _rows("CX CV DX DV EZ FZ RZ", MODE_FIELDS)
 X1, V1, X2, V2, H, UA, MEASURED = _rows("X1 V1 X2 V2 H UA MEASURED", STATE_ROWS)
-(C1, C2, ALPHA1, ALPHA2, K1, K2, BETA1, BETA2, ETA2, REACHING, B0, A0, A1, U_MIN, U_MAX,
- MAX_STEP) = _rows("C1 C2 ALPHA1 ALPHA2 K1 K2 BETA1 BETA2 ETA2 REACHING B0 A0 A1 U_MIN U_MAX "
-                   "MAX_STEP", ROBUST_FIELDS)
-U_HELD, U_R, S_ROBUST, E2, FEEDBACK, ACCELERATION, LAST = _rows(
-    "U_HELD U_R S_ E2 FEEDBACK ACCELERATION LAST", ROBUST_STATE_ROWS)
 KP, KI, KD, FEEDFORWARD, POLE, PID_U_MIN, PID_U_MAX = _rows(
     "KP KI KD FEEDFORWARD A_ U_MIN_ U_MAX_", PID_FIELDS)
 INTEGRAL, VELOCITY, Y_LAST, S_PID = 0, 1, 2, 3  # PidState's rows
@@ -135,127 +131,6 @@ def stage_step(i, u, noise, slot, substeps, dt, P, M, S, z, history):
     S[MEASURED, i] = history[(slot - int(P[DELAY, i])) % rows, i]
 
 
-# -- robust NTSMC ------------------------------------------------------------------
-
-@kernel
-def implicit_feedback(e1, e2, t, c1, a1, c2, a2):
-    """robust_ntsmc.implicit_feedback with the gains as numbers."""
-    q1 = 0.5 * t * t
-    p1 = e1 + t * e2
-    m1, m2 = abs(p1), abs(e2)
-    f1 = c1 * m1 ** a1 if m1 else 0.0
-    f2 = c2 * m2 ** a2 if m2 else 0.0
-    explicit = -(math.copysign(f1, p1) + math.copysign(f2, e2))
-    if explicit == 0.0:
-        return 0.0
-    lo, hi = (explicit, 0.0) if explicit < 0.0 else (0.0, explicit)
-    k1 = f1 / m1 if m1 else 0.0
-    k2 = f2 / m2 if m2 else 0.0
-    a = explicit / (1.0 + k2 * t + k1 * q1)
-    for _ in range(60):
-        r1, r2 = p1 + q1 * a, e2 + t * a
-        n1, n2 = abs(r1), abs(r2)
-        s1 = c1 * n1 ** a1 if n1 else 0.0
-        s2 = c2 * n2 ** a2 if n2 else 0.0
-        value = a + math.copysign(s1, r1) + math.copysign(s2, r2)
-        if value > 0.0:
-            hi = a
-        elif value < 0.0:
-            lo = a
-        else:
-            return a
-        slope = 1.0 + (a1 * s1 / n1 * q1 if n1 else 0.0) + (a2 * s2 / n2 * t if n2 else 0.0)
-        candidate = a - value / slope
-        if not lo < candidate < hi:
-            candidate = 0.5 * (lo + hi)
-        if abs(candidate - a) <= 1e-14 * abs(a) or hi - lo <= 1e-15 * abs(a):
-            return candidate
-        a = candidate
-    return a
-
-
-@kernel
-def implicit_reaching_step(s, t, k1, b1, k2, b2, eta):
-    """robust_ntsmc.implicit_reaching_step with the gains as numbers."""
-    a = abs(s)
-    if a <= t * eta:
-        return 0.0
-    target = a - t * eta
-    lo, hi = 0.0, target
-    m = target / (1.0 + t * (k1 + k2))
-    for _ in range(100):
-        if m <= 0.0 or not lo <= m <= hi:
-            m = 0.5 * (lo + hi)
-        p1, p2 = m ** b1, m ** b2
-        phi = m + t * (k1 * p1 + k2 * p2) - target
-        if phi > 0.0:
-            hi = m
-        else:
-            lo = m
-        dphi = 1.0 + t * (k1 * b1 * p1 + k2 * b2 * p2) / m
-        step = phi / dphi
-        m_new = m - step
-        if abs(step) <= 1e-14 * max(m, 1e-300) or hi - lo <= 1e-14 * hi:
-            m = min(max(m_new, lo), hi)
-            break
-        m = m_new
-    return math.copysign(m, s)
-
-
-@kernel
-def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z):
-    """RobustNtsmc.update (dynamic) for run i: u (V). P: BatchRobust.table;
-    phi, gamma, gain: the observer; S: RobustState.table; z: (4, N) estimates."""
-    if first:
-        z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
-    else:
-        u = S[U_HELD, i]
-        z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
-        p0 = phi[0, 0, i] * z0 + phi[0, 1, i] * z1 + phi[0, 2, i] * z2 + phi[0, 3, i] * z3 \
-            + gamma[0, i] * u
-        innovation = y - p0
-        for r in range(1, 4):
-            z[r, i] = (phi[r, 0, i] * z0 + phi[r, 1, i] * z1 + phi[r, 2, i] * z2
-                       + phi[r, 3, i] * z3 + gamma[r, i] * u) + gain[r, i] * innovation
-        z[0, i] = p0 + gain[0, i] * innovation
-    xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
-    e1 = xh - position
-    e2 = vh - velocity
-    feedback = -implicit_feedback(e1, e2, t, P[C1, i], P[ALPHA1, i], P[C2, i], P[ALPHA2, i])
-    if first:
-        s = 0.0
-        reference_acceleration = acceleration
-    else:
-        s = (e2 - S[E2, i]) / t + S[FEEDBACK, i]
-        reference_acceleration = 1.5 * acceleration - 0.5 * S[ACCELERATION, i]
-    S[S_ROBUST, i] = s
-    u_r = S[U_R, i]
-    if P[REACHING, i] != 0.0:
-        u_r = u_r + (implicit_reaching_step(s, t, P[K1, i], P[BETA1, i], P[K2, i], P[BETA2, i],
-                                            P[ETA2, i]) - s)
-    S[E2, i], S[FEEDBACK, i], S[ACCELERATION, i] = e2, feedback, acceleration
-    half = 0.5 * t
-    commanded = reference_acceleration - feedback + u_r
-    u = (commanded + P[A0, i] * (xh + half * vh) + P[A1, i] * vh - (fh + half * dfh)) / P[B0, i]
-    last, step = S[LAST, i], P[MAX_STEP, i]
-    saturated = True
-    if u > last + step:
-        u = last + step
-    elif u < last - step:
-        u = last - step
-    else:
-        saturated = False
-    if u > P[U_MAX, i]:
-        saturated, u = True, P[U_MAX, i]
-    elif u < P[U_MIN, i]:
-        saturated, u = True, P[U_MIN, i]
-    if not saturated:
-        S[U_R, i] = u_r
-    S[LAST, i] = u
-    S[U_HELD, i] = u
-    return u
-
-
 # -- PID + feedforward ------------------------------------------------------------------
 
 @kernel
@@ -291,5 +166,4 @@ def driver_args(batch, stage, s_row: int) -> tuple:
             stage.table, stage.modes, s.table, s.z, s.history, s.slot)
 
 
-__all__ = ["S_PID", "S_ROBUST", "driver_args", "implicit_feedback",
-           "implicit_reaching_step", "pid_update", "robust_update", "stage_step"]
+__all__ = ["S_PID", "S_ROBUST", "driver_args", "pid_update", "robust_update", "stage_step"]

@@ -23,7 +23,7 @@ from ..closed_loop import MeasuredStage
 from ..errors import ParameterError
 from ..model import TrigDisturbance
 from ..stage import RealisticStage
-from .jit import kernel
+from ..jit import kernel
 
 
 class StageArrays(NamedTuple):

@@ -1,4 +1,4 @@
-"""The batch loop's backends, and the decorator that lets numba compile its kernels.
+"""The compiled kernels' decorator, and the batch loop's backends.
 
 * ``numpy``: the array kernels (stage.py, laws.py, baselines.py) run as numpy, a
   Python loop over samples with every operation across all runs at once.
