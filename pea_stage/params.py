@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 from .core.errors import ParameterError
 from .core.gains import THESIS
+from .core.laws import COMPILED_LAWS, LAW_NAMES
 from .core.robust_ntsmc import DISCRETISATIONS, ROBUST_10KHZ
 
 DOUBLE = "double"
@@ -280,8 +281,6 @@ PLANT: tuple[ParamSpec, ...] = (
     *RT_OPTIONS,
 )
 
-CONTROLLER_LAWS = ("ntsmc", "ntsmc_1khz", "pid", "robust_ntsmc", "pid_ff", "irc_pi",
-                   "sign_smc")
 _R = ROBUST_10KHZ
 ROBUST: tuple[ParamSpec, ...] = (
     _d("robust.control_bandwidth_hz", _R.control_bandwidth_hz, "Hz", "robust_ntsmc: "
@@ -341,7 +340,7 @@ CONTROLLER: tuple[ParamSpec, ...] = (
               "position alone: robust_ntsmc (robust NTSMC with an extended state "
               "observer), pid_ff (PID + feedforward + anti-windup), irc_pi (integral "
               "resonant control + outer PI), sign_smc (first-order sign SMC)",
-              choices=CONTROLLER_LAWS),
+              choices=LAW_NAMES),
     TIMING,
     *RT_OPTIONS,
     _d("rate_hz", 10000.0, "Hz", "control rate: the law's period 1/rate_hz (realtime: a "
@@ -485,7 +484,6 @@ def _named(table: tuple[ParamSpec, ...], keep) -> tuple[ParamSpec, ...]:
     return tuple(spec for spec in table if keep(spec.name))
 
 
-FAST_LAWS = ("robust_ntsmc", "pid_ff", "irc_pi", "sign_smc")
 _EXPERIMENT_PREFIXES = ("step.", "step_series.", "complex.", "sine.", "triangle.")
 _LIVE_LAW_PREFIXES = ("robust.", "pid_ff.", "irc_pi.", "sign_smc.")
 # The in-process fast loop (nodes/stage.py): the controller's position-only laws and
@@ -494,7 +492,7 @@ _LIVE_LAW_PREFIXES = ("robust.", "pid_ff.", "irc_pi.", "sign_smc.")
 STAGE: tuple[ParamSpec, ...] = (
     ParamSpec("law", STRING, "robust_ntsmc", "-", "the position-only law the fast loop "
               "runs (compiled): robust_ntsmc (dynamic discretisation), pid_ff, irc_pi, "
-              "sign_smc", choices=FAST_LAWS, read_only=True),
+              "sign_smc", choices=COMPILED_LAWS, read_only=True),
     *(replace(spec, read_only=not spec.name.startswith(_LIVE_LAW_PREFIXES)
               or spec.name == "robust.discretisation")
       for spec in _named(CONTROLLER, lambda n: n in (

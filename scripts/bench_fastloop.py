@@ -48,7 +48,7 @@ from pea_stage.analysis.benchmark import PEAK_TO_PEAK_UM, PERIODIC_WINDOW_S  # n
 from pea_stage.backends.fastloop import bare_lateness_us  # noqa: E402
 from pea_stage.core.batch.loop import simulate_batch  # noqa: E402
 from pea_stage.core.model import StageModel  # noqa: E402
-from pea_stage.nodes.laws import build_law  # noqa: E402
+from pea_stage.core.laws import build_law  # noqa: E402
 from pea_stage.nodes.rt_options import apply_options, tight_timer_slack  # noqa: E402
 from pea_stage.nodes.trajectory import build_reference  # noqa: E402
 from pea_stage.params import defaults  # noqa: E402

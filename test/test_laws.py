@@ -1,4 +1,4 @@
-"""pea_stage.nodes.laws: every controller law built from the parameter table, the
+"""pea_stage.core.laws: every controller law built from the parameter table, the
 position-only laws beside the velocity ones, and the errors that name the parameter."""
 
 import math
@@ -13,9 +13,10 @@ from pea_stage.core.position_pid import PositionPid
 from pea_stage.core.reference import ReferenceSample
 from pea_stage.core.robust_ntsmc import ROBUST_10KHZ, RobustDesign, RobustNtsmc
 from pea_stage.core.sign_smc import SignSmc
-from pea_stage.nodes.laws import (POSITION_ONLY_LAWS, ROBUST_NAMES, build_law, needs_velocity,
+from pea_stage.core.laws import (POSITION_ONLY_LAWS, ROBUST_NAMES, build_law, needs_velocity,
                                   velocity_refusal)
-from pea_stage.params import CONTROLLER_LAWS, defaults, specs
+from pea_stage.core.laws import LAW_NAMES as CONTROLLER_LAWS
+from pea_stage.params import defaults, specs
 
 REFERENCE = ReferenceSample(2.0, 0.0, 0.0)
 

@@ -18,7 +18,7 @@ import yaml
 from nodes_support import ROOT, Listener, start_node, stop, wait_for_line
 from pea_stage.backends.fastloop import F_U, FastLoop, SafetyLimits
 from pea_stage.core.model import StageModel
-from pea_stage.nodes.laws import build_law
+from pea_stage.core.laws import build_law
 from pea_stage.nodes.trajectory import build_reference
 from pea_stage.params import defaults
 from pea_stage.recording.reader import open_bag

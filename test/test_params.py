@@ -7,8 +7,9 @@ import pytest
 import yaml
 
 from pea_stage.core.errors import ParameterError
-from pea_stage.nodes.laws import build_law
-from pea_stage.params import (CONTROLLER_LAWS, NODES, check, check_all, defaults,
+from pea_stage.core.laws import build_law
+from pea_stage.core.laws import LAW_NAMES as CONTROLLER_LAWS
+from pea_stage.params import (NODES, check, check_all, defaults,
                               markdown_table, specs)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -44,7 +44,7 @@ from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard,
                      apply_rt_options, finite, rt_request, run_node, settle_sim_time, stamp_ns,
                      to_m, to_um)
-from .laws import build_law, needs_velocity, velocity_refusal
+from ..core.laws import build_law, needs_velocity, velocity_refusal
 from .loop_timing import LoopTiming
 from .reference_buffer import ReferenceBuffer
 from .reference_cdr import ChunkCodec

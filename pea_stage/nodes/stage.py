@@ -46,7 +46,7 @@ from ..core.model import StageModel
 from ..stages import StageError, load_stage
 from .common import (DONE_QOS, ParameterGuard, apply_rt_options, ns_stamp, reliable_qos,
                      rt_request, run_node)
-from .laws import build_law
+from ..core.laws import build_law
 from .rt_options import tight_timer_slack
 from .trajectory import build_reference
 

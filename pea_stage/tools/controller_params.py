@@ -23,11 +23,12 @@ from pathlib import Path
 
 import yaml
 
+from ..core.laws import COMPILED_LAWS
 from ..core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ
 from ..params import check_all
 from ..presets import _search_dirs
 
-LAWS = ("robust_ntsmc", "pid_ff", "irc_pi", "sign_smc")
+LAWS = COMPILED_LAWS  # the laws with a params file per rate (config/controller)
 RATES_HZ = (10_000.0, 1_000.0)
 ROBUST_DESIGNS = {10_000.0: ROBUST_10KHZ, 1_000.0: ROBUST_1KHZ}
 # the realistic stage's amplifier (config/stages/realistic.yaml, drive): what the

@@ -58,7 +58,7 @@ from ..core.errors import ParameterError
 from ..core.model import SimulatedStage, StageModel, TrigDisturbance
 from ..core.reference import published_complex
 from ..core.tuning import step_case, tracking_case
-from ..nodes.laws import POSITION_ONLY_LAWS, build_law
+from ..core.laws import POSITION_ONLY_LAWS, build_law
 from ..params import check_all, defaults
 from ..presets import _search_dirs, node_parameters
 from ..stages import StageError, load_stage

@@ -24,6 +24,7 @@ import numpy as np
 from ..closed_loop import PositionRun
 from ..damping import IrcPi
 from ..errors import ParameterError
+from ..laws import COMPILED_LAWS
 from ..position_pid import PositionPid
 from ..robust_ntsmc import RobustNtsmc
 from ..sign_smc import SignSmc
@@ -85,14 +86,16 @@ def _driver(update):
     return kernel(run)
 
 
-LAW_KINDS = {
+_KERNELS = {
     "robust_ntsmc": (RobustNtsmc, BatchRobust, robust_update, scalar.robust_update,
                      scalar.S_ROBUST),
     "pid_ff": (PositionPid, BatchPid, pid_update, scalar.pid_update, scalar.S_PID),
     "irc_pi": (IrcPi, BatchIrc, irc_update, irc_update_run, IRC_S),
     "sign_smc": (SignSmc, BatchSign, sign_update, sign_update_run, SG_S),
 }
-"""name → (single-run class, batch class, array kernel, per-run kernel, row of s)."""
+LAW_KINDS = {name: _KERNELS[name] for name in COMPILED_LAWS}
+"""The registry's compiled laws (core.laws.COMPILED_LAWS): name → (single-run class,
+batch class, array kernel, per-run kernel, row of s)."""
 BATCH_CLASSES = tuple(entry[1] for entry in LAW_KINDS.values())
 _ARRAY_DRIVERS = {kind: _driver(entry[2]) for kind, entry in LAW_KINDS.items()}
 _KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}

@@ -1,33 +1,66 @@
-"""Build the controller's control law and limits from a checked configuration.
+"""The control laws by name: the one registry every list of law names derives from,
+and the factory that builds a law from a checked configuration.
 
 Pure Python (no rclpy), so the validation the controller node runs on a live change
 is testable on its own. Raises :class:`ParameterError` naming the offending parameter.
 
-Laws and the measurement they need (:func:`needs_velocity`): ``ntsmc``,
-``ntsmc_1khz`` and ``pid`` with ``pid.kd`` > 0 use the measured velocity;
-``robust_ntsmc``, ``pid_ff``, ``irc_pi`` and ``sign_smc`` estimate it from the
-measured position (the node passes v = NaN when ``measured_state`` carries no
-velocity), and ``pid`` with ``pid.kd`` = 0 does not use it (the node passes 0).
+:data:`LAWS` names each law, what it measures (:func:`needs_velocity`) and whether
+it has a compiled per-run kernel (the batch loop, Monte Carlo, tuning and the fast
+loop run those). ``ntsmc``, ``ntsmc_1khz`` and ``pid`` with ``pid.kd`` > 0 use the
+measured velocity; ``robust_ntsmc``, ``pid_ff``, ``irc_pi`` and ``sign_smc`` estimate
+it from the measured position (the node passes v = NaN when ``measured_state``
+carries no velocity), and ``pid`` with ``pid.kd`` = 0 does not use it (the node
+passes 0).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import dataclass, fields
 
-from ..core.baselines import BASELINE_LAWS, make_baseline
-from ..core.errors import ParameterError
-from ..core.gains import NtsmcGains
-from ..core.model import StageModel
-from ..core.ntsmc import SampledNtsmc
-from ..core.pid import Pid, PidGains
-from ..core.quasi_static import QuasiStaticNtsmc
-from ..core.robust_ntsmc import RobustDesign, RobustNtsmc
+from .baselines import BASELINE_LAWS, make_baseline
+from .errors import ParameterError
+from .gains import NtsmcGains
+from .model import StageModel
+from .ntsmc import SampledNtsmc
+from .pid import Pid, PidGains
+from .quasi_static import QuasiStaticNtsmc
+from .robust_ntsmc import RobustDesign, RobustNtsmc
+
+
+@dataclass(frozen=True)
+class Law:
+    """A law of the registry: its parameter prefix (``robust.``, ``pid_ff.`` …), whether
+    it needs a measured velocity, whether it has a compiled per-run kernel, and what
+    it is (one line)."""
+
+    name: str
+    prefix: str
+    needs_velocity: bool
+    compiled: bool
+    description: str
+
+
+LAWS: dict[str, Law] = {law.name: law for law in (
+    Law("ntsmc", "ntsmc.", True, False, "sampled NTSMC, exact-ZOH design for ≈ 10 kHz"),
+    Law("ntsmc_1khz", "ntsmc.", True, False, "quasi-static NTSMC design stable at 1 kHz"),
+    Law("pid", "pid.", True, False, "PID baseline (a measured velocity only with pid.kd > 0)"),
+    Law("robust_ntsmc", "robust.", False, True, "robust NTSMC with an extended state "
+        "observer (the compiled kernel: the dynamic discretisation)"),
+    Law("pid_ff", "pid_ff.", False, True, "PID + feedforward + anti-windup"),
+    Law("irc_pi", "irc_pi.", False, True, "integral resonant control + outer PI"),
+    Law("sign_smc", "sign_smc.", False, True, "first-order sign SMC"),
+)}
+"""name → :class:`Law`, in the order the documentation lists them."""
+LAW_NAMES = tuple(LAWS)
+VELOCITY_LAWS = tuple(n for n, law in LAWS.items() if law.needs_velocity)  # pid: kd > 0
+POSITION_ONLY_LAWS = tuple(n for n, law in LAWS.items() if not law.needs_velocity)
+COMPILED_LAWS = tuple(n for n, law in LAWS.items() if law.compiled)
+if set(POSITION_ONLY_LAWS) != {"robust_ntsmc", *BASELINE_LAWS}:
+    raise RuntimeError("the registry's position-only laws differ from the baselines' table")
 
 GAIN_NAMES = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2")
 ROBUST_NAMES = tuple(field.name for field in fields(RobustDesign))
-VELOCITY_LAWS = ("ntsmc", "ntsmc_1khz", "pid")  # pid: only with pid.kd > 0
-POSITION_ONLY_LAWS = ("robust_ntsmc", *BASELINE_LAWS)
 
 
 def _prefixed(error: ParameterError, prefix: str) -> ParameterError:
@@ -49,7 +82,7 @@ def needs_velocity(config: dict) -> bool:
     law = config["law"]
     if law == "pid":
         return config["pid.kd"] > 0.0
-    return law in VELOCITY_LAWS
+    return LAWS[law].needs_velocity
 
 
 def velocity_refusal(law: str) -> str:
