@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test reproduce bench bench-ros bench-recording bench-suite venv clean
+.PHONY: run test reproduce bench bench-ros bench-recording bench-suite bench-fastloop venv clean
 
 DEPS    := $(VENV)/.deps-installed
 SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/baselines/*.yaml) $(wildcard config/robust/*.yaml) $(wildcard config/controller/*.yaml)
@@ -29,11 +29,19 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 # The main job: the offline reproduction, then both published experiments through the
 # ROS graph in lockstep (10 µm step, complex signal), recorded to MCAP, with the
 # tables computed from the recordings and the plots; then the short benchmark: the
-# robust NTSMC against the baselines on the realistic stage, from position alone.
+# robust NTSMC against the baselines on the realistic stage, from position alone;
+# last, one real-time run of the fast loop (the stage node: 10 kHz on the wall clock,
+# recorded) with its rate, lateness and RMSE beside the offline figure.
 run: $(STAMP)
 	$(BIN)/simulate --preset thesis --out-dir runs/offline
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh -o runs/reproduce
 	$(BIN)/benchmark --quick --workers 2 --out-dir runs/benchmark-quick --force
+	$(BIN)/python scripts/bench_fastloop.py --duration 3 --out runs/fastloop.json
+
+# The fast loop for 10 s, quiet, then beside a CPU hog (figures in runs/).
+bench-fastloop: $(STAMP)
+	$(BIN)/python scripts/bench_fastloop.py --duration 10 --out runs/fastloop_quiet.json
+	$(BIN)/python scripts/bench_fastloop.py --duration 10 --hog --out runs/fastloop_hog.json
 
 # All 14 published steps and the complex signal through the ROS graph (≈ 30 min).
 reproduce: $(STAMP)

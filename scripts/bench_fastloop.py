@@ -95,12 +95,16 @@ def offline_rmse_pct(params: dict) -> float:
     return rmse_pct(run.t, run.x[0], run.xd[0])
 
 
-def bare_p99_us(rate_hz: float, duration: float, priority: int) -> float:
+def bare_p99_us(rate_hz: float, duration: float, priority: int) -> tuple[float, list[str]]:
+    """The bare loop's lateness p99 (µs), and the outcomes of its rt options."""
+    outcomes: list[str] = []
+
     def setup():
         tight_timer_slack()
-        apply_options(sched_fifo_priority=priority)
+        outcomes.extend(o.line() for o in apply_options(sched_fifo_priority=priority))
 
-    return float(np.percentile(bare_lateness_us(rate_hz, duration, thread_setup=setup), 99))
+    lateness = bare_lateness_us(rate_hz, duration, thread_setup=setup)
+    return float(np.percentile(lateness, 99)), outcomes
 
 
 def _node(name: str, *ros_args: str, log: Path) -> subprocess.Popen:
@@ -189,7 +193,7 @@ def main(argv=None) -> int:
         parser.error(f"{args.keep} exists: give a new directory")
     work.mkdir(parents=True, exist_ok=True)
     try:
-        bare = bare_p99_us(args.rate, args.duration, args.priority)
+        bare, outcomes = bare_p99_us(args.rate, args.duration, args.priority)
         records = recorded_run(work, params, timeout=120.0 + 5.0 * args.duration)
     finally:
         if hog is not None:
@@ -199,7 +203,7 @@ def main(argv=None) -> int:
               "bare_lateness_p99_us": bare, **figures(records, args.rate, threshold),
               "offline_rmse_pct": offline_rmse_pct(params), "duration_s": args.duration,
               "late_threshold_us": threshold, "hog": args.hog,
-              "sched_fifo_priority": args.priority}
+              "sched_fifo_priority": args.priority, "rt_outcomes": outcomes}
     verdicts = checks(result)
     result["checks"] = {name: ok for name, ok in verdicts}
     print(f"fast loop at {args.rate:g} Hz for {args.duration:g} s"
@@ -212,9 +216,12 @@ def main(argv=None) -> int:
           f"{result['law_p99_us']:.1f} µs")
     print(f"  complex RMSE {result['rmse_pct']:.5f} % of p-p (offline, same seed: "
           f"{result['offline_rmse_pct']:.5f} %); {result['recorded_samples']} samples in the bag")
+    for line in outcomes:
+        print(f"  {line}")
     for name, ok in verdicts:
         print(f"  [{'ok' if ok else 'FAILED'}] {name}")
     if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1) + "\n")
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)

@@ -147,6 +147,22 @@ def test_inputs_are_checked():
         simulate_batch([object()] * 5, ref, stages(), period=PERIOD)
     with pytest.raises(ParameterError, match="PositionPid objects"):
         simulate_batch([laws[0], law("robust_ntsmc", 0)], ref, stages()[:2], period=PERIOD)
-    with pytest.raises(ParameterError, match="dynamic"):
+    with pytest.raises(ParameterError, match="numba: the quasi-static robust law"):
         simulate_batch([RobustNtsmc(ROBUST_1KHZ, period=1e-3)], ref,
-                       [load_stage("nominal").build(period=1e-3)], period=1e-3)
+                       [load_stage("nominal").build(period=1e-3)], period=1e-3,
+                       backend="numpy")
+
+
+def test_the_quasi_static_robust_law_runs_in_the_batch_as_in_the_single_run_loop():
+    period = 1e-3
+    ref = REFERENCES["complex"]
+    laws = [RobustNtsmc(replace(ROBUST_1KHZ, control_bandwidth_hz=40.0 + 5.0 * i), period=period,
+                        u_min=-4.0, u_max=20.0) for i in range(3)]
+    plants = [load_stage(name).build(period=period)
+              for name in ("realistic", "realistic_a0_plus10", "realistic_b0_minus10")]
+    batch = simulate_batch(laws, ref, plants, period=period, backend="numba", x0=5.0, v0=-2.0)
+    for i, (single_law, plant) in enumerate(zip(laws, plants)):
+        single = simulate_position_feedback(single_law, ref, plant, period=period, x0=5.0,
+                                            v0=-2.0)
+        assert np.max(np.abs(batch.u[i] - single.u)) <= 1e-12
+        np.testing.assert_allclose(batch.x[i], single.x, rtol=0, atol=1e-9)

@@ -140,3 +140,16 @@ def test_the_bare_loop_reports_the_lateness_of_every_deadline():
     lateness = bare_lateness_us(10_000.0, 0.05)
     assert lateness.shape == (500,) and np.all(lateness >= 0.0)
     assert math.isfinite(float(lateness.max()))
+
+
+def test_the_law_object_the_batch_loop_and_the_fast_loop_give_the_same_voltages():
+    from pea_stage.core.closed_loop import simulate_position_feedback
+
+    reference = published_complex(0.3)
+    single = simulate_position_feedback(robust(), reference, stage(), period=PERIOD, x0=5.0,
+                                        v0=-2.0)
+    batch = simulate_batch([robust()], reference, [stage()], period=PERIOD, x0=5.0, v0=-2.0)
+    fast = FastLoop(robust(), stage(), reference, limits=limits(), x0=5.0, v0=-2.0,
+                    paced=False).run().drain()
+    assert np.max(np.abs(single.u - batch.u[0])) <= 1e-12
+    assert np.max(np.abs(single.u - fast[:, F_U])) <= 1e-12

@@ -195,8 +195,8 @@ class ChunkTask(NamedTuple):
 
 
 def check_law(spec: bm.LawSpec) -> None:
-    """Raise ParameterError if the batch loop cannot run ``spec`` (e.g. the robust law
-    with the quasi-static discretisation, the 1 kHz preset, or the published ntsmc)."""
+    """Raise ParameterError if the batch loop cannot run ``spec`` (the published ntsmc,
+    state feedback; both discretisations of the robust law run, 10 kHz and 1 kHz)."""
     if spec.law == bm.REFERENCE_LAW:
         raise ParameterError("law", spec.law, f"one of {', '.join(bm.LAWS)} (the published "
                              f"{bm.REFERENCE_LAW} is state feedback on the nominal stage only)")

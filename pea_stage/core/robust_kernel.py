@@ -1,4 +1,4 @@
-"""The dynamic robust NTSMC as one compiled step function on a parameter column and
+"""The robust NTSMC (both discretisations) as one compiled step function on a parameter column and
 a state column: the single source of the law that the single-run object
 (:class:`~pea_stage.core.robust_ntsmc.RobustNtsmc`), the batch loop and the fast
 loop all call (numba's register_jitable: plain Python when called from Python,
@@ -15,15 +15,17 @@ import numpy as np
 from .jit import compiled, kernel, numba
 
 ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2",
-                 "reaching", "b0", "a0", "a1", "u_min", "u_max", "max_step")
+                 "reaching", "b0", "a0", "a1", "u_min", "u_max", "max_step", "quasi_static",
+                 "disturbance_gain")
 """The parameter rows: the NTSMC gains, the reaching switch, the assumed input gain
-b0·b0_scale, the law's model a0, a1, the output limits (V) and the slew per period."""
+b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period, the
+discretisation (1: quasi-static) and the quasi-static observer's gain ω_o·T."""
 ROBUST_STATE_ROWS = ("u_held", "u_r", "s", "e2", "feedback", "acceleration", "last",
                      "saturated")
 """The state rows: the observer's held input, u_r, the sliding variable, e2, the
 feedback and xd'' of the last sample, the last output (V), saturated (1/0)."""
 (C1, C2, ALPHA1, ALPHA2, K1, K2, BETA1, BETA2, ETA2, REACHING, B0, A0, A1, U_MIN, U_MAX,
- MAX_STEP) = range(len(ROBUST_FIELDS))
+ MAX_STEP, QUASI_STATIC, DISTURBANCE_GAIN) = range(len(ROBUST_FIELDS))
 U_HELD, U_R, S_ROBUST, E2, FEEDBACK, ACCELERATION, LAST, SATURATED = range(
     len(ROBUST_STATE_ROWS))
 
@@ -99,11 +101,14 @@ def implicit_reaching_step(s, t, k1, b1, k2, b2, eta):
 
 @kernel
 def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z):
-    """One sample of the dynamic robust NTSMC for run (column) i: u (V).
+    """One sample of the robust NTSMC for run (column) i: u (V).
 
     P: the parameters (rows ROBUST_FIELDS); phi (4, 4, N), gamma, gain (4, N): the
     observer, zero-padded for one extended state; S: the state (rows
-    ROBUST_STATE_ROWS); z (4, N): x̂, x̂', f̂, f̂'; ``first``: no sample since reset."""
+    ROBUST_STATE_ROWS); z (4, N): x̂, x̂', f̂, f̂' (quasi-static: x_c, v_c, a_c, f̂);
+    ``first``: no sample since reset."""
+    if P[QUASI_STATIC, i] != 0.0:
+        return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
     if first:
         z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
     else:
@@ -135,6 +140,17 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     half = 0.5 * t
     commanded = reference_acceleration - feedback + u_r
     u = (commanded + P[A0, i] * (xh + half * vh) + P[A1, i] * vh - (fh + half * dfh)) / P[B0, i]
+    u = _limit(i, u, P, S)
+    if S[SATURATED, i] == 0.0:
+        S[U_R, i] = u_r
+    S[U_HELD, i] = u
+    return u
+
+
+@kernel
+def _limit(i, u, P, S):
+    """The drive's limits: the slew from the last output, then the range; the output
+    and S[SATURATED] (1 if either limit acted)."""
     last, step = S[LAST, i], P[MAX_STEP, i]
     saturated = True
     if u > last + step:
@@ -147,11 +163,37 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
         saturated, u = True, P[U_MAX, i]
     elif u < P[U_MIN, i]:
         saturated, u = True, P[U_MIN, i]
-    if not saturated:
-        S[U_R, i] = u_r
     S[SATURATED, i] = 1.0 if saturated else 0.0
     S[LAST, i] = u
-    S[U_HELD, i] = u
+    return u
+
+
+@kernel
+def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z):
+    """The quasi-static discretisation (RobustNtsmc's text): an NTSMC command (x_c, v_c)
+    started at the measured position, the static inverse of the model along it at the
+    middle of the hold, a one-state observer f̂ of the disturbance; s is y − x_c."""
+    if first:
+        x_c, v_c = y, 0.0
+    else:
+        x_c, v_c, a_c = z[0, i], z[1, i], z[2, i]
+        x_c, v_c = x_c + t * v_c + 0.5 * t * t * a_c, v_c + t * a_c
+    deviation = y - x_c
+    S[S_ROBUST, i] = deviation
+    disturbance = z[3, i] + P[DISTURBANCE_GAIN, i] * P[A0, i] * deviation
+    feedback = -implicit_feedback(x_c - position, v_c - velocity, t, P[C1, i], P[ALPHA1, i],
+                                  P[C2, i], P[ALPHA2, i])
+    a_c = acceleration - feedback + S[U_R, i]
+    z[0, i], z[1, i], z[2, i] = x_c, v_c, a_c
+    half = 0.5 * t
+    x_mid = x_c + half * v_c + 0.25 * half * t * a_c
+    v_mid = v_c + half * a_c
+    u = _limit(i, (P[A0, i] * x_mid + P[A1, i] * v_mid + a_c - disturbance) / P[B0, i], P, S)
+    if S[SATURATED, i] == 0.0:  # anti-windup: hold the integral while saturated
+        z[3, i] = disturbance
+    if P[REACHING, i] != 0.0:  # the command's sliding variable is u_r: driven to 0
+        S[U_R, i] = implicit_reaching_step(S[U_R, i], t, P[K1, i], P[BETA1, i], P[K2, i],
+                                           P[BETA2, i], P[ETA2, i])
     return u
 
 
@@ -161,12 +203,12 @@ STATE_SIZE = S_ROWS + 4 + 1  # the state rows, z (4), the sample count
 
 
 def parameter_column(law) -> np.ndarray:
-    """The kernel's parameters of a dynamic RobustNtsmc as one flat array
+    """The kernel's parameters of a RobustNtsmc as one flat array
     (PARAMETER_SIZE: P, then φ, Γ, L zero-padded to 4 states); :func:`columns` views it."""
     g = law.gains
     values = (g.c1, g.c2, g.alpha1, g.alpha2, g.k1, g.k2, g.beta1, g.beta2, g.eta2,
               1.0 if law.reaching else 0.0, law.b0, law.model.a0, law.model.a1, law.u_min,
-              law.u_max, law.max_step)
+              law.u_max, law.max_step, 1.0 if law.quasi_static else 0.0, law.disturbance_gain)
     out = np.zeros(PARAMETER_SIZE)
     out[:P_ROWS] = values
     phi, gamma, gain = _observer(out)

@@ -236,7 +236,7 @@ class RobustNtsmc:
         self.observer = ExtendedStateObserver(
             period=self.period, bandwidth_hz=design.observer_bandwidth_hz, b0=self.b0,
             a0=model.a0, a1=model.a1, extended_states=design.extended_states)
-        self._static_gain = 2.0 * math.pi * design.observer_bandwidth_hz * self.period
+        self.disturbance_gain = 2.0 * math.pi * design.observer_bandwidth_hz * self.period
         self._parameters = kernel.parameter_column(self)
         self.reset()
 
@@ -249,9 +249,20 @@ class RobustNtsmc:
         self.observer.reset()
         self._flat_state = np.zeros(kernel.STATE_SIZE)  # the kernel's: rows, z, count
         self._state = self._flat_state[:kernel.S_ROWS].reshape(-1, 1)
-        self._z = self._flat_state[kernel.S_ROWS:kernel.S_ROWS + 4].reshape(4, 1)  # x̂ …
-        self._command: tuple[float, float, float] | None = None  # x_c, v_c, a_c (quasi-static)
-        self.disturbance = 0.0  # f̂ of the quasi-static observer, µm/s²
+        # dynamic: x̂, x̂', f̂, f̂'; quasi-static: x_c, v_c, a_c and f̂
+        self._z = self._flat_state[kernel.S_ROWS:kernel.S_ROWS + 4].reshape(4, 1)
+
+    @property
+    def _command(self) -> tuple[float, float, float] | None:
+        """The quasi-static command (x_c, v_c, a_c) of the last sample (None before)."""
+        if not self._flat_state[-1]:
+            return None
+        return tuple(float(v) for v in self._z[:3, 0])
+
+    @property
+    def disturbance(self) -> float:
+        """f̂ of the quasi-static observer, µm/s²."""
+        return float(self._z[3, 0]) if self.quasi_static else 0.0
 
     # the law's state, one store for both discretisations (the kernel's state column)
     def _row(index: int, doc: str):  # noqa: N805 - a property factory of the class body
@@ -290,59 +301,12 @@ class RobustNtsmc:
 
     def update(self, x: float, v: float, reference: ReferenceSample) -> float:
         """u (V) for the measured position ``x`` (µm); ``v`` is not used."""
-        if self.quasi_static:
-            return self._update_quasi_static(float(x), reference)
-        return kernel.robust_step(float(x), reference.position, reference.velocity,
+        x = float(x)
+        if self.quasi_static and not math.isfinite(x):
+            raise ParameterError("x", x, "a finite measured position (µm)")
+        return kernel.robust_step(x, reference.position, reference.velocity,
                                   reference.acceleration, self.period, self._parameters,
                                   self._flat_state)
-
-    def _limit(self, u: float) -> float:
-        """Clamp to the drive's limits: the slew from the last output, then the range."""
-        last = self._last
-        if u > last + self.max_step:
-            u = last + self.max_step
-            self.saturated = True
-        elif u < last - self.max_step:
-            u = last - self.max_step
-            self.saturated = True
-        else:
-            self.saturated = False
-        if u > self.u_max:
-            self.saturated = True
-            return self.u_max
-        if u < self.u_min:
-            self.saturated = True
-            return self.u_min
-        return u
-
-    def _update_quasi_static(self, y: float, reference: ReferenceSample) -> float:
-        if not math.isfinite(y):
-            raise ParameterError("x", y, "a finite measured position (µm)")
-        g, model, period = self.gains, self.model, self.period
-        command = self._command
-        if command is None:
-            x_c, v_c = y, 0.0
-        else:
-            x_c, v_c, a_c = command
-            x_c, v_c = x_c + period * v_c + 0.5 * period * period * a_c, v_c + period * a_c
-        deviation = y - x_c
-        self.sliding_variable = deviation
-        disturbance = self.disturbance + self._static_gain * model.a0 * deviation
-        feedback = -implicit_feedback(x_c - reference.position, v_c - reference.velocity,
-                                      period, g)
-        a_c = reference.acceleration - feedback + self.u_r
-        self._command = (x_c, v_c, a_c)
-        half = 0.5 * period
-        x_mid = x_c + half * v_c + 0.25 * half * period * a_c
-        v_mid = v_c + half * a_c
-        u = self._last = self._limit(
-            (model.a0 * x_mid + model.a1 * v_mid + a_c - disturbance) / self.b0)
-        if not self.saturated:  # anti-windup: hold the integral while saturated
-            self.disturbance = disturbance
-        # the command's sliding variable is u_r itself: the implicit step drives it to 0
-        if self._reaching:
-            self.u_r = implicit_reaching_step(self.u_r, period, g)
-        return u
 
 
 # -- linear analysis -------------------------------------------------------------
@@ -486,7 +450,7 @@ def _quasi_static_matrix(law: RobustNtsmc, plant: TruePlant, c1_scale: float,
     Y = np.zeros(size)
     Y[:npl] = cp @ pp
     Y[iu] = cp @ gp
-    F = eye[i_f] + law._static_gain * model.a0 * (Y - XC)
+    F = eye[i_f] + law.disturbance_gain * model.a0 * (Y - XC)
     A = -(k1 * XC + (k2 + k1 * period) * VC) / _implicit_denominator(k1, k2, period)
     half = 0.5 * period
     XM = XC + half * VC + 0.25 * half * period * A

@@ -75,6 +75,8 @@ class RobustArrays(NamedTuple):
     u_min: np.ndarray
     u_max: np.ndarray
     max_step: np.ndarray  # V per period (inf: no slew limit)
+    quasi_static: np.ndarray      # 1: the quasi-static discretisation (per-run kernel only)
+    disturbance_gain: np.ndarray  # its observer's ω_o·T
     phi: np.ndarray       # (4, 4, N) observer, zero-padded for one extended state
     gamma: np.ndarray     # (4, N)
     gain: np.ndarray      # (4, N)
@@ -94,7 +96,7 @@ class RobustState(NamedTuple):
     table: np.ndarray     # (8, N): ROBUST_STATE_ROWS as rows, one memory
 
 
-if RobustArrays._fields[:16] != ROBUST_FIELDS or \
+if RobustArrays._fields[:18] != ROBUST_FIELDS or \
         RobustState._fields[1:8] != ROBUST_STATE_ROWS[:7]:  # the kernel's rows, by name
     raise RuntimeError("BatchRobust's fields do not match robust_kernel's rows")
 
@@ -230,10 +232,7 @@ class BatchRobust:
 
     def __init__(self, laws: Sequence[RobustNtsmc]) -> None:
         laws = _check(laws, RobustNtsmc, "robust_ntsmc")
-        for law in laws:
-            if law.quasi_static:
-                raise ParameterError("design.discretisation", "quasi_static",
-                                     "dynamic (the batch runs the 10 kHz form only)")
+        self.quasi_static = any(law.quasi_static for law in laws)
         self.n = len(laws)
         phi, gamma, gain = observer_arrays(laws)
         g = lambda name: _column(laws, lambda law: getattr(law.gains, name))  # noqa: E731
@@ -243,7 +242,9 @@ class BatchRobust:
             _column(laws, lambda law: law.b0), _column(laws, lambda law: law.model.a0),
             _column(laws, lambda law: law.model.a1), _column(laws, lambda law: law.u_min),
             _column(laws, lambda law: law.u_max), _column(laws, lambda law: law.max_step),
-            phi, gamma, gain, float(laws[0].period))
+            _column(laws, lambda law: law.quasi_static),
+            _column(laws, lambda law: law.disturbance_gain), phi, gamma, gain,
+            float(laws[0].period))
         self.period = self.arrays.period
         self.table = np.array([np.asarray(getattr(self.arrays, f), dtype=float)
                                for f in ROBUST_FIELDS])
