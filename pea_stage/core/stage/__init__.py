@@ -7,8 +7,8 @@ chain's position output. With every part off it equals ``SimulatedStage``.
 """
 
 from .hysteresis import bouc_wen_increment
-from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor, StageConfig
-from .plant import RealisticStage
+from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor
+from .plant import RealisticStage, StageConfig
 
 __all__ = [
     "Creep",

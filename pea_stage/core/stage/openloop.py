@@ -21,8 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..model import NO_DISTURBANCE, StageModel
-from .parts import StageConfig
-from .plant import RealisticStage
+from .plant import RealisticStage, StageConfig
 
 CREEP_T0_S = 0.1
 WAVEFORMS = ("triangle", "sine")

@@ -7,7 +7,7 @@ value found and what is allowed (:class:`~pea_stage.core.errors.ParameterError`)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -225,41 +225,3 @@ class ModelError:
 
     def apply(self, model: StageModel) -> StageModel:
         return StageModel(model.a1 * self.a1, model.a0 * self.a0, model.b0 * self.b0)
-
-
-@dataclass(frozen=True)
-class StageConfig:
-    """Which parts are on (None = off) and their parameters."""
-
-    hysteresis: Hysteresis | None = None
-    creep: Creep | None = None
-    second_mode: SecondMode | None = None
-    sensor: Sensor = field(default_factory=Sensor)
-    drive: Drive = field(default_factory=Drive)
-    model_error: ModelError = field(default_factory=ModelError)
-
-    PARTS = ("hysteresis", "creep", "second_mode", "sensor", "drive", "model_error")
-
-    def with_parts(self, **parts) -> "StageConfig":
-        return replace(self, **parts)
-
-    def build(self, model: StageModel = StageModel(), *, period: float, substeps: int = 2,
-              disturbance=None, x0: float = 0.0, v0: float = 0.0):
-        """A :class:`~pea_stage.core.stage.plant.RealisticStage` with these parts.
-
-        ``disturbance`` None: the published p(x, x') (as SimulatedStage).
-        """
-        from ..model import TrigDisturbance
-        from .plant import RealisticStage  # plant imports this module
-
-        return RealisticStage(model, period=period, substeps=substeps,
-                              disturbance=TrigDisturbance() if disturbance is None else disturbance,
-                              config=self, x0=x0, v0=v0)
-
-    def to_dict(self) -> dict:
-        out: dict = {}
-        for name in self.PARTS:
-            part = getattr(self, name)
-            out[name] = None if part is None else {f.name: getattr(part, f.name)
-                                                   for f in fields(part)}
-        return out

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass, field, fields, replace
 from operator import mul
 
 import numpy as np
@@ -37,9 +38,40 @@ import numpy as np
 from ..errors import ParameterError
 from ..model import StageModel, TrigDisturbance, ZohModel, expm
 from .hysteresis import bouc_wen_increment
-from .parts import Creep, Drive, Hysteresis, SecondMode, Sensor, StageConfig
+from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor
 
 NOISE_BLOCK = 8192  # normal samples drawn at a time (scalar reads in the step path)
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """Which parts are on (None = off) and their parameters."""
+
+    hysteresis: Hysteresis | None = None
+    creep: Creep | None = None
+    second_mode: SecondMode | None = None
+    sensor: Sensor = field(default_factory=Sensor)
+    drive: Drive = field(default_factory=Drive)
+    model_error: ModelError = field(default_factory=ModelError)
+
+    PARTS = ("hysteresis", "creep", "second_mode", "sensor", "drive", "model_error")
+
+    def with_parts(self, **parts) -> "StageConfig":
+        return replace(self, **parts)
+
+    def build(self, model: StageModel = StageModel(), *, period: float, substeps: int = 2,
+              disturbance=None, x0: float = 0.0, v0: float = 0.0) -> "RealisticStage":
+        """A :class:`RealisticStage` with these parts (see :meth:`RealisticStage.from_config`)."""
+        return RealisticStage.from_config(self, model, period=period, substeps=substeps,
+                                          disturbance=disturbance, x0=x0, v0=v0)
+
+    def to_dict(self) -> dict:
+        out: dict = {}
+        for name in self.PARTS:
+            part = getattr(self, name)
+            out[name] = None if part is None else {f.name: getattr(part, f.name)
+                                                   for f in fields(part)}
+        return out
 
 
 class RealisticStage:
@@ -72,6 +104,16 @@ class RealisticStage:
         self._setup_linear(config.creep, config.second_mode)
         self._setup_sensor(config.sensor)
         self.reset(x0, v0)
+
+    @classmethod
+    def from_config(cls, config: StageConfig, model: StageModel = StageModel(), *,
+                    period: float, substeps: int = 2, disturbance: TrigDisturbance | None = None,
+                    x0: float = 0.0, v0: float = 0.0) -> "RealisticStage":
+        """The stage of ``config``; ``disturbance`` None: the published p(x, x') (as
+        SimulatedStage)."""
+        return cls(model, period=period, substeps=substeps,
+                   disturbance=TrigDisturbance() if disturbance is None else disturbance,
+                   config=config, x0=x0, v0=v0)
 
     # -- set-up ------------------------------------------------------------------
     def _setup_drive(self, drive: Drive, hysteresis: Hysteresis | None) -> None:
