@@ -1,5 +1,6 @@
 """The package's layers: core -> analysis -> recording -> nodes / tools; no import runs
-up them (issue 9: analysis once imported the tools' table module)."""
+up them. The recording (bag I/O) needs only the core: it builds the core's
+RecordedRun and leaves the analysis to read it."""
 
 import ast
 from pathlib import Path
@@ -49,6 +50,12 @@ def test_no_import_runs_up_the_layers(layer):
     for path in files:
         extra = imported_subpackages(path) - ALLOWED[layer] - {layer}
         assert not extra, f"{path.relative_to(PACKAGE.parent)} imports {sorted(extra)}"
+
+
+def test_recording_imports_no_analysis():
+    for path in sorted((PACKAGE / "recording").rglob("*.py")):
+        found = imported_subpackages(path)
+        assert "analysis" not in found, f"{path.relative_to(PACKAGE.parent)} imports analysis"
 
 
 def test_the_check_sees_relative_imports():

@@ -1,4 +1,8 @@
-"""A recorded closed-loop run as arrays in core units (µm, µm/s, V, s)."""
+"""A recorded closed-loop run as arrays in core units (µm, µm/s, V, s).
+
+Plain data: :mod:`pea_stage.recording.runs` fills it from a bag, the analysis
+(:mod:`pea_stage.analysis`) reads it; :mod:`pea_stage.analysis.run` names it too.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Turn a recorded bag into a :class:`~pea_stage.analysis.run.RecordedRun`.
+"""Turn a recorded bag into a :class:`~pea_stage.core.recorded_run.RecordedRun`.
 
 Topics (names relative to the stage's namespace, see docs/ros_interface.md):
 ``command`` (required: one sample per computed control period, effort[0] = V),
@@ -13,7 +13,7 @@ it (real time). :func:`load_run` gives the commanded voltage ``u`` and the appli
 on after the last command, e.g. the watchdog's ramp to the safe voltage when the
 controller died).
 
-Every run read from a bag carries its :class:`~pea_stage.analysis.run.Completeness`:
+Every run read from a bag carries its :class:`~pea_stage.core.recorded_run.Completeness`:
 whether the file was closed, how many messages it held against what metadata.yaml
 counts, and where the run ends against its expected end (``experiment_done``, else
 the experiment's duration in the recorded trajectory parameters, else the last
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.run import Completeness, RecordedRun
+from ..core.recorded_run import Completeness, RecordedRun
 from .errors import BagError, MissingTopicError
 from .cdr import deserialize
 from .reader import Bag, open_bag
