@@ -456,7 +456,7 @@ RECORDER: tuple[ParamSpec, ...] = (
               "experiment_done arrived and the other topics were quiet for linger", read_only=True),
     _d("linger", 0.5, "s (wall)", "after experiment_done, close once no other message "
        "arrived for this long", 0.0, 60.0, ro=True),
-    _d("flush_period", 0.5, "s (wall)", "the bag is flushed to disk this often: at most "
+    _d("flush_period", 0.1, "s (wall)", "the bag is flushed to disk this often: at most "
        "this much is lost if the recorder is killed", 0.01, 10.0, ro=True),
 )
 

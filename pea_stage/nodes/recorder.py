@@ -7,8 +7,9 @@ stores the package version, the experiment description and, as they become
 reachable, the parameters of every node in ``nodes`` (through the standard parameter
 services). With ``stop_on_done`` it closes the bag and exits 0 once the
 ``experiment_done`` signal arrived and the other topics were quiet for ``linger`` s. The bag is flushed
-every ``flush_period`` s, so a SIGKILL loses at most that much (see
-:mod:`pea_stage.recording.writer`).
+every ``flush_period`` s (0.1 s by default), so a SIGKILL loses about that much of what
+was received, and what was still in flight (see :mod:`pea_stage.recording.writer`;
+scripts/bench_recorder_kill.py measures it).
 """
 
 from __future__ import annotations
