@@ -58,6 +58,43 @@ def test_recording_imports_no_analysis():
         assert "analysis" not in found, f"{path.relative_to(PACKAGE.parent)} imports analysis"
 
 
+def imported_modules(path: Path) -> set[str]:
+    """The package's modules that ``path`` imports, at the top or inside a function
+    (``from .x import y`` counts as module ``x``, or ``x.y`` when that is a module)."""
+    module = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    package = module.rsplit(".", 1)[0] if path.name != "__init__.py" else module[: -len(".__init__")]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                name = ".".join(base + ([node.module] if node.module else []))
+            else:
+                name = node.module or ""
+            found.update([name] + [f"{name}.{alias.name}" for alias in node.names])
+        elif isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+    return {name for name in found if name.startswith("pea_stage.")}
+
+
+def test_the_stage_modules_import_no_circle():
+    """Between the modules of core/stage every import runs one way (parts <- plant)."""
+    folder = PACKAGE / "core" / "stage"
+    modules = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts): p
+               for p in folder.glob("*.py") if p.name != "__init__.py"}
+    graph = {m: imported_modules(p) & set(modules) for m, p in modules.items()}
+
+    def reaches(start: str, target: str, seen: set[str]) -> bool:
+        for step in graph[start] - seen:
+            if step == target or reaches(step, target, seen | {step}):
+                return True
+        return False
+
+    circles = sorted(m for m in modules if reaches(m, m, set()))
+    assert not circles, f"import circle through {circles}: {graph}"
+    assert "pea_stage.core.stage.plant" not in graph["pea_stage.core.stage.parts"]
+
+
 def test_the_check_sees_relative_imports():
     sample = PACKAGE / "analysis" / "tables.py"
     assert imported_subpackages(PACKAGE / "analysis" / "report.py") == {"core", "analysis"}
