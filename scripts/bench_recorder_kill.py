@@ -9,7 +9,9 @@ trials the recorder (``python -m pea_stage.nodes.recorder``, its default
 for a random 0.3–1.5 s, and is killed with SIGKILL. Per kill it prints the newest
 kept message's lag before the kill, by its receive time (the bag's log time, the
 recorder's wall clock) and by its publication stamp (also counting what was still
-in flight), and whether the bag opens with the package's reader
+in flight), its lag behind the newest message published by the kill (the stream
+lost: the same unless the publisher itself stalled just before the kill, which it
+reports), and whether the bag opens with the package's reader
 (:func:`pea_stage.recording.reader.open_bag`) and with ``rosbags``
 (``rosbags.rosbag2.Reader``, ``rosbags.highlevel.AnyReader``), as it is and once
 rewritten closed from what the package's reader recovered.
@@ -26,10 +28,12 @@ Prints figures only. Usage: scripts/bench_recorder_kill.py [--kills 20] [--seed 
 from __future__ import annotations
 
 import argparse
+import mmap
 import os
 import random
 import signal
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -48,11 +52,13 @@ TOPIC = "/measured_state"
 MSGTYPE = "sensor_msgs/msg/JointState"
 START_TIMEOUT_S = 60.0  # recorder start-up and DDS discovery on a loaded machine
 PUBLISHER = """
-import sys, time, rclpy
+import mmap, struct, sys, time, rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 rate = float(sys.argv[1])
+with open(sys.argv[2], "r+b") as handle:  # the newest published stamp, for the bench
+    newest = mmap.mmap(handle.fileno(), 8)
 rclpy.init()
 node = rclpy.create_node("kill_bench_publisher")
 qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -68,6 +74,7 @@ try:
             stamp = time.time_ns()
             message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             publisher.publish(message)
+            struct.pack_into("<q", newest, 0, stamp)
             next_at += period
         time.sleep(max(0.0, next_at - time.monotonic()))
 except (KeyboardInterrupt, ExternalShutdownException):
@@ -86,9 +93,27 @@ def ros_env() -> dict:
     return env
 
 
-def start_publisher(rate: float, env: dict) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", PUBLISHER, str(rate)], env=env, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+class Publisher:
+    """The publisher process and the stamp (ns) of the newest message it published."""
+
+    def __init__(self, rate: float, env: dict, directory: Path) -> None:
+        path = directory / "newest_published"
+        path.write_bytes(bytes(8))
+        with open(path, "r+b") as handle:
+            self._newest = mmap.mmap(handle.fileno(), 8)
+        self.process = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(rate), str(path)],
+                                        env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.DEVNULL)
+
+    def newest_ns(self) -> int:
+        while True:  # a read torn by a concurrent write differs from the next one
+            first = struct.unpack_from("<q", self._newest, 0)[0]
+            if struct.unpack_from("<q", self._newest, 0)[0] == first:
+                return first
+
+    def end(self) -> None:
+        end(self.process)
+        self._newest.close()
 
 
 def start_recorder(bag: Path, log: Path, env: dict,
@@ -152,8 +177,8 @@ def rosbags_reads(path: Path) -> dict[str, str]:
     return found
 
 
-def kill_once(directory: Path, index: int, env: dict, rng: random.Random, *,
-              flush_period: float | None = None, rosbags: bool = True) -> dict:
+def kill_once(directory: Path, index: int, env: dict, rng: random.Random, publisher: Publisher,
+              *, flush_period: float | None = None, rosbags: bool = True) -> dict:
     """Start the recorder on a new bag, SIGKILL it at a random instant, and read the bag."""
     bag, log = directory / f"bag_{index}", directory / f"recorder_{index}.log"
     recorder = start_recorder(bag, log, env, flush_period)
@@ -162,10 +187,12 @@ def kill_once(directory: Path, index: int, env: dict, rng: random.Random, *,
         time.sleep(rng.uniform(0.3, 1.5))
         killed_ns = time.time_ns()
         os.kill(recorder.pid, signal.SIGKILL)
+        published_ns = publisher.newest_ns()
         recorder.wait(10)
     finally:
         end(recorder)
-    result: dict = {"bag": bag, "killed_ns": killed_ns}
+    result: dict = {"bag": bag, "killed_ns": killed_ns,
+                    "publisher_idle_s": (killed_ns - published_ns) / 1e9}
     try:
         recovered = open_bag(bag)
         columns = recovered.columns(TOPIC)
@@ -175,7 +202,8 @@ def kill_once(directory: Path, index: int, env: dict, rng: random.Random, *,
             package_reader="opens", complete=recovered.complete,
             messages=recovered.message_count(TOPIC),
             receive_lag_s=(killed_ns - int(recovered.log_times(TOPIC).max())) / 1e9,
-            stamp_lag_s=(killed_ns - int(stamps.max())) / 1e9)
+            stamp_lag_s=(killed_ns - int(stamps.max())) / 1e9,
+            lost_s=(published_ns - int(stamps.max())) / 1e9)
     except (BagError, KeyError, ValueError) as error:
         result.update(package_reader=f"fails: {error}", messages=0)
     if rosbags:
@@ -192,17 +220,17 @@ def kill_trials(kills: int, directory: Path, *, rate: float = 2000.0, seed: int 
     """``kills`` recorder kills beside one publisher of the stream; one dict per kill."""
     env = ros_env()
     rng = random.Random(seed)
-    publisher = start_publisher(rate, env)
+    publisher = Publisher(rate, env, directory)
     results = []
     try:
         for index in range(kills):
-            result = kill_once(directory, index, env, rng, flush_period=flush_period,
+            result = kill_once(directory, index, env, rng, publisher, flush_period=flush_period,
                                rosbags=rosbags)
             results.append(result)
             if report is not None:
                 report(index, result)
     finally:
-        end(publisher)
+        publisher.end()
     return results
 
 
@@ -216,7 +244,7 @@ def recorder_cpu(directory: Path, flush_periods: tuple[float, ...], *, rate: flo
     """The recorder's CPU (% of one core) while it records the stream, per flush period
     (the periods alternate, ``rounds`` times each)."""
     env = ros_env()
-    publisher = start_publisher(rate, env)
+    publisher = Publisher(rate, env, directory)
     found: dict[float, list[float]] = {p: [] for p in flush_periods}
     try:
         for k in range(rounds):
@@ -233,7 +261,7 @@ def recorder_cpu(directory: Path, flush_periods: tuple[float, ...], *, rate: flo
                     end(recorder)
                 found[period].append(100.0 * (cpu1 - cpu0) / (wall1 - wall0))
     finally:
-        end(publisher)
+        publisher.end()
     return found
 
 
@@ -303,8 +331,10 @@ def main() -> None:
         line = f"kill {index + 1:2d}: "
         if r["package_reader"] == "opens":
             line += (f"{r['messages']} messages kept, newest received {r['receive_lag_s']:.3f} s "
-                     f"and published {r['stamp_lag_s']:.3f} s before the kill; package reader "
-                     f"opens it (complete: {r['complete']})")
+                     f"and published {r['stamp_lag_s']:.3f} s before the kill, "
+                     f"{r['lost_s']:.3f} s before the newest published one (publisher idle "
+                     f"{r['publisher_idle_s']:.3f} s at the kill); package reader opens it "
+                     f"(complete: {r['complete']})")
         else:
             line += f"package reader {r['package_reader']}"
         print(line, flush=True)
@@ -326,6 +356,8 @@ def main() -> None:
                   f"{spread([r['receive_lag_s'] for r in opened])}")
             print(f"newest kept message before the kill, publication stamp (s): "
                   f"{spread([r['stamp_lag_s'] for r in opened])}")
+            print(f"newest kept message before the newest published at the kill (s): "
+                  f"{spread([r['lost_s'] for r in opened])}")
         direct = sorted({v for r in results for v in r.get("rosbags", {}).values()})
         rewritten = [r for r in results if "rosbags_rewritten" in r]
         same = sum(1 for r in rewritten if all(

@@ -1,10 +1,10 @@
 """The recorder killed with SIGKILL beside a 2 kHz measured_state stream (the
-recorder's default flush_period, 0.1 s): the bag keeps every message received up to
-0.15 s before the kill and stays readable (scripts/bench_recorder_kill.py, 3 kills).
+recorder's default flush_period, 0.1 s): the bag loses at most the last 0.15 s of the
+stream and stays readable (scripts/bench_recorder_kill.py, 3 kills).
 
-The lag is taken from the kill instant back to the newest kept message, by the bag's
-receive times and by the messages' publication stamps; both are measured once the
-recorder is receiving, so no start-up time is in them and no margin is added for one.
+What is lost: from the newest kept message's publication stamp to that of the newest
+message the publisher had sent at the kill. The kill comes once the recorder is
+receiving, so no start-up time is in it and no margin is added for one.
 """
 
 import importlib.util
@@ -30,8 +30,7 @@ def test_a_recorder_killed_with_sigkill_loses_at_most_0_15_s_and_its_bag_reads(t
         assert r["package_reader"] == "opens", r
         assert not r["complete"]  # no footer: the recorder never closed the bag
         assert r["messages"] > 0
-        assert 0 <= r["receive_lag_s"] <= LOST_AT_MOST_S, r
-        assert 0 <= r["stamp_lag_s"] <= LOST_AT_MOST_S, r
+        assert 0 <= r["lost_s"] <= LOST_AT_MOST_S, r
         # what the package's reader recovers, rewritten closed, rosbags reads whole
         assert r["rewritten_messages"] == r["messages"]
         assert r["rosbags_rewritten"] == {"Reader": f"{r['messages']} messages",
