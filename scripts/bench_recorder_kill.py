@@ -18,8 +18,9 @@ rewritten closed from what the package's reader recovered.
 
 Then the cost of the flush, each period measured in the same run, alternating:
 the package's writer (``BagWriter``) writing JointState messages as fast as it can
-for ``--write-seconds`` (messages/s), and the recorder's CPU time while it receives
-the stream for ``--cpu-seconds`` (% of one core, from /proc).
+for ``--write-seconds`` (messages per CPU second, and the CPU time of a flush), and
+the recorder's CPU time while it receives the stream for ``--cpu-seconds`` (% of one
+core, from /proc).
 
 Prints figures only. Usage: scripts/bench_recorder_kill.py [--kills 20] [--seed 1]
 (needs rclpy; run from the repo). ROS_DOMAIN_ID: the environment's, else 10 + pid % 90.
@@ -240,7 +241,7 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def recorder_cpu(directory: Path, flush_periods: tuple[float, ...], *, rate: float = 2000.0,
-                 seconds: float = 5.0, rounds: int = 2) -> dict[float, list[float]]:
+                 seconds: float = 5.0, rounds: int = 3) -> dict[float, list[float]]:
     """The recorder's CPU (% of one core) while it records the stream, per flush period
     (the periods alternate, ``rounds`` times each)."""
     env = ros_env()
@@ -267,9 +268,10 @@ def recorder_cpu(directory: Path, flush_periods: tuple[float, ...], *, rate: flo
 
 def writer_rate(directory: Path, flush_periods: tuple[float, ...], *, seconds: float = 3.0,
                 rounds: int = 3) -> tuple[dict[float, list[float]], dict[float, list[float]]]:
-    """Messages/s the package's writer sustains writing JointState messages back to
-    back, and the wall time of its flushes (ms each), per flush period (alternating,
-    ``rounds`` times each)."""
+    """Messages per CPU second of this process that the package's writer sustains
+    writing JointState messages back to back for ``seconds`` of wall time, and the CPU
+    time of its flushes (ms each), per flush period (alternating, ``rounds`` times
+    each). CPU time, not wall time: other load on the machine leaves it alone."""
     import numpy as np
 
     JointState = TYPESTORE.types[MSGTYPE]
@@ -287,22 +289,21 @@ def writer_rate(directory: Path, flush_periods: tuple[float, ...], *, seconds: f
                 flush = writer.flush
 
                 def timed_flush(flush=flush, times=flushes[period]) -> None:
-                    begin = time.perf_counter()
+                    begin = time.process_time()
                     flush()
-                    times.append(1e3 * (time.perf_counter() - begin))
+                    times.append(1e3 * (time.process_time() - begin))
 
                 writer.flush = timed_flush
                 connection = writer.add_connection(TOPIC, MSGTYPE)
                 write, count = writer.write, 0
-                start = time.perf_counter()
-                stop = start + seconds
+                start, stop = time.process_time(), time.perf_counter() + seconds
                 while True:
                     for _ in range(1000):
                         write(connection, time.time_ns(), cdr)
                     count += 1000
                     if time.perf_counter() >= stop:
                         break
-                elapsed = time.perf_counter() - start
+                elapsed = time.process_time() - start
                 writer.flush = flush
             found[period].append(count / elapsed)
     return found, flushes
@@ -370,10 +371,10 @@ def main() -> None:
         rates, flushes = writer_rate(directory, periods, seconds=args.write_seconds)
         for period in periods:
             print(f"writer, flush_period {period:g} s: "
-                  f"{statistics.median(rates[period]):.0f} messages/s "
+                  f"{statistics.median(rates[period]):.0f} messages per CPU s "
                   f"(median of {', '.join(f'{v:.0f}' for v in rates[period])}); "
                   f"{len(flushes[period])} flushes of median "
-                  f"{statistics.median(flushes[period]):.2f} ms")
+                  f"{statistics.median(flushes[period]):.2f} ms CPU")
         cpu = recorder_cpu(directory, periods, rate=args.rate, seconds=args.cpu_seconds)
         for period in periods:
             print(f"recorder at {args.rate:g} msg/s, flush_period {period:g} s: "
