@@ -1,0 +1,336 @@
+/* A fake NI-DAQmx C library for the tests: the NI-DAQmx C signatures pea_stage's
+ * compiled loop calls, backed by a memory-mapped state file instead of a device.
+ *
+ * Built by the test with `cc -shared -fPIC`. The state file (environment variable
+ * FAKE_DAQMX_STATE, created if missing) is the whole interface for the test: it sets
+ * the sample clock's period, the injected late samples and errors, the AI value, and
+ * reads the AO writes and the watchdog's state, from its own process or after the
+ * loop's process died. Layout: struct fake_state below (int64 words, then float64
+ * words, then a ring of the last AO writes).
+ *
+ * Emulated: tasks as handles; a sample clock counter that DAQmxWaitForNextSampleClock
+ * advances (free run when period_ns = 0, else an absolute CLOCK_MONOTONIC sleep to the
+ * next tick; a tick missed by the caller sets isLate); injected late samples (isLate,
+ * or the status -209802); an injected error code from one call, once, at a chosen sample; AI a
+ * fixed value or an echo of the last AO; the hardware watchdog as a forked process
+ * that writes the AO expiration state into the file when the timer is not reset in
+ * time (whether the loop's process stalled or died). Not emulated: channels, ranges,
+ * terminals, clock routing, buffers, the real driver's error texts except a few,
+ * the errors a task returns after its watchdog expired.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+typedef int32_t int32;
+typedef uint32_t uInt32;
+typedef uint64_t uInt64;
+typedef double float64;
+typedef uInt32 bool32;
+typedef void *TaskHandle;
+
+#define AO_RING 4096
+#define MAX_TASKS 64
+
+enum { CALL_NONE, CALL_WAIT, CALL_READ, CALL_WRITE, CALL_WATCHDOG };
+enum { KIND_FREE, KIND_AI, KIND_AO, KIND_WATCHDOG };
+
+struct fake_state {
+    int64_t magic;         /* 0 */
+    int64_t period_ns;     /* 1: sample clock period; 0: free run */
+    int64_t sample;        /* 2: sample clocks waited for */
+    int64_t late_at;       /* 3: the wait for this sample sets isLate (-1: none) */
+    int64_t late_code_at;  /* 4: the wait for this sample returns -209802 (-1: none) */
+    int64_t error_at;      /* 5: the sample at which error_call fails (-1: none) */
+    int64_t error_call;    /* 6: CALL_* */
+    int64_t error_code;    /* 7 */
+    int64_t ao_writes;     /* 8 */
+    int64_t ai_echo;       /* 9: 1: AI = echo_gain * AO + echo_offset; 0: ai_value */
+    int64_t wd_armed;      /* 10 */
+    int64_t wd_expired;    /* 11 */
+    int64_t wd_resets;     /* 12 */
+    int64_t wd_pid;        /* 13: the watchdog process */
+    int64_t late_seen;     /* 14: waits that reported a late sample */
+    int64_t spare_i;       /* 15 */
+    double ao_value;       /* 16: the output now (the last write, or the expiration state) */
+    double ai_value;       /* 17 */
+    double echo_gain;      /* 18 */
+    double echo_offset;    /* 19 */
+    double wd_expir_state; /* 20 */
+    double wd_timeout_s;   /* 21 */
+    double spare_f[10];    /* 22..31 */
+    double ao_ring[AO_RING];
+};
+
+static struct fake_state *state;
+static int kinds[MAX_TASKS + 1];
+static int64_t next_tick_ns;
+static char last_error[512];
+
+static int64_t now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+
+static int attach(void) {
+    if (state != NULL) return 0;
+    const char *path = getenv("FAKE_DAQMX_STATE");
+    if (path == NULL) return -1;
+    int fd = open(path, O_RDWR | O_CREAT, 0600);
+    if (fd < 0) return -1;
+    struct stat st;
+    if (fstat(fd, &st) != 0 || (st.st_size < (off_t)sizeof(struct fake_state)
+                                && ftruncate(fd, sizeof(struct fake_state)) != 0)) {
+        close(fd);
+        return -1;
+    }
+    void *p = mmap(NULL, sizeof(struct fake_state), PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    close(fd);
+    if (p == MAP_FAILED) return -1;
+    state = p;
+    if (state->magic != 0x46414b45) { /* a new file: the defaults */
+        memset(state, 0, sizeof(*state));
+        state->late_at = state->late_code_at = state->error_at = -1;
+        state->echo_gain = 1.0;
+        state->magic = 0x46414b45;
+    }
+    return 0;
+}
+
+static const char *code_text(int32 code) {
+    switch (code) {
+    case -200284: return "Some or all of the samples requested have not yet been acquired.";
+    case -209802: return "DAQmx Wait for Next Sample Clock detected one or more missed sample clocks.";
+    case -200088: return "Task specified is invalid or does not exist.";
+    case -200279: return "The application is not able to keep up with the hardware acquisition.";
+    default: return "Injected error.";
+    }
+}
+
+static int32 fail(int32 code, const char *call) {
+    snprintf(last_error, sizeof(last_error), "%s\nStatus Code: %d (fake DAQmx: %s, sample %lld)",
+             code_text(code), (int)code, call, state ? (long long)state->sample : -1LL);
+    return code;
+}
+
+static int32 injected(int call, const char *name) {
+    if (state->error_call != call || state->error_at < 0 || state->sample < state->error_at)
+        return 0;
+    state->error_at = -1; /* once */
+    return fail((int32)state->error_code, name);
+}
+
+static int kind_of(TaskHandle task) {
+    intptr_t index = (intptr_t)task;
+    return (index > 0 && index <= MAX_TASKS) ? kinds[index] : KIND_FREE;
+}
+
+static int32 new_task(TaskHandle *task, int kind) {
+    if (attach() != 0) return fail(-200088, "no FAKE_DAQMX_STATE file");
+    for (intptr_t i = 1; i <= MAX_TASKS; i++) {
+        if (kinds[i] == KIND_FREE) {
+            kinds[i] = kind;
+            *task = (TaskHandle)i;
+            return 0;
+        }
+    }
+    return fail(-200088, "DAQmxCreateTask: no free task");
+}
+
+int32 DAQmxCreateTask(const char taskName[], TaskHandle *taskHandle) {
+    (void)taskName;
+    return new_task(taskHandle, KIND_AI); /* its kind is set by the first channel */
+}
+
+int32 DAQmxCreateAIVoltageChan(TaskHandle taskHandle, const char physicalChannel[],
+                               const char nameToAssignToChannel[], int32 terminalConfig,
+                               float64 minVal, float64 maxVal, int32 units,
+                               const char customScaleName[]) {
+    (void)physicalChannel; (void)nameToAssignToChannel; (void)terminalConfig; (void)minVal;
+    (void)maxVal; (void)units; (void)customScaleName;
+    if (kind_of(taskHandle) == KIND_FREE) return fail(-200088, "DAQmxCreateAIVoltageChan");
+    kinds[(intptr_t)taskHandle] = KIND_AI;
+    return 0;
+}
+
+int32 DAQmxCreateAOVoltageChan(TaskHandle taskHandle, const char physicalChannel[],
+                               const char nameToAssignToChannel[], float64 minVal,
+                               float64 maxVal, int32 units, const char customScaleName[]) {
+    (void)physicalChannel; (void)nameToAssignToChannel; (void)minVal; (void)maxVal;
+    (void)units; (void)customScaleName;
+    if (kind_of(taskHandle) == KIND_FREE) return fail(-200088, "DAQmxCreateAOVoltageChan");
+    kinds[(intptr_t)taskHandle] = KIND_AO;
+    return 0;
+}
+
+int32 DAQmxCfgSampClkTiming(TaskHandle taskHandle, const char source[], float64 rate,
+                            int32 activeEdge, int32 sampleMode, uInt64 sampsPerChan) {
+    (void)source; (void)activeEdge; (void)sampsPerChan;
+    if (kind_of(taskHandle) == KIND_FREE) return fail(-200088, "DAQmxCfgSampClkTiming");
+    if (sampleMode != 12522) return fail(-200077, "DAQmxCfgSampClkTiming: only HWTimedSinglePoint");
+    (void)rate; /* the period is the state file's: the test sets it */
+    return 0;
+}
+
+/* -- the watchdog: a forked process watching the reset counter ------------------------ */
+static void watchdog_process(void) {
+    int64_t timeout_ns = (int64_t)(state->wd_timeout_s * 1e9);
+    int64_t seen = state->wd_resets, last = now_ns();
+    struct timespec nap = {0, timeout_ns / 4 > 1000000 ? timeout_ns / 4 : 1000000};
+    while (state->wd_armed) {
+        nanosleep(&nap, NULL);
+        int64_t resets = __atomic_load_n(&state->wd_resets, __ATOMIC_SEQ_CST);
+        int64_t t = now_ns();
+        if (resets != seen) {
+            seen = resets;
+            last = t;
+        } else if (t - last > timeout_ns) {
+            state->ao_value = state->wd_expir_state;
+            state->ao_ring[state->ao_writes % AO_RING] = state->wd_expir_state;
+            __atomic_store_n(&state->wd_expired, 1, __ATOMIC_SEQ_CST);
+            break;
+        }
+    }
+    _exit(0);
+}
+
+int32 DAQmxCreateWatchdogTimerTaskEx(const char deviceName[], const char taskName[],
+                                     TaskHandle *taskHandle, float64 timeout) {
+    (void)deviceName; (void)taskName;
+    int32 status = new_task(taskHandle, KIND_WATCHDOG);
+    if (status == 0) state->wd_timeout_s = timeout;
+    return status;
+}
+
+int32 DAQmxCfgWatchdogAOExpirStates(TaskHandle taskHandle, const char channelNames[],
+                                    const float64 expirStateArray[],
+                                    const int32 outputTypeArray[], uInt32 arraySize) {
+    (void)channelNames;
+    if (kind_of(taskHandle) != KIND_WATCHDOG) return fail(-200088, "DAQmxCfgWatchdogAOExpirStates");
+    if (arraySize < 1 || outputTypeArray[0] != 10322)
+        return fail(-200077, "DAQmxCfgWatchdogAOExpirStates: one voltage state");
+    state->wd_expir_state = expirStateArray[0];
+    return 0;
+}
+
+int32 DAQmxControlWatchdogTask(TaskHandle taskHandle, int32 action) {
+    if (kind_of(taskHandle) != KIND_WATCHDOG) return fail(-200088, "DAQmxControlWatchdogTask");
+    int32 status = injected(CALL_WATCHDOG, "DAQmxControlWatchdogTask");
+    if (status) return status;
+    if (action == 0) __atomic_add_fetch(&state->wd_resets, 1, __ATOMIC_SEQ_CST);
+    else if (action == 1) state->wd_expired = 0;
+    return 0;
+}
+
+static void stop_watchdog(void) {
+    if (!state->wd_armed) return;
+    state->wd_armed = 0;
+    if (state->wd_pid > 0) waitpid((pid_t)state->wd_pid, NULL, 0);
+    state->wd_pid = 0;
+}
+
+int32 DAQmxStartTask(TaskHandle taskHandle) {
+    int kind = kind_of(taskHandle);
+    if (kind == KIND_FREE) return fail(-200088, "DAQmxStartTask");
+    if (kind == KIND_AI) next_tick_ns = now_ns() + state->period_ns;
+    if (kind == KIND_WATCHDOG && !state->wd_armed) {
+        state->wd_expired = 0;
+        state->wd_armed = 1;
+        pid_t pid = fork();
+        if (pid < 0) {
+            state->wd_armed = 0;
+            return fail(-200088, "DAQmxStartTask: fork of the watchdog failed");
+        }
+        if (pid == 0) watchdog_process();
+        state->wd_pid = pid;
+    }
+    return 0;
+}
+
+int32 DAQmxStopTask(TaskHandle taskHandle) {
+    int kind = kind_of(taskHandle);
+    if (kind == KIND_FREE) return fail(-200088, "DAQmxStopTask");
+    if (kind == KIND_WATCHDOG) stop_watchdog();
+    return 0;
+}
+
+int32 DAQmxClearTask(TaskHandle taskHandle) {
+    int kind = kind_of(taskHandle);
+    if (kind == KIND_FREE) return fail(-200088, "DAQmxClearTask");
+    if (kind == KIND_WATCHDOG) stop_watchdog();
+    kinds[(intptr_t)taskHandle] = KIND_FREE;
+    return 0;
+}
+
+int32 DAQmxGetExtendedErrorInfo(char errorString[], uInt32 bufferSize) {
+    if (bufferSize == 0 || errorString == NULL) return (int32)strlen(last_error) + 1;
+    snprintf(errorString, bufferSize, "%s", last_error);
+    return 0;
+}
+
+/* -- the hot calls ------------------------------------------------------------------- */
+int32 DAQmxWaitForNextSampleClock(TaskHandle taskHandle, float64 timeout, bool32 *isLate) {
+    (void)timeout;
+    if (kind_of(taskHandle) != KIND_AI) return fail(-200088, "DAQmxWaitForNextSampleClock");
+    int64_t k = state->sample + 1;
+    bool32 late = 0;
+    if (state->period_ns > 0) {
+        int64_t t = now_ns();
+        if (t > next_tick_ns + state->period_ns) { /* the caller missed a tick: skip to now */
+            late = 1;
+            next_tick_ns += ((t - next_tick_ns) / state->period_ns) * state->period_ns;
+        } else if (t < next_tick_ns) {
+            struct timespec ts = {next_tick_ns / 1000000000, next_tick_ns % 1000000000};
+            while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {}
+        }
+        next_tick_ns += state->period_ns;
+    }
+    state->sample = k;
+    int32 status = injected(CALL_WAIT, "DAQmxWaitForNextSampleClock");
+    if (status) return status;
+    if (k == state->late_at) late = 1;
+    if (isLate != NULL) *isLate = late;
+    if (k == state->late_code_at) {
+        if (isLate != NULL) *isLate = 1;
+        state->late_seen++;
+        return fail(-209802, "DAQmxWaitForNextSampleClock");
+    }
+    state->late_seen += late;
+    return 0;
+}
+
+int32 DAQmxReadAnalogScalarF64(TaskHandle taskHandle, float64 timeout, float64 *value,
+                               bool32 *reserved) {
+    (void)timeout; (void)reserved;
+    if (kind_of(taskHandle) != KIND_AI) return fail(-200088, "DAQmxReadAnalogScalarF64");
+    int32 status = injected(CALL_READ, "DAQmxReadAnalogScalarF64");
+    if (status) return status;
+    *value = state->ai_echo ? state->echo_gain * state->ao_value + state->echo_offset
+                            : state->ai_value;
+    return 0;
+}
+
+int32 DAQmxWriteAnalogScalarF64(TaskHandle taskHandle, bool32 autoStart, float64 timeout,
+                                float64 value, bool32 *reserved) {
+    (void)autoStart; (void)timeout; (void)reserved;
+    if (kind_of(taskHandle) != KIND_AO) return fail(-200088, "DAQmxWriteAnalogScalarF64");
+    int32 status = injected(CALL_WRITE, "DAQmxWriteAnalogScalarF64");
+    if (status) return status;
+    if (state->wd_expired) return 0; /* the device holds the expiration state */
+    state->ao_value = value;
+    state->ao_ring[state->ao_writes % AO_RING] = value;
+    state->ao_writes++;
+    return 0;
+}
