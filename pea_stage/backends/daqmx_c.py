@@ -143,8 +143,9 @@ class Daqmx:
 @dataclass
 class HwTimedChain:
     """One AI and one AO voltage channel, hardware-timed single point at ``rate_hz`` on
-    the AI task's sample clock; ``watchdog`` (device name, timeout s) arms NI's
-    hardware watchdog with the AO expiration state ``safe_voltage``. Position µm =
+    the AI task's sample clock; ``watchdog`` (device name, timeout s) makes NI's
+    hardware watchdog task with the AO expiration state ``safe_voltage``, started by
+    :meth:`arm_watchdog`. Position µm =
     ``sensor_offset_um + sensor_um_per_v`` × AI volts. Handles are ints (0: none)."""
 
     daqmx: Daqmx
@@ -155,6 +156,7 @@ class HwTimedChain:
     sensor_um_per_v: float
     sensor_offset_um: float
     safe_voltage: float
+    _armed: bool = False
 
     @classmethod
     def open(cls, daqmx: Daqmx, *, ai_channel: str, ao_channel: str, rate_hz: float,
@@ -189,12 +191,18 @@ class HwTimedChain:
                        float(safe_voltage), None)
             daqmx.call("DAQmxStartTask", chain.ao_task)  # waits for the AI task's clock
             daqmx.call("DAQmxStartTask", chain.ai_task)
-            if chain.watchdog_task:
-                daqmx.call("DAQmxStartTask", chain.watchdog_task)
         except BaseException:
             chain.close(write_safe=False)
             raise
         return chain
+
+    def arm_watchdog(self) -> None:
+        """Start the watchdog's timer (once): from now on the loop must reset it within
+        its timeout, or the device puts the AO at the safe voltage. The fast loop calls
+        it right before its first sample."""
+        if self.watchdog_task and not self._armed:
+            self.daqmx.call("DAQmxStartTask", self.watchdog_task)
+            self._armed = True
 
     def handles(self):
         """(ai, ao, watchdog) for the compiled loop."""
@@ -217,6 +225,7 @@ class HwTimedChain:
             except DaqmxError as error:
                 errors.append(error)
         self.ai_task = self.ao_task = self.watchdog_task = 0
+        self._armed = False
         return errors
 
 

@@ -37,6 +37,23 @@ law's execution time (µs); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
 non-finite law output). The ring holds ``ring_size`` samples; :meth:`drain` hands
 out the new ones (a reader that falls behind by more than the ring loses the
 oldest, and :attr:`lost` counts them).
+
+**On an NI-DAQmx device** (``FastLoop(..., daq=HwTimedChain)``, no simulated stage:
+:mod:`~pea_stage.backends.daqmx_c`), the same compiled call paces on the device: per
+sample k it waits for the AI task's next hardware sample clock
+(``DAQmxWaitForNextSampleClock``, hardware-timed single point) instead of a
+CLOCK_MONOTONIC deadline, reads the AI scalar (y = sensor_offset_um +
+sensor_um_per_v × volts), runs the law and the same safety layer, writes the AO
+scalar and resets the hardware watchdog's timer (when the chain has one; it is
+started right before sample 0). A late sample — isLate set, a missed-clock status
+(−209802/−209803) from the wait, −209800 from the read (the last y stands) or
+−209801 from the write — is counted in the late counter (its record's lateness is
+one period, µs) and the loop goes on. Any other error from one of these calls ends
+the run: the loop reads the driver's text (``DAQmxGetExtendedErrorInfo``, at once),
+writes ``safe_voltage`` once (its status in ``ctrl[C_SAFE_STATUS]``), records sample
+k with fault 4 (FAULT_DAQ) and u = safe_voltage, and stops; :attr:`FastLoop.error`
+is then a :class:`~pea_stage.backends.daqmx_c.DaqmxError` naming the call, code and
+text, :attr:`FastLoop.error_at` the sample. The x column is NaN (no true position).
 """
 
 from __future__ import annotations
@@ -53,15 +70,15 @@ from ..core.batch.jit import numba
 from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
 from ..core.batch.stage import BatchStage
 from ..core.errors import ParameterError
-from . import rt_clock
+from . import daqmx_c, rt_clock
 
 FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault")
 (F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT) = range(len(FIELDS))
-FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT = 1, 2, 3
+FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 1, 2, 3, 4
 # ctrl: the int64 words the loop and Python share
 (C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
- C_DONE, C_T0) = range(10)
-CTRL_WORDS = 10
+ C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS) = range(14)
+CTRL_WORDS = 14
 # safety: the float64 words of the in-loop safety layer
 S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
 _KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
@@ -98,11 +115,70 @@ def _law(kind, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ):
 
 
 @_njit
+def _boundary(k, ctrl, active):
+    """A scheduled switch at sample k, and a parameter change taken whole here: the
+    active slot."""
+    if k == ctrl[C_SWITCH_AT]:
+        ctrl[C_ACTIVE] = 1 - ctrl[C_ACTIVE]
+    if ctrl[C_ACTIVE] != active:
+        active = ctrl[C_ACTIVE]
+        ctrl[C_APPLIED_AT] = k
+    return active
+
+
+@_njit
+def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
+             active, ctrl, fault):
+    """The sample's fault checks and law: (u, s, fault); u is meaningless on a fault."""
+    s = math.nan
+    u = math.nan
+    if fault == 0:
+        if ctrl[C_ESTOP] != 0:
+            fault = FAULT_ESTOP
+        elif k >= ctrl[C_REF_VALID]:
+            fault = FAULT_REFERENCE
+    if fault == 0:
+        u = _law(kind, y, ref[0, k], ref[1, k], ref[2, k], t, law_samples[0] == 0,
+                 LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ)
+        law_samples[0] += 1
+        s = LS[s_row, 0]
+        if not math.isfinite(u):
+            fault = FAULT_OUTPUT
+    return u, s, fault
+
+
+@_njit
+def _limit(u, fault, u_last, safety):
+    """The safety layer: u clamped and slewed, or the ramp to the safe voltage."""
+    step = safety[S_MAX_STEP]
+    target = u if fault == 0 else safety[S_SAFE]
+    target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
+    return min(max(target, u_last - step), u_last + step)
+
+
+@_njit
+def _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness_ns, t_read, t_law,
+            t_write, fault):
+    row = ring[k % ring.shape[0]]
+    row[F_K] = k
+    row[F_T] = k * period_ns * 1e-9
+    row[F_Y] = y
+    row[F_X] = x_true
+    row[F_XD] = ref[0, k] if k < ref.shape[1] else math.nan
+    row[F_U] = u
+    row[F_S] = s
+    row[F_LATE] = lateness_ns * 1e-3
+    row[F_LATENCY] = (t_write - t_read) * 1e-3
+    row[F_LAW] = (t_law - t_read) * 1e-3
+    row[F_FAULT] = fault
+    ctrl[C_WRITTEN] = k + 1
+
+
+@_njit
 def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2, gamma2,
          gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history, slot_now, safety,
          ctrl, ring, ts):
     """Every sample of the run (module text); returns when done or told to stop."""
-    rows = ring.shape[0]
     hist_rows = history.shape[0]
     u_last = 0.0
     fault = 0
@@ -117,54 +193,104 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2
         lateness = woke - deadline if paced else 0
         if lateness > safety[S_LATE_NS]:
             ctrl[C_LATE] += 1
-        if k == ctrl[C_SWITCH_AT]:
-            ctrl[C_ACTIVE] = 1 - ctrl[C_ACTIVE]
-        if ctrl[C_ACTIVE] != active:  # a parameter change, whole, at this boundary
-            active = ctrl[C_ACTIVE]
-            ctrl[C_APPLIED_AT] = k
+        active = _boundary(k, ctrl, active)
         # read
         y = SS[scalar.MEASURED, 0]
         x_true = SS[scalar.X1, 0] + SS[scalar.X2, 0]
         t_read = _now_ns(ts)
-        s = math.nan
-        if fault == 0:
-            if ctrl[C_ESTOP] != 0:
-                fault = FAULT_ESTOP
-            elif k >= ctrl[C_REF_VALID]:
-                fault = FAULT_REFERENCE
-        # law
-        if fault == 0:
-            u = _law(kind, y, ref[0, k], ref[1, k], ref[2, k], t, law_samples[0] == 0,
-                     LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ)
-            law_samples[0] += 1
-            s = LS[s_row, 0]
-            if not math.isfinite(u):
-                fault = FAULT_OUTPUT
+        u, s, fault = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+                               law_samples, active, ctrl, fault)
         t_law = _now_ns(ts)
-        # safety: clamp and slew, or the ramp to the safe voltage
-        step = safety[S_MAX_STEP]
-        target = u if fault == 0 else safety[S_SAFE]
-        target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
-        u = min(max(target, u_last - step), u_last + step)
+        u = _limit(u, fault, u_last, safety)
         u_last = u
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
         slot = (slot_now[0] + 1) % hist_rows
         scalar.stage_step(0, u, noise[k], slot, substeps, dt, SP, SM, SS, z, history)
         slot_now[0] = slot
-        row = ring[k % rows]
-        row[F_K] = k
-        row[F_T] = k * period_ns * 1e-9
-        row[F_Y] = y
-        row[F_X] = x_true
-        row[F_XD] = ref[0, k] if k < ref.shape[1] else math.nan
-        row[F_U] = u
-        row[F_S] = s
-        row[F_LATE] = lateness * 1e-3
-        row[F_LATENCY] = (t_write - t_read) * 1e-3
-        row[F_LAW] = (t_law - t_read) * 1e-3
-        row[F_FAULT] = fault
-        ctrl[C_WRITTEN] = k + 1
+        _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness, t_read, t_law,
+                t_write, fault)
+    ctrl[C_DONE] = 1
+
+
+@_njit
+def _late_status(status):
+    """A DAQmx status of a late loop (the errors −209800…−209803, the warnings
+    209800…209802)."""
+    return -209803 <= status <= -209800 or 209800 <= status <= 209802
+
+
+@_njit
+def _daq_fail(call, status, k, ctrl, err, ao, timeout, safe):
+    """An error from ``call``: its code, call and sample, the driver's text (now, before
+    another call replaces it), then one write of the safe voltage (its status kept)."""
+    ctrl[C_ERROR] = status
+    ctrl[C_ERROR_CALL] = call
+    ctrl[C_ERROR_AT] = k
+    daqmx_c.extended_error_info(err, err.size)
+    ctrl[C_SAFE_STATUS] = daqmx_c.write_analog_scalar(ao, 0, timeout, safe)
+
+
+@_njit
+def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+             law_samples, safety, ctrl, ring, ts, handles, io, is_late, value, err):
+    """Every sample of the run on a DAQmx device (FastLoop's text); returns when done,
+    told to stop, or on a DAQmx error."""
+    ai, ao, watchdog = handles[0], handles[1], handles[2]
+    timeout, um_per_v, offset_um = io[0], io[1], io[2]
+    u_last = safety[S_SAFE]  # the chain starts at the safe voltage
+    y = math.nan
+    fault = 0
+    active = ctrl[C_ACTIVE]
+    ctrl[C_T0] = _now_ns(ts)
+    for k in range(count):
+        if ctrl[C_STOP] != 0:
+            break
+        is_late[0] = 0
+        status = daqmx_c.wait_for_next_sample_clock(ai, timeout, is_late)
+        late = is_late[0] != 0 or _late_status(status)
+        if status < 0 and not late:
+            _daq_fail(1, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
+            _record(ring, ctrl, k, period_ns, math.nan, math.nan, ref, safety[S_SAFE],
+                    math.nan, 0, 0, 0, 0, FAULT_DAQ)
+            break
+        active = _boundary(k, ctrl, active)
+        t_read = _now_ns(ts)
+        status = daqmx_c.read_analog_scalar(ai, timeout, value)
+        if _late_status(status):
+            late = True  # the sample is not there in time: the last one stands
+        elif status < 0:
+            _daq_fail(2, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
+            _record(ring, ctrl, k, period_ns, math.nan, math.nan, ref, safety[S_SAFE],
+                    math.nan, 0, t_read, t_read, t_read, FAULT_DAQ)
+            break
+        else:
+            y = offset_um + um_per_v * value[0]
+        u, s, fault = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+                               law_samples, active, ctrl, fault)
+        t_law = _now_ns(ts)
+        u = _limit(u, fault, u_last, safety)
+        u_last = u
+        t_write = _now_ns(ts)
+        status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)
+        if _late_status(status):
+            late = True
+        elif status < 0:
+            _daq_fail(3, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
+            _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0, t_read,
+                    t_law, t_write, FAULT_DAQ)
+            break
+        if watchdog != 0:
+            status = daqmx_c.control_watchdog(watchdog, daqmx_c.VAL_RESET_TIMER)
+            if status < 0:
+                _daq_fail(4, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
+                _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0,
+                        t_read, t_law, t_write, FAULT_DAQ)
+                break
+        if late:
+            ctrl[C_LATE] += 1
+        _record(ring, ctrl, k, period_ns, y, math.nan, ref, u, s, period_ns if late else 0,
+                t_read, t_law, t_write, fault)
     ctrl[C_DONE] = 1
 
 
@@ -226,7 +352,9 @@ class SafetyLimits:
 class FastLoop:
     """One experiment of ``law`` (a single-run position-only law: LAW_KINDS) on the
     simulated ``stage`` (RealisticStage / MeasuredStage) against ``reference``
-    (an object with ``sample(t)`` and ``duration``), at the law's rate.
+    (an object with ``sample(t)`` and ``duration``), at the law's rate; or, with
+    ``daq`` (an open :class:`~pea_stage.backends.daqmx_c.HwTimedChain` at the law's
+    rate; ``stage`` is then ignored), on that DAQmx device (module text).
 
     ``start()`` runs it in its own thread (``thread_setup()`` first there: rt
     options); ``drain()`` returns the new records; ``set_law()`` changes the
@@ -237,23 +365,18 @@ class FastLoop:
 
     def __init__(self, law, stage, reference, *, limits: SafetyLimits, x0: float = 0.0,
                  v0: float = 0.0, spin_us: float = 50.0, paced: bool = True,
-                 ring_size: int = 1 << 16) -> None:
+                 ring_size: int = 1 << 16, daq: "daqmx_c.HwTimedChain | None" = None) -> None:
         self.batch = batch_laws([law])
         self.kind = self.batch.kind
         self.period = self.batch.period
         self.rate_hz = 1.0 / self.period
-        self.stage = BatchStage([stage])
-        if self.stage.period != self.period:
-            raise ParameterError("stage's period", self.stage.period,
-                                 f"the law's period {self.period} s")
+        self.daq = daq
         self.count = int(round(reference.duration / self.period)) + 1
         self.reference = np.array([tuple(reference.sample(k * self.period))
                                    for k in range(self.count)]).T.copy()  # (3, n)
-        self.stage.reset(np.array([x0]), np.array([v0]))
+        self.noise = None
+        self.stage = None if daq is not None else self._simulated(stage, x0, v0)
         self.batch.reset()
-        noise = [self.stage.draw_noise(min(NOISE_CHUNK, self.count - k0))[0]
-                 for k0 in range(0, self.count, NOISE_CHUNK)]  # the batch loop's draws
-        self.noise = np.concatenate(noise)
         table, phi, gamma, gain, state, z, samples = self.batch.scalar_args()
         self._tables = [np.stack([a, a]) for a in (table, phi, gamma, gain)]
         self._state = (state, z, samples)
@@ -271,34 +394,70 @@ class FastLoop:
         self._changed = False
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
+        self._daq_error_text = np.zeros(2048, dtype=np.uint8)
         self._compile()
+
+    def _simulated(self, stage, x0: float, v0: float) -> BatchStage:
+        """The simulated stage at x0, v0 and its noise (the batch loop's draws)."""
+        batch_stage = BatchStage([stage])
+        if batch_stage.period != self.period:
+            raise ParameterError("stage's period", batch_stage.period,
+                                 f"the law's period {self.period} s")
+        batch_stage.reset(np.array([x0]), np.array([v0]))
+        noise = [batch_stage.draw_noise(min(NOISE_CHUNK, self.count - k0))[0]
+                 for k0 in range(0, self.count, NOISE_CHUNK)]
+        self.noise = np.concatenate(noise)
+        return batch_stage
 
     def _compile(self) -> None:
         """Compile the loop for these tables before the run (a run of no sample; numba
         caches it on disk, the first compilation takes seconds)."""
         args = list(self._args())
         args[1] = 0
-        _run(*args)
+        self._kernel(*args)
         self.ctrl[C_DONE] = self.ctrl[C_T0] = 0
 
     # -- control --------------------------------------------------------------
+    @property
+    def _kernel(self):
+        return _run if self.daq is None else _run_daq
+
     def _args(self):
         s_row = LAW_KINDS[self.kind][4]
+        kind, period_ns = _KIND_INDEX[self.kind], int(round(self.period * 1e9))
+        if self.daq is not None:
+            daq = self.daq
+            return (kind, self.count, period_ns, self.reference, self.period, s_row,
+                    *self._tables, *self._state, self._safety, self.ctrl, self.ring,
+                    np.zeros(2, np.int64), np.array(daq.handles(), dtype=np.int64),
+                    np.array([daq.timeout_s, daq.sensor_um_per_v, daq.sensor_offset_um]),
+                    np.zeros(1, np.uint32), np.zeros(1), self._daq_error_text)
         stage, s = self.stage, self.stage.state
-        return (_KIND_INDEX[self.kind], self.count, int(round(self.period * 1e9)), self.spin_ns,
+        return (kind, self.count, period_ns, self.spin_ns,
                 self.paced, self.reference, self.noise, self.period, s_row, *self._tables,
                 *self._state, stage.arrays.substeps, stage.arrays.dt, stage.table, stage.modes,
                 s.table, s.z, s.history, s.slot, self._safety, self.ctrl, self.ring,
                 np.zeros(2, np.int64))
 
+    def _finish(self) -> None:
+        """A DAQmx error that ended the run becomes :attr:`error` (a DaqmxError)."""
+        code = int(self.ctrl[C_ERROR])
+        if code != 0:
+            text = bytes(self._daq_error_text).split(b"\0", 1)[0].decode("utf-8", "replace")
+            self.error = daqmx_c.DaqmxError(daqmx_c.CALLS[int(self.ctrl[C_ERROR_CALL])], code,
+                                            text)
+
     def start(self, thread_setup=None) -> "FastLoop":
-        args = self._args()
+        args, kernel = self._args(), self._kernel
 
         def body():
             try:
                 if thread_setup is not None:
                     thread_setup()
-                _run(*args)
+                if self.daq is not None:
+                    self.daq.arm_watchdog()
+                kernel(*args)
+                self._finish()
             except BaseException as error:  # noqa: BLE001 - handed to the owner
                 self.error = error
                 self.ctrl[C_DONE] = 1
@@ -309,7 +468,11 @@ class FastLoop:
 
     def run(self) -> "FastLoop":
         """Run to the end in the calling thread."""
-        _run(*self._args())
+        args = self._args()
+        if self.daq is not None:
+            self.daq.arm_watchdog()
+        self._kernel(*args)
+        self._finish()
         return self
 
     def join(self, timeout: float | None = None) -> bool:
@@ -340,6 +503,11 @@ class FastLoop:
     @property
     def late_samples(self) -> int:
         return int(self.ctrl[C_LATE])
+
+    @property
+    def error_at(self) -> int:
+        """The sample at which a DAQmx error ended the run (-1: none)."""
+        return int(self.ctrl[C_ERROR_AT]) if self.ctrl[C_ERROR] != 0 else -1
 
     @property
     def applied_at(self) -> int:

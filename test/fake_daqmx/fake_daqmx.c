@@ -49,9 +49,9 @@ enum { KIND_FREE, KIND_AI, KIND_AO, KIND_WATCHDOG };
 struct fake_state {
     int64_t magic;         /* 0 */
     int64_t period_ns;     /* 1: sample clock period; 0: free run */
-    int64_t sample;        /* 2: sample clocks waited for */
-    int64_t late_at;       /* 3: the wait for this sample sets isLate (-1: none) */
-    int64_t late_code_at;  /* 4: the wait for this sample returns -209802 (-1: none) */
+    int64_t sample;        /* 2: sample clocks waited for (the last one's index + 1) */
+    int64_t late_at;       /* 3: the wait for clock index late_at sets isLate (-1: none) */
+    int64_t late_code_at;  /* 4: the wait for this clock returns -209802 (-1: none) */
     int64_t error_at;      /* 5: the sample at which error_call fails (-1: none) */
     int64_t error_call;    /* 6: CALL_* */
     int64_t error_code;    /* 7 */
@@ -74,6 +74,7 @@ struct fake_state {
 };
 
 static struct fake_state *state;
+static char attached[4096];
 static int kinds[MAX_TASKS + 1];
 static int64_t next_tick_ns;
 static char last_error[512];
@@ -84,10 +85,14 @@ static int64_t now_ns(void) {
     return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
 }
 
+/* the state file named by FAKE_DAQMX_STATE, mapped again when the name changed */
 static int attach(void) {
-    if (state != NULL) return 0;
     const char *path = getenv("FAKE_DAQMX_STATE");
     if (path == NULL) return -1;
+    if (state != NULL && strcmp(path, attached) == 0) return 0;
+    if (state != NULL) munmap(state, sizeof(struct fake_state));
+    state = NULL;
+    snprintf(attached, sizeof(attached), "%s", path);
     int fd = open(path, O_RDWR | O_CREAT, 0600);
     if (fd < 0) return -1;
     struct stat st;
@@ -121,12 +126,12 @@ static const char *code_text(int32 code) {
 
 static int32 fail(int32 code, const char *call) {
     snprintf(last_error, sizeof(last_error), "%s\nStatus Code: %d (fake DAQmx: %s, sample %lld)",
-             code_text(code), (int)code, call, state ? (long long)state->sample : -1LL);
+             code_text(code), (int)code, call, state ? (long long)state->sample - 1 : -1LL);
     return code;
 }
 
 static int32 injected(int call, const char *name) {
-    if (state->error_call != call || state->error_at < 0 || state->sample < state->error_at)
+    if (state->error_call != call || state->error_at < 0 || state->sample - 1 < state->error_at)
         return 0;
     state->error_at = -1; /* once */
     return fail((int32)state->error_code, name);
@@ -284,7 +289,7 @@ int32 DAQmxGetExtendedErrorInfo(char errorString[], uInt32 bufferSize) {
 int32 DAQmxWaitForNextSampleClock(TaskHandle taskHandle, float64 timeout, bool32 *isLate) {
     (void)timeout;
     if (kind_of(taskHandle) != KIND_AI) return fail(-200088, "DAQmxWaitForNextSampleClock");
-    int64_t k = state->sample + 1;
+    int64_t k = state->sample; /* this clock's index */
     bool32 late = 0;
     if (state->period_ns > 0) {
         int64_t t = now_ns();
@@ -297,7 +302,7 @@ int32 DAQmxWaitForNextSampleClock(TaskHandle taskHandle, float64 timeout, bool32
         }
         next_tick_ns += state->period_ns;
     }
-    state->sample = k;
+    state->sample = k + 1;
     int32 status = injected(CALL_WAIT, "DAQmxWaitForNextSampleClock");
     if (status) return status;
     if (k == state->late_at) late = 1;
