@@ -128,8 +128,9 @@ def _boundary(k, ctrl, active):
 
 @_njit
 def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
-             active, ctrl, fault):
-    """The sample's fault checks and law: (u, s, fault); u is meaningless on a fault."""
+             active, ctrl, fault, u_last, safety, ts):
+    """The sample's fault checks, law and safety layer (u clamped and slewed, or the
+    ramp to the safe voltage): (u, s, fault, the time the law returned)."""
     s = math.nan
     u = math.nan
     if fault == 0:
@@ -144,16 +145,11 @@ def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_sa
         s = LS[s_row, 0]
         if not math.isfinite(u):
             fault = FAULT_OUTPUT
-    return u, s, fault
-
-
-@_njit
-def _limit(u, fault, u_last, safety):
-    """The safety layer: u clamped and slewed, or the ramp to the safe voltage."""
+    t_law = _now_ns(ts)
     step = safety[S_MAX_STEP]
     target = u if fault == 0 else safety[S_SAFE]
     target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
-    return min(max(target, u_last - step), u_last + step)
+    return min(max(target, u_last - step), u_last + step), s, fault, t_law
 
 
 @_njit
@@ -198,10 +194,8 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2
         y = SS[scalar.MEASURED, 0]
         x_true = SS[scalar.X1, 0] + SS[scalar.X2, 0]
         t_read = _now_ns(ts)
-        u, s, fault = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-                               law_samples, active, ctrl, fault)
-        t_law = _now_ns(ts)
-        u = _limit(u, fault, u_last, safety)
+        u, s, fault, t_law = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS,
+                                      LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
         u_last = u
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
@@ -221,14 +215,18 @@ def _late_status(status):
 
 
 @_njit
-def _daq_fail(call, status, k, ctrl, err, ao, timeout, safe):
+def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref, y, s,
+              t_read, t_law, t_write):
     """An error from ``call``: its code, call and sample, the driver's text (now, before
-    another call replaces it), then one write of the safe voltage (its status kept)."""
+    another call replaces it), one write of the safe voltage (its status kept), and
+    sample k's record with that output and FAULT_DAQ."""
     ctrl[C_ERROR] = status
     ctrl[C_ERROR_CALL] = call
     ctrl[C_ERROR_AT] = k
     daqmx_c.extended_error_info(err, err.size)
-    ctrl[C_SAFE_STATUS] = daqmx_c.write_analog_scalar(ao, 0, timeout, safe)
+    ctrl[C_SAFE_STATUS] = daqmx_c.write_analog_scalar(ao, 0, timeout, safety[S_SAFE])
+    _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0, t_read, t_law,
+            t_write, FAULT_DAQ)
 
 
 @_njit
@@ -250,9 +248,8 @@ def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS
         status = daqmx_c.wait_for_next_sample_clock(ai, timeout, is_late)
         late = is_late[0] != 0 or _late_status(status)
         if status < 0 and not late:
-            _daq_fail(1, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
-            _record(ring, ctrl, k, period_ns, math.nan, math.nan, ref, safety[S_SAFE],
-                    math.nan, 0, 0, 0, 0, FAULT_DAQ)
+            _daq_fail(1, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                      math.nan, math.nan, 0, 0, 0)
             break
         active = _boundary(k, ctrl, active)
         t_read = _now_ns(ts)
@@ -260,32 +257,27 @@ def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS
         if _late_status(status):
             late = True  # the sample is not there in time: the last one stands
         elif status < 0:
-            _daq_fail(2, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
-            _record(ring, ctrl, k, period_ns, math.nan, math.nan, ref, safety[S_SAFE],
-                    math.nan, 0, t_read, t_read, t_read, FAULT_DAQ)
+            _daq_fail(2, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                      math.nan, math.nan, t_read, t_read, t_read)
             break
         else:
             y = offset_um + um_per_v * value[0]
-        u, s, fault = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-                               law_samples, active, ctrl, fault)
-        t_law = _now_ns(ts)
-        u = _limit(u, fault, u_last, safety)
+        u, s, fault, t_law = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS,
+                                      LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
         u_last = u
         t_write = _now_ns(ts)
         status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)
         if _late_status(status):
             late = True
         elif status < 0:
-            _daq_fail(3, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
-            _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0, t_read,
-                    t_law, t_write, FAULT_DAQ)
+            _daq_fail(3, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref, y, s,
+                      t_read, t_law, t_write)
             break
         if watchdog != 0:
             status = daqmx_c.control_watchdog(watchdog, daqmx_c.VAL_RESET_TIMER)
             if status < 0:
-                _daq_fail(4, status, k, ctrl, err, ao, timeout, safety[S_SAFE])
-                _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0,
-                        t_read, t_law, t_write, FAULT_DAQ)
+                _daq_fail(4, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                          y, s, t_read, t_law, t_write)
                 break
         if late:
             ctrl[C_LATE] += 1
