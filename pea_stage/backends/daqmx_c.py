@@ -97,7 +97,8 @@ def library_path() -> str:
 
 class Daqmx:
     """NI-DAQmx's C library (``path``: the default, :func:`library_path`), loaded for
-    ctypes and for compiled code."""
+    ctypes and for compiled code (the compiled loop's symbols resolve to the first
+    library a process loads this way: one DAQmx library a process)."""
 
     def __init__(self, path: str | None = None) -> None:
         self.path = path or library_path()

@@ -117,7 +117,8 @@ static int attach(void) {
 static const char *code_text(int32 code) {
     switch (code) {
     case -200284: return "Some or all of the samples requested have not yet been acquired.";
-    case -209802: return "DAQmx Wait for Next Sample Clock detected one or more missed sample clocks.";
+    case -209802:
+        return "DAQmx Wait for Next Sample Clock detected one or more missed sample clocks.";
     case -200088: return "Task specified is invalid or does not exist.";
     case -200279: return "The application is not able to keep up with the hardware acquisition.";
     default: return "Injected error.";
