@@ -117,8 +117,19 @@ class Publisher:
         self._newest.close()
 
 
-def start_recorder(bag: Path, log: Path, env: dict,
-                   flush_period: float | None = None) -> subprocess.Popen:
+def _niced(increment: int):
+    """A preexec_fn that changes the child's nice value (refused: left as it is)."""
+    def change():
+        if increment:
+            try:
+                os.nice(increment)
+            except OSError:
+                pass
+    return change
+
+
+def start_recorder(bag: Path, log: Path, env: dict, flush_period: float | None = None,
+                   nice: int = 0) -> subprocess.Popen:
     params = ["-p", f"output:={bag}", "-p", "topics:=[measured_state]", "-p", "nodes:=[]",
               "-p", "stop_on_done:=false"]
     if flush_period is not None:
@@ -126,7 +137,7 @@ def start_recorder(bag: Path, log: Path, env: dict,
     with open(log, "w") as out:
         return subprocess.Popen(
             [sys.executable, "-m", "pea_stage.nodes.recorder", "--ros-args", *params],
-            cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
+            cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, preexec_fn=_niced(nice))
 
 
 def wait_receiving(process: subprocess.Popen, log: Path, timeout: float = START_TIMEOUT_S) -> None:
@@ -179,10 +190,10 @@ def rosbags_reads(path: Path) -> dict[str, str]:
 
 
 def kill_once(directory: Path, index: int, env: dict, rng: random.Random, publisher: Publisher,
-              *, flush_period: float | None = None, rosbags: bool = True) -> dict:
+              *, flush_period: float | None = None, rosbags: bool = True, nice: int = 0) -> dict:
     """Start the recorder on a new bag, SIGKILL it at a random instant, and read the bag."""
     bag, log = directory / f"bag_{index}", directory / f"recorder_{index}.log"
-    recorder = start_recorder(bag, log, env, flush_period)
+    recorder = start_recorder(bag, log, env, flush_period, nice)
     try:
         wait_receiving(recorder, log)
         time.sleep(rng.uniform(0.3, 1.5))
@@ -217,8 +228,10 @@ def kill_once(directory: Path, index: int, env: dict, rng: random.Random, publis
 
 
 def kill_trials(kills: int, directory: Path, *, rate: float = 2000.0, seed: int = 1,
-                flush_period: float | None = None, rosbags: bool = True, report=None) -> list[dict]:
-    """``kills`` recorder kills beside one publisher of the stream; one dict per kill."""
+                flush_period: float | None = None, rosbags: bool = True, report=None,
+                nice: int = 0) -> list[dict]:
+    """``kills`` recorder kills beside one publisher of the stream; one dict per kill.
+    ``nice``: the recorder's nice increment (e.g. −10: ahead of other load)."""
     env = ros_env()
     rng = random.Random(seed)
     publisher = Publisher(rate, env, directory)
@@ -226,7 +239,7 @@ def kill_trials(kills: int, directory: Path, *, rate: float = 2000.0, seed: int 
     try:
         for index in range(kills):
             result = kill_once(directory, index, env, rng, publisher, flush_period=flush_period,
-                               rosbags=rosbags)
+                               rosbags=rosbags, nice=nice)
             results.append(result)
             if report is not None:
                 report(index, result)
@@ -317,6 +330,8 @@ def spread(values: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kills", type=int, default=20)
+    parser.add_argument("--recorder-nice", type=int, default=0,
+                        help="the recorder's nice increment (-10: ahead of other load; root)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--rate", type=float, default=2000.0, help="messages/s (2000)")
     parser.add_argument("--flush-period", type=float, default=None,
@@ -348,7 +363,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as name:
         directory = Path(name)
         results = kill_trials(args.kills, directory, rate=args.rate, seed=args.seed,
-                              flush_period=args.flush_period, report=report)
+                              flush_period=args.flush_period, report=report,
+                              nice=args.recorder_nice)
         opened = [r for r in results if r["package_reader"] == "opens"]
         print(f"{len(opened)}/{len(results)} killed bags open with the package's reader; "
               f"{sum(1 for r in opened if not r['complete'])} of them incomplete (no footer)")

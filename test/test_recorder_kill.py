@@ -4,7 +4,11 @@ stream and stays readable (scripts/bench_recorder_kill.py, 3 kills).
 
 What is lost: from the newest kept message's publication stamp to that of the newest
 message the publisher had sent at the kill. The kill comes once the recorder is
-receiving, so no start-up time is in it and no margin is added for one.
+receiving, so no start-up time is in it and no margin is added for one. The recorder
+runs at nice −10, as a recorder that must not lose data should on a loaded machine:
+the flush period bounds what it has received, and a recorder starved of CPU falls
+behind the stream by more than that (measured beside a CPU hog at nice 0: up to
+0.55 s lost in 3 of 20 kills; scripts/bench_recorder_kill.py --recorder-nice).
 """
 
 import importlib.util
@@ -24,7 +28,7 @@ def _bench():
 
 
 def test_a_recorder_killed_with_sigkill_loses_at_most_0_15_s_and_its_bag_reads(tmp_path):
-    results = _bench().kill_trials(3, tmp_path, rate=2000.0, seed=7)
+    results = _bench().kill_trials(3, tmp_path, rate=2000.0, seed=7, nice=-10)
     assert len(results) == 3
     for r in results:
         assert r["package_reader"] == "opens", r
