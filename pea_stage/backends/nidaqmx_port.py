@@ -15,7 +15,7 @@ import warnings
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 if TYPE_CHECKING:
-    from .nidaqmx_backend import DaqOptions
+    from .nidaqmx_options import DaqOptions
 
 PIP_PIN = "nidaqmx==1.7.0"
 

@@ -1,0 +1,238 @@
+"""The fast loop's compiled kernels: one call runs every sample of a run
+(:func:`_run` on the simulated stage, :func:`_run_daq` on an NI-DAQmx chain), with the
+record layout (FIELDS), the words shared with Python (ctrl, safety) and the bare
+pacing loop (:func:`_bare`). :mod:`pea_stage.backends.fastloop` says what a sample
+does and holds the loop; this module is what numba compiles (nogil, cached).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..core.batch import scalar
+from ..core.batch.baselines import irc_update_run, sign_update_run
+from ..core.batch.loop import LAW_KINDS
+from ..core.jit import numba
+from . import daqmx_c, rt_clock
+
+FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault")
+(F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT) = range(len(FIELDS))
+FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 1, 2, 3, 4
+# ctrl: the int64 words the loop and Python share
+(C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
+ C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS) = range(14)
+CTRL_WORDS = 14
+# safety: the float64 words of the in-loop safety layer
+S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
+_KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
+
+
+def _njit(function):
+    return numba.njit(nogil=True, cache=True)(function) if numba is not None else function
+
+
+_now_ns = rt_clock.monotonic_ns
+
+
+@_njit
+def _wait_until(deadline, spin_ns, ts):
+    """Sleep (absolute) to spin_ns before ``deadline``, spin to it; the wake time."""
+    wake = deadline - spin_ns
+    if wake - _now_ns(ts) > 0:
+        rt_clock.sleep_until_ns(wake, ts)
+    now = _now_ns(ts)
+    while now < deadline:
+        now = _now_ns(ts)
+    return now
+
+
+@_njit
+def _law(kind, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ):
+    if kind == 0:
+        return scalar.robust_update(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+    if kind == 1:
+        return scalar.pid_update(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+    if kind == 2:
+        return irc_update_run(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+    return sign_update_run(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
+
+
+@_njit
+def _boundary(k, ctrl, active):
+    """A scheduled switch at sample k, and a parameter change taken whole here: the
+    active slot."""
+    if k == ctrl[C_SWITCH_AT]:
+        ctrl[C_ACTIVE] = 1 - ctrl[C_ACTIVE]
+    if ctrl[C_ACTIVE] != active:
+        active = ctrl[C_ACTIVE]
+        ctrl[C_APPLIED_AT] = k
+    return active
+
+
+@_njit
+def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
+             active, ctrl, fault, u_last, safety, ts):
+    """The sample's fault checks, law and safety layer (u clamped and slewed, or the
+    ramp to the safe voltage): (u, s, fault, the time the law returned)."""
+    s = math.nan
+    u = math.nan
+    if fault == 0:
+        if ctrl[C_ESTOP] != 0:
+            fault = FAULT_ESTOP
+        elif k >= ctrl[C_REF_VALID]:
+            fault = FAULT_REFERENCE
+    if fault == 0:
+        u = _law(kind, y, ref[0, k], ref[1, k], ref[2, k], t, law_samples[0] == 0,
+                 LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ)
+        law_samples[0] += 1
+        s = LS[s_row, 0]
+        if not math.isfinite(u):
+            fault = FAULT_OUTPUT
+    t_law = _now_ns(ts)
+    step = safety[S_MAX_STEP]
+    target = u if fault == 0 else safety[S_SAFE]
+    target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
+    return min(max(target, u_last - step), u_last + step), s, fault, t_law
+
+
+@_njit
+def _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness_ns, t_read, t_law,
+            t_write, fault):
+    row = ring[k % ring.shape[0]]
+    row[F_K] = k
+    row[F_T] = k * period_ns * 1e-9
+    row[F_Y] = y
+    row[F_X] = x_true
+    row[F_XD] = ref[0, k] if k < ref.shape[1] else math.nan
+    row[F_U] = u
+    row[F_S] = s
+    row[F_LATE] = lateness_ns * 1e-3
+    row[F_LATENCY] = (t_write - t_read) * 1e-3
+    row[F_LAW] = (t_law - t_read) * 1e-3
+    row[F_FAULT] = fault
+    ctrl[C_WRITTEN] = k + 1
+
+
+@_njit
+def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2, gamma2,
+         gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history, slot_now, safety,
+         ctrl, ring, ts):
+    """Every sample of the run (module text); returns when done or told to stop."""
+    hist_rows = history.shape[0]
+    u_last = 0.0
+    fault = 0
+    active = ctrl[C_ACTIVE]
+    t0 = _now_ns(ts) + 2 * period_ns
+    ctrl[C_T0] = t0
+    for k in range(count):
+        if ctrl[C_STOP] != 0:
+            break
+        deadline = t0 + k * period_ns
+        woke = _wait_until(deadline, spin_ns, ts) if paced else _now_ns(ts)
+        lateness = woke - deadline if paced else 0
+        if lateness > safety[S_LATE_NS]:
+            ctrl[C_LATE] += 1
+        active = _boundary(k, ctrl, active)
+        # read
+        y = SS[scalar.MEASURED, 0]
+        x_true = SS[scalar.X1, 0] + SS[scalar.X2, 0]
+        t_read = _now_ns(ts)
+        u, s, fault, t_law = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS,
+                                      LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
+        u_last = u
+        # write: the stage holds u for the period and gives its next sensor sample
+        t_write = _now_ns(ts)
+        slot = (slot_now[0] + 1) % hist_rows
+        scalar.stage_step(0, u, noise[k], slot, substeps, dt, SP, SM, SS, z, history)
+        slot_now[0] = slot
+        _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness, t_read, t_law,
+                t_write, fault)
+    ctrl[C_DONE] = 1
+
+
+@_njit
+def _late_status(status):
+    """A DAQmx status of a late loop (the errors −209800…−209803, the warnings
+    209800…209802)."""
+    return -209803 <= status <= -209800 or 209800 <= status <= 209802
+
+
+@_njit
+def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref, y, s,
+              t_read, t_law, t_write):
+    """An error from ``call``: its code, call and sample, the driver's text (now, before
+    another call replaces it), one write of the safe voltage (its status kept), and
+    sample k's record with that output and FAULT_DAQ."""
+    ctrl[C_ERROR] = status
+    ctrl[C_ERROR_CALL] = call
+    ctrl[C_ERROR_AT] = k
+    daqmx_c.extended_error_info(err, err.size)
+    ctrl[C_SAFE_STATUS] = daqmx_c.write_analog_scalar(ao, 0, timeout, safety[S_SAFE])
+    _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0, t_read, t_law,
+            t_write, FAULT_DAQ)
+
+
+@_njit
+def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+             law_samples, safety, ctrl, ring, ts, handles, io, is_late, value, err):
+    """Every sample of the run on a DAQmx device (FastLoop's text); returns when done,
+    told to stop, or on a DAQmx error."""
+    ai, ao, watchdog = handles[0], handles[1], handles[2]
+    timeout, um_per_v, offset_um = io[0], io[1], io[2]
+    u_last = safety[S_SAFE]  # the chain starts at the safe voltage
+    y = math.nan
+    fault = 0
+    active = ctrl[C_ACTIVE]
+    ctrl[C_T0] = _now_ns(ts)
+    for k in range(count):
+        if ctrl[C_STOP] != 0:
+            break
+        is_late[0] = 0
+        status = daqmx_c.wait_for_next_sample_clock(ai, timeout, is_late)
+        late = is_late[0] != 0 or _late_status(status)
+        if status < 0 and not late:
+            _daq_fail(1, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                      math.nan, math.nan, 0, 0, 0)
+            break
+        active = _boundary(k, ctrl, active)
+        t_read = _now_ns(ts)
+        status = daqmx_c.read_analog_scalar(ai, timeout, value)
+        if _late_status(status):
+            late = True  # the sample is not there in time: the last one stands
+        elif status < 0:
+            _daq_fail(2, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                      math.nan, math.nan, t_read, t_read, t_read)
+            break
+        else:
+            y = offset_um + um_per_v * value[0]
+        u, s, fault, t_law = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS,
+                                      LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
+        u_last = u
+        t_write = _now_ns(ts)
+        status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)
+        if _late_status(status):
+            late = True
+        elif status < 0:
+            _daq_fail(3, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref, y, s,
+                      t_read, t_law, t_write)
+            break
+        if watchdog != 0:
+            status = daqmx_c.control_watchdog(watchdog, daqmx_c.VAL_RESET_TIMER)
+            if status < 0:
+                _daq_fail(4, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                          y, s, t_read, t_law, t_write)
+                break
+        if late:
+            ctrl[C_LATE] += 1
+        _record(ring, ctrl, k, period_ns, y, math.nan, ref, u, s, period_ns if late else 0,
+                t_read, t_law, t_write, fault)
+    ctrl[C_DONE] = 1
+
+
+@_njit
+def _bare(count, period_ns, spin_ns, lateness, ts):
+    """The pacing alone: the machine's limit for the same deadlines (lateness in ns)."""
+    t0 = _now_ns(ts) + 2 * period_ns
+    for k in range(count):
+        deadline = t0 + k * period_ns
+        lateness[k] = _wait_until(deadline, spin_ns, ts) - deadline
