@@ -43,6 +43,7 @@ controller is not blamed for the plant's stall).
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -56,11 +57,13 @@ from ..backends import registry
 from ..backends.base import SimulatedBackend, TrueStateBackend
 from ..backends.errors import BackendError
 from ..backends.loop import HardwareLoop, LoopConfig
-from ..backends.safety_config import SafetyConfig, effective_limits
+from ..backends.safety_config import SafetyConfig, State, effective_limits
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
+from . import discovery
 from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, apply_rt_options,
                      finite, ns_stamp, rt_request, run_node, settle_sim_time, stamp_ns, to_m)
+from .ownership import Ownership, publishers_of
 from .rt_options import RtOutcome
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
@@ -76,6 +79,9 @@ PI_GCS_KEYS = ("host", "port", "serial_port", "baudrate", "axis", "channel", "se
 NIDAQMX_KEYS = ("ao_channel", "ai_channel", "ao_range_v", "ai_range_v", "ai_terminal",
                 "amplifier_gain", "piezo_limits_v", "sensor_um_per_v", "sensor_offset_um",
                 "sensor_output_v", "timeout_s", "ao_clock_source")
+OWNERSHIP = "ownership: "  # the start of the e-stop reason while two publishers command
+# what main() found and did about DDS discovery before rclpy.init (None: not run by main)
+_discovery: discovery.Decision | None = None
 
 
 class BackendRefused(ParameterError):
@@ -133,6 +139,7 @@ class PlantNode(Node):
         super().__init__("plant")
         self.loop: HardwareLoop | None = None
         self.diag_pub = None
+        self.ownership = Ownership(self.resolve_topic_name("command"))
         self.lockstep = True
         self._m = None  # lockstep: the last measurement (the one of t_k, re-sent as is)
         self._m_u = 0.0  # lockstep: the voltage the stage held when self._m was read (V)
@@ -205,6 +212,9 @@ class PlantNode(Node):
 
     def _start_backend(self, c: dict, config: SafetyConfig) -> None:
         name = c["backend"]
+        unlimited = discovery.unlimited_hardware(name)
+        if unlimited:
+            raise BackendRefused(name, f"a hardware backend needs {unlimited}")
         if name != "sim" and c["stage"] != "nominal":
             raise ParameterError("stage", c["stage"],
                                  f"'nominal' with backend {name!r} (stage is for backend sim)")
@@ -251,6 +261,9 @@ class PlantNode(Node):
             f"{config.slew_rate:g} V/s, watchdog {config.watchdog_periods} periods; "
             + ("position and velocity" if info.measures_velocity else
                "position only (measured_state velocity empty)"))
+        decision = _discovery or discovery.current(self.get_fully_qualified_name(), name)
+        if decision.hardware or name not in discovery.SIMULATED:
+            self._log(*decision.line())
 
     def _activate(self, now: float) -> None:
         try:
@@ -294,7 +307,15 @@ class PlantNode(Node):
         return response
 
     def _on_reset(self, request, response):  # noqa: ARG002
-        ok, message = self.loop.reset(self._now())
+        self._check_ownership()  # the graph now, not as of the last poll
+        own = self.ownership
+        if own.contested:
+            ok, message = False, (f"refused: {own.text()}; the stage cannot tell their "
+                                  "commands apart: stop all but one, then ~/reset")
+        else:
+            ok, message = self.loop.reset(self._now())
+            if ok:
+                own.latched = False
         response.success, response.message = ok, message
         self.get_logger().info(f"~/reset: {message}")
         return response
@@ -395,11 +416,35 @@ class PlantNode(Node):
             self.loop.note_published(stamp_ns(stamp))
 
     def _watch_connection(self) -> None:
-        connected = self.state_pub.get_subscription_count() > 0 and \
-            self.count_publishers(self.resolve_topic_name("command")) > 0
+        publishers = self._check_ownership()
+        connected = self.state_pub.get_subscription_count() > 0 and len(publishers) > 0
         if connected and not self._connected:
             self.get_logger().info("connected: controller subscribed to measured_state")
         self._connected = connected
+
+    def _check_ownership(self) -> tuple[str, ...]:
+        """One owner per stage: with two publishers on ``command`` latch the e-stop
+        (commands refused from all, the output ramps to the safe voltage) until one is
+        left and ~/reset is called. Returns the publishers."""
+        own = self.ownership
+        event = own.update(publishers_of(self, own.topic))
+        if event == "contested":
+            self.loop.estop(self._now(), f"{OWNERSHIP}{own.reason}: commands refused from "
+                            "all until one is left and ~/reset")
+            self.get_logger().error(
+                f"{OWNERSHIP}{own.reason}: refusing commands from all of them, ramping to "
+                f"the safe voltage {self.loop.safety.limits.safe_voltage:g} V; ~/reset once "
+                "one is left")
+            self._publish_diagnostics()
+        elif event == "changed":
+            self.get_logger().error(f"{OWNERSHIP}now {own.reason}: commands still refused")
+        elif event == "resolved":
+            self.get_logger().info(f"{OWNERSHIP}{own.text()}: ~/reset to resume")
+        if own.latched and own.safe_after_s is None and self.loop.safety.at_safe:
+            own.reached_safe()
+            self.get_logger().info(f"{OWNERSHIP}safe voltage reached within "
+                                   f"{own.safe_after_s:.3f} s of the detection")
+        return own.publishers
 
     # -- diagnostics ----------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -410,14 +455,22 @@ class PlantNode(Node):
         status = loop.safety.status()
         config = loop.safety.config
         broken = loop.broken is not None
+        own = self.ownership
+        message = f"{status.state}: {status.reason}"
+        if own.contested:  # the names as known now (the e-stop's reason has the first)
+            also = "" if status.reason.startswith(OWNERSHIP) else f"; {status.reason}"
+            message = f"{status.state}: {OWNERSHIP}{own.reason}: commands refused{also}"
+        elif own.latched and not own.contested and status.state is State.ESTOP:
+            message += f" (now {own.text()}: ~/reset to resume)"
         safety = DiagnosticStatus(
-            level=bytes([status.level]) if not broken else ERROR,
+            level=bytes([status.level]) if not (broken or own.contested) else ERROR,
             name=f"{name}: safety",
-            hardware_id=self.joint, message=f"{status.state}: {status.reason}",
+            hardware_id=self.joint, message=message,
             values=[KeyValue(key=k, value=v) for k, v in status.key_values()] + [
                 KeyValue(key="watchdog_periods", value=str(config.watchdog_periods)),
                 KeyValue(key="watchdog_s", value=f"{config.watchdog_periods * self.period:.6g}"),
-                KeyValue(key="rejected_malformed", value=str(self.rejected))])
+                KeyValue(key="rejected_malformed", value=str(self.rejected))] + [
+                KeyValue(key=k, value=v) for k, v in own.key_values()])
         info = loop.info
         if broken:
             message = f"fault: {loop.last_fault}" + ("; on_error running" if loop.recovering
@@ -471,6 +524,9 @@ class PlantNode(Node):
 
 
 def main(args=None) -> None:
+    # DDS discovery is fixed in rclpy.init: on a hardware backend, limit it first
+    global _discovery
+    _discovery = discovery.limit_for_hardware(sys.argv if args is None else args, "plant")
     raise SystemExit(run_node(PlantNode, args))
 
 
