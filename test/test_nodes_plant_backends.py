@@ -145,10 +145,17 @@ class Rig:
         node = self.listener.node
         self.states = self.listener.collect(JointState, f"{ns}/measured_state")
         self.diagnostics = self.listener.collect(DiagnosticArray, "/diagnostics")
-        self.command_pub = node.create_publisher(JointState, f"{ns}/command", 10)
+        self._command_pub = None  # made when first used: the plant takes one publisher
         self.JointState = JointState
         self.voltage = None  # realtime: published every period_s while not None
         self._timer = None
+
+    @property
+    def command_pub(self):
+        if self._command_pub is None:
+            self._command_pub = self.listener.node.create_publisher(
+                self.JointState, f"{self.ns}/command", 10)
+        return self._command_pub
 
     def stream(self, voltage: float | None, period_s: float = 0.005) -> None:
         self.voltage = voltage
@@ -377,7 +384,11 @@ def test_the_watchdog_ramps_to_safe_when_the_commands_stop(plugin, tmp_path):
         assert level == 1 and int(values["watchdog"]) >= 1
         assert "since the last command" in message
         assert values["watchdog_periods"] == str(watchdog)
-        rig.stream(3.0)  # a new controller: control resumes from the present output
+        # a new controller once the killed one has left the graph (its lease expired;
+        # before that the plant would see two publishers), resumes from the present output
+        wait_until(lambda: rig.safety()[2]["command_publishers"] == "",
+                   what="the killed source gone from the graph")
+        rig.stream(3.0)
         wait_until(lambda: writes(log)[-1][1] == 3.0, what="control resumed")
         check_slew(writes(log), slew, period)
     finally:
