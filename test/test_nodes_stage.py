@@ -9,6 +9,8 @@ from __future__ import annotations
 import importlib.util
 import re
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -22,6 +24,7 @@ from pea_stage.core.laws import build_law
 from pea_stage.nodes.trajectory import build_reference
 from pea_stage.params import defaults
 from pea_stage.recording.reader import open_bag
+from pea_stage.recording.runs import load_run
 from pea_stage.recording.samples import fast_samples
 from pea_stage.stages import load_stage
 
@@ -116,6 +119,15 @@ def test_a_recorded_run_with_a_live_gain_change(tmp_path):
     assert not np.any(records["fault"])
     twin = offline_twin(params, at, {"robust.control_bandwidth_hz": 300.0})
     np.testing.assert_array_equal(u, twin)
+    # the package's run reader and metrics take the fast loop's bag as it is
+    run = load_run(tmp_path / "bag")
+    assert run.t.size == count and run.completeness.complete, run.completeness.problems
+    np.testing.assert_array_equal(run.u, u)
+    result = subprocess.run([sys.executable, "-m", "pea_stage.tools.metrics",
+                             str(tmp_path / "bag")], cwd=ROOT, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0 and f"tracking run, {count} samples" in result.stdout, \
+        result.stderr
 
 
 def test_the_node_exits_cleanly_on_sigterm_mid_run(tmp_path):

@@ -33,7 +33,7 @@ layer's slew limit bounds the output's step.
 Records (the ring's columns, :data:`FIELDS`): k; t (s from the first deadline);
 y (µm, measured); x (µm, the simulated true position); xd (µm); u (V, written);
 s (the law's sliding variable or error); lateness, latency (read → write) and the
-law's execution time (µs); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
+law's execution time (µs); xd_dot (µm/s, last); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
 non-finite law output). The ring holds ``ring_size`` samples; :meth:`drain` hands
 out the new ones (a reader that falls behind by more than the ring loses the
 oldest, and :attr:`lost` counts them).
@@ -71,7 +71,7 @@ from . import daqmx_c
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
     C_ACTIVE, C_APPLIED_AT, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP, C_LATE,
     C_REF_VALID, C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT,
-    F_K, F_LATE, F_LATENCY, F_LAW, F_S, F_T, F_U, F_X, F_XD, F_Y, FAULT_DAQ, FAULT_ESTOP,
+    F_K, F_LATE, F_LATENCY, F_LAW, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
     FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, _KIND_INDEX, _bare, _run, _run_daq)
 
 def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float = 50.0,

@@ -15,8 +15,10 @@ from ..core.batch.loop import LAW_KINDS
 from ..core.jit import numba
 from . import daqmx_c, rt_clock
 
-FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault")
-(F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT) = range(len(FIELDS))
+FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault",
+          "xd_dot")
+(F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT,
+ F_XD_DOT) = range(len(FIELDS))
 FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 1, 2, 3, 4
 # ctrl: the int64 words the loop and Python share
 (C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
@@ -104,6 +106,7 @@ def _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness_ns, t_read,
     row[F_Y] = y
     row[F_X] = x_true
     row[F_XD] = ref[0, k] if k < ref.shape[1] else math.nan
+    row[F_XD_DOT] = ref[1, k] if k < ref.shape[1] else math.nan
     row[F_U] = u
     row[F_S] = s
     row[F_LATE] = lateness_ns * 1e-3

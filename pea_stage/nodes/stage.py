@@ -12,7 +12,7 @@ Publishes, every 10 ms (wall), what the loop recorded since:
 ``samples`` (std_msgs/Float64MultiArray, reliable): samples_per_message records
 per message, every sample exactly once, layout dim[0] = ("samples", n, n·F),
 dim[1] = (FIELDS, F, F) with the fields k, t_s, y_m, x_m, xd_m, u_v, s, lateness_s,
-latency_s, law_s, fault (SI; t_s from the first deadline; x_m the simulated true
+latency_s, law_s, fault, xd_dot_m_s (SI; t_s from the first deadline; x_m the simulated true
 position; s in the law's unit × 1e-6); ``measured_state`` (sensor_msgs/JointState:
 position y, effort u; every state_decimation-th sample, for live viewers);
 ``/diagnostics`` (rate, lateness p50/p99/max, late samples, latency, the law's
@@ -40,7 +40,7 @@ from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_S, F_T, F_U, F_X,
-                                 F_XD, F_Y, FIELDS, FastLoop, SafetyLimits)
+                                 F_XD, F_XD_DOT, F_Y, FIELDS, FastLoop, SafetyLimits)
 from ..core.errors import ParameterError
 from ..core.model import StageModel
 from ..stages import StageError, load_stage
@@ -54,10 +54,10 @@ WALL = Clock(clock_type=ClockType.STEADY_TIME)
 PUBLISH_PERIOD_S = 0.01
 START_SETTLE_S = 0.5
 SAMPLE_FIELDS = ("k", "t_s", "y_m", "x_m", "xd_m", "u_v", "s", "lateness_s", "latency_s",
-                 "law_s", "fault")
+                 "law_s", "fault", "xd_dot_m_s")
 # record columns → SI: µm → m, µs → s
 _SI_SCALE = np.ones(len(FIELDS))
-_SI_SCALE[[F_Y, F_X, F_XD, F_S]] = 1e-6
+_SI_SCALE[[F_Y, F_X, F_XD, F_S, F_XD_DOT]] = 1e-6
 _SI_SCALE[[F_LATE, F_LATENCY, F_LAW]] = 1e-6
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 

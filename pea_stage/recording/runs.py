@@ -30,6 +30,7 @@ import numpy as np
 from ..core.recorded_run import Completeness, RecordedRun
 from .errors import BagError, MissingTopicError
 from .cdr import deserialize
+from .samples import fast_samples, has_samples
 from .reader import Bag, open_bag
 
 UM_PER_M = 1e6
@@ -214,6 +215,8 @@ def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRu
     """Read the run recorded in bag ``path`` (BagError/MissingTopicError if unusable);
     ``progress(bytes read, bytes in the file)`` follows the reading of the file."""
     bag = open_bag(path, progress=progress)
+    if has_samples(bag):
+        return _fast_run(bag)
     command_topic = _find_topic(bag, "command", namespace)
     t_ns, (u,) = _stamped(bag, command_topic, ("effort",))
     state_ns, (*state, effort) = _states(bag, namespace)
@@ -248,6 +251,42 @@ def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRu
     return RecordedRun(t, x, v, xd, xd_dot, u, s, experiment=experiment_of(bag),
                        timing=_timing(bag), source=str(bag.path),
                        completeness=completeness(bag, t_ns, namespace), u_applied=u_applied)
+
+
+def _fast_run(bag: Bag) -> RecordedRun:
+    """The run of a fast-loop bag (the stage node's samples topic): every sample, x the
+    measured position, u the voltage written (after the in-loop safety layer, so also
+    u_applied), v NaN (position only)."""
+    records = fast_samples(bag)
+    if "xd_dot_m_s" not in records:
+        raise BagError(f"{bag.path}: the samples topic has no xd_dot_m_s field "
+                       f"(fields: {sorted(records)})")
+    t_ns = np.round(records["t_s"] * 1e9).astype(np.int64)
+    u = records["u_v"]
+    return RecordedRun(records["t_s"] - records["t_s"][0], records["y_m"] * UM_PER_M,
+                       np.full(u.size, np.nan), records["xd_m"] * UM_PER_M,
+                       records["xd_dot_m_s"] * UM_PER_M, u, records["s"] * UM_PER_M,
+                       experiment=experiment_of(bag), timing=_timing(bag), source=str(bag.path),
+                       completeness=_fast_completeness(bag, records, t_ns), u_applied=u)
+
+
+def _fast_completeness(bag: Bag, records: dict, t_ns: np.ndarray) -> Completeness:
+    """As :func:`completeness`; the expected end is the recorded experiment_done's stamp
+    less that of sample 0's measured_state (both ROS time; the samples' t_s is from
+    sample 0's deadline)."""
+    period_s = float(np.median(np.diff(t_ns))) / 1e9 if t_ns.size > 1 else 0.0
+    expected, source = None, "the bag has no experiment_done and measured_state of sample 0"
+    done_topic = _optional_topic(bag, "experiment_done", None)
+    state_topic = _optional_topic(bag, "measured_state", None)
+    if done_topic is not None and state_topic is not None and bag.message_count(state_topic) \
+            and records["k"][0] == 0:
+        first = deserialize(bag.topics[state_topic], bag.raw(state_topic)[0])
+        done_ns = _stamp_ns(bag.messages(done_topic)[0].stamp)
+        expected = (done_ns - _stamp_ns(first.header.stamp)) / 1e9
+        source = "the recorded experiment_done"
+    return Completeness(messages=bag.message_total, metadata_messages=bag.metadata_message_total,
+                        footer=bag.complete, end_s=float(t_ns[-1] - t_ns[0]) / 1e9,
+                        expected_end_s=expected, expected_end_from=source, period_s=period_s)
 
 
 def _reference_from_chunks(bag: Bag, t_ns: np.ndarray, namespace) -> tuple[np.ndarray, np.ndarray]:

@@ -2,8 +2,9 @@
 
 Each message holds n records of F fields, its layout naming both: dim[0] =
 ("samples", n, n·F), dim[1] = (the comma-separated field names, F, F); the stage
-node writes k, t_s, y_m, x_m, xd_m, u_v, s, lateness_s, latency_s, law_s, fault
-(nodes/stage.py). :func:`fast_samples` returns every record once, sorted by k.
+node writes k, t_s, y_m, x_m, xd_m, u_v, s, lateness_s, latency_s, law_s, fault,
+xd_dot_m_s (nodes/stage.py). :func:`fast_samples` returns every record once, sorted by
+k; :func:`has_samples` says whether a bag holds them.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ def _samples_topic(bag: Bag) -> str:
                                 f"records), found {matches or 'none'} (topics: "
                                 f"{sorted(bag.topics)})")
     return matches[0]
+
+
+def has_samples(bag: Bag) -> bool:
+    return any(t == "/samples" or t.endswith("/samples") for t in bag.topics)
 
 
 def fast_samples(bag: Bag) -> dict[str, np.ndarray]:
@@ -52,4 +57,4 @@ def fast_samples(bag: Bag) -> dict[str, np.ndarray]:
     return {name: records[:, i] for i, name in enumerate(names)}
 
 
-__all__ = ["fast_samples"]
+__all__ = ["fast_samples", "has_samples"]
