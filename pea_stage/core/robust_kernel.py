@@ -100,6 +100,24 @@ def implicit_reaching_step(s, t, k1, b1, k2, b2, eta):
 
 
 @kernel
+def observer_step(i, y, u, first, phi, gamma, gain, z):
+    """One sample of a 4-state current estimator (the ESO, zero-padded for 3 states) for
+    run i: predict with the held input u, correct with the measured y; the first sample
+    sets x̂ = y and the rest 0."""
+    if first:
+        z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
+        return
+    z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
+    p0 = phi[0, 0, i] * z0 + phi[0, 1, i] * z1 + phi[0, 2, i] * z2 + phi[0, 3, i] * z3 \
+        + gamma[0, i] * u
+    innovation = y - p0
+    for r in range(1, 4):
+        z[r, i] = (phi[r, 0, i] * z0 + phi[r, 1, i] * z1 + phi[r, 2, i] * z2
+                   + phi[r, 3, i] * z3 + gamma[r, i] * u) + gain[r, i] * innovation
+    z[0, i] = p0 + gain[0, i] * innovation
+
+
+@kernel
 def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z):
     """One sample of the robust NTSMC for run (column) i: u (V).
 
@@ -109,18 +127,7 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     ``first``: no sample since reset."""
     if P[QUASI_STATIC, i] != 0.0:
         return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
-    if first:
-        z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
-    else:
-        u = S[U_HELD, i]
-        z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
-        p0 = phi[0, 0, i] * z0 + phi[0, 1, i] * z1 + phi[0, 2, i] * z2 + phi[0, 3, i] * z3 \
-            + gamma[0, i] * u
-        innovation = y - p0
-        for r in range(1, 4):
-            z[r, i] = (phi[r, 0, i] * z0 + phi[r, 1, i] * z1 + phi[r, 2, i] * z2
-                       + phi[r, 3, i] * z3 + gamma[r, i] * u) + gain[r, i] * innovation
-        z[0, i] = p0 + gain[0, i] * innovation
+    observer_step(i, y, S[U_HELD, i], first, phi, gamma, gain, z)
     xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
     e1 = xh - position
     e2 = vh - velocity
@@ -248,6 +255,6 @@ robust_step = compiled(_step) if numba is not None else _step
 flat arrays of :func:`parameter_column` and a zeroed STATE_SIZE state (updated in place;
 its last word counts the samples since reset)."""
 
-__all__ = ["PARAMETER_SIZE", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
+__all__ = ["observer_step", "PARAMETER_SIZE", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
            "columns", "implicit_feedback", "implicit_reaching_step", "parameter_column",
            "robust_step", "robust_update"]

@@ -17,6 +17,7 @@ import numpy as np
 from ..damping import IrcPi
 from ..sign_smc import SignSmc
 from ..jit import kernel
+from ..robust_kernel import observer_step
 from .laws import _check, _column, observer_arrays
 from .scalar import _rows
 
@@ -207,18 +208,7 @@ def sign_update(y, position, velocity, acceleration, alive, P, S):
 @kernel
 def sign_update_run(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z):
     """SignSmc.update for run i."""
-    if first:
-        z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
-    else:
-        u = S[SG_U_HELD, i]
-        z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
-        p0 = phi[0, 0, i] * z0 + phi[0, 1, i] * z1 + phi[0, 2, i] * z2 + phi[0, 3, i] * z3 \
-            + gamma[0, i] * u
-        innovation = y - p0
-        for r in range(1, 4):
-            z[r, i] = (phi[r, 0, i] * z0 + phi[r, 1, i] * z1 + phi[r, 2, i] * z2
-                       + phi[r, 3, i] * z3 + gamma[r, i] * u) + gain[r, i] * innovation
-        z[0, i] = p0 + gain[0, i] * innovation
+    observer_step(i, y, S[SG_U_HELD, i], first, phi, gamma, gain, z)
     xh, vh = z[0, i], z[1, i]
     lam, k = P[SG_LAM, i], P[SG_K, i]
     e = xh - position
