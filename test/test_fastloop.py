@@ -12,10 +12,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pea_stage.backends.fastloop import (C_REF_VALID, F_FAULT, F_K, F_U, F_X, F_Y,
+from pea_stage.backends.fastloop import (C_ACTIVE, C_REF_VALID, F_FAULT, F_K, F_U, F_X, F_Y,
                                          FAULT_ESTOP, FAULT_REFERENCE, FastLoop, SafetyLimits,
                                          bare_lateness_us)
-from pea_stage.core.batch.loop import simulate_batch
+from pea_stage.core.batch.loop import batch_laws, simulate_batch
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 from pea_stage.core.position_pid import PositionPid
@@ -153,3 +153,19 @@ def test_the_law_object_the_batch_loop_and_the_fast_loop_give_the_same_voltages(
                     paced=False).run().drain()
     assert np.max(np.abs(single.u - batch.u[0])) <= 1e-12
     assert np.max(np.abs(single.u - fast[:, F_U])) <= 1e-12
+
+
+def test_two_gain_changes_in_a_row_both_take_effect_one_after_the_other():
+    first, second = robust(control_bandwidth_hz=200.0), robust(control_bandwidth_hz=150.0)
+    loop = FastLoop(robust(), stage(), published_complex(0.3), limits=limits(), x0=5.0, v0=-2.0)
+    loop.start()
+    while loop.written < 500:
+        time.sleep(0.005)
+    loop.set_law(first)
+    loop.set_law(second)  # waits until the loop has taken the first
+    assert loop.join(timeout=30) and loop.error is None
+    in_use = int(loop.ctrl[C_ACTIVE])
+    expected = batch_laws([second])
+    expected.reset()
+    np.testing.assert_array_equal(loop._tables[0][in_use], expected.scalar_args()[0])
+    assert 500 <= loop.applied_at < loop.count

@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,9 +71,11 @@ from ..core.errors import ParameterError
 from . import daqmx_c
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
     C_ACTIVE, C_APPLIED_AT, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP, C_LATE,
-    C_REF_VALID, C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT,
+    C_IN_USE, C_REF_VALID, C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT,
     F_K, F_LATE, F_LATENCY, F_LAW, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
     FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, _KIND_INDEX, _bare, _run, _run_daq)
+
+SLOT_WAIT_S = 1.0  # s: a second gain change waits this long at most for the loop to take the first
 
 def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float = 50.0,
                      thread_setup=None) -> np.ndarray:
@@ -263,6 +266,10 @@ class FastLoop:
         return bool(self.ctrl[C_DONE])
 
     @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive() and not self.done
+
+    @property
     def written(self) -> int:
         return int(self.ctrl[C_WRITTEN])
 
@@ -288,12 +295,20 @@ class FastLoop:
     def set_law(self, law, *, at_sample: int | None = None) -> None:
         """Take ``law``'s gains (a law of the same kind and period, already validated
         by its constructor) from the next sample boundary, or from ``at_sample``
-        (the offline twin of a live change)."""
+        (the offline twin of a live change). One change at a time: while the loop
+        has not taken the previous one (the slot it would overwrite may still be in
+        use), this waits, SLOT_WAIT_S at most (then ParameterError)."""
         batch = batch_laws([law])
         batch.reset()  # (its state is not used: the running law's carries over)
         if batch.kind != self.kind or batch.period != self.period:
             raise ParameterError("law", f"{batch.kind} at {batch.period} s",
                                  f"{self.kind} at {self.period} s (the running law)")
+        deadline = time.monotonic() + SLOT_WAIT_S
+        while self.running and self.ctrl[C_IN_USE] != self.ctrl[C_ACTIVE]:
+            if time.monotonic() > deadline:  # the loop has not taken the last change
+                raise ParameterError("law", "a change", "one at a time: the loop has not "
+                                     f"taken the previous one within {SLOT_WAIT_S:g} s")
+            time.sleep(self.period)
         inactive = 1 - int(self.ctrl[C_ACTIVE])
         for slots, new in zip(self._tables, batch.scalar_args()[:4]):
             slots[inactive] = new

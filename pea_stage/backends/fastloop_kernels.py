@@ -22,8 +22,8 @@ FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_
 FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 1, 2, 3, 4
 # ctrl: the int64 words the loop and Python share
 (C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
- C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS) = range(14)
-CTRL_WORDS = 14
+ C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS, C_IN_USE) = range(15)
+CTRL_WORDS = 15
 # safety: the float64 words of the in-loop safety layer
 S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
 _KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
@@ -68,6 +68,7 @@ def _boundary(k, ctrl, active):
     if ctrl[C_ACTIVE] != active:
         active = ctrl[C_ACTIVE]
         ctrl[C_APPLIED_AT] = k
+        ctrl[C_IN_USE] = active  # the other slot is free to write again
     return active
 
 
