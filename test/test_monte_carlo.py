@@ -207,10 +207,18 @@ def test_chunking_and_local_processes_do_not_change_the_results(laws):
 
 
 def test_the_batch_loop_refuses_what_it_cannot_run(presets):
-    with pytest.raises(ParameterError, match="discretisation"):  # the 1 kHz robust preset
-        mc.check_law(tool.law_spec("robust_ntsmc", 1_000.0))
+    mc.check_law(tool.law_spec("robust_ntsmc", 1_000.0))  # the quasi-static preset runs
     with pytest.raises(ParameterError, match="published ntsmc is state feedback"):
         mc.check_law(tool.law_spec("ntsmc", 10_000.0))
+
+
+def test_monte_carlo_covers_the_robust_law_at_1_khz(tmp_path, presets):
+    out = tmp_path / "qs"
+    assert tool.main(["--monte-carlo", "2", "--stage", "realistic", *SHORT_ARGS, "--out-dir",
+                      str(out), "--seed", "3", "--no-plots", "--laws", "robust_ntsmc",
+                      "--rates", "1000"]) == 0
+    document = json.loads((out / "monte_carlo.json").read_text())
+    assert "robust_ntsmc" in json.dumps(document) and "1000" in json.dumps(document)
 
 
 # -- the command -----------------------------------------------------------------------------
@@ -268,8 +276,6 @@ def test_an_existing_monte_carlo_json_needs_force(tmp_path, presets, capsys):
     (["--monte-carlo", "4", "--stage", "no_such"], "--stage: unknown stage 'no_such'"),
     (["--monte-carlo", "4", "--laws", "ntsmc"], "found ntsmc (the published law"),
     (["--monte-carlo", "4", "--rates", "10000", "1000"], "expected one of 10000, 1000, found 2"),
-    (["--monte-carlo", "4", "--laws", "robust_ntsmc", "--rates", "1000"],
-     "--laws robust_ntsmc at 1000 Hz: the batch loop cannot run it"),
     (["--monte-carlo", "4", "--references", "ramp"], "--references: 'ramp': expected complex"),
     (["--monte-carlo", "4", "--dask", "tcp://127.0.0.1:1", "--workers", "2"],
      "expected one of --workers N or --dask ADDRESS"),
