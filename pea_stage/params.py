@@ -204,6 +204,9 @@ PLANT_BACKEND: tuple[ParamSpec, ...] = (
     _d("pi_gcs.max_rate_hz", 1000.0, "Hz", "pi_gcs: the loop rate the link holds, reported "
        "as the backend's limit (rate_hz above it is refused)", 0.0, 100000.0, gt=True,
        ro=True),
+    _i("pi_gcs.error_check_periods", 1, "periods", "pi_gcs: ERR? rides with every N-th "
+       "position query (in the same write); a device error is reported within N periods",
+       1, 10_000),
     # nidaqmx (pea_stage/backends/nidaqmx_backend.py DaqOptions; its rate is rate_hz)
     _s("nidaqmx.ao_channel", "Dev1/ao0", "nidaqmx: AO channel to the amplifier input"),
     _s("nidaqmx.ai_channel", "Dev1/ai0", "nidaqmx: AI channel from the sensor module"),

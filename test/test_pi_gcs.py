@@ -269,8 +269,9 @@ def test_garbage_replies(emulator, active):
 @pytest.mark.parametrize("code", [302, 10, 555, 1063])
 def test_gcs_error_codes_become_faults_with_their_text(emulator, active, code):
     emulator.inject_error(code)  # the next ERR? answers it once
+    active.write(1.0)  # sent without waiting: no ERR? of its own
     with pytest.raises(DeviceFault) as raised:
-        active.write(1.0)  # SVA and ERR? in one packet
+        active.read()  # the position query and ERR? in one packet
     assert raised.value.code == code
     assert str(raised.value).endswith(f"controller error {code}: {gcs_error_text(code)}")
     assert raised.value.recoverable
@@ -281,8 +282,9 @@ def test_gcs_error_codes_become_faults_with_their_text(emulator, active, code):
 
 def test_a_persistent_error_code_blocks_recovery(emulator, active):
     emulator.set_faults(error=302)
+    active.write(1.0)
     with pytest.raises(DeviceFault, match="controller error 302: Voltage out of limits"):
-        active.write(1.0)
+        active.read()
     assert active.on_error(DeviceFault("x", code=302)) is False
     emulator.clear_faults()
     assert active.on_error(DeviceFault("x", code=302)) is True
@@ -311,7 +313,7 @@ def test_stalled_sensor():
         fault = wait_for(stalled, what="the stall to be detected")
         assert "sensor stalled" in str(fault) and fault.code is None
         backend.write(0.0)  # the link still works: the safe voltage goes through
-        assert emu.controller.u_command == 0.0
+        wait_for(lambda: emu.controller.u_command == 0.0, what="the safe voltage applied")
         assert backend.on_error(fault) is False  # still stuck
         emu.set_faults(stall=False)
         assert backend.on_error(fault) is True
@@ -347,8 +349,9 @@ def test_rs232_through_a_pseudo_terminal():
         backend.write(2.0)
         wait_for(lambda: abs(backend.read().position - 2 * GAIN) < 1e-2, what="2 V (RS-232)")
         emu.inject_error(302)
+        backend.write(1.0)
         with pytest.raises(DeviceFault, match="302"):
-            backend.write(1.0)
+            backend.read()
         assert backend.on_error(DeviceFault("x", code=302)) is True
         backend.shutdown()
         assert [r.value for r in emu.voltage_log()] == [0.0, 2.0, 1.0, 0.0]

@@ -50,12 +50,12 @@ def test_a_fault_exits_1_and_an_error_at_connect_2(emulator, capsys, monkeypatch
     write = PiGcsBackend.write
 
     def failing_write(self, u):
-        emulator.inject_error(302)  # the ERR? sent with this SVA answers 302
+        emulator.inject_error(302)  # the ERR? sent with the next position query answers it
         write(self, u)
 
     monkeypatch.setattr(PiGcsBackend, "write", failing_write)
     assert main(["--port", str(emulator.address[1]), "--step-v", "1"]) == 1
-    assert "fault: pi_gcs: SVA 1 1: controller error 302: Voltage out of limits" in \
+    assert "fault: pi_gcs: TSP?: controller error 302: Voltage out of limits" in \
         capsys.readouterr().err
     assert [r.value for r in emulator.voltage_log()] == [0.0, 1.0, 0.0]  # back to safe
     emulator.set_faults(error=302)  # every ERR? answers 302, from the handshake on

@@ -15,13 +15,24 @@ Life cycle (:mod:`.base`):
   :class:`~.base.BackendInfo`; the safe voltage must lie within the limits.
 * ``activate``: servo off (``SVO axis 0``, checked with ``SVO?``), then the safe
   voltage by ``SVA``.
-* ``read``: the position by ``TSP? channel`` (or ``POS? axis``); a reading that has not
-  changed for ``stall_timeout_s`` is a stalled sensor (a real capacitive sensor's
-  value always moves by a few LSB of noise).
-* ``write(u)``: ``SVA axis u`` followed by ``ERR?`` in the same packet (pipython's
-  ``embederr``); a value outside the device's limits, or not finite, is refused
-  without sending anything. One ``ERR?`` per control period: the position query of
-  an active loop skips its own ``ERR?``, the next write's covers it.
+* ``read``: the position by ``TSP? channel`` (or ``POS? axis``), one round trip: the
+  query, with ``ERR?`` behind it in the same write when an error check is due, and
+  its replies read together (:func:`.pi_gcs_transport.exchange`); a reading that has
+  not changed for ``stall_timeout_s`` is a stalled sensor (a real capacitive
+  sensor's value always moves by a few LSB of noise).
+* ``write(u)`` in an active loop: ``SVA axis u`` sent without waiting (pipython's
+  ``errcheck`` off: a GCS set command has no reply), so a control period costs one
+  round trip, the position query's; a value outside the device's limits, or not
+  finite, is refused without sending anything.
+* error checks: outside an active loop every command is checked (``ERR?`` in the same
+  packet, pipython's ``embederr``; every read carries its ``ERR?``). In an active
+  loop ``ERR?`` rides with every ``error_check_periods``-th position query (default
+  1: every one), and with a voltage write after that many writes went unchecked with
+  no position query (a ramp without reads: within N + 1 writes). The controller's error register keeps
+  the first error until ``ERR?`` reads it, so a device error set by any command (a
+  refused ``SVA``, or the controller's own) is raised as a DeviceFault by the first
+  check after it: within ``error_check_periods`` periods of a loop that reads once a
+  period (1 ms at 1 kHz with the default).
 * faults: every query has a time-out (``timeout_s``). A GCS error code > 0 becomes
   a :class:`DeviceFault` with the code and pipython's text for it (pipython's table,
   :func:`gcs_error_text`); the link stays usable (the ``ERR?`` that reported it also
@@ -125,6 +136,9 @@ class PiGcsBackend:
         self._stall = _Stall()
         self._safe_pending = False   # a fault stopped an active loop: safe voltage owed
         self._closed = False
+        self._reads_unchecked = 0   # position queries since the last ERR? (active loop)
+        self._writes_unchecked = 0  # voltages sent since the last ERR? (active loop)
+        self.error_checks = 0       # ERR? sent with a position query or a voltage
         self.emergency_voltage: float | None = None  # the last emergency_write (unconfirmed)
         self.output_voltage: float | None = None     # VOL? at the last activate_from_present
 
@@ -240,22 +254,13 @@ class PiGcsBackend:
     def read(self) -> Measurement:
         link = self._ready()
         o = self.options
-        messages = link.messages
-        skip_errcheck = self.active  # in an active loop the next write's ERR? covers it
-        if skip_errcheck:
-            messages.errcheck = False
+        check = not self.active or self._reads_unchecked + 1 >= o.error_check_periods
+        item = o.channel if o.sensor_query == "TSP?" else o.axis
         try:
-            if o.sensor_query == "TSP?":
-                value = self._call(f"TSP? {o.channel}", link.commands.qTSP, o.channel)
-                value = value[o.channel]
-            else:
-                value = self._call(f"POS? {o.axis}", link.commands.qPOS, o.axis)[o.axis]
+            value = self._call(o.sensor_query, self._query_position, link, item, check)
         except KeyError:
             raise self._broke(ConnectionFault(
-                f"pi_gcs: {o.sensor_query} answered no value for "
-                f"{o.channel if o.sensor_query == 'TSP?' else o.axis}")) from None
-        finally:
-            messages.errcheck = True
+                f"pi_gcs: {o.sensor_query} answered no value for {item}")) from None
         stamp = time.monotonic()
         if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                 not math.isfinite(value):
@@ -264,6 +269,28 @@ class PiGcsBackend:
         position = float(value)
         self._check_stall(position, stamp)
         return Measurement(position, math.nan, stamp)
+
+    def _query_position(self, link: Link, item, check: bool):
+        """The position query (and ERR? if ``check``) in one write, the replies read
+        together; a GCSError for an error code > 0 (the position is then discarded)."""
+        o = self.options
+        GCSError = _import_pipython()[1]
+        text = link.commands.getcmdstr(o.sensor_query, item)
+        replies = transport.exchange(link, text + "\nERR?" if check else text,
+                                     2 if check else 1, GCSError)
+        if check:
+            self._checked()
+            code = transport.error_code(replies[1], GCSError)
+            if code:
+                raise GCSError(code)
+        else:
+            self._reads_unchecked += 1
+        return _getdict_oneitem()(replies[0], item, valueconv=(float,),
+                                  itemconv=int if o.sensor_query == "TSP?" else None)[item]
+
+    def _checked(self) -> None:
+        self._reads_unchecked = self._writes_unchecked = 0
+        self.error_checks += 1
 
     def write(self, u: float) -> None:
         self._ready(configured=True)
@@ -276,7 +303,10 @@ class PiGcsBackend:
         if not info.u_min <= u <= info.u_max:
             raise BackendFault(f"pi_gcs: refused u = {u} V: outside the controller's limits "
                                f"[{info.u_min}, {info.u_max}] V; nothing sent")
-        self._send_voltage(float(u))
+        # unchecked unless this many voltages went out with no position query since the
+        # last ERR? (a ramp without reads); otherwise the next query's ERR? covers it
+        check = self._writes_unchecked >= self.options.error_check_periods
+        self._send_voltage(float(u), check=check)
 
     def advance(self, dt: float) -> None:
         """Hardware runs by itself: nothing to do."""
@@ -425,10 +455,21 @@ class PiGcsBackend:
             self._broke(fault)
             raise
 
-    def _send_voltage(self, u: float) -> None:
+    def _send_voltage(self, u: float, *, check: bool = True) -> None:
+        """``SVA axis u``; ``check``: with ERR? in the same packet, waiting for its
+        reply (pipython's embederr), else sent without waiting (errcheck off)."""
         link = self._ready()
         axis = self.options.axis
-        self._call(f"SVA {axis} {u:.12g}", link.commands.SVA, axis, u)
+        messages = link.messages
+        messages.errcheck = check
+        try:
+            self._call(f"SVA {axis} {u:.12g}", link.commands.SVA, axis, u)
+        finally:
+            messages.errcheck = True
+        if check:
+            self._checked()
+        else:
+            self._writes_unchecked += 1
         self.last_voltage = u
 
     def _clear_device_errors(self) -> bool:
@@ -477,6 +518,12 @@ class PiGcsBackend:
                 self._stall = _Stall()
                 return False
             time.sleep(0.001)
+
+
+def _getdict_oneitem():
+    """pipython's parser of an ``item=value`` reply (its qTSP and qPOS use it)."""
+    from pipython.pidevice.common.gcscommands_helpers import getdict_oneitem
+    return getdict_oneitem
 
 
 def create(**parameters) -> PiGcsBackend:

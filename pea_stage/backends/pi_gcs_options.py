@@ -50,7 +50,10 @@ class PiGcsOptions:
     link allows (a jump from wherever the output was); "hold" sends nothing and leaves
     the ramp to the caller (the plant's loop: :meth:`PiGcsBackend.emergency_write`
     while the link is down, then :meth:`PiGcsBackend.activate_from_present` and a
-    slew-limited ramp from the voltage VOL? reads).
+    slew-limited ramp from the voltage VOL? reads). error_check_periods: in an active
+    loop, ERR? rides with every N-th position query (in the same write: no round trip
+    of its own), so a device error is reported within N periods of a loop that reads
+    once a period; voltages are sent without waiting for any reply.
     """
 
     host: str = "127.0.0.1"
@@ -71,6 +74,7 @@ class PiGcsOptions:
     max_rate_hz: float = 1000.0
     io_wait: str = "select"
     recovery_voltage: str = "safe"
+    error_check_periods: int = 1
 
     def __post_init__(self) -> None:
         _check("host", self.host, "a host name or IP address",
@@ -109,6 +113,9 @@ class PiGcsOptions:
                lambda v: v in IO_WAITS)
         _check("recovery_voltage", self.recovery_voltage,
                f"one of {', '.join(RECOVERY_VOLTAGES)}", lambda v: v in RECOVERY_VOLTAGES)
+        _check("error_check_periods", self.error_check_periods,
+               "an integer number of periods in 1..10000",
+               lambda v: _integer(v) and 1 <= v <= 10_000)
 
     @classmethod
     def from_mapping(cls, values: dict) -> "PiGcsOptions":

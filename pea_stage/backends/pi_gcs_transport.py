@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import select
 import socket
+import time
 from dataclasses import dataclass
 
 from .errors import BackendFault, BackendUnavailable
@@ -226,6 +227,56 @@ def call(what: str, function, args: tuple, *, GCSError, where: str):
     raise fault
 
 
+def exchange(link: Link, text: str, replies: int, GCSError) -> list[str]:
+    """``text`` (commands separated by LF) sent in one write, then its ``replies``
+    replies read, in order: one round trip for several queries.
+
+    pipython's GCSMessages reads one reply per write (its read ends at the first line
+    that ends a reply, and refuses a second one in the same chunk), so this reads from
+    pipython's gateway itself, with the same rules: a reply ends at an LF not preceded
+    by a space, and the time-out (GCSMessages.timeout) restarts with every chunk
+    received. GCSError -7 on a time-out, -1004 if more arrives than was asked for (the
+    byte stream is out of step)."""
+    gateway, timeout_s = link.gateway, link.messages.timeout / 1000.0
+    gateway.send(text if text.endswith("\n") else text + "\n")
+    buffer, out = "", []
+    deadline = time.monotonic() + timeout_s
+    while len(out) < replies:
+        received = gateway.read()
+        if not received:
+            if time.monotonic() > deadline:
+                raise GCSError(-7, f"@ exchange {text.strip()!r}")
+            continue
+        deadline = time.monotonic() + timeout_s
+        buffer += received
+        end = _reply_end(buffer)
+        while end >= 0:
+            out.append(buffer[: end + 1])
+            buffer = buffer[end + 1:]
+            end = _reply_end(buffer)
+    if buffer or len(out) > replies:
+        raise GCSError(-1004, f"@ exchange {text.strip()!r}: more than {replies} "
+                              f"replies: {''.join(out[replies:]) + buffer!r}")
+    return out
+
+
+def _reply_end(buffer: str) -> int:
+    """Where the first whole GCS reply in ``buffer`` ends (its LF), -1 if none: an LF
+    not preceded by a space (every line of a multi-line reply but the last ends ' LF')."""
+    end = buffer.find("\n")
+    while end > 0 and buffer[end - 1] == " ":
+        end = buffer.find("\n", end + 1)
+    return end
+
+
+def error_code(reply: str, GCSError) -> int:
+    """The code in an ``ERR?`` reply; GCSError -1004 if it is not an integer."""
+    try:
+        return int(reply)
+    except ValueError:
+        raise GCSError(-1004, f"invalid answer on ERR?: {reply!r}") from None
+
+
 def connect(options: PiGcsOptions, pipython: tuple) -> Link:
     """A new connection, identified by *IDN?; ConnectionFault if it fails."""
     GCSCommands, GCSError, GCSMessages, _, PISocket, codepage = pipython
@@ -263,4 +314,5 @@ def connect(options: PiGcsOptions, pipython: tuple) -> Link:
 
 
 __all__ = ["PIPYTHON_HINT", "ConnectionFault", "DeviceFault", "Link", "call", "connect",
-           "error_text", "import_pipython", "serial_gateway", "socket_class"]
+           "error_code", "error_text", "exchange", "import_pipython", "serial_gateway",
+           "socket_class"]

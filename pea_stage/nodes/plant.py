@@ -72,7 +72,8 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 
 PI_GCS_KEYS = ("host", "port", "serial_port", "baudrate", "axis", "channel", "sensor_query",
                "timeout_s", "connect_timeout_s", "reconnect_tries", "reconnect_backoff_s",
-               "reconnect_backoff_max_s", "stall_timeout_s", "stall_reads", "max_rate_hz")
+               "reconnect_backoff_max_s", "stall_timeout_s", "stall_reads", "max_rate_hz",
+               "error_check_periods")
 NIDAQMX_KEYS = ("ao_channel", "ai_channel", "ao_range_v", "ai_range_v", "ai_terminal",
                 "amplifier_gain", "piezo_limits_v", "sensor_um_per_v", "sensor_offset_um",
                 "sensor_output_v", "timeout_s", "ao_clock_source")
