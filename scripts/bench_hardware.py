@@ -14,8 +14,15 @@ SCHED_FIFO, CPU affinity, mlockall, gc freeze; a refused option is reported), in
 same invocation, then the rates of --scan without them; "holds" means the plant's
 rate is within 2 % of the stated one and its p99 jitter below one period.
 
+The emulator stands in for the controller, which answers from a processor of its
+own: its connection threads run SCHED_FIFO at --emulator-fifo (default 60; 0: off),
+so on a loaded machine the replies are not held up by the scheduler (what it got is
+printed per run). The pi_gcs path costs one GCS round trip per period: the position
+query with its ERR? (pi_gcs.error_check_periods, default 1); voltages go out without
+waiting.
+
     .venv/bin/python scripts/bench_hardware.py [--duration S] [--scan 500,1000,2000]
-                                               [--out DIR] [--keep]
+                                               [--emulator-fifo 60] [--out DIR] [--keep]
 
 Figures depend on the machine and its load: compare the runs of one invocation.
 """
@@ -106,12 +113,12 @@ def _latency(diagnostics: list[dict]) -> dict:
 
 
 def run_once(rate_hz: float, duration: float, out: Path, *, rt: bool = False,
-             slew: float = 1.0e4) -> dict:
+             slew: float = 1.0e4, emulator_fifo: int = 60) -> dict:
     """One recorded closed-loop run; its figures (see the module's text)."""
     out.mkdir(parents=True, exist_ok=True)
     bag = out / "bag"
     with GcsEmulator("realistic", port=0, rate_hz=10_000.0, servo_on=True,
-                     limits=LIMITS) as emulator:
+                     limits=LIMITS, sched_fifo_priority=emulator_fifo) as emulator:
         params = out / "params.yaml"
         params.write_text(preset(rate_hz, emulator.address[1], duration, rt, slew))
         env = dict(os.environ, PYTHON=sys.executable, PEA_STAGE_PROGRESS="off")
@@ -120,8 +127,9 @@ def run_once(rate_hz: float, duration: float, out: Path, *, rt: bool = False,
              "-o", str(out), "-r", str(bag), "-t", "120"],
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
         records = emulator.voltage_log()
+        status = emulator.status()
     figures: dict = {"rate_hz": rate_hz, "rt": rt, "returncode": result.returncode,
-                     "stderr": result.stderr[-2000:]}
+                     "stderr": result.stderr[-2000:], "emulator_fifo": status["sched_fifo"]}
     if result.returncode != 0 or not bag.exists():
         return figures
     stamps, diagnostics = _stamps_s(bag)
@@ -166,7 +174,8 @@ def describe(f: dict) -> str:
     for key, value in f["rt_outcomes"].items():
         lines.append(f"  {key}: {value}")
     lines.append(f"  emulator: {f['voltages_received']} voltages received, "
-                 f"{len(f['voltage_violations'])} outside the limits or the slew limit")
+                 f"{len(f['voltage_violations'])} outside the limits or the slew limit; "
+                 f"SCHED_FIFO {f['emulator_fifo']}")
     lines.append("  metrics:\n" + "\n".join("    " + l for l in f["metrics"].splitlines()))
     return "\n".join(lines)
 
@@ -176,6 +185,9 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="s of the step")
     parser.add_argument("--scan", default="500,1000,2000",
                         help="rates (Hz) to try without rt options, comma-separated")
+    parser.add_argument("--emulator-fifo", type=int, default=60, metavar="PRIORITY",
+                        help="the emulator's connection threads under SCHED_FIFO at this "
+                             "priority (default %(default)s; 0: off)")
     parser.add_argument("--out", type=Path, default=None, help="keep the runs here")
     parser.add_argument("--keep", action="store_true", help="keep the temporary runs")
     args = parser.parse_args(argv)
@@ -185,7 +197,7 @@ def main(argv=None) -> int:
     results = []
     for rate, rt in runs:
         f = run_once(rate, args.duration, base / f"{rate:g}hz_{'rt' if rt else 'plain'}",
-                     rt=rt)
+                     rt=rt, emulator_fifo=args.emulator_fifo)
         results.append(f)
         print(describe(f), flush=True)
     held = [f["rate_hz"] for f in results if f.get("holds") and not f["rt"]]

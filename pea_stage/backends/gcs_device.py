@@ -1,11 +1,15 @@
 """The emulated PI digital piezo controller's device model (:class:`EmulatedController`).
 
-One axis (``"1"``) with one sensor channel and one piezo channel (``1``), the
-realistic stage of the core behind it integrated in real time (whole periods of
+One axis (``"1"``) with one sensor channel and one piezo channel (``1``), one analog
+control input (input signal channel ``2``), the realistic stage of the core behind it integrated in real time (whole periods of
 ``1/rate_hz`` s of the monotonic clock, on every command and every 10 ms in the
 server's thread), a servo switch, voltage soft limits and an error register.
 Not a model of any particular PI controller: closed-loop servo (MOV) is not emulated;
-with the servo on the voltage holds. Units: µm, V, s.
+with the servo on the voltage holds. Parameters: ``0x06000500`` (E-727's ADC Channel
+for Target: the analog input that is the axis's control source, 0: none) in volatile
+memory (SPA, SPA?) and in non-volatile memory (SEP?, the power-on value), written at
+command level 1 (``CCL 1 advanced``); the analog input itself is not emulated (no
+signal arrives on it: SVA still sets the voltage). Units: µm, V, s.
 """
 
 from __future__ import annotations
@@ -20,6 +24,9 @@ from ..stages import load_stage
 
 AXIS = "1"
 CHANNEL = 1
+ANALOG_INPUT = 2          # the input signal channel of the analog control input
+ANALOG_CONTROL_SOURCE = 0x06000500   # parameter: ADC channel for target (0: none)
+CCL_PASSWORDS = {1: "ADVANCED"}      # command level -> password (case-insensitive)
 CATCH_UP_LIMIT_S = 0.25   # a longer stall of the emulator skips time instead of integrating it
 
 # GCS 2 error codes the emulator sets (texts: pipython's table, pipython.pidevice.gcserror)
@@ -27,7 +34,11 @@ ERR_PARAM_SYNTAX = 1
 ERR_UNKNOWN_COMMAND = 2
 ERR_STOPPED = 10
 ERR_INVALID_AXIS = 15
+ERR_PARAM_OUT_OF_RANGE = 17
 ERR_ILLEGAL_CHANNEL = 23
+ERR_UNKNOWN_PARAMETER = 54
+ERR_INVALID_PASSWORD = 56
+ERR_PARAM_PROTECTED = 60
 ERR_OPEN_LOOP_SERVO_ON = 79
 ERR_VOLTAGE_OUT_OF_LIMITS = 302
 ERR_COMMAND_TOO_LONG = 304
@@ -78,6 +89,9 @@ class EmulatedController:
         self.error = 0                # the error register
         self.stalled_value: float | None = None
         self.stops: list[tuple[float, str]] = []   # (t, command) of STP / HLT / chr(24)
+        self.command_level = 0
+        self.parameters = {(AXIS, ANALOG_CONTROL_SOURCE): 0}      # volatile (SPA)
+        self.saved_parameters = dict(self.parameters)            # non-volatile (SEP?)
         self.skipped_s = 0.0          # time skipped because the emulator fell behind
         self.lock = threading.RLock()
         self._clock = clock
@@ -147,6 +161,36 @@ class EmulatedController:
                 raise GcsCommandError(ERR_VOLTAGE_OUT_OF_LIMITS)
             self.u_command = value   # held from the next period on
 
+    def set_command_level(self, level: int, password: str) -> None:
+        with self.lock:
+            if level == 0:
+                self.command_level = 0
+                return
+            if level not in CCL_PASSWORDS:
+                raise GcsCommandError(ERR_PARAM_OUT_OF_RANGE)
+            if password.upper() != CCL_PASSWORDS[level]:
+                raise GcsCommandError(ERR_INVALID_PASSWORD)
+            self.command_level = level
+
+    def set_parameter(self, item: str, parameter: int, value: int) -> None:
+        """SPA: ``0x06000500`` takes 0 or the analog input's channel, at level 1."""
+        with self.lock:
+            if item != AXIS:
+                raise GcsCommandError(ERR_INVALID_AXIS)
+            if (item, parameter) not in self.parameters:
+                raise GcsCommandError(ERR_UNKNOWN_PARAMETER)
+            if self.command_level < 1:
+                raise GcsCommandError(ERR_PARAM_PROTECTED)
+            if value not in (0, ANALOG_INPUT):
+                raise GcsCommandError(ERR_PARAM_OUT_OF_RANGE)
+            self.parameters[(item, parameter)] = value
+
+    @property
+    def analog_control(self) -> int:
+        """The analog input that is the axis's control source (0: none)."""
+        with self.lock:
+            return self.parameters[(AXIS, ANALOG_CONTROL_SOURCE)]
+
     def stop(self, command: str) -> None:
         with self.lock:
             self.sync()
@@ -159,4 +203,5 @@ class EmulatedController:
             return code
 
 
-__all__ = ["AXIS", "CHANNEL", "EmulatedController", "GcsCommandError"]
+__all__ = ["ANALOG_CONTROL_SOURCE", "ANALOG_INPUT", "AXIS", "CHANNEL", "EmulatedController",
+           "GcsCommandError"]

@@ -26,6 +26,7 @@ from .gcs_faults import Faults, ScheduledFault, parse_fault_assignments
 from .gcs_protocol import GcsSession, VoltageRecord
 
 DEFAULT_PORT = 50000
+LOOPBACK = "127.0.0.1"    # where the emulator listens unless told otherwise
 TICK_S = 0.01             # the integration thread's period
 
 
@@ -44,6 +45,7 @@ class _GcsHandler(socketserver.BaseRequestHandler):
         sock: socket.socket = self.request
         if not owner._register(sock):
             return
+        owner._prioritize()
         try:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             session = owner.session(sock.sendall)
@@ -80,27 +82,38 @@ class _AdminHandler(socketserver.StreamRequestHandler):
 class GcsEmulator:
     """The TCP server of an :class:`EmulatedController` (see the module's text).
 
-    ``port`` 0 picks a free port (:attr:`address` tells which); ``admin_port`` None:
+    ``bind``: the address to listen on, the GCS and the admin port; loopback only
+    (127.0.0.1) unless told otherwise (``host`` is the same argument, by its older
+    name). ``port`` 0 picks a free port (:attr:`address` tells which); ``admin_port`` None:
     no admin port, 0: a free one. ``csv_path``: also write every voltage received to
     this CSV file (t_s, axis, voltage_v, accepted). ``schedule``: faults to switch on
     and off at times counted from the first GCS connection. ``serial``: the serial
-    number in ``*IDN?``. Use as a context manager or call :meth:`start` and
+    number in ``*IDN?``. ``sched_fifo_priority`` (1..99, 0: off): every connection's
+    thread runs SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE), so the
+    emulator answers like a controller with a processor of its own instead of
+    waiting for a busy machine's scheduler; the outcome is in :meth:`status`
+    (``sched_fifo``). Use as a context manager or call :meth:`start` and
     :meth:`close`; :meth:`open_pty` serves the device on a pseudo-terminal too.
     """
 
-    def __init__(self, stage: str = "realistic", *, host: str = "127.0.0.1",
+    def __init__(self, stage: str = "realistic", *, bind: str | None = None,
+                 host: str | None = None,
                  port: int = DEFAULT_PORT, rate_hz: float = 10_000.0,
                  limits: tuple[float, float] | None = None, servo_on: bool = True,
                  faults: Faults | None = None, schedule: tuple[ScheduledFault, ...] = (),
                  csv_path=None, admin_port: int | None = None, serial: str = "0",
-                 substeps: int = 1, log_capacity: int = 2_000_000) -> None:
+                 substeps: int = 1, log_capacity: int = 2_000_000,
+                 sched_fifo_priority: int = 0) -> None:
         from .. import __version__
 
         self.controller = EmulatedController(stage, rate_hz=rate_hz, substeps=substeps,
                                              limits=limits, servo_on=servo_on)
         self.serial = str(serial)
         self._ptys: list[tuple[int, int]] = []
-        self.host, self.port, self.admin_port = host, port, admin_port
+        if bind is not None and host is not None and bind != host:
+            raise ParameterError("bind", bind, f"the same address as host = {host!r}")
+        self.bind = bind or host or LOOPBACK
+        self.host, self.port, self.admin_port = self.bind, port, admin_port
         self.faults = faults or Faults()
         self.schedule = tuple(schedule)
         self.voltages: list[VoltageRecord] = []
@@ -121,6 +134,12 @@ class GcsEmulator:
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self.closed = False
+        if isinstance(sched_fifo_priority, bool) or not isinstance(sched_fifo_priority, int) \
+                or not 0 <= sched_fifo_priority <= 99:
+            raise ParameterError("sched_fifo_priority", sched_fifo_priority,
+                                 "an integer priority in 1..99 (0: off)")
+        self.sched_fifo_priority = sched_fifo_priority
+        self.sched_fifo = "off" if not sched_fifo_priority else "not yet (no connection)"
 
     # life cycle
     def start(self) -> "GcsEmulator":
@@ -268,6 +287,18 @@ class GcsEmulator:
             _shutdown(sock)
         return not refuse
 
+    def _prioritize(self) -> None:
+        """The calling connection thread under SCHED_FIFO, if asked for."""
+        priority = self.sched_fifo_priority
+        if not priority:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError) as error:
+            self.sched_fifo = f"refused: {error}"
+        else:
+            self.sched_fifo = f"applied: priority {priority}"
+
     def _unregister(self, sock: socket.socket) -> None:
         with self._lock:
             self._connections.discard(sock)
@@ -337,6 +368,8 @@ class GcsEmulator:
                 "faults": self.faults.active(), "connections": self.connection_count,
                 "connections_total": self.connections_total, "voltages": self.voltage_count,
                 "voltages_refused": self.voltages_refused,
+                "analog_control": device.analog_control,
+                "command_level": device.command_level, "sched_fifo": self.sched_fifo,
             }
 
     def admin(self, line: str) -> str:
@@ -409,4 +442,4 @@ def admin_command(address: tuple[str, int], line: str, timeout: float = 5.0) -> 
     return data.decode().strip()
 
 
-__all__ = ["DEFAULT_PORT", "GcsEmulator", "admin_command", "voltage_violations"]
+__all__ = ["DEFAULT_PORT", "LOOPBACK", "GcsEmulator", "admin_command", "voltage_violations"]

@@ -11,7 +11,10 @@ Commands: ``*IDN?``, ``CSV?``, ``ERR?``, ``HLP?``, ``SAI? [ALL]``, ``SVO axis 0|
 ``SVO?``, ``SVA axis V`` (servo off only, error 79; within VMI..VMA, else error 302 and
 the voltage is not applied), ``SVA?``, ``VOL?``, ``TSP?``, ``POS?``, ``VMA?``, ``VMI?``,
 ``TMN?``, ``TMX?``, ``STP``, ``HLT [axis]``, chr(24) (the three set error 10 and keep
-the voltage), chr(5), chr(7). Queries take optional axes (SVO?, SVA?, POS?, TMN?,
+the voltage), chr(5), chr(7); parameters: ``CCL level [password]``, ``CCL?``, ``SPA
+{item param value}``, ``SPA? [{item param}]`` (volatile), ``SEP? [{item param}]``
+(non-volatile), ``HPA?`` (their help, which pipython reads to convert the values);
+replies ``item param=value``, the parameter in hexadecimal as ``0x06000500``. Queries take optional axes (SVO?, SVA?, POS?, TMN?,
 TMX?) or channels (VOL?, TSP?, VMA?, VMI?). Units: µm, V, s.
 """
 
@@ -23,21 +26,28 @@ import threading
 import time
 from typing import TYPE_CHECKING, Callable, NamedTuple
 
-from .gcs_device import (AXIS, CHANNEL, ERR_COMMAND_TOO_LONG, ERR_ILLEGAL_CHANNEL,
-                         ERR_INVALID_AXIS, ERR_PARAM_SYNTAX, ERR_UNKNOWN_COMMAND,
-                         EmulatedController, GcsCommandError)
+from .gcs_device import (ANALOG_CONTROL_SOURCE, AXIS, CHANNEL, ERR_COMMAND_TOO_LONG,
+                         ERR_ILLEGAL_CHANNEL, ERR_INVALID_AXIS, ERR_PARAM_SYNTAX,
+                         ERR_UNKNOWN_COMMAND, ERR_UNKNOWN_PARAMETER, EmulatedController,
+                         GcsCommandError)
 
 if TYPE_CHECKING:
     from .gcs_faults import Faults
 
 HELP = (
     ("*IDN?", "get device identification"),
+    ("CCL", "<Level> [<PSWD>] set command level"),
+    ("CCL?", "get command level"),
     ("CSV?", "get current syntax version"),
     ("ERR?", "get error number"),
     ("HLP?", "get list of available commands"),
     ("HLT", "[{<AxisID>}] halt motion smoothly"),
+    ("HPA?", "get list of available parameters"),
     ("POS?", "[{<AxisID>}] get real position"),
     ("SAI?", "[ALL] get list of current axis identifiers"),
+    ("SEP?", "[{<ItemID> <PamID>}] get non-volatile memory parameters"),
+    ("SPA", "{<ItemID> <PamID> <PamValue>} set volatile memory parameters"),
+    ("SPA?", "[{<ItemID> <PamID>}] get volatile memory parameters"),
     ("STP", "stop all axes"),
     ("SVA", "{<AxisID> <Amplitude>} set open-loop control value"),
     ("SVA?", "[{<AxisID>}] get open-loop control value"),
@@ -53,6 +63,10 @@ HELP = (
     ("#7", "request controller ready status"),
     ("#24", "stop all axes"),
 )
+
+
+# HPA?: <PamID>=<CmdLevel>TAB<MaxItem>TAB<DataType>TAB<FunctionGroup>TAB<Description>
+PARAMETER_HELP = {ANALOG_CONTROL_SOURCE: "1\t1\tINT\tAnalog\tADC Channel for Target"}
 
 
 class VoltageRecord(NamedTuple):
@@ -72,6 +86,21 @@ def _format(value) -> str:
     if isinstance(value, float):
         return format(value, ".10g")
     return str(value)
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise GcsCommandError(ERR_PARAM_SYNTAX) from None
+
+
+def _parameter_id(text: str) -> int:
+    """A parameter ID, hexadecimal (0x...) or decimal (as pipython sends it)."""
+    try:
+        return int(text, 16) if text.lower().startswith("0x") else int(text)
+    except ValueError:
+        raise GcsCommandError(ERR_PARAM_SYNTAX) from None
 
 
 def _lines(lines: list[str]) -> str:
@@ -222,6 +251,26 @@ class GcsSession:
         if name in ("SVO", "SVA"):
             self._set(name, args)
             return None
+        if name == "CCL":
+            if len(args) not in (1, 2):
+                raise GcsCommandError(ERR_PARAM_SYNTAX)
+            self.device.set_command_level(_integer(args[0]), args[1] if len(args) > 1 else "")
+            return None
+        if name == "CCL?":
+            return f"{self.device.command_level}\n"
+        if name == "HPA?":
+            body = [f"0x{p:08X}=\t{text}" for p, text in PARAMETER_HELP.items()]
+            return _lines(["The following parameters are valid:", *body, "end of help"])
+        if name == "SPA":
+            if not args or len(args) % 3:
+                raise GcsCommandError(ERR_PARAM_SYNTAX)
+            triples = [(a, _parameter_id(p), _integer(v))
+                       for a, p, v in zip(args[::3], args[1::3], args[2::3])]
+            for item, parameter, value in triples:
+                self.device.set_parameter(item, parameter, value)
+            return None
+        if name in ("SPA?", "SEP?"):
+            return self._parameters(name, args)
         if name in ("STP", "HLT"):
             if name == "STP" and args:
                 raise GcsCommandError(ERR_PARAM_SYNTAX)
@@ -280,6 +329,22 @@ class GcsSession:
             value = self._channel_queries[name]()
             return _lines([f"{CHANNEL}={_format(value)}" for _ in (args or [CHANNEL])])
         raise GcsCommandError(ERR_UNKNOWN_COMMAND)
+
+    def _parameters(self, name: str, args: list[str]) -> str:
+        """SPA? (volatile) or SEP? (non-volatile): ``item param=value`` per pair asked
+        (none: every parameter)."""
+        device = self.device
+        if len(args) % 2:
+            raise GcsCommandError(ERR_PARAM_SYNTAX)
+        with device.lock:
+            memory = device.parameters if name == "SPA?" else device.saved_parameters
+            keys = [(a, _parameter_id(p)) for a, p in zip(args[::2], args[1::2])] or \
+                list(memory)
+            if any(item != AXIS for item, _ in keys):
+                raise GcsCommandError(ERR_INVALID_AXIS)
+            if any(key not in memory for key in keys):
+                raise GcsCommandError(ERR_UNKNOWN_PARAMETER)
+            return _lines([f"{item} 0x{p:08X}={memory[(item, p)]}" for item, p in keys])
 
     def _voltage(self, axis: str, text: str) -> None:
         device = self.device

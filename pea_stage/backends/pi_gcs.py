@@ -78,6 +78,7 @@ from dataclasses import dataclass, fields
 from . import pi_gcs_transport as transport
 from .base import BackendInfo, Measurement
 from .errors import BackendError, BackendFault, BackendUnavailable
+from .pi_gcs_analog import AnalogControl, set_analog_control
 from .pi_gcs_options import PiGcsOptions
 from .pi_gcs_transport import ConnectionFault, DeviceFault, Link
 
@@ -228,6 +229,16 @@ class PiGcsBackend:
         self.last_voltage = present
         self.active = True
         return present
+
+    def set_analog_control(self, channel: int) -> AnalogControl:
+        """The axis's control source set to the controller's analog input ``channel``
+        (0: none, back to SVA), servo off, read back (:mod:`.pi_gcs_analog`); a
+        refusal is a DeviceFault with the controller's code. Not during a loop."""
+        link = self._ready(configured=True)
+        if self.active:
+            raise BackendError("pi_gcs: set_analog_control during an active loop")
+        return self._call(f"analog control input {channel} on axis {self.options.axis}",
+                          set_analog_control, link.commands, self.options.axis, channel)
 
     def emergency_write(self, u: float) -> bool:
         """After a fault: ``SVA axis u`` sent without waiting for any reply (no ERR?),

@@ -1,14 +1,14 @@
 """An emulated PI piezo controller (GCS 2 over TCP) to try the ``pi_gcs`` path with no
 hardware.
 
-    gcs_emulator [--port 50000] [--host 127.0.0.1] [--stage realistic] [--rate-hz 10000]
+    gcs_emulator [--port 50000] [--bind 127.0.0.1] [--stage realistic] [--rate-hz 10000]
                  [--voltage-limits LOW HIGH] [--servo-off] [--admin-port N]
                  [--log-csv FILE] [--delay-ms MS] [--garbage] [--stall] [--error CODE]
-                 [--fault KIND[=VALUE]@START[+DURATION] ...]
+                 [--fault KIND[=VALUE]@START[+DURATION] ...] [--sched-fifo PRIORITY]
 
 Serves one axis ("1", sensor and piezo channel 1) over the stage preset ``--stage``
-integrated in real time at ``--rate-hz``; bound to 127.0.0.1 unless ``--host`` says
-otherwise. Prints one line when it listens (the ports, useful with ``--port 0``), and
+integrated in real time at ``--rate-hz``; bound to 127.0.0.1 (loopback only) unless
+``--bind ADDRESS`` says otherwise (``--host``: the same option). Prints one line when it listens (the ports, useful with ``--port 0``), and
 a summary when it stops; SIGINT and SIGTERM stop it with exit status 0. Exit status 2:
 bad arguments, an unknown stage preset, or a port it cannot listen on.
 
@@ -21,6 +21,8 @@ send lines such as ``fault delay_ms=200``, ``fault drop``, ``error_once 302``,
 ``clear``, ``status``, ``voltages 0 100`` (one reply line each; see
 :meth:`pea_stage.backends.gcs_emulator.GcsEmulator.admin`).
 ``--log-csv`` writes every voltage received (t_s, axis, voltage_v, accepted).
+``--sched-fifo`` runs every connection's thread SCHED_FIFO at that priority (needs
+CAP_SYS_NICE), so a loaded machine delays its replies less.
 """
 
 from __future__ import annotations
@@ -30,12 +32,12 @@ import signal
 import sys
 import threading
 
-from ..backends.gcs_emulator import DEFAULT_PORT, GcsEmulator
+from ..backends.gcs_emulator import DEFAULT_PORT, LOOPBACK, GcsEmulator
 from ..backends.gcs_faults import Faults, parse_fault_spec
 from ..core.errors import ParameterError
 from ..stages import StageError
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
+LOOPBACKS = ("127.0.0.1", "localhost", "::1")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,8 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--port", type=int, default=DEFAULT_PORT,
                         help="TCP port (default %(default)s; 0: any free port)")
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="address to listen on (default %(default)s, loopback only)")
+    parser.add_argument("--bind", "--host", dest="bind", default=LOOPBACK, metavar="ADDRESS",
+                        help="address to listen on (default %(default)s, loopback only; "
+                             "0.0.0.0: every interface)")
     parser.add_argument("--stage", default="realistic",
                         help="stage preset name or YAML path (default %(default)s)")
     parser.add_argument("--rate-hz", type=float, default=10_000.0,
@@ -65,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="every ERR? answers this GCS error code")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="KIND[=VALUE]@START[+DURATION], s after the first connection")
+    parser.add_argument("--sched-fifo", type=int, default=0, metavar="PRIORITY",
+                        help="connection threads under SCHED_FIFO at this priority (0: off)")
     return parser
 
 
@@ -78,18 +83,19 @@ def main(argv=None) -> int:
         faults = Faults(delay_ms=args.delay_ms, garbage=args.garbage, stall=args.stall,
                         error=args.error)
         schedule = tuple(parse_fault_spec(spec) for spec in args.fault)
-        emulator = GcsEmulator(args.stage, host=args.host, port=args.port,
+        emulator = GcsEmulator(args.stage, bind=args.bind, port=args.port,
                                rate_hz=args.rate_hz,
                                limits=tuple(args.voltage_limits) if args.voltage_limits
                                else None,
                                servo_on=not args.servo_off, faults=faults, schedule=schedule,
-                               csv_path=args.log_csv, admin_port=args.admin_port)
+                               csv_path=args.log_csv, admin_port=args.admin_port,
+                               sched_fifo_priority=args.sched_fifo)
         emulator.start()
     except (ParameterError, StageError) as error:
         print(f"gcs_emulator: {error}", file=sys.stderr)
         return 2
     except OSError as error:
-        print(f"gcs_emulator: cannot listen on {args.host}:{args.port} or write "
+        print(f"gcs_emulator: cannot listen on {args.bind}:{args.port} or write "
               f"{args.log_csv}: {error}", file=sys.stderr)
         return 2
 
@@ -110,8 +116,8 @@ def main(argv=None) -> int:
         if emulator.faults.active():
             line += f"; faults {emulator.faults.active()}"
         print(line, flush=True)
-        if args.host not in LOOPBACK:
-            print(f"gcs_emulator: note: listening on {args.host}, beyond this machine",
+        if args.bind not in LOOPBACKS:
+            print(f"gcs_emulator: note: listening on {args.bind}, beyond this machine",
                   file=sys.stderr, flush=True)
         while not stop.wait(0.2):
             pass
@@ -122,7 +128,7 @@ def main(argv=None) -> int:
     print(f"gcs_emulator: stopped after {device.now():.1f} s: {emulator.connections_total} "
           f"connection(s), {emulator.voltage_count} voltage(s) received "
           f"({emulator.voltages_refused} refused), {device.skipped_s:.3f} s of stage time "
-          "skipped", flush=True)
+          f"skipped; analog control input {device.analog_control or 'off'}", flush=True)
     return 0
 
 

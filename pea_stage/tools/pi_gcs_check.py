@@ -4,13 +4,17 @@ emulator): identify, read the limits, watch the sensor, optionally one voltage s
     pi_gcs_check [--host 127.0.0.1] [--port 50000] [--serial-port DEV --baudrate 115200]
                  [--axis 1] [--channel 1] [--sensor-query TSP?] [--timeout-s 0.25]
                  [--safe-voltage-v 0] [--step-v V] [--hold-s 1.0]
+                 [--analog-control CHANNEL]
 
 Prints the controller's identity, its voltage limits and travel range, then 0.2 s of
 sensor readings (mean and RMS: the noise floor). With ``--step-v`` it switches the
 servo off (``SVO axis 0``), applies the safe voltage, then ``V`` for ``--hold-s``
 seconds, prints the position before and after and the apparent gain (µm/V), and
-returns to the safe voltage. Without ``--step-v`` nothing is written to the
-controller. Exit status 0: done; 1: the controller reported a fault; 2: it cannot
+returns to the safe voltage. With ``--analog-control CHANNEL`` it instead makes the
+controller's analog input ``CHANNEL`` the axis's control source (E-727 parameter
+0x06000500, in volatile memory; 0: none, back to GCS voltages), with the servo off,
+and prints what the controller reads back (SPA?, the power-on value SEP?, SVO?); see
+docs/hardware.md. Without either nothing is written to the controller. Exit status 0: done; 1: the controller reported a fault; 2: it cannot
 be reached or configured, pipython is missing, or an argument is invalid.
 """
 
@@ -57,7 +61,12 @@ def main(argv=None) -> int:
     parser.add_argument("--step-v", type=float, default=None,
                         help="apply this voltage for --hold-s (default: write nothing)")
     parser.add_argument("--hold-s", type=float, default=1.0)
+    parser.add_argument("--analog-control", type=int, default=None, metavar="CHANNEL",
+                        help="make analog input CHANNEL the axis's control source, servo "
+                             "off (0: none); not with --step-v")
     args = parser.parse_args(argv)
+    if args.analog_control is not None and (args.step_v is not None or args.analog_control < 0):
+        parser.error("--analog-control takes a channel >= 0 and goes without --step-v")
     try:
         options = PiGcsOptions(host=args.host, port=args.port, serial_port=args.serial_port,
                                baudrate=args.baudrate, axis=args.axis, channel=args.channel,
@@ -74,6 +83,17 @@ def main(argv=None) -> int:
         print(f"controller: {info.description}")
         print(f"voltage limits (VMI?/VMA?): {info.u_min:g} .. {info.u_max:g} V; travel "
               f"(TMN?/TMX?): {info.position_min:g} .. {info.position_max:g} µm")
+        if args.analog_control is not None:
+            control = backend.set_analog_control(args.analog_control)
+            source = f"analog input {control.channel}" if control.channel else "none (SVA)"
+            print(f"axis {control.axis}: control source {source} (SPA? 0x06000500 = "
+                  f"{control.channel}; power-on value SEP? = {control.power_on}); servo "
+                  f"{'on' if control.servo else 'off'}")
+            if control.channel != args.analog_control or control.servo:
+                print(f"pi_gcs_check: the controller reads back {control}, expected "
+                      f"channel {args.analog_control} with the servo off", file=sys.stderr)
+                return 1
+            return 0
         print(f"sensor at rest: {_describe(_sample(backend, 0.2))}")
         if args.step_v is not None:
             if not info.u_min <= args.step_v <= info.u_max:
