@@ -362,3 +362,103 @@ def test_console_script_refuses_bad_arguments(tmp_path):
             cwd=tmp_path, capture_output=True, text=True, timeout=WAIT_S,
             env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert process.returncode == 2 and f"cannot listen on 127.0.0.1:{port}" in process.stderr
+
+
+# -- bind address --------------------------------------------------------------------
+def _other_local_address() -> str | None:
+    """An address of this machine that is not loopback (None if there is none)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("192.0.2.1", 9))  # TEST-NET-1: nothing is sent over UDP
+            address = probe.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith("127.") or address == "0.0.0.0" else address
+
+
+def test_listens_on_loopback_only_unless_told():
+    with GcsEmulator("nominal", port=0, rate_hz=1000, admin_port=0) as emu:
+        assert emu.bind == "127.0.0.1"
+        assert emu.address[0] == "127.0.0.1" and emu.admin_address[0] == "127.0.0.1"
+        assert emu._server.socket.getsockname()[0] == "127.0.0.1"
+        other = _other_local_address()
+        if other is not None:  # the same port on another interface of this machine
+            with pytest.raises(OSError):
+                socket.create_connection((other, emu.address[1]), timeout=1.0).close()
+        Wire(emu.address).close()
+    with GcsEmulator("nominal", bind="0.0.0.0", port=0, rate_hz=1000) as emu:
+        assert emu.address[0] == "0.0.0.0"
+    with pytest.raises(ParameterError, match="bind"):
+        GcsEmulator("nominal", bind="0.0.0.0", host="127.0.0.1", port=0)
+
+
+def test_console_script_bind_option(tmp_path):
+    process = _start_cli("--bind", "127.0.0.1", tmp_path=tmp_path)
+    try:
+        line = process.stdout.readline()
+        assert re.search(r"listening on 127\.0\.0\.1:\d+", line), line
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=WAIT_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 0 and "note:" not in err, err
+    assert "analog control input off" in out
+
+
+# -- parameters: the analog control input (E-727 0x06000500) ---------------------------
+def test_analog_control_parameter_through_pipython(emulator):
+    from pipython.pidevice.gcscommands import GCSCommands
+    from pipython.pidevice.gcserror import GCSError
+    from pipython.pidevice.gcsmessages import GCSMessages
+    from pipython.pidevice.interfaces.pisocket import PISocket
+
+    source = 0x06000500
+    host, port = emulator.address
+    gateway = PISocket(host=host, port=port)
+    try:
+        gcs = GCSCommands(GCSMessages(gateway))
+        assert gcs.qSPA("1", source) == {"1": {source: 0}}
+        assert gcs.qCCL() == 0
+        with pytest.raises(GCSError) as refused:  # command level 0: protected
+            gcs.SPA("1", source, 2)
+        assert refused.value.val == 60
+        with pytest.raises(GCSError) as refused:
+            gcs.CCL(1, "wrong")
+        assert refused.value.val == 56
+        gcs.CCL(1, "advanced")
+        assert gcs.qCCL() == 1
+        for item, parameter, value, code in [("1", source, 7, 17), ("2", source, 2, 15),
+                                             ("1", 0x06000501, 0, 54)]:
+            with pytest.raises(GCSError) as refused:
+                gcs.SPA(item, parameter, value)
+            assert refused.value.val == code
+        gcs.SPA("1", source, 2)
+        assert gcs.qSPA("1", source)["1"][source] == 2   # volatile memory
+        assert gcs.qSEP("1", source)["1"][source] == 0   # the power-on value: unchanged
+        assert gcs.qSPA() == {"1": {source: 2}}          # every parameter
+        gcs.CCL(0)
+        assert gcs.qERR() == 0
+    finally:
+        gateway.close()
+    assert emulator.controller.analog_control == 2
+    assert emulator.status()["analog_control"] == 2
+    wire = Wire(emulator.address)
+    assert wire.query("SPA? 1 0x06000500") == "1 0x06000500=2\n"
+    assert wire.query(f"SEP? 1 {source}") == "1 0x06000500=0\n"
+    assert "0x06000500=\t1\t1\tINT\t" in wire.query("HPA?")
+    wire.close()
+
+
+def test_sched_fifo_is_validated_and_reported():
+    with pytest.raises(ParameterError, match="sched_fifo_priority"):
+        GcsEmulator("nominal", port=0, sched_fifo_priority=100)
+    with GcsEmulator("nominal", port=0, rate_hz=1000) as emu:
+        assert emu.status()["sched_fifo"] == "off"
+    with GcsEmulator("nominal", port=0, rate_hz=1000, sched_fifo_priority=10) as emu:
+        wire = Wire(emu.address)
+        assert wire.error() == 0
+        wire.close()
+        assert emu.status()["sched_fifo"] in ("applied: priority 10",) or \
+            emu.status()["sched_fifo"].startswith("refused:")

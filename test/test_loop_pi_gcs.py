@@ -35,12 +35,13 @@ MAX_PERIODS = 20_000           # a generous bound on every wait (≈ 40 s at 500
 class Rig:
     """The loop in real time on the test's thread, one tick a period."""
 
-    def __init__(self, emulator: GcsEmulator) -> None:
+    def __init__(self, emulator: GcsEmulator, **options) -> None:
         host, port = emulator.address
-        self.backend = PiGcsBackend(PiGcsOptions(
-            host=host, port=port, timeout_s=0.1, connect_timeout_s=0.5,
-            reconnect_tries=2, reconnect_backoff_s=0.02, reconnect_backoff_max_s=0.05,
-            stall_timeout_s=0.05, stall_reads=60, recovery_voltage="hold"))
+        self.backend = PiGcsBackend(PiGcsOptions(**{
+            "host": host, "port": port, "timeout_s": 0.1, "connect_timeout_s": 0.5,
+            "reconnect_tries": 2, "reconnect_backoff_s": 0.02, "reconnect_backoff_max_s": 0.05,
+            "stall_timeout_s": 0.05, "stall_reads": 60, "recovery_voltage": "hold",
+            **options}))
         self.lines: list[tuple[str, str]] = []
         self.loop = HardwareLoop(
             self.backend,
@@ -59,7 +60,7 @@ class Rig:
     def tick(self) -> None:
         self.t += PERIOD
         self.k += 1
-        # a command that moves a little every period (each write carries its ERR?)
+        # a command that moves a little every period (each sent without waiting)
         u = U_CMD + (0.01 if self.k % 2 else 0.0)
         self.loop.command(u, self.t)
         if self.loop.tick(self.t, PERIOD) is not None:
@@ -125,3 +126,80 @@ def test_the_loop_survives_reaches_safe_and_resumes(fault, text):
     assert records[-1].value == 0.0  # stopped at the safe voltage
     assert voltage_violations(records, low=LIMITS[0], high=LIMITS[1],
                               max_step=STEP_V * (1 + 1e-9)) == []
+
+
+class CountingGateway:
+    """pipython's gateway with every write recorded: a write with a query in it is a
+    round trip (the client waits for its replies); SVA alone has no reply."""
+
+    def __init__(self, gateway) -> None:
+        self._gateway = gateway
+        self.sent: list[str] = []
+
+    def send(self, text):
+        self.sent.append(text)
+        return self._gateway.send(text)
+
+    def __getattr__(self, name):
+        return getattr(self._gateway, name)
+
+
+def counted(rig: Rig) -> CountingGateway:
+    link = rig.backend._link
+    link.gateway = link.messages._interface = CountingGateway(link.gateway)
+    return link.gateway
+
+
+@pytest.mark.parametrize("every", [1, 4])
+def test_one_round_trip_per_period(every):
+    with GcsEmulator("realistic", port=0, rate_hz=10_000.0, servo_on=True,
+                     limits=LIMITS) as emulator:
+        rig = Rig(emulator, error_check_periods=every)
+        try:
+            rig.start()
+            rig.run_until(lambda: rig.measured > 20, "start-up")
+            gateway = counted(rig)
+            periods = []
+            for _ in range(200):
+                before = len(gateway.sent)
+                rig.tick()
+                periods.append(gateway.sent[before:])
+        finally:
+            rig.close()
+    for sent in periods:
+        queries = [text for text in sent if "?" in text]
+        assert len(queries) == 1, sent   # one round trip: the position query
+        assert queries[0].startswith("TSP? 1\n"), sent
+        assert all(text.startswith("SVA 1 ") and "ERR?" not in text
+                   for text in sent if "?" not in text), sent
+    checks = [i for i, sent in enumerate(periods) if any("ERR?" in t for t in sent)]
+    assert checks == list(range(checks[0], 200, every)) and checks[0] < every
+
+
+@pytest.mark.parametrize("every", [1, 4])
+@pytest.mark.parametrize("how", ["injected", "refused"])
+def test_a_device_error_is_reported_within_error_check_periods(every, how):
+    with GcsEmulator("realistic", port=0, rate_hz=10_000.0, servo_on=True,
+                     limits=LIMITS) as emulator:
+        rig = Rig(emulator, error_check_periods=every)
+        try:
+            rig.start()
+            loop = rig.loop
+            rig.run_until(lambda: abs(loop.u - U_CMD) <= 0.011 and rig.measured > 20,
+                          "control at 8 V")
+            if how == "injected":
+                emulator.inject_error(555)  # the next ERR? answers it, once
+                code = 555
+            else:  # the servo switched on behind the loop's back: every SVA refused
+                with emulator.controller.lock:
+                    emulator.controller.servo = True
+                code = 79
+            periods = rig.run_until(lambda: loop.broken is not None, "the device error")
+            assert 1 <= periods <= every
+            assert f"controller error {code}" in loop.last_fault, loop.last_fault
+            with emulator.controller.lock:
+                emulator.controller.servo = False
+            rig.run_until(lambda: loop.recoveries == 1 and loop.safety.state is State.ACTIVE,
+                          "the recovery")
+        finally:
+            rig.close()

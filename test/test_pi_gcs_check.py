@@ -61,3 +61,24 @@ def test_a_fault_exits_1_and_an_error_at_connect_2(emulator, capsys, monkeypatch
     emulator.set_faults(error=302)  # every ERR? answers 302, from the handshake on
     assert main(["--port", str(emulator.address[1])]) == 2
     assert "cannot configure the controller" in capsys.readouterr().err
+
+
+def test_analog_control_sets_the_control_source(emulator, capsys):
+    port = str(emulator.address[1])
+    assert main(["--port", port, "--analog-control", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "axis 1: control source analog input 2 (SPA? 0x06000500 = 2; power-on value " \
+           "SEP? = 0); servo off" in out
+    device = emulator.controller
+    assert device.analog_control == 2 and device.servo is False
+    assert device.command_level == 0   # put back after the SPA
+    assert emulator.voltage_log() == []  # no voltage sent
+    assert main(["--port", port, "--analog-control", "3"]) == 1  # no such analog input
+    assert "controller error 17: Parameter out of range" in capsys.readouterr().err
+    assert device.analog_control == 2 and device.command_level == 0
+    assert main(["--port", port, "--analog-control", "0"]) == 0
+    assert "control source none (SVA)" in capsys.readouterr().out
+    assert device.analog_control == 0
+    with pytest.raises(SystemExit) as exited:
+        main(["--port", port, "--analog-control", "2", "--step-v", "1"])
+    assert exited.value.code == 2
