@@ -89,7 +89,7 @@ class GcsEmulator:
     this CSV file (t_s, axis, voltage_v, accepted). ``schedule``: faults to switch on
     and off at times counted from the first GCS connection. ``serial``: the serial
     number in ``*IDN?``. ``sched_fifo_priority`` (1..99, 0: off): every connection's
-    thread runs SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE), so the
+    thread and the integration thread run SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE), so the
     emulator answers like a controller with a processor of its own instead of
     waiting for a busy machine's scheduler; the outcome is in :meth:`status`
     (``sched_fifo``). Use as a context manager or call :meth:`start` and
@@ -287,17 +287,20 @@ class GcsEmulator:
             _shutdown(sock)
         return not refuse
 
-    def _prioritize(self) -> None:
-        """The calling connection thread under SCHED_FIFO, if asked for."""
+    def _prioritize(self, report: bool = True) -> None:
+        """The calling thread (a connection's; the integration's) under SCHED_FIFO, if
+        asked for; ``report``: the outcome in :attr:`sched_fifo`."""
         priority = self.sched_fifo_priority
         if not priority:
             return
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         except (AttributeError, OSError) as error:
-            self.sched_fifo = f"refused: {error}"
+            outcome = f"refused: {error}"
         else:
-            self.sched_fifo = f"applied: priority {priority}"
+            outcome = f"applied: priority {priority}"
+        if report:
+            self.sched_fifo = outcome
 
     def _unregister(self, sock: socket.socket) -> None:
         with self._lock:
@@ -332,6 +335,9 @@ class GcsEmulator:
 
     # threads
     def _tick(self) -> None:
+        # under SCHED_FIFO too when asked: a connection thread that waited for the GIL
+        # held by this one, preempted by the machine's load, would answer late
+        self._prioritize(report=False)
         while not self._stop.wait(TICK_S):
             self.controller.sync()
             with self._lock:
