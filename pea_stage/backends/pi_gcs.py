@@ -28,11 +28,11 @@ Life cycle (:mod:`.base`):
   packet, pipython's ``embederr``; every read carries its ``ERR?``). In an active
   loop ``ERR?`` rides with every ``error_check_periods``-th position query (default
   1: every one), and with a voltage write after that many writes went unchecked with
-  no position query (a ramp without reads: within N + 1 writes). The controller's error register keeps
-  the first error until ``ERR?`` reads it, so a device error set by any command (a
+  no position query (a ramp without reads: within N + 1 writes). The controller holds
+  an error code until ``ERR?`` reads it, so a device error set by any command (a
   refused ``SVA``, or the controller's own) is raised as a DeviceFault by the first
   check after it: within ``error_check_periods`` periods of a loop that reads once a
-  period (1 ms at 1 kHz with the default).
+  period (1 ms at 1 kHz with the default). See docs/hardware.md.
 * faults: every query has a time-out (``timeout_s``). A GCS error code > 0 becomes
   a :class:`DeviceFault` with the code and pipython's text for it (pipython's table,
   :func:`gcs_error_text`); the link stays usable (the ``ERR?`` that reported it also
