@@ -20,7 +20,7 @@ import pytest
 
 from pea_stage.backends.gcs_emulator import GcsEmulator, voltage_violations
 from pea_stage.backends.loop import HardwareLoop, LoopConfig
-from pea_stage.backends.pi_gcs import PiGcsBackend, PiGcsOptions
+from pea_stage.backends.pi_gcs import DeviceFault, PiGcsBackend, PiGcsOptions
 from pea_stage.backends.safety_config import SafetyConfig, State
 
 RATE = 500.0
@@ -144,8 +144,8 @@ class CountingGateway:
         return getattr(self._gateway, name)
 
 
-def counted(rig: Rig) -> CountingGateway:
-    link = rig.backend._link
+def counted(backend: PiGcsBackend) -> CountingGateway:
+    link = backend._link
     link.gateway = link.messages._interface = CountingGateway(link.gateway)
     return link.gateway
 
@@ -158,7 +158,7 @@ def test_one_round_trip_per_period(every):
         try:
             rig.start()
             rig.run_until(lambda: rig.measured > 20, "start-up")
-            gateway = counted(rig)
+            gateway = counted(rig.backend)
             periods = []
             for _ in range(200):
                 before = len(gateway.sent)
@@ -203,3 +203,32 @@ def test_a_device_error_is_reported_within_error_check_periods(every, how):
                           "the recovery")
         finally:
             rig.close()
+
+
+@pytest.mark.parametrize("every", [1, 3])
+def test_voltages_wait_for_err_only_in_a_ramp_without_reads(every):
+    with GcsEmulator("nominal", port=0, rate_hz=2000, limits=LIMITS) as emulator:
+        host, port = emulator.address
+        backend = PiGcsBackend(host=host, port=port, timeout_s=2.0, stall_timeout_s=None,
+                               error_check_periods=every)
+        try:
+            backend.configure()
+            backend.activate()
+            gateway = counted(backend)
+            for _ in range(3 * every):  # periods: a read, the command's and the ramp's voltage
+                backend.read()
+                backend.write(1.0)
+                backend.write(1.1)
+            assert [t for t in gateway.sent if t.startswith("SVA")] == \
+                ["SVA 1 1\n", "SVA 1 1.1\n"] * 3 * every   # none with an ERR?
+            emulator.inject_error(555)  # then a ramp with no reads: the writes check it
+            for n in range(1, every + 3):
+                try:
+                    backend.write(1.0 + n / 100)
+                except DeviceFault as fault:
+                    assert "controller error 555" in str(fault)
+                    break
+            else:
+                raise AssertionError(f"no DeviceFault within {every + 2} writes")
+        finally:
+            backend.shutdown()

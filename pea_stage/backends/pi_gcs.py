@@ -27,8 +27,10 @@ Life cycle (:mod:`.base`):
 * error checks: outside an active loop every command is checked (``ERR?`` in the same
   packet, pipython's ``embederr``; every read carries its ``ERR?``). In an active
   loop ``ERR?`` rides with every ``error_check_periods``-th position query (default
-  1: every one), and with a voltage write after that many writes went unchecked with
-  no position query (a ramp without reads: within N + 1 writes). The controller holds
+  1: every one). A voltage write waits for its own ``ERR?`` only in a ramp without
+  reads: when two writes already went out since the last position query and N since
+  the last check (so within N + 2 writes; a period of the loop sends at most two, the
+  command's and the ramp's, and neither waits). The controller holds
   an error code until ``ERR?`` reads it, so a device error set by any command (a
   refused ``SVA``, or the controller's own) is raised as a DeviceFault by the first
   check after it: within ``error_check_periods`` periods of a loop that reads once a
@@ -139,6 +141,7 @@ class PiGcsBackend:
         self._closed = False
         self._reads_unchecked = 0   # position queries since the last ERR? (active loop)
         self._writes_unchecked = 0  # voltages sent since the last ERR? (active loop)
+        self._writes_since_read = 0  # voltages sent since the last position query
         self.error_checks = 0       # ERR? sent with a position query or a voltage
         self.emergency_voltage: float | None = None  # the last emergency_write (unconfirmed)
         self.output_voltage: float | None = None     # VOL? at the last activate_from_present
@@ -266,6 +269,7 @@ class PiGcsBackend:
         link = self._ready()
         o = self.options
         check = not self.active or self._reads_unchecked + 1 >= o.error_check_periods
+        self._writes_since_read = 0
         item = o.channel if o.sensor_query == "TSP?" else o.axis
         try:
             value = self._call(o.sensor_query, self._query_position, link, item, check)
@@ -314,9 +318,11 @@ class PiGcsBackend:
         if not info.u_min <= u <= info.u_max:
             raise BackendFault(f"pi_gcs: refused u = {u} V: outside the controller's limits "
                                f"[{info.u_min}, {info.u_max}] V; nothing sent")
-        # unchecked unless this many voltages went out with no position query since the
-        # last ERR? (a ramp without reads); otherwise the next query's ERR? covers it
-        check = self._writes_unchecked >= self.options.error_check_periods
+        # unchecked, the next position query's ERR? covers it; checked in a ramp without
+        # position queries (see the module's text)
+        check = self._writes_since_read >= 2 and \
+            self._writes_unchecked >= self.options.error_check_periods
+        self._writes_since_read += 1
         self._send_voltage(float(u), check=check)
 
     def advance(self, dt: float) -> None:
