@@ -414,9 +414,14 @@ def test_analog_control_parameter_through_pipython(emulator):
     from pipython.pidevice.gcsmessages import GCSMessages
     from pipython.pidevice.interfaces.pisocket import PISocket
 
+    from pea_stage.backends.pi_gcs_transport import socket_class
+
     source = 0x06000500
     host, port = emulator.address
-    gateway = PISocket(host=host, port=port)
+    # pipython's PISocket, kept out of its class-wide connection callbacks (the one
+    # another test left there would be called on this connection)
+    gateway = socket_class(PISocket, GCSError, "cp1252")(host, port, connect_timeout=2.0,
+                                                        wait=True)
     try:
         gcs = GCSCommands(GCSMessages(gateway))
         assert gcs.qSPA("1", source) == {"1": {source: 0}}

@@ -130,6 +130,7 @@ class GcsSession:
         self._idn = self.IDN.format(serial=serial, version=version)
         self._sleep = sleep
         self._buffer = ""
+        self._pending: list[bytes] | None = None   # replies of the arrival being read
         self._rng = rng or random.Random(0)
         self.commands = 0
         self._outbox: list[tuple[float, bytes]] = []  # delayed replies, in order
@@ -151,8 +152,19 @@ class GcsSession:
         }
 
     def feed(self, data: bytes) -> None:
-        """Interpret every complete command in ``data`` (plus what was buffered)."""
+        """Interpret every complete command in ``data`` (plus what was buffered); the
+        replies to the commands of one arrival leave together, in one send, as a
+        controller's network stack would coalesce them."""
         self._buffer += data.decode("cp1252", errors="replace")
+        self._pending = []
+        try:
+            self._interpret()
+        finally:
+            pending, self._pending = self._pending, None
+            if pending:
+                self._send(b"".join(pending))
+
+    def _interpret(self) -> None:
         while self._buffer:
             first = self._buffer[0]
             if first not in "\n\r" and ord(first) < 32:  # a control character: a command
@@ -193,8 +205,14 @@ class GcsSession:
         data = text.encode("cp1252", errors="replace")
         with self._outbox_ready:
             if not faults.delay_ms and not self._outbox:
-                self._send(data)
+                if self._pending is not None:
+                    self._pending.append(data)
+                else:
+                    self._send(data)
                 return
+            if self._pending:  # those before it go first
+                self._send(b"".join(self._pending))
+                self._pending.clear()
             # late: the courier thread sends it when due (after those queued before it)
             self._outbox.append((time.monotonic() + faults.delay_ms / 1000.0, data))
             self._outbox_ready.notify()

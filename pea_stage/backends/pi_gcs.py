@@ -133,7 +133,7 @@ class PiGcsBackend:
         self.active = False
         self.identity = ""           # the controller's *IDN? answer, read at configure
         self.reconnects = 0
-        self.last_voltage: float | None = None   # the last voltage the controller took
+        self.last_voltage: float | None = None   # the last voltage sent (SVA)
         self._link: Link | None = None
         self._broken: ConnectionFault | None = None   # set: the link must be rebuilt
         self._stall = _Stall()
