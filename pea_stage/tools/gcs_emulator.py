@@ -8,9 +8,10 @@ hardware.
 
 Serves one axis ("1", sensor and piezo channel 1) over the stage preset ``--stage``
 integrated in real time at ``--rate-hz``; bound to 127.0.0.1 (loopback only) unless
-``--bind ADDRESS`` says otherwise (``--host``: the same option). Prints one line when it listens (the ports, useful with ``--port 0``), and
-a summary when it stops; SIGINT and SIGTERM stop it with exit status 0. Exit status 2:
-bad arguments, an unknown stage preset, or a port it cannot listen on.
+``--bind ADDRESS`` says otherwise (``--host``: the same option). Prints one line when
+it listens (the ports, useful with ``--port 0``), and a summary when it stops; SIGINT
+and SIGTERM stop it with exit status 0. Exit status 2: bad arguments, an unknown stage
+preset, or a port it cannot listen on.
 
 Faults: ``--delay-ms``, ``--garbage``, ``--stall``, ``--error`` are on from the start;
 ``--fault`` schedules one, its times in s after the first client connected
@@ -21,8 +22,8 @@ send lines such as ``fault delay_ms=200``, ``fault drop``, ``error_once 302``,
 ``clear``, ``status``, ``voltages 0 100`` (one reply line each; see
 :meth:`pea_stage.backends.gcs_emulator.GcsEmulator.admin`).
 ``--log-csv`` writes every voltage received (t_s, axis, voltage_v, accepted).
-``--sched-fifo`` runs every connection's thread SCHED_FIFO at that priority (needs
-CAP_SYS_NICE), so a loaded machine delays its replies less.
+``--sched-fifo`` runs every connection's thread and the integration thread SCHED_FIFO
+at that priority (needs CAP_SYS_NICE), so a loaded machine delays its replies less.
 """
 
 from __future__ import annotations
@@ -69,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="KIND[=VALUE]@START[+DURATION], s after the first connection")
     parser.add_argument("--sched-fifo", type=int, default=0, metavar="PRIORITY",
-                        help="connection threads under SCHED_FIFO at this priority (0: off)")
+                        help="the emulator's threads under SCHED_FIFO at this priority "
+                             "(0: off)")
     return parser
 
 

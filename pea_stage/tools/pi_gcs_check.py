@@ -14,7 +14,8 @@ returns to the safe voltage. With ``--analog-control CHANNEL`` it instead makes 
 controller's analog input ``CHANNEL`` the axis's control source (E-727 parameter
 0x06000500, in volatile memory; 0: none, back to GCS voltages), with the servo off,
 and prints what the controller reads back (SPA?, the power-on value SEP?, SVO?); see
-docs/hardware.md. Without either nothing is written to the controller. Exit status 0: done; 1: the controller reported a fault; 2: it cannot
+docs/hardware.md. Without either nothing is written to the controller. Exit status 0:
+done; 1: the controller reported a fault (or read back something else); 2: it cannot
 be reached or configured, pipython is missing, or an argument is invalid.
 """
 
@@ -65,7 +66,8 @@ def main(argv=None) -> int:
                         help="make analog input CHANNEL the axis's control source, servo "
                              "off (0: none); not with --step-v")
     args = parser.parse_args(argv)
-    if args.analog_control is not None and (args.step_v is not None or args.analog_control < 0):
+    if args.analog_control is not None and (args.step_v is not None
+                                            or args.analog_control < 0):
         parser.error("--analog-control takes a channel >= 0 and goes without --step-v")
     try:
         options = PiGcsOptions(host=args.host, port=args.port, serial_port=args.serial_port,
