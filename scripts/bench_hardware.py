@@ -15,9 +15,9 @@ same invocation, then the rates of --scan without them; "holds" means the plant'
 rate is within 2 % of the stated one and its p99 jitter below one period.
 
 The emulator stands in for the controller, which answers from a processor of its
-own: its connection threads run SCHED_FIFO at --emulator-fifo (default 60; 0: off),
-so on a loaded machine the replies are not held up by the scheduler (what it got is
-printed per run). The pi_gcs path costs one GCS round trip per period: the position
+own: its threads run SCHED_FIFO at --emulator-fifo (default 60; 0: off) on CPU 0,
+the one the plant's rt options leave free (it is pinned to CPU 1), so on a loaded
+machine the replies are not held up by the scheduler (what it got is printed per run). The pi_gcs path costs one GCS round trip per period: the position
 query with its ERR? (pi_gcs.error_check_periods, default 1); voltages go out without
 waiting.
 
@@ -118,7 +118,9 @@ def run_once(rate_hz: float, duration: float, out: Path, *, rt: bool = False,
     out.mkdir(parents=True, exist_ok=True)
     bag = out / "bag"
     with GcsEmulator("realistic", port=0, rate_hz=10_000.0, servo_on=True,
-                     limits=LIMITS, sched_fifo_priority=emulator_fifo) as emulator:
+                     limits=LIMITS, sched_fifo_priority=emulator_fifo,
+                     cpu_affinity=(0,) if emulator_fifo and (os.cpu_count() or 1) > 1
+                     else ()) as emulator:
         params = out / "params.yaml"
         params.write_text(preset(rate_hz, emulator.address[1], duration, rt, slew))
         env = dict(os.environ, PYTHON=sys.executable, PEA_STAGE_PROGRESS="off")

@@ -467,3 +467,9 @@ def test_sched_fifo_is_validated_and_reported():
         wire.close()
         assert emu.status()["sched_fifo"] in ("applied: priority 10",) or \
             emu.status()["sched_fifo"].startswith("refused:")
+    cpu = min(os.sched_getaffinity(0))
+    with GcsEmulator("nominal", port=0, rate_hz=1000, cpu_affinity=(cpu,)) as emu:
+        wire = Wire(emu.address)
+        assert wire.error() == 0
+        wire.close()
+        assert emu.status()["sched_fifo"] == f"off, CPU {cpu}"

@@ -92,7 +92,8 @@ class GcsEmulator:
     thread and the integration thread run SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE), so the
     emulator answers like a controller with a processor of its own instead of
     waiting for a busy machine's scheduler; the outcome is in :meth:`status`
-    (``sched_fifo``). Use as a context manager or call :meth:`start` and
+    (``sched_fifo``). ``cpu_affinity``: those threads on these CPUs only (empty: any),
+    e.g. away from the CPU a real-time client is pinned to. Use as a context manager or call :meth:`start` and
     :meth:`close`; :meth:`open_pty` serves the device on a pseudo-terminal too.
     """
 
@@ -103,7 +104,7 @@ class GcsEmulator:
                  faults: Faults | None = None, schedule: tuple[ScheduledFault, ...] = (),
                  csv_path=None, admin_port: int | None = None, serial: str = "0",
                  substeps: int = 1, log_capacity: int = 2_000_000,
-                 sched_fifo_priority: int = 0) -> None:
+                 sched_fifo_priority: int = 0, cpu_affinity: tuple[int, ...] = ()) -> None:
         from .. import __version__
 
         self.controller = EmulatedController(stage, rate_hz=rate_hz, substeps=substeps,
@@ -139,6 +140,7 @@ class GcsEmulator:
             raise ParameterError("sched_fifo_priority", sched_fifo_priority,
                                  "an integer priority in 1..99 (0: off)")
         self.sched_fifo_priority = sched_fifo_priority
+        self.cpu_affinity = tuple(cpu_affinity)
         self.sched_fifo = "off" if not sched_fifo_priority else "not yet (no connection)"
 
     # life cycle
@@ -290,15 +292,19 @@ class GcsEmulator:
     def _prioritize(self, report: bool = True) -> None:
         """The calling thread (a connection's; the integration's) under SCHED_FIFO, if
         asked for; ``report``: the outcome in :attr:`sched_fifo`."""
-        priority = self.sched_fifo_priority
-        if not priority:
+        priority, cpus = self.sched_fifo_priority, self.cpu_affinity
+        if not priority and not cpus:
             return
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            if cpus:
+                os.sched_setaffinity(0, set(cpus))
+            if priority:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         except (AttributeError, OSError) as error:
             outcome = f"refused: {error}"
         else:
-            outcome = f"applied: priority {priority}"
+            outcome = (f"applied: priority {priority}" if priority else "off") + \
+                (f", CPU {','.join(map(str, cpus))}" if cpus else "")
         if report:
             self.sched_fifo = outcome
 
