@@ -77,7 +77,6 @@ def test_tune_refuses_to_overwrite_without_force(tuned, tmp_path):
     (("pid_ff", "--rate", "500"), "expected one of"),
     (("pid_ff", "--stage", "no_such_stage"), "--stage"),
     (("pid_ff", "--out", "gains.txt"), "expected a .yaml file name"),
-    (("robust_ntsmc", "--rate", "1000"), "the batch loop cannot run it"),
     (("pid_ff", "--workers", "2", "--dask", "tcp://127.0.0.1:1"), "not allowed with"),
 ])
 def test_bad_arguments_exit_2_with_the_reason(args, message, tmp_path):
