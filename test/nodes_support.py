@@ -52,6 +52,16 @@ SCRIPT_HANG_S = 3600  # a script still running after this long is hung, however 
 COMPLEX_INITIAL = ("plant:initial_position_um:=5.0", "plant:initial_velocity_um_s:=-2.0")
 
 
+def script_module(name: str):
+    """scripts/<name>.py imported as a module (the benchmark scripts the tests reuse)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def relative(a, b):
     return abs(a - b) / max(abs(b), 1e-300)
 

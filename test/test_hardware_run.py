@@ -7,25 +7,20 @@ limits and the slew limit. No wall-clock speed is asserted."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from nodes_support import ROOT
+from nodes_support import ROOT, script_module
 from pea_stage.recording.reader import open_bag
 
 RATE_HZ = 500.0
 
 
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_hardware",
-                                                  ROOT / "scripts" / "bench_hardware.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script_module("bench_hardware")
 
 
 @pytest.fixture(scope="module")

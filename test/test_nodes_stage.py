@@ -6,7 +6,6 @@ No wall-clock speed is asserted (scripts/bench_fastloop.py measures it)."""
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import signal
 import subprocess
@@ -14,10 +13,9 @@ import sys
 import time
 
 import numpy as np
-import pytest
 import yaml
 
-from nodes_support import ROOT, Listener, start_node, stop, wait_for_line
+from nodes_support import ROOT, Listener, script_module, start_node, stop, wait_for_line
 from pea_stage.backends.fastloop import F_U, FastLoop, SafetyLimits
 from pea_stage.core.model import StageModel
 from pea_stage.core.laws import build_law
@@ -32,11 +30,7 @@ DURATION = 3.0
 
 
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_fastloop",
-                                                  ROOT / "scripts" / "bench_fastloop.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script_module("bench_fastloop")
 
 
 def params_file(path, duration, **changes):

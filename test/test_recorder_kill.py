@@ -11,20 +11,15 @@ behind the stream by more than that (measured beside a CPU hog at nice 0: up to
 0.55 s lost in 3 of 20 kills; scripts/bench_recorder_kill.py --recorder-nice).
 """
 
-import importlib.util
 
 import nodes_support  # noqa: F401 - this process's own ROS domain, localhost discovery
-from nodes_support import ROOT
+from nodes_support import script_module
 
 LOST_AT_MOST_S = 0.15
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "bench_recorder_kill", ROOT / "scripts" / "bench_recorder_kill.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script_module("bench_recorder_kill")
 
 
 def test_a_recorder_killed_with_sigkill_loses_at_most_0_15_s_and_its_bag_reads(tmp_path):
