@@ -25,16 +25,12 @@ Life cycle (:mod:`.base`):
   round trip, the position query's; a value outside the device's limits, or not
   finite, is refused without sending anything.
 * error checks: outside an active loop every command is checked (``ERR?`` in the same
-  packet, pipython's ``embederr``; every read carries its ``ERR?``). In an active
-  loop ``ERR?`` rides with every ``error_check_periods``-th position query (default
-  1: every one). A voltage write waits for its own ``ERR?`` only in a ramp without
-  reads: when two writes already went out since the last position query and N since
-  the last check (so within N + 2 writes; a period of the loop sends at most two, the
-  command's and the ramp's, and neither waits). The controller holds
-  an error code until ``ERR?`` reads it, so a device error set by any command (a
-  refused ``SVA``, or the controller's own) is raised as a DeviceFault by the first
-  check after it: within ``error_check_periods`` periods of a loop that reads once a
-  period (1 ms at 1 kHz with the default). See docs/hardware.md.
+  packet, pipython's ``embederr``). In an active loop ``ERR?`` rides with every
+  ``error_check_periods``-th position query (default 1), and a voltage write waits for
+  its own ``ERR?`` only in a ramp without reads (two writes since the last query and N
+  since the last check). The controller holds an error code until ``ERR?`` reads it,
+  so a device error set by any command is raised as a DeviceFault within
+  ``error_check_periods`` periods of a loop that reads once a period (docs/hardware.md).
 * faults: every query has a time-out (``timeout_s``). A GCS error code > 0 becomes
   a :class:`DeviceFault` with the code and pipython's text for it (pipython's table,
   :func:`gcs_error_text`); the link stays usable (the ``ERR?`` that reported it also
@@ -75,18 +71,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import fields
 
 from . import pi_gcs_transport as transport
 from .base import BackendInfo, Measurement
 from .errors import BackendError, BackendFault, BackendUnavailable
 from .pi_gcs_analog import AnalogControl, set_analog_control
 from .pi_gcs_options import PiGcsOptions
+from .pi_gcs_stall import SensorStalled, StallWatch
 from .pi_gcs_transport import ConnectionFault, DeviceFault, Link
-
-
-class SensorStalled(BackendFault):
-    """The position has not changed for longer than the stall time-out."""
 
 
 _PIPYTHON: tuple | None = None   # pipython's classes, once loaded
@@ -105,13 +98,6 @@ def gcs_error_text(code: int) -> str:
     """pipython's text for a GCS error code (its own table), e.g. 302 → 'Voltage out of
     limits'; 'unknown error' for a code it does not know."""
     return transport.error_text(_import_pipython()[1], code)
-
-
-@dataclass
-class _Stall:
-    value: float = math.nan
-    since: float = math.nan
-    reads: int = 0
 
 
 class PiGcsBackend:
@@ -136,7 +122,8 @@ class PiGcsBackend:
         self.last_voltage: float | None = None   # the last voltage sent (SVA)
         self._link: Link | None = None
         self._broken: ConnectionFault | None = None   # set: the link must be rebuilt
-        self._stall = _Stall()
+        self._stall = StallWatch(options.stall_timeout_s, options.stall_reads,
+                                 options.sensor_query)
         self._safe_pending = False   # a fault stopped an active loop: safe voltage owed
         self._closed = False
         self._reads_unchecked = 0   # position queries since the last ERR? (active loop)
@@ -202,7 +189,7 @@ class PiGcsBackend:
         self._servo_off()
         self._send_voltage(self.options.safe_voltage_v)
         self._safe_pending = False
-        self._stall = _Stall()
+        self._stall.reset()
         self.active = True
 
     def activate_from_present(self) -> float:
@@ -222,13 +209,13 @@ class PiGcsBackend:
                                       o.channel)[o.channel])
         except (KeyError, TypeError, ValueError):
             raise self._broke(ConnectionFault(
-                f"pi_gcs: SVA?/VOL? answered no voltage")) from None
+                "pi_gcs: SVA?/VOL? answered no voltage")) from None
         if not math.isfinite(present):
             raise self._broke(ConnectionFault(
                 f"pi_gcs: SVA? {o.axis} answered {present!r}: expected a finite voltage"))
         self.output_voltage = output
         self._safe_pending = False
-        self._stall = _Stall()
+        self._stall.reset()
         self.last_voltage = present
         self.active = True
         return present
@@ -282,8 +269,11 @@ class PiGcsBackend:
             raise self._broke(ConnectionFault(
                 f"pi_gcs: {o.sensor_query} answered {value!r}: expected a finite position"))
         position = float(value)
-        self._check_stall(position, stamp)
+        self._stall.check(position, stamp)
         return Measurement(position, math.nan, stamp)
+
+    def _position(self) -> float:
+        return self.read().position
 
     def _query_position(self, link: Link, item, check: bool):
         """The position query (and ERR? if ``check``) in one write, the replies read
@@ -300,7 +290,7 @@ class PiGcsBackend:
                 raise GCSError(code)
         else:
             self._reads_unchecked += 1
-        return _getdict_oneitem()(replies[0], item, valueconv=(float,),
+        return transport.getdict_oneitem()(replies[0], item, valueconv=(float,),
                                   itemconv=int if o.sensor_query == "TSP?" else None)[item]
 
     def _checked(self) -> None:
@@ -351,7 +341,7 @@ class PiGcsBackend:
             return False
         if self._broken is None and self._link is not None:
             if isinstance(fault, SensorStalled):
-                moved = self._sensor_moves()
+                moved = self._stall.moves(self._position)
                 if self._broken is None:
                     settled = self._settle()
                     if not moved:
@@ -382,7 +372,7 @@ class PiGcsBackend:
             if not (self._clear_device_errors() and self._settle()):
                 cause = self._broken or cause
                 continue
-            if isinstance(fault, SensorStalled) and not self._sensor_moves():
+            if isinstance(fault, SensorStalled) and not self._stall.moves(self._position):
                 if self._broken is None:
                     return False
                 continue
@@ -499,48 +489,6 @@ class PiGcsBackend:
             except BackendFault:
                 return False
         return False
-
-    def _check_stall(self, position: float, stamp: float) -> None:
-        limit = self.options.stall_timeout_s
-        if limit is None:
-            return
-        stall = self._stall
-        if position != stall.value:
-            stall.value, stall.since, stall.reads = position, stamp, 1
-            return
-        stall.reads += 1
-        if stall.reads >= self.options.stall_reads and stamp - stall.since > limit:
-            raise SensorStalled(
-                f"pi_gcs: sensor stalled: {self.options.sensor_query} answered {position} µm "
-                f"{stall.reads} times over {stamp - stall.since:.3f} s (stall_timeout_s = "
-                f"{limit} s)")
-
-    def _sensor_moves(self) -> bool:
-        """Read the position until it changes, for up to 2 × stall_timeout_s."""
-        self._stall = _Stall()
-        deadline = time.monotonic() + 2.0 * (self.options.stall_timeout_s or 0.0)
-        first = None
-        while True:
-            try:
-                value = self.read().position
-            except BackendFault:
-                self._stall = _Stall()
-                return False
-            if first is None:
-                first = value
-            elif value != first:
-                self._stall = _Stall()
-                return True
-            if time.monotonic() > deadline:
-                self._stall = _Stall()
-                return False
-            time.sleep(0.001)
-
-
-def _getdict_oneitem():
-    """pipython's parser of an ``item=value`` reply (its qTSP and qPOS use it)."""
-    from pipython.pidevice.common.gcscommands_helpers import getdict_oneitem
-    return getdict_oneitem
 
 
 def create(**parameters) -> PiGcsBackend:

@@ -52,6 +52,12 @@ def import_pipython() -> tuple:
     return (GCSCommands, GCSError, GCSMessages, PIGateway, PISocket, PI_CONTROLLER_CODEPAGE)
 
 
+def getdict_oneitem():
+    """pipython's parser of an ``item=value`` reply (its qTSP and qPOS use it)."""
+    from pipython.pidevice.common.gcscommands_helpers import getdict_oneitem
+    return getdict_oneitem
+
+
 def error_text(GCSError, code: int) -> str:
     """pipython's text for a GCS error code (its own table), 'unknown error' for a code
     it does not know."""
