@@ -35,7 +35,7 @@ $(STAMP): $(DEPS) setup.py setup.cfg package.xml $(SOURCES)
 run: $(STAMP)
 	$(BIN)/simulate --preset thesis --out-dir runs/offline
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh -o runs/reproduce
-	$(BIN)/benchmark --quick --workers 2 --out-dir runs/benchmark-quick --force
+	$(BIN)/benchmark suite --quick --workers 2 --out-dir runs/benchmark-quick --force
 	$(BIN)/python scripts/bench_fastloop.py --duration 3 --out runs/fastloop.json
 
 # The fast loop for 10 s, quiet, then beside a CPU hog (figures in runs/).
@@ -56,7 +56,7 @@ bench: $(STAMP)
 # The whole benchmark suite (every law × stage × reference × rate), regenerating
 # docs/benchmark (report.md, results.json, plots).
 bench-suite: $(STAMP)
-	$(BIN)/benchmark --out-dir docs/benchmark --workers 2 --force
+	$(BIN)/benchmark suite --out-dir docs/benchmark --workers 2 --force
 
 bench-ros: $(STAMP)
 	$(BIN)/python scripts/bench_ros.py

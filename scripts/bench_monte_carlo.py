@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Wall time of ``benchmark --monte-carlo N`` on 2 local processes and on a 2-worker
+"""Wall time of ``benchmark monte-carlo N`` on 2 local processes and on a 2-worker
 Dask LocalCluster, and whether both give the same results.
 
     python scripts/bench_monte_carlo.py [--plants 200] [--stage realistic] [--seed 1]
         [--chunk 25] [--complex-duration S] [--out-dir runs/monte_carlo]
 
-Runs ``benchmark --monte-carlo N --stage S --workers 2`` into OUT/local, then starts
+Runs ``benchmark monte-carlo N --stage S --workers 2`` into OUT/local, then starts
 ``distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1)`` (its
 start-up is timed apart) and runs the same with ``--dask <its address>`` into OUT/dask;
 prints both wall times (as the command measured them: from the first chunk submitted
@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pea_stage.tools import benchmark as tool  # noqa: E402
+from pea_stage.tools import law_presets  # noqa: E402
 
 
 def _results(path: Path) -> tuple[dict, dict]:
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
         from distributed import LocalCluster
     except ImportError:
         p.error("needs distributed: expected it importable, found it missing")
-    common = ["--monte-carlo", str(args.plants), "--stage", args.stage, "--seed", str(args.seed),
+    common = ["monte-carlo", str(args.plants), "--stage", args.stage, "--seed", str(args.seed),
               "--force"]
     if args.chunk:
         common += ["--chunk", str(args.chunk)]
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
     for name in ("baselines", "robust"):
         if (ROOT / "config" / name).is_dir():
             shutil.copytree(ROOT / "config" / name, snapshot / name)
-    tool._search_dirs = lambda: [snapshot]  # the law presets only; stages come from config
+    law_presets._search_dirs = lambda: [snapshot]  # the law presets only; stages come from config
     try:
         local_dir, dask_dir = args.out_dir / "local", args.out_dir / "dask"
         if tool.main([*common, "--workers", "2", "--out-dir", str(local_dir)]) != 0:

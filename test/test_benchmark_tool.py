@@ -1,6 +1,7 @@
 """The benchmark console script (pea_stage.tools.benchmark) on a tiny grid: results.json
 and report.md written, the header, refusal to overwrite without --force, bad arguments
-(exit 2 with a message), the same numbers with one or two worker processes, plots."""
+(exit 2 with a message), the same numbers with one or two worker processes, plots; the
+subcommands (suite by default)."""
 
 import json
 import math
@@ -10,6 +11,7 @@ import pytest
 from pea_stage.analysis import benchmark as bm
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ
 from pea_stage.tools import benchmark as tool
+from pea_stage.tools import law_presets
 
 TINY = ["--laws", "robust_ntsmc", "pid_ff", "--stages", "realistic", "--references", "complex",
         "step_10um", "--rates", "1000", "--complex-duration", "1.5", "--step-duration", "0.3"]
@@ -107,41 +109,64 @@ def test_plots_are_written_and_linked(tmp_path):
 
 
 def test_quick_selection_is_realistic_two_corners_three_references_10_khz():
-    cases, configs, settings = tool._selection(tool.parser().parse_args(["--quick"]), tool.parser())
+    cases, configs, settings = tool._selection(*tool.parse(["--quick"]))
     assert set(configs) == {"realistic", "realistic_b0_minus10", "realistic_delay"}
     assert {c.reference for c in cases} == {"complex", "step_10um", "triangle_10hz"}
     assert {c.rate_hz for c in cases} == {10_000.0} and len(cases) == 4 * 3 * 3
     assert settings.complex_duration_s == 3.0
 
 
+def test_suite_is_the_subcommand_by_default_and_monte_carlo_n_its_old_option(capsys):
+    assert tool.with_subcommand(["--quick"]) == ["suite", "--quick"]
+    assert tool.with_subcommand([]) == ["suite"]
+    assert tool.with_subcommand(["suite", "--quick"]) == ["suite", "--quick"]
+    assert tool.with_subcommand(["--seed", "3", "--monte-carlo", "4", "--no-plots"]) == \
+        ["monte-carlo", "4", "--seed", "3", "--no-plots"]
+    assert tool.with_subcommand(["--monte-carlo=4"]) == ["monte-carlo", "4"]
+    bare, bare_parser = tool.parse(["--quick", "--seed", "3"])
+    explicit, explicit_parser = tool.parse(["suite", "--quick", "--seed", "3"])
+    def options(args):
+        return {k: v for k, v in vars(args).items() if k != "command_parser"}
+
+    assert options(bare) == options(explicit) and bare_parser.prog == "benchmark suite"
+    assert bare.run is tool.run_suite and bare.quick and bare.seed == 3
+    monte_carlo, mc_parser = tool.parse(["monte-carlo", "5", "--chunk", "2"])
+    assert (monte_carlo.plants, monte_carlo.chunk, monte_carlo.stage) == (5, 2, "realistic")
+    assert mc_parser.prog == "benchmark monte-carlo"
+    with pytest.raises(SystemExit) as stop:
+        tool.main(["--help"])
+    assert stop.value.code == 0
+    assert "Without a subcommand the arguments are those of ``suite``" in capsys.readouterr().out
+
+
 def test_law_presets_come_from_the_config_files():
-    spec = tool.law_spec("pid_ff", 10_000.0)
+    spec = law_presets.law_spec("pid_ff", 10_000.0)
     assert spec.source == "config/baselines/pid_ff_10000hz.yaml"
     assert spec.gains["ki"] > 0
-    published = tool.law_spec("ntsmc", 10_000.0)
+    published = law_presets.law_spec("ntsmc", 10_000.0)
     assert published.gains["alpha1"] == pytest.approx(7 / 6)
-    robust = tool.law_spec("robust_ntsmc", 1_000.0)
+    robust = law_presets.law_spec("robust_ntsmc", 1_000.0)
     assert robust.gains["discretisation"] == "quasi_static"
 
 
 def test_a_malformed_robust_preset_is_refused(tmp_path, monkeypatch):
     (tmp_path / "robust").mkdir()
     (tmp_path / "robust" / "robust_ntsmc_10000hz.yaml").write_text("law: robust_ntsmc\ngains: 3\n")
-    monkeypatch.setattr(tool, "_search_dirs", lambda: [tmp_path])
-    with pytest.raises(tool.BenchmarkError, match="expected a mapping with a 'gains' mapping"):
-        tool.law_spec("robust_ntsmc", 10_000.0)
+    monkeypatch.setattr(law_presets, "_search_dirs", lambda: [tmp_path])
+    with pytest.raises(law_presets.BenchmarkError, match="expected a mapping with a 'gains' mapping"):
+        law_presets.law_spec("robust_ntsmc", 10_000.0)
     (tmp_path / "robust" / "robust_ntsmc_10000hz.yaml").write_text(
         "law: robust_ntsmc\nrate_hz: 10000\ngains: {observer_bandwidth_hz: 400.0}\n")
-    spec = tool.law_spec("robust_ntsmc", 10_000.0)
+    spec = law_presets.law_spec("robust_ntsmc", 10_000.0)
     assert spec.source == "config/robust/robust_ntsmc_10000hz.yaml (over the built-in ROBUST_10KHZ)"
     assert spec.gains == {**ROBUST_10KHZ.as_dict(), "observer_bandwidth_hz": 400.0}
     (tmp_path / "robust" / "robust_ntsmc_1000hz.yaml").write_text(
         "law: robust_ntsmc\nrate_hz: 1000\ngains: {damping: 0.7}\n")
-    slow = tool.law_spec("robust_ntsmc", 1_000.0)  # the 1 kHz preset's other fields
+    slow = law_presets.law_spec("robust_ntsmc", 1_000.0)  # the 1 kHz preset's other fields
     assert slow.gains == {**ROBUST_1KHZ.as_dict(), "damping": 0.7}
     (tmp_path / "robust" / "robust_ntsmc_1000hz.yaml").write_text(
         "law: robust_ntsmc\nrate_hz: 10000\ngains: {damping: 0.7}\n")
-    with pytest.raises(tool.BenchmarkError, match="rate_hz: expected 1000, found 10000"):
-        tool.law_spec("robust_ntsmc", 1_000.0)
-    with pytest.raises(tool.BenchmarkError, match="no tuned preset for pid_ff at 10000 Hz"):
-        tool.law_spec("pid_ff", 10_000.0)
+    with pytest.raises(law_presets.BenchmarkError, match="rate_hz: expected 1000, found 10000"):
+        law_presets.law_spec("robust_ntsmc", 1_000.0)
+    with pytest.raises(law_presets.BenchmarkError, match="no tuned preset for pid_ff at 10000 Hz"):
+        law_presets.law_spec("pid_ff", 10_000.0)

@@ -1,4 +1,4 @@
-"""Monte Carlo robustness (pea_stage.analysis.monte_carlo, benchmark --monte-carlo): the
+"""Monte Carlo robustness (pea_stage.analysis.monte_carlo, benchmark monte-carlo): the
 draws (seeded, prefix-stable, within the ranges), the distributions on known rows, a
 chunk equal to the suite's single run, and the same results whatever runs the chunks
 (this process, local processes, a 2-worker distributed.LocalCluster), bad arguments."""
@@ -21,6 +21,8 @@ from pea_stage.analysis import monte_carlo as mc
 from pea_stage.core.errors import ParameterError
 from pea_stage.stages import load_stage
 from pea_stage.tools import benchmark as tool
+from pea_stage.tools import benchmark_monte_carlo as mc_tool
+from pea_stage.tools import law_presets
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = bm.Settings(complex_duration_s=1.2, step_duration_s=0.1)
@@ -35,13 +37,13 @@ def presets(tmp_path, monkeypatch):
     for name in ("baselines", "robust"):
         if (ROOT / "config" / name).is_dir():
             shutil.copytree(ROOT / "config" / name, config / name)
-    monkeypatch.setattr(tool, "_search_dirs", lambda: [config])
+    monkeypatch.setattr(law_presets, "_search_dirs", lambda: [config])
     return config
 
 
 @pytest.fixture
 def laws(presets):
-    return [tool.law_spec(law, 10_000.0) for law in bm.LAWS]
+    return [law_presets.law_spec(law, 10_000.0) for law in bm.LAWS]
 
 
 def _results(path: Path) -> dict:
@@ -207,14 +209,14 @@ def test_chunking_and_local_processes_do_not_change_the_results(laws):
 
 
 def test_the_batch_loop_refuses_what_it_cannot_run(presets):
-    mc.check_law(tool.law_spec("robust_ntsmc", 1_000.0))  # the quasi-static preset runs
+    mc.check_law(law_presets.law_spec("robust_ntsmc", 1_000.0))  # the quasi-static preset runs
     with pytest.raises(ParameterError, match="published ntsmc is state feedback"):
-        mc.check_law(tool.law_spec("ntsmc", 10_000.0))
+        mc.check_law(law_presets.law_spec("ntsmc", 10_000.0))
 
 
 def test_monte_carlo_covers_the_robust_law_at_1_khz(tmp_path, presets):
     out = tmp_path / "qs"
-    assert tool.main(["--monte-carlo", "2", "--stage", "realistic", *SHORT_ARGS, "--out-dir",
+    assert tool.main(["monte-carlo", "2", "--stage", "realistic", *SHORT_ARGS, "--out-dir",
                       str(out), "--seed", "3", "--no-plots", "--laws", "robust_ntsmc",
                       "--rates", "1000"]) == 0
     document = json.loads((out / "monte_carlo.json").read_text())
@@ -224,7 +226,7 @@ def test_monte_carlo_covers_the_robust_law_at_1_khz(tmp_path, presets):
 # -- the command -----------------------------------------------------------------------------
 
 def _mc(tmp_path, name, *extra, n=4):
-    return tool.main(["--monte-carlo", str(n), "--stage", "realistic", *SHORT_ARGS,
+    return tool.main(["monte-carlo", str(n), "--stage", "realistic", *SHORT_ARGS,
                       "--out-dir", str(tmp_path / name), *extra])
 
 
@@ -236,7 +238,7 @@ def test_the_command_writes_json_markdown_and_plots_reproducibly(tmp_path, prese
     assert header["plants"] == 4 and header["seed"] == 7 and header["stage"] == "realistic"
     assert header["laws"] == list(bm.LAWS) and header["rate_hz"] == 10_000.0
     assert header["executor"] == "one process" and header["wall_time_s"] >= 0
-    assert header["command"].startswith("benchmark --monte-carlo 4 --stage realistic")
+    assert header["command"].startswith("benchmark monte-carlo 4 --stage realistic")
     assert len(document["plants"]) == 4 and len(document["rows"]) == 4 * 4 * 2
     assert set(document["distributions"]) == set(bm.LAWS)
     assert document["distributions"]["robust_ntsmc"]["step_10um"]["settling_s"]["p50"] > 0
@@ -270,22 +272,25 @@ def test_an_existing_monte_carlo_json_needs_force(tmp_path, presets, capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--monte-carlo", "0"], "--monte-carlo: expected an integer >= 1, found '0'"),
-    (["--monte-carlo", "4", "--chunk", "0"], "--chunk: expected an integer >= 1"),
-    (["--monte-carlo", "4", "--stages", "realistic"], "expected --stage NAME"),
-    (["--monte-carlo", "4", "--stage", "no_such"], "--stage: unknown stage 'no_such'"),
-    (["--monte-carlo", "4", "--laws", "ntsmc"], "found ntsmc (the published law"),
-    (["--monte-carlo", "4", "--rates", "10000", "1000"], "expected one of 10000, 1000, found 2"),
-    (["--monte-carlo", "4", "--references", "ramp"], "--references: 'ramp': expected complex"),
-    (["--monte-carlo", "4", "--dask", "tcp://127.0.0.1:1", "--workers", "2"],
+    (["monte-carlo", "0"], "argument N: expected an integer >= 1, found '0'"),
+    (["--monte-carlo", "0"], "argument N: expected an integer >= 1, found '0'"),  # the old form
+    (["monte-carlo", "4", "--chunk", "0"], "--chunk: expected an integer >= 1"),
+    (["monte-carlo", "4", "--stages", "realistic"], "--stages: a Monte Carlo run draws its "
+                                                    "plants around one preset: expected --stage NAME"),
+    (["monte-carlo", "4", "--stage", "no_such"], "--stage: unknown stage 'no_such'"),
+    (["monte-carlo", "4", "--laws", "ntsmc"], "found ntsmc (the published law"),
+    (["monte-carlo", "4", "--rates", "10000", "1000"], "expected one of 10000, 1000, found 2"),
+    (["monte-carlo", "4", "--references", "ramp"], "--references: 'ramp': expected complex"),
+    (["monte-carlo", "4", "--dask", "tcp://127.0.0.1:1", "--workers", "2"],
      "expected one of --workers N or --dask ADDRESS"),
+    (["suite", "--chunk", "3"], "--chunk belongs to a Monte Carlo run"),
     (["--dask", "tcp://127.0.0.1:1"], "--dask belongs to a Monte Carlo run"),
     (["--stage", "realistic"], "--stage belongs to a Monte Carlo run"),
     (["--chunk", "3"], "--chunk belongs to a Monte Carlo run"),
 ])
 def test_bad_arguments_exit_2_with_a_message(tmp_path, presets, capsys, args, message):
     with pytest.raises(SystemExit) as stop:
-        tool.main(["--out-dir", str(tmp_path / "bad"), "--no-plots", *args])
+        tool.main([*args, "--out-dir", str(tmp_path / "bad"), "--no-plots"])
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
@@ -295,8 +300,8 @@ def test_dask_missing_or_unreachable_is_a_clear_error(tmp_path, presets, capsys,
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    with pytest.raises(tool.BenchmarkError, match=f"--dask tcp://127.0.0.1:{port}: cannot reach"):
-        tool.dask_client(f"tcp://127.0.0.1:{port}", timeout_s=1.0)
+    with pytest.raises(law_presets.BenchmarkError, match=f"--dask tcp://127.0.0.1:{port}: cannot reach"):
+        mc_tool.dask_client(f"tcp://127.0.0.1:{port}", timeout_s=1.0)
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
     with pytest.raises(SystemExit) as stop:
         _mc(tmp_path, "d", "--dask", f"tcp://127.0.0.1:{port}", "--no-plots")

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -40,31 +39,34 @@ from ..analysis import monte_carlo as mc
 from ..analysis.monte_carlo_report import distribution_table
 from ..core.errors import ParameterError
 from ..progress import Progress
-from ..stages import StageError, load_stage
-from .benchmark import (BenchmarkError, _positive_int, _rate, _seed, _versions,
-                        close_executor, law_spec, monte_carlo_executor)
+from .argtypes import (control_rate, non_negative_int, positive_int, refuse_overwrite,
+                       stage_config)
+from .benchmark_monte_carlo import close_executor, open_executor
+from .law_presets import BenchmarkError, law_spec
+from .provenance import command_line, versions
 from .controller_params import render_parameters
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="tune", description=__doc__.split("\n\n")[0])
     p.add_argument("law", choices=bm.LAWS, help="the law whose gains are searched")
-    p.add_argument("--rate", type=_rate, default=10_000.0, help="control rate, Hz")
+    p.add_argument("--rate", type=control_rate, default=10_000.0, help="control rate, Hz")
     p.add_argument("--stage", default="realistic", help="stage preset the plants are drawn around")
-    p.add_argument("--plants", type=_positive_int, default=32, help="plants of the tuning set")
-    p.add_argument("--plant-seed", type=_seed, default=1, help="seed of the tuning set's draws")
-    p.add_argument("--budget", type=_positive_int, default=60, help="trials (objective evaluations)")
-    p.add_argument("--seed", type=_seed, default=7, help="the sampler's seed")
+    p.add_argument("--plants", type=positive_int, default=32, help="plants of the tuning set")
+    p.add_argument("--plant-seed", type=non_negative_int, default=1,
+                   help="seed of the tuning set's draws")
+    p.add_argument("--budget", type=positive_int, default=60, help="trials (objective evaluations)")
+    p.add_argument("--seed", type=non_negative_int, default=7, help="the sampler's seed")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive_int, default=1,
+    where.add_argument("--workers", type=positive_int, default=1,
                        help="local processes that run the Monte Carlo chunks")
     where.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler that runs them")
-    p.add_argument("--chunk", type=_positive_int, default=None,
+    p.add_argument("--chunk", type=positive_int, default=None,
                    help="plants per chunk (default: plants / workers, at most "
                         f"{mc.DEFAULT_CHUNK})")
     p.add_argument("--evaluate", type=int, default=200,
                    help="plants of the evaluation set (0: no evaluation)")
-    p.add_argument("--evaluate-seed", type=_seed, default=2)
+    p.add_argument("--evaluate-seed", type=non_negative_int, default=2)
     p.add_argument("--out", type=Path, default=None,
                    help="the parameter file (default runs/tune/<law>_<rate>hz.yaml)")
     p.add_argument("--force", action="store_true", help="overwrite the output files")
@@ -97,23 +99,18 @@ def _table_text(document: dict, *, markdown: bool) -> str:
     return "\n".join(out)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    p = parser()
-    args = p.parse_args(argv)
-    if args.evaluate < 0:
-        p.error(f"--evaluate: expected an integer >= 0 (plants), found {args.evaluate}")
+def _outputs(args, p) -> tuple[Path, Path, Path]:
+    """(the parameter file, its .json, its .md), or exit 2 if one is in the way."""
     out = args.out or Path("runs") / "tune" / f"{args.law}_{int(args.rate)}hz.yaml"
     if out.suffix not in (".yaml", ".yml"):
         p.error(f"--out: expected a .yaml file name, found {str(out)!r}")
     outputs = (out, out.with_suffix(".json"), out.with_suffix(".md"))
-    existing = [str(path) for path in outputs if path.exists()]
-    if existing and not args.force:
-        p.error(f"{existing[0]} exists: pass --force to overwrite it (or choose another --out)")
-    try:
-        base = load_stage(args.stage)
-    except StageError as error:
-        p.error(f"--stage: {error}")
+    refuse_overwrite(p, outputs, args.force, choose="--out")
+    return outputs
+
+
+def _objective(args, p, base):
+    """(the starting spec, the search space, the objective), or exit 2."""
     try:
         start = law_spec(args.law, args.rate)
         space = gs.search_space(args.law, args.rate)
@@ -125,45 +122,39 @@ def main(argv: list[str] | None = None) -> int:
         p.error(str(error))
     except ParameterError as error:
         p.error(f"{args.law} at {args.rate:g} Hz: the batch loop cannot run it: {error}")
-    try:
-        executor, owner, where = monte_carlo_executor(args.workers, args.dask)
-    except BenchmarkError as error:
-        p.error(str(error))
-    objective.executor = executor
-    print(f"tune: {args.law} at {args.rate:g} Hz, {args.budget} trials on {args.plants} plants "
-          f"around {args.stage} (seed {args.plant_seed}), sampler seed {args.seed}, on {where}; "
-          f"start: {start.source}", file=sys.stderr, flush=True)
+    return start, space, objective
+
+
+def _search(args, base, start, space, objective, executor) -> tuple:
+    """(search result, search seconds, evaluation or {}), progress on stderr."""
     started = time.perf_counter()
-    try:
-        with Progress("tune", total=args.budget, unit="trials") as progress:
-            best = [float("inf")]
+    with Progress("tune", total=args.budget, unit="trials") as progress:
+        best = [float("inf")]
 
-            def on_trial(trial: gs.Trial) -> None:
-                best[0] = min(best[0], trial.value)
-                progress.update(1)
-                progress.note(f"best {best[0]:.4g}")
+        def on_trial(trial: gs.Trial) -> None:
+            best[0] = min(best[0], trial.value)
+            progress.update(1)
+            progress.note(f"best {best[0]:.4g}")
 
-            result = gs.gain_search(objective, space, budget=args.budget, seed=args.seed,
-                                    on_trial=on_trial)
-        search_s = time.perf_counter() - started
-        evaluated = {}
-        if args.evaluate:
-            chunk = min(mc.DEFAULT_CHUNK, -(-args.evaluate // workers))
-            chunks = 2 * len(mc.DEFAULT_REFERENCES) * -(-args.evaluate // chunk)
-            with Progress("evaluate", total=chunks, unit="chunks") as progress:
-                evaluated = evaluation(base, dict(start.gains), result.gains, args.law, args.rate,
-                                       args.evaluate, args.evaluate_seed, chunk=chunk,
-                                       executor=executor, on_chunk=lambda _: progress.update(1))
-    except Exception as error:  # noqa: BLE001 - a run failed: say which, exit 1
-        print(f"tune: a run failed: {type(error).__name__}: {error}", file=sys.stderr)
-        return 1
-    finally:
-        close_executor(owner)
-    wall = time.perf_counter() - started
-    command = "tune" + ("" if not argv else " " + shlex.join(argv))
-    searched = {p_.name: result.gains[p_.name] for p_ in space}
+        result = gs.gain_search(objective, space, budget=args.budget, seed=args.seed,
+                                on_trial=on_trial)
+    search_s = time.perf_counter() - started
+    evaluated = {}
+    if args.evaluate:
+        workers = 1 if args.dask else args.workers
+        chunk = min(mc.DEFAULT_CHUNK, -(-args.evaluate // workers))
+        chunks = 2 * len(mc.DEFAULT_REFERENCES) * -(-args.evaluate // chunk)
+        with Progress("evaluate", total=chunks, unit="chunks") as progress:
+            evaluated = evaluation(base, dict(start.gains), result.gains, args.law, args.rate,
+                                   args.evaluate, args.evaluate_seed, chunk=chunk,
+                                   executor=executor, on_chunk=lambda _: progress.update(1))
+    return result, search_s, evaluated
+
+
+def _document(args, command, where, start, space, result, search_s, wall, evaluated) -> dict:
+    """FILE.json: the run, every trial, the best, the evaluation."""
     document = {
-        "command": command, "versions": _versions(), "law": args.law, "rate_hz": args.rate,
+        "command": command, "versions": versions(), "law": args.law, "rate_hz": args.rate,
         "stage": args.stage, "plants": args.plants, "plant_seed": args.plant_seed,
         "budget": args.budget, "seed": args.seed, "executor": where,
         "objective": (f"p{gs.QUANTILE:g} complex RMSE % + chattering + step penalties "
@@ -172,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         "start": {"source": start.source, "value": result.start.value,
                   "figures": result.start.figures._asdict()},
         "best": {"trial": result.best.number, "value": result.best.value,
-                 "figures": result.best.figures._asdict(), "searched": searched},
+                 "figures": result.best.figures._asdict(), "searched": _searched(result, space)},
         "gains": result.gains,
         "space": [{"name": q.name, "low": q.low, "high": q.high, "log": q.log} for q in space],
         "trials": [{"number": t.number, "params": t.params, "value": t.value,
@@ -181,6 +172,18 @@ def main(argv: list[str] | None = None) -> int:
     }
     if evaluated:
         document["evaluation"] = evaluated
+    return document
+
+
+def _searched(result, space) -> dict:
+    return {q.name: result.gains[q.name] for q in space}
+
+
+def _write(args, outputs, command, where, start, space, result, search_s, wall, evaluated):
+    """The parameter file, FILE.json and FILE.md; the summary on stdout."""
+    out = outputs[0]
+    document = _document(args, command, where, start, space, result, search_s, wall, evaluated)
+    searched = _searched(result, space)
     source = (f"tune (optuna TPE, {args.budget} trials, seed {args.seed}) on {args.plants} "
               f"plants around {args.stage} (seed {args.plant_seed}): objective "
               f"{result.best.value:.6g} at trial {result.best.number}, start "
@@ -205,6 +208,32 @@ def main(argv: list[str] | None = None) -> int:
         print(_table_text(document, markdown=False))
     print(f"tune: wrote {out}, {outputs[1]} and {outputs[2]}; load it with: controller "
           f"--ros-args --params-file {out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if args.evaluate < 0:
+        p.error(f"--evaluate: expected an integer >= 0 (plants), found {args.evaluate}")
+    outputs = _outputs(args, p)
+    base = stage_config(p, args.stage)
+    start, space, objective = _objective(args, p, base)
+    executor, owner, where = open_executor(p, args.workers, args.dask)
+    objective.executor = executor
+    print(f"tune: {args.law} at {args.rate:g} Hz, {args.budget} trials on {args.plants} plants "
+          f"around {args.stage} (seed {args.plant_seed}), sampler seed {args.seed}, on {where}; "
+          f"start: {start.source}", file=sys.stderr, flush=True)
+    started = time.perf_counter()
+    try:
+        result, search_s, evaluated = _search(args, base, start, space, objective, executor)
+    except Exception as error:  # noqa: BLE001 - a run failed: say which, exit 1
+        print(f"tune: a run failed: {type(error).__name__}: {error}", file=sys.stderr)
+        return 1
+    finally:
+        close_executor(owner)
+    _write(args, outputs, command_line("tune", argv), where, start, space, result, search_s,
+           time.perf_counter() - started, evaluated)
     return 0
 
 
