@@ -37,6 +37,7 @@ from ..backends.gcs_emulator import DEFAULT_PORT, LOOPBACK, GcsEmulator
 from ..backends.gcs_faults import Faults, parse_fault_spec
 from ..core.errors import ParameterError
 from ..stages import StageError
+from .argtypes import tcp_port
 
 LOOPBACKS = ("127.0.0.1", "localhost", "::1")
 
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gcs_emulator", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
+    parser.add_argument("--port", type=tcp_port, default=DEFAULT_PORT,
                         help="TCP port (default %(default)s; 0: any free port)")
     parser.add_argument("--bind", "--host", dest="bind", default=LOOPBACK, metavar="ADDRESS",
                         help="address to listen on (default %(default)s, loopback only; "
@@ -59,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "limits)")
     parser.add_argument("--servo-off", action="store_true",
                         help="start with the servo off (default: on, as many controllers)")
-    parser.add_argument("--admin-port", type=int, default=None,
+    parser.add_argument("--admin-port", type=tcp_port, default=None,
                         help="port for run-time fault commands (0: any free port)")
     parser.add_argument("--log-csv", default=None, help="write every voltage received here")
     parser.add_argument("--delay-ms", type=float, default=0.0, help="delay every reply, ms")
@@ -78,10 +79,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if not 0 <= args.port <= 65535:
-            raise ParameterError("--port", args.port, "a TCP port in 0..65535")
-        if args.admin_port is not None and not 0 <= args.admin_port <= 65535:
-            raise ParameterError("--admin-port", args.admin_port, "a TCP port in 0..65535")
         faults = Faults(delay_ms=args.delay_ms, garbage=args.garbage, stall=args.stall,
                         error=args.error)
         schedule = tuple(parse_fault_spec(spec) for spec in args.fault)

@@ -48,7 +48,7 @@ def _describe(values: list[float]) -> str:
     return f"{mean:.4f} µm (RMS {rms * 1000:.2f} nm over {len(values)} readings)"
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pi_gcs_check", description=__doc__.split("\n\n")[0])
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=50000)
@@ -65,17 +65,64 @@ def main(argv=None) -> int:
     parser.add_argument("--analog-control", type=int, default=None, metavar="CHANNEL",
                         help="make analog input CHANNEL the axis's control source, servo "
                              "off (0: none); not with --step-v")
+    return parser
+
+
+def _options(args) -> PiGcsOptions:
+    """The backend's options from the arguments; ParameterError if one is invalid."""
+    options = PiGcsOptions(host=args.host, port=args.port, serial_port=args.serial_port,
+                           baudrate=args.baudrate, axis=args.axis, channel=args.channel,
+                           sensor_query=args.sensor_query, timeout_s=args.timeout_s,
+                           safe_voltage_v=args.safe_voltage_v, stall_timeout_s=None)
+    if not (math.isfinite(args.hold_s) and 0 < args.hold_s <= 600):
+        raise ParameterError("--hold-s", args.hold_s, "a time in (0, 600] s")
+    return options
+
+
+def _analog_control(backend: PiGcsBackend, channel: int) -> int:
+    """Make analog input ``channel`` the control source and print what is read back."""
+    control = backend.set_analog_control(channel)
+    source = f"analog input {control.channel}" if control.channel else "none (SVA)"
+    print(f"axis {control.axis}: control source {source} (SPA? 0x06000500 = "
+          f"{control.channel}; power-on value SEP? = {control.power_on}); servo "
+          f"{'on' if control.servo else 'off'}")
+    if control.channel != channel or control.servo:
+        print(f"pi_gcs_check: the controller reads back {control}, expected "
+              f"channel {channel} with the servo off", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _step(backend: PiGcsBackend, info, options: PiGcsOptions, step_v: float,
+          hold_s: float) -> int:
+    """The voltage step: the position before and after, the apparent gain."""
+    if not info.u_min <= step_v <= info.u_max:
+        print(f"pi_gcs_check: --step-v {step_v} V is outside the controller's "
+              f"limits [{info.u_min:g}, {info.u_max:g}] V", file=sys.stderr)
+        return 2
+    backend.activate()
+    before = _sample(backend, 0.2)
+    backend.write(step_v)
+    _sample(backend, hold_s)
+    after = _sample(backend, 0.2)
+    backend.deactivate()
+    du = step_v - options.safe_voltage_v
+    dx = statistics.fmean(after) - statistics.fmean(before)
+    print(f"at {options.safe_voltage_v:g} V: {_describe(before)}")
+    print(f"at {step_v:g} V after {hold_s:g} s: {_describe(after)}")
+    if du:
+        print(f"apparent gain: {dx / du:.4f} µm/V; back at {options.safe_voltage_v:g} V")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.analog_control is not None and (args.step_v is not None
                                             or args.analog_control < 0):
         parser.error("--analog-control takes a channel >= 0 and goes without --step-v")
     try:
-        options = PiGcsOptions(host=args.host, port=args.port, serial_port=args.serial_port,
-                               baudrate=args.baudrate, axis=args.axis, channel=args.channel,
-                               sensor_query=args.sensor_query, timeout_s=args.timeout_s,
-                               safe_voltage_v=args.safe_voltage_v, stall_timeout_s=None)
-        if not (math.isfinite(args.hold_s) and 0 < args.hold_s <= 600):
-            raise ParameterError("--hold-s", args.hold_s, "a time in (0, 600] s")
+        options = _options(args)
     except ParameterError as error:
         print(f"pi_gcs_check: {error}", file=sys.stderr)
         return 2
@@ -86,34 +133,10 @@ def main(argv=None) -> int:
         print(f"voltage limits (VMI?/VMA?): {info.u_min:g} .. {info.u_max:g} V; travel "
               f"(TMN?/TMX?): {info.position_min:g} .. {info.position_max:g} µm")
         if args.analog_control is not None:
-            control = backend.set_analog_control(args.analog_control)
-            source = f"analog input {control.channel}" if control.channel else "none (SVA)"
-            print(f"axis {control.axis}: control source {source} (SPA? 0x06000500 = "
-                  f"{control.channel}; power-on value SEP? = {control.power_on}); servo "
-                  f"{'on' if control.servo else 'off'}")
-            if control.channel != args.analog_control or control.servo:
-                print(f"pi_gcs_check: the controller reads back {control}, expected "
-                      f"channel {args.analog_control} with the servo off", file=sys.stderr)
-                return 1
-            return 0
+            return _analog_control(backend, args.analog_control)
         print(f"sensor at rest: {_describe(_sample(backend, 0.2))}")
         if args.step_v is not None:
-            if not info.u_min <= args.step_v <= info.u_max:
-                print(f"pi_gcs_check: --step-v {args.step_v} V is outside the controller's "
-                      f"limits [{info.u_min:g}, {info.u_max:g}] V", file=sys.stderr)
-                return 2
-            backend.activate()
-            before = _sample(backend, 0.2)
-            backend.write(args.step_v)
-            _sample(backend, args.hold_s)
-            after = _sample(backend, 0.2)
-            backend.deactivate()
-            du = args.step_v - options.safe_voltage_v
-            dx = statistics.fmean(after) - statistics.fmean(before)
-            print(f"at {options.safe_voltage_v:g} V: {_describe(before)}")
-            print(f"at {args.step_v:g} V after {args.hold_s:g} s: {_describe(after)}")
-            if du:
-                print(f"apparent gain: {dx / du:.4f} µm/V; back at {options.safe_voltage_v:g} V")
+            return _step(backend, info, options, args.step_v, args.hold_s)
     except BackendUnavailable as error:
         print(f"pi_gcs_check: {error}", file=sys.stderr)
         return 2

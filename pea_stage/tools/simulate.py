@@ -62,6 +62,7 @@ from ..core.laws import POSITION_ONLY_LAWS, build_law
 from ..params import check_all, defaults
 from ..presets import _search_dirs, node_parameters
 from ..stages import StageError, load_stage
+from .argtypes import positive_float, positive_int
 from .controller_params import SOURCE_CONFIG, file_name
 from ..core.reference import PUBLISHED_STEPS_UM
 from ..presets import PresetError, preset_gains
@@ -343,6 +344,11 @@ def law_table(rows: list[dict], title: str) -> Table:
     return table
 
 
+def _renderer(fmt: str):
+    """Table -> text in ``--format`` (markdown or text)."""
+    return (lambda t: t.markdown()) if fmt == "markdown" else (lambda t: t.text())
+
+
 def main_law(args) -> int:
     try:
         config = law_config(args.law, args.rate_hz, args.params)
@@ -357,7 +363,7 @@ def main_law(args) -> int:
     started = time.monotonic()
     rows = run_law(config, args.stage, args.jobs, args.duration, args.transient)
     wall = time.monotonic() - started
-    render = (lambda t: t.markdown()) if args.format == "markdown" else (lambda t: t.text())
+    render = _renderer(args.format)
     print(render(law_table(rows, (
         f"{args.law} at {args.rate_hz:g} Hz on stage {args.stage}, position only "
         f"(complex signal {args.duration:g} s from x(0) = 5 µm, x'(0) = -2 µm/s, errors "
@@ -378,16 +384,16 @@ def main_law(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", default="thesis", help="preset name or YAML path")
     parser.add_argument("--compare", default="finite_time", help="preset to compare with")
-    parser.add_argument("--rate-hz", type=float, default=10_000.0,
+    parser.add_argument("--rate-hz", type=positive_float, default=10_000.0,
                         help="sampled-data controller rate (default 10000)")
     parser.add_argument("--out-dir", type=Path, default=None,
                         help="write results.json and steps.csv here")
     parser.add_argument("--format", choices=("text", "markdown"), default="text")
-    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if a reproduction tolerance is missed (with --law: if "
                              "a case is unstable)")
@@ -404,32 +410,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --law: length of the complex-signal run, s")
     parser.add_argument("--transient", type=float, default=0.2,
                         help="with --law: errors from this time on, s")
-    args = parser.parse_args(argv)
-    if args.jobs < 1:
-        print("simulate: --jobs must be >= 1", file=sys.stderr)
-        return 2
-    if args.law is not None:
-        return main_law(args)
-    if args.stage != NOMINAL_STAGE:
-        print(f"simulate: the published reproduction (--preset {args.preset}, law ntsmc) "
-              f"needs a measured velocity; stage {args.stage} measures position only: give "
-              f"--law {', '.join(POSITION_ONLY_LAWS[:-1])} or {POSITION_ONLY_LAWS[-1]}",
-              file=sys.stderr)
-        return 2
-    try:
-        gains = preset_gains(args.preset)
-        compare_gains = preset_gains(args.compare)
-    except PresetError as error:
-        print(f"simulate: {error}", file=sys.stderr)
-        return 2
-    if not (math.isfinite(args.rate_hz) and args.rate_hz > 0) or args.jobs < 1:
-        print("simulate: --rate-hz must be > 0 and --jobs >= 1", file=sys.stderr)
-        return 2
-    started = time.monotonic()
-    results = run_all(gains, compare_gains, args.rate_hz, args.jobs)
-    wall = time.monotonic() - started
+    return parser
+
+
+def _print_reproduction(args, results: dict) -> list[str]:
+    """The step, complex, disturbance and comparison tables on stdout; the tolerances
+    missed."""
     sampled_label = f"sampled {args.rate_hz:g} Hz"
-    render = (lambda t: t.markdown()) if args.format == "markdown" else (lambda t: t.text())
+    render = _renderer(args.format)
     failures = []
     for key, label in (("continuous", "continuous-time law (RK4, 0.2 ms)"),
                        ("sampled", f"sampled-data law, exact-ZOH design, {sampled_label}")):
@@ -448,22 +436,48 @@ def main(argv: list[str] | None = None) -> int:
     print(render(comparison_table(args.preset, results["sampled"][0], args.compare,
                                   results["compare"][0],
                                   (results["sampled"][1], results["compare"][1]))))
+    return failures
+
+
+def main_published(args) -> int:
+    """The published reproduction (no ``--law``): ntsmc with a measured velocity."""
+    if args.stage != NOMINAL_STAGE:
+        print(f"simulate: the published reproduction (--preset {args.preset}, law ntsmc) "
+              f"needs a measured velocity; stage {args.stage} measures position only: give "
+              f"--law {', '.join(POSITION_ONLY_LAWS[:-1])} or {POSITION_ONLY_LAWS[-1]}",
+              file=sys.stderr)
+        return 2
+    try:
+        gains = preset_gains(args.preset)
+        compare_gains = preset_gains(args.compare)
+    except PresetError as error:
+        print(f"simulate: {error}", file=sys.stderr)
+        return 2
+    started = time.monotonic()
+    results = run_all(gains, compare_gains, args.rate_hz, args.jobs)
+    wall = time.monotonic() - started
+    failures = _print_reproduction(args, results)
     print(f"{len(PUBLISHED_STEPS_UM) * 3 + 4} runs in {wall:.1f} s wall time")
     if args.out_dir is not None:
+        forms = ("continuous", "sampled", "compare")
         document = {
             "preset": args.preset, "compare": args.compare, "rate_hz": args.rate_hz,
-            "steps": {k: _rows_json(results[k][0]) for k in ("continuous", "sampled", "compare")},
-            "complex": {k: _complex_json(results[k][1]) for k in ("continuous", "sampled", "compare")},
+            "steps": {k: _rows_json(results[k][0]) for k in forms},
+            "complex": {k: _complex_json(results[k][1]) for k in forms},
             "complex_100x_disturbance": _complex_json(results["disturbance"]),
             "tolerance_failures": failures,
         }
-        write_results(args.out_dir, document,
-                      {k: results[k][0] for k in ("continuous", "sampled", "compare")})
+        write_results(args.out_dir, document, {k: results[k][0] for k in forms})
         print(f"results: {args.out_dir / 'results.json'}, {args.out_dir / 'steps.csv'}")
     if failures:
         print("out of tolerance: " + ", ".join(failures), file=sys.stderr)
         return 1 if args.check else 0
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return main_law(args) if args.law is not None else main_published(args)
 
 
 if __name__ == "__main__":
