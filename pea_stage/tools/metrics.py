@@ -55,6 +55,29 @@ def incomplete_lines(runs: list[RecordedRun]) -> list[str]:
             if run.completeness is not None and not run.completeness.complete]
 
 
+def add_strict(parser: argparse.ArgumentParser) -> None:
+    """``--strict``: an incomplete bag is an error."""
+    parser.add_argument("--strict", action="store_true",
+                        help="an incomplete bag (cut short, or a run that stops early) is an "
+                             "error: exit 2")
+
+
+def read_runs(paths: list[Path], *, tool: str, namespace: str | None = None,
+              strict: bool = False) -> tuple[list[RecordedRun], list[dict]] | None:
+    """(runs, reports) of the bags, one line on stderr per incomplete one; None, with the
+    reason on stderr, if a bag cannot be read or (``strict``) one is incomplete."""
+    try:
+        runs, reports = map(list, zip(*(read_run(path, tool=tool, namespace=namespace)
+                                        for path in paths)))
+    except BagError as error:
+        print(f"{tool}: {error}", file=sys.stderr)
+        return None
+    incomplete = incomplete_lines(runs)
+    for line in incomplete:
+        print(f"{tool}: {line}", file=sys.stderr)
+    return None if incomplete and strict else (runs, reports)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="metrics", description=__doc__.split("\n\n")[0])
     parser.add_argument("bags", nargs="+", type=Path, metavar="BAG",
@@ -63,23 +86,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures here")
     parser.add_argument("--namespace", help="the stage's namespace when a bag holds several")
     parser.add_argument("--output", type=Path, help="write the table here instead of stdout")
-    parser.add_argument("--strict", action="store_true",
-                        help="an incomplete bag (cut short, or a run that stops early) is an "
-                             "error: exit 2")
+    add_strict(parser)
     args = parser.parse_args(argv)
     if len(args.bags) > 2:
         parser.error("give one bag, or two to compare")
-    try:
-        runs, reports = map(list, zip(*(read_run(path, tool="metrics", namespace=args.namespace)
-                                        for path in args.bags)))
-    except BagError as error:
-        print(f"metrics: {error}", file=sys.stderr)
+    read = read_runs(args.bags, tool="metrics", namespace=args.namespace, strict=args.strict)
+    if read is None:
         return 2
-    incomplete = incomplete_lines(runs)
-    for line in incomplete:
-        print(f"metrics: {line}", file=sys.stderr)
-    if incomplete and args.strict:
-        return 2
+    runs, reports = read
     if len(reports) == 2 and reports[0]["kind"] != reports[1]["kind"]:
         print(f"metrics: cannot compare a {reports[0]['kind']} run with a "
               f"{reports[1]['kind']} run", file=sys.stderr)

@@ -18,8 +18,7 @@ from pathlib import Path
 
 from ..analysis.tables import Table
 from ..published import published_complex_metrics, published_steps
-from ..recording.errors import BagError
-from .metrics import incomplete_lines, read_run
+from .metrics import add_strict, read_runs
 
 
 def tables(reports: list[dict]) -> tuple[Table, Table]:
@@ -56,22 +55,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="published_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("bags", nargs="+", type=Path, metavar="BAG")
     parser.add_argument("--format", choices=("text", "markdown", "json"), default="text")
-    parser.add_argument("--strict", action="store_true",
-                        help="an incomplete bag (cut short, or a run that stops early) is an "
-                             "error: exit 2")
+    add_strict(parser)
     args = parser.parse_args(argv)
-    try:
-        runs, reports = zip(*(read_run(path, tool="published_tables") for path in args.bags))
-    except BagError as error:
-        print(f"published_tables: {error}", file=sys.stderr)
+    read = read_runs(args.bags, tool="published_tables", strict=args.strict)
+    if read is None:
         return 2
-    incomplete = incomplete_lines(runs)
-    for line in incomplete:
-        print(f"published_tables: {line}", file=sys.stderr)
-    if incomplete and args.strict:
-        return 2
+    _, reports = read
     if args.format == "json":
-        print(json.dumps(list(reports), indent=2))
+        print(json.dumps(reports, indent=2))
         return 0
     for table in tables(reports):
         if table.rows:
