@@ -52,6 +52,7 @@ setup(
             "pi_gcs_check = pea_stage.tools.pi_gcs_check:main",
             "benchmark = pea_stage.tools.benchmark:main",
             "tune = pea_stage.tools.tune:main",
+            "identify = pea_stage.tools.identify:main",
         ],
         # stage backends of the plant, by name; a lab adds its own in its package
         "pea_stage.backends": [

@@ -1,0 +1,275 @@
+"""Identification of a stage model from open-loop data (pure numpy, no ROS).
+
+Sampling convention (the one of :func:`pea_stage.core.stage.openloop.measure_loop`):
+``u[k]`` is held over [kT, (k+1)T] and ``y[k]`` is the position measured after it,
+so an ideal sensor gives ``y[k] = x((k+1)T)``; the delay reported is the extra delay
+on top of that (a sensor delay of one sample: 1.0).
+
+Linear part (small signal, around a bias): a periodic multisine (:func:`multisine`),
+its frequency response at the excited bins averaged over whole periods
+(:func:`frequency_response`), then a fit (:func:`fit_linear`) of
+
+    H(s) = K·[(1 − r)·ω1²/(s² + 2ζ1ω1 s + ω1²) + r·ω2²/(s² + 2ζ2ω2 s + ω2²)]·e^{−sτ}
+
+(the second mode only when it is found), compared with the data through its exact
+zero-order-hold discretisation (fractional delay included), so nothing is lost to
+aliasing up to the Nyquist frequency. Poles: Sanathanan–Koerner iterations of a
+discrete rational fit (linear least squares), then a Levenberg–Marquardt polish of
+(ω, ζ, τ) with the gains K, r solved linearly at every step. a0 = ω1², a1 = 2ζ1ω1,
+b0 = K·a0 (the small-signal gain; the large-signal b0 is the chord gain of the
+hysteresis loop times a0, see :mod:`.identification_nonlinear`).
+Units: µm, V, s, Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.model import expm
+
+
+@dataclass(frozen=True)
+class Multisine:
+    """One period of a multisine: ``u`` (V, zero mean), ``bins`` (excited DFT bins of
+    a period of ``len(u)`` samples), ``rate_hz``."""
+
+    u: np.ndarray
+    bins: np.ndarray
+    rate_hz: float
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        return self.bins * self.rate_hz / len(self.u)
+
+
+def multisine(rate_hz: float, period: int, f_min: float, f_max: float, *, peak_v: float,
+              max_slew_v_per_s: float, tones: int = 240) -> Multisine:
+    """Schroeder-phased multisine with about ``tones`` log-spaced bins in [f_min, f_max],
+    scaled to a peak of ``peak_v`` or a slew of ``max_slew_v_per_s`` (the smaller)."""
+    resolution = rate_hz / period
+    low = max(1, int(math.ceil(f_min / resolution)))
+    high = min(period // 2 - 1, int(f_max / resolution))
+    bins = np.unique(np.round(np.geomspace(low, high, tones)).astype(int))
+    n = np.arange(period)
+    phases = -np.pi * np.arange(len(bins)) * (np.arange(len(bins)) + 1) / len(bins)
+    u = np.cos(2.0 * np.pi * np.outer(n, bins) / period + phases).sum(axis=1)
+    u -= u.mean()
+    slew = np.max(np.abs(np.diff(np.concatenate([u, u[:1]])))) * rate_hz
+    scale = min(peak_v / np.max(np.abs(u)), max_slew_v_per_s / slew)
+    return Multisine(u * scale, bins, float(rate_hz))
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """Measured response at the excited frequencies: ``H`` (µm/V), its standard error
+    ``sigma`` from the spread over periods, ``noise_rms_um`` (the position noise)."""
+
+    frequencies: np.ndarray
+    H: np.ndarray
+    sigma: np.ndarray
+    noise_rms_um: float
+    periods: int
+
+
+def frequency_response(u: np.ndarray, y: np.ndarray, excitation: Multisine,
+                       skip: int = 1) -> FrequencyResponse:
+    """The response over the whole periods of ``u``/``y`` after ``skip`` transient ones."""
+    period = len(excitation.u)
+    count = len(u) // period - skip
+    if count < 2:
+        raise ValueError(f"need at least {skip + 2} periods of {period} samples, "
+                         f"found {len(u)} samples")
+    shape = (count, period)
+    us = np.asarray(u, float)[skip * period:(skip + count) * period].reshape(shape)
+    ys = np.asarray(y, float)[skip * period:(skip + count) * period].reshape(shape)
+    uf = np.fft.rfft(us, axis=1)[:, excitation.bins]
+    yf = np.fft.rfft(ys, axis=1)[:, excitation.bins]
+    per_period = yf / uf
+    H = yf.mean(axis=0) / uf.mean(axis=0)
+    sigma = per_period.std(axis=0, ddof=1) / math.sqrt(count)
+    residual = ys - ys.mean(axis=0)
+    residual -= residual.mean(axis=1, keepdims=True)  # drift (creep) between periods
+    noise = float(np.sqrt(np.sum(residual**2) / (residual.size - period)))
+    return FrequencyResponse(excitation.frequencies, H, sigma, noise, count)
+
+
+# -- the model's exact sampled response -------------------------------------------------
+def mode_response(omega: float, zeta: float, frequencies: np.ndarray, rate_hz: float,
+                  delay_samples: float) -> np.ndarray:
+    """Sampled response (unit static gain) of ω²/(s² + 2ζωs + ω²)·e^{−sτ}, ZOH input,
+    τ = ``delay_samples``/rate_hz, output one period after the input (see the module)."""
+    period = 1.0 / rate_hz
+    whole = math.floor(delay_samples)
+    fraction = delay_samples - whole
+    a = np.array([[0.0, 1.0, 0.0], [-omega**2, -2.0 * zeta * omega, omega**2],
+                  [0.0, 0.0, 0.0]])
+    e_late = expm(a * (1.0 - fraction) * period)  # the part held after the delay
+    e_early = expm(a * fraction * period)
+    phi = e_late[:2, :2] @ e_early[:2, :2]
+    gamma0 = e_late[:2, 2]
+    gamma1 = e_late[:2, :2] @ e_early[:2, 2]
+    q = np.exp(-2j * np.pi * np.asarray(frequencies) * period)  # z^-1
+    v1 = gamma0[0] + gamma1[0] * q
+    v2 = gamma0[1] + gamma1[1] * q
+    det = (1.0 - phi[0, 0] * q) * (1.0 - phi[1, 1] * q) - phi[0, 1] * phi[1, 0] * q * q
+    return ((1.0 - phi[1, 1] * q) * v1 + phi[0, 1] * q * v2) / det * q**whole
+
+
+@dataclass(frozen=True)
+class LinearFit:
+    """The fitted linear model: first mode (a0, a1), small-signal static gain K (µm/V),
+    delay (samples), optional second mode (frequency Hz, damping, gain fraction r),
+    and the relative RMS residual of the fit over the excited band."""
+
+    a0: float
+    a1: float
+    static_gain: float
+    delay_samples: float
+    second_mode: dict | None
+    residual_rms: float
+    residual_max: float
+    model_H: np.ndarray = field(repr=False)
+
+    @property
+    def b0(self) -> float:
+        return self.static_gain * self.a0
+
+
+def _modal_basis(theta: np.ndarray, fr: FrequencyResponse, rate_hz: float) -> np.ndarray:
+    """Columns: the unit-gain sampled responses of each mode; theta = (ω1, ζ1[, ω2, ζ2], τ)."""
+    modes = (len(theta) - 1) // 2
+    tau = theta[-1]
+    return np.stack([mode_response(theta[2 * i], theta[2 * i + 1], fr.frequencies, rate_hz, tau)
+                     for i in range(modes)], axis=1)
+
+
+def _solve_gains(theta, fr, rate_hz, weight) -> tuple[np.ndarray, np.ndarray]:
+    """Gains of the modes (linear least squares) and the weighted residual."""
+    basis = _modal_basis(theta, fr, rate_hz) * weight[:, None]
+    target = fr.H * weight
+    stacked = np.concatenate([basis.real, basis.imag])
+    gains, *_ = np.linalg.lstsq(stacked, np.concatenate([target.real, target.imag]), rcond=None)
+    residual = target - basis @ gains
+    return gains, np.concatenate([residual.real, residual.imag])
+
+
+def _sk_poles(fr: FrequencyResponse, rate_hz: float, order: int, shift: int,
+              weight: np.ndarray, iterations: int = 8) -> np.ndarray:
+    """Continuous poles of a discrete rational fit N(q)/D(q) of H (q = z^-1) by
+    Sanathanan–Koerner iterations (numerator q^shift·(n0 + … + n_{order+1} q^{order+1}))."""
+    q = np.exp(-2j * np.pi * fr.frequencies / rate_hz)
+    H = fr.H
+    numerator = np.stack([q**(shift + j) for j in range(order + 2)], axis=1)
+    denominator = np.stack([-H * q**i for i in range(1, order + 1)], axis=1)
+    design = np.concatenate([numerator, denominator], axis=1)
+    d_prev = np.ones_like(H)
+    coefficients = None
+    for _ in range(iterations):
+        w = weight / np.abs(d_prev)
+        a = design * w[:, None]
+        b = H * w
+        coefficients, *_ = np.linalg.lstsq(np.concatenate([a.real, a.imag]),
+                                           np.concatenate([b.real, b.imag]), rcond=None)
+        d = coefficients[order + 2:]
+        d_prev = 1.0 + sum(d[i] * q**(i + 1) for i in range(order))
+    roots = np.roots(np.concatenate([[1.0], coefficients[order + 2:]]))
+    return np.log(roots.astype(complex)) * rate_hz
+
+
+def _pairs(poles: np.ndarray) -> list[tuple[float, float]]:
+    """(ω, ζ) of the complex pole pairs (upper half plane), slowest first."""
+    found = [(abs(p), -p.real / abs(p)) for p in poles if p.imag > 1e-6 and abs(p) > 0]
+    return sorted(found)
+
+
+def _levenberg_marquardt(residual, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                         iterations: int = 40) -> tuple[np.ndarray, float]:
+    """Minimise |residual(theta)|² within [lower, upper] (numerical Jacobian)."""
+    r = residual(theta)
+    cost = float(r @ r)
+    damping = 1e-3
+    for _ in range(iterations):
+        steps = 1e-6 * np.maximum(np.abs(theta), 1e-3)
+        jacobian = np.stack([(residual(theta + np.eye(len(theta))[i] * steps[i]) - r) / steps[i]
+                             for i in range(len(theta))], axis=1)
+        jtj, jtr = jacobian.T @ jacobian, jacobian.T @ r
+        improved = False
+        while damping < 1e12:
+            step = np.linalg.solve(jtj + damping * np.diag(np.diag(jtj) + 1e-30), -jtr)
+            candidate = np.clip(theta + step, lower, upper)
+            r_new = residual(candidate)
+            cost_new = float(r_new @ r_new)
+            if cost_new < cost:
+                theta, r, damping, improved = candidate, r_new, damping / 3.0, True
+                break
+            damping *= 4.0
+        if not improved or abs(cost - cost_new) <= 1e-12 * cost:
+            cost = min(cost, cost_new)
+            break
+        cost = cost_new
+    return theta, cost
+
+
+def _fit_order(fr: FrequencyResponse, rate_hz: float, order: int, weight: np.ndarray,
+               max_delay: float):
+    """Best (theta, gains, cost) of a model with ``order // 2`` modes, or None."""
+    best = None
+    for shift in range(int(max_delay) + 1):
+        pairs = _pairs(_sk_poles(fr, rate_hz, order, shift, weight))
+        if len(pairs) < order // 2:
+            continue
+        start = [v for pair in pairs[:order // 2] for v in pair]
+        for tau in np.arange(0.0, max_delay + 1e-9, 0.25):
+            theta = np.array(start + [tau])
+            cost = float(np.sum(_solve_gains(theta, fr, rate_hz, weight)[1] ** 2))
+            if best is None or cost < best[2]:
+                best = (theta, None, cost)
+    if best is None:
+        return None
+    theta = best[0]
+    nyquist = math.pi * rate_hz
+    lower = np.array([1.0, 1e-4] * (order // 2) + [0.0])
+    upper = np.array([2.0 * nyquist, 2.0] * (order // 2) + [max_delay])
+    theta, cost = _levenberg_marquardt(lambda t: _solve_gains(t, fr, rate_hz, weight)[1],
+                                       theta, lower, upper)
+    gains, _ = _solve_gains(theta, fr, rate_hz, weight)
+    return theta, gains, cost
+
+
+def fit_linear(fr: FrequencyResponse, rate_hz: float, *, max_delay: float = 4.0,
+               allow_second_mode: bool = True) -> LinearFit:
+    """Fit one mode, and two when the second is clearly there (see the module)."""
+    weight = 1.0 / np.maximum(np.abs(fr.H), 1e-12)  # relative error at every frequency
+    one = _fit_order(fr, rate_hz, 2, weight, max_delay)
+    if one is None:
+        raise ValueError("no lightly damped mode found in the frequency response")
+    chosen = one
+    if allow_second_mode:
+        two = _fit_order(fr, rate_hz, 4, weight, max_delay)
+        if two is not None and _second_mode_is_real(two, one, fr):
+            chosen = two
+    theta, gains, _ = chosen
+    model = _modal_basis(theta, fr, rate_hz) @ gains
+    relative = np.abs(model - fr.H) * weight
+    static = float(np.sum(gains))
+    second = None
+    if len(theta) == 5:
+        second = {"frequency_hz": float(theta[2] / (2 * math.pi)), "damping": float(theta[3]),
+                  "gain_fraction": float(gains[1] / static)}
+    return LinearFit(a0=float(theta[0] ** 2), a1=float(2 * theta[0] * theta[1]),
+                     static_gain=static, delay_samples=float(theta[-1]), second_mode=second,
+                     residual_rms=float(np.sqrt(np.mean(relative**2))),
+                     residual_max=float(np.max(relative)), model_H=model)
+
+
+def _second_mode_is_real(two, one, fr: FrequencyResponse) -> bool:
+    """A second mode counts if it is lightly damped, inside the excited band, carries
+    ≥ 0.5 % of the static gain and at least halves the fit's residual."""
+    theta, gains, cost = two
+    frequency = theta[2] / (2 * math.pi)
+    fraction = gains[1] / np.sum(gains)
+    inside = fr.frequencies[0] < frequency < fr.frequencies[-1]
+    return bool(inside and theta[3] < 0.2 and 0.005 < fraction < 1.0 and cost < 0.25 * one[2])

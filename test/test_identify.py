@@ -1,0 +1,127 @@
+"""identify: the stage's own model from an open-loop experiment through a backend."""
+
+import json
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pea_stage import params
+from pea_stage.core.model import StageModel
+from pea_stage.core.stage.openloop import calibrate_loop
+from pea_stage.recording.reader import open_bag
+from pea_stage.recording.samples import fast_samples
+from pea_stage.stages import find_stage, load_stage
+from pea_stage.tools import identify as tool
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = dict(creep_s=1.0, multisine_periods=4)
+PRESETS = [name for name in ("nominal", "realistic", "realistic_delay", "realistic_mode2")
+           if (ROOT / "config" / "stages" / f"{name}.yaml").is_file()]
+
+
+@lru_cache(maxsize=None)
+def characterized_loop_pct(stage: str) -> float:
+    """The loop width characterize measures (its --quick rate, 2 kHz), 0 without a loop."""
+    config = load_stage(stage)
+    if config.hysteresis is None:
+        return 0.0
+    loop = calibrate_loop(config, (0.0, 100.0), voltage_limits=config.drive.amplifier_limits_v,
+                          rate_hz=2000.0, cycles=3)
+    return loop.width_pct
+
+
+def truth(stage: str) -> dict:
+    """The preset's plant: StageModel defaults scaled by its model error."""
+    config = load_stage(stage)
+    plant = config.model_error.apply(StageModel())
+    second = config.second_mode
+    return {"a0": plant.a0, "a1": plant.a1, "b0": plant.b0,
+            "delay_samples": float(config.sensor.delay_samples),
+            "second_mode_hz": None if second is None else second.frequency_hz,
+            "loop_pct": characterized_loop_pct(stage)}
+
+
+@pytest.mark.parametrize("stage", PRESETS)
+def test_identifies_the_preset_within_the_tolerances(stage, tmp_path):
+    out = tmp_path / "id"
+    if stage == "nominal":  # --force: a previous identification (its bag too) is replaced
+        (out / tool.BAG_NAME).mkdir(parents=True)
+        (out / tool.BAG_NAME / "metadata.yaml").write_text("stale")
+    result = tool.identify(stage, out, opts=tool.Options(**QUICK), plots=stage == "realistic",
+                           force=stage == "nominal")
+    true = truth(stage)
+    assert result["a0"] == pytest.approx(true["a0"], rel=0.02)
+    assert result["a1"] == pytest.approx(true["a1"], rel=0.15)
+    assert result["b0"] == pytest.approx(true["b0"], rel=0.06)
+    assert result["delay_samples"] == pytest.approx(true["delay_samples"], abs=0.3)
+    if true["second_mode_hz"] is None:
+        assert result["second_mode_hz"] is None
+    else:
+        assert result["second_mode_hz"] == pytest.approx(true["second_mode_hz"], rel=0.03)
+    assert result["hysteresis_loop_pct"] == pytest.approx(true["loop_pct"], abs=1.5)
+    config = load_stage(stage)
+    if config.hysteresis is None:
+        assert result["hysteresis"] is None
+        assert result["b0_small_signal"] == pytest.approx(result["b0"], rel=0.01)
+    else:  # hysteresis lowers the small-signal gain well below the chord's
+        assert result["hysteresis"]["A"] == pytest.approx(config.hysteresis.A, rel=0.1)
+        assert result["hysteresis"]["d"] == pytest.approx(config.hysteresis.d, rel=0.05)
+        assert result["b0_small_signal"] < 0.9 * result["b0"]
+        assert result["creep"]["per_decade"] == pytest.approx(config.creep.per_decade, rel=0.1)
+    assert result["residuals"]["frf_relative_rms"] < 0.1
+    _check_outputs(out, result, stage)
+
+
+def _check_outputs(out: Path, result: dict, stage: str) -> None:
+    written = json.loads((out / "identify.json").read_text())
+    for key in ("a0", "a1", "b0", "b0_kind", "delay_samples", "second_mode_hz",
+                "hysteresis_loop_pct", "residuals"):
+        assert written[key] == result[key]
+    # the stage preset loads, base-less, and is the identified model
+    document = yaml.safe_load((out / "stage.yaml").read_text())
+    assert "base" not in document
+    identified = load_stage(out / "stage.yaml")
+    plant = identified.model_error.apply(StageModel())
+    assert plant.a0 == pytest.approx(result["a0"], rel=1e-5)
+    assert plant.b0 == pytest.approx(result["b0"], rel=1e-5)
+    assert identified.sensor.delay_samples == round(result["delay_samples"])
+    assert (identified.hysteresis is None) == (result["hysteresis"] is None)
+    assert (identified.second_mode is None) == (result["second_mode_hz"] is None)
+    # the controller's params file passes the controller's parameter table
+    controller = yaml.safe_load((out / "controller.yaml").read_text())
+    values = controller["/**/controller"]["ros__parameters"]
+    flat = {k: v for k, v in values.items() if k != "model"}
+    flat.update({f"model.{k}": v for k, v in values["model"].items()})
+    checked = params.check_all("controller", flat)
+    assert checked["law"] == "robust_ntsmc" and checked["rate_hz"] == 10000.0
+    assert checked["model.a0"] == result["a0"] and checked["model.b0"] == result["b0"]
+    # the bag holds the experiment, every sample once, within the safety limits
+    samples = fast_samples(open_bag(out / tool.BAG_NAME))
+    assert len(samples["k"]) == result["samples"]
+    low, high = result["safety_limits_v"]
+    assert low <= samples["u_v"].min() and samples["u_v"].max() <= high
+    slew = np.max(np.abs(np.diff(samples["u_v"]))) * result["rate_hz"]
+    assert slew <= result["slew_rate_v_per_s"] * (1 + 1e-6)
+    assert set(np.unique(samples["segment"]).astype(int)) == set(range(len(tool.SEGMENTS)))
+    if stage == "realistic":
+        for name in ("bode", "loop", "creep"):
+            assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
+    assert tool.main(["--stage", "no_such_stage", "--out-dir", str(tmp_path / "a")]) == 2
+    assert "unknown stage 'no_such_stage'" in capsys.readouterr().err
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "identify.json").write_text("{}")
+    assert tool.main(["--stage", "nominal", "--out-dir", str(taken)]) == 2
+    assert "is not empty: refusing to overwrite" in capsys.readouterr().err
+    assert (taken / "identify.json").read_text() == "{}"
+    with pytest.raises(tool.IdentifyError, match="--stage is required with --backend sim"):
+        tool.identify(None, tmp_path / "b")
+    with pytest.raises(tool.IdentifyError, match=r"--bias-v 30 V is outside the safety limits"):
+        tool.identify("nominal", tmp_path / "c", opts=tool.Options(bias_v=30.0))
