@@ -15,6 +15,7 @@ from pea_stage.core.stage.openloop import calibrate_loop
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.samples import fast_samples
 from pea_stage.stages import find_stage, load_stage
+from pea_stage.tools import controller_params
 from pea_stage.tools import identify as tool
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,10 +95,13 @@ def _check_outputs(out: Path, result: dict, stage: str) -> None:
     # the controller's params file passes the controller's parameter table
     controller = yaml.safe_load((out / "controller.yaml").read_text())
     values = controller["/**/controller"]["ros__parameters"]
-    flat = {k: v for k, v in values.items() if k != "model"}
-    flat.update({f"model.{k}": v for k, v in values["model"].items()})
+    flat = {k: v for k, v in values.items() if not isinstance(v, dict)}
+    for section in ("model", "robust"):
+        flat.update({f"{section}.{k}": v for k, v in values[section].items()})
     checked = params.check_all("controller", flat)
     assert checked["law"] == "robust_ntsmc" and checked["rate_hz"] == 10000.0
+    shipped = controller_params.parameters("robust_ntsmc", 10000.0)
+    assert checked["robust.b0_scale"] == shipped["robust.b0_scale"]
     assert checked["model.a0"] == result["a0"] and checked["model.b0"] == result["b0"]
     # the bag holds the experiment, every sample once, within the safety limits
     samples = fast_samples(open_bag(out / tool.BAG_NAME))
@@ -125,3 +129,34 @@ def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
         tool.identify(None, tmp_path / "b")
     with pytest.raises(tool.IdentifyError, match=r"--bias-v 30 V is outside the safety limits"):
         tool.identify("nominal", tmp_path / "c", opts=tool.Options(bias_v=30.0))
+
+
+def test_pi_gcs_against_the_emulator_recovers_the_large_signal_model(tmp_path):
+    """Through pi_gcs (the GCS emulator on loopback, realistic stage at 10 kHz) with
+    the link's 1 kHz loop: the chord gain, the loop, Bouc–Wen and creep come back; the
+    522 Hz mode is above that loop's Nyquist frequency, so a0/a1 do not (and it says so)."""
+    pytest.importorskip("pipython")
+    from pea_stage.backends.gcs_emulator import GcsEmulator
+
+    with GcsEmulator("realistic", port=0, rate_hz=10_000) as emulator:
+        host, port = emulator.address
+        result = tool.identify(
+            "realistic", tmp_path / "gcs", backend="pi_gcs", plots=False,
+            opts=tool.Options(rate_hz=1000.0, creep_s=1.0, multisine_periods=3),
+            backend_options=dict(host=host, port=port, max_rate_hz=1000.0, timeout_s=2.0,
+                                 stall_timeout_s=None))
+        log = emulator.voltage_log()
+    assert result["backend"] == "pi_gcs" and "GCS2 emulator" in result["device"]
+    config = load_stage("realistic")
+    gain = StageModel().static_gain
+    assert result["static_gain_chord_um_per_v"] == pytest.approx(gain, rel=0.03)
+    assert result["hysteresis_loop_pct"] == pytest.approx(characterized_loop_pct("realistic"),
+                                                          abs=1.5)
+    assert result["hysteresis"]["A"] == pytest.approx(config.hysteresis.A, rel=0.15)
+    assert result["creep"]["per_decade"] == pytest.approx(config.creep.per_decade, rel=0.2)
+    assert 0.5 < result["noise_rms_nm"] < 2.0
+    assert not result["linear_fit_ok"]
+    assert any("not identified" in text for text in result["warnings"])
+    # every voltage the emulator got was accepted and inside the safety limits
+    low, high = result["safety_limits_v"]
+    assert log and all(r.accepted and low <= r.value <= high for r in log)

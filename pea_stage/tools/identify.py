@@ -76,7 +76,8 @@ class Options:
 
 @dataclass
 class Record:
-    """The experiment as run: commanded (applied) u, measured y after it, segment ids."""
+    """The experiment as run: applied u, the measured y after it, the reading's stamp
+    (the backend's time, s), segment ids."""
 
     u: list = field(default_factory=list)
     y: list = field(default_factory=list)
@@ -108,14 +109,23 @@ class Runner:
         self.loop.activate(self.now)
         self._deadline = time.monotonic()
         self._pending = self.limits.safe_voltage
-        if not simulated:
-            self._tick()
+        if not simulated:  # the loop's ramp from the device's voltage, then one reading
+            for _ in range(int(options.rate_hz * 2.0)):
+                if self.loop.tick(self.now, self.period) is not None:
+                    break
+                self._wait()
+            else:
+                raise BackendError(f"identify: no reading from the backend after 2 s "
+                                   f"({self.loop.last_fault or 'ramping in'})")
 
-    def _tick(self):
+    def _wait(self) -> None:
         self._deadline += self.period
         delay = self._deadline - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+
+    def _tick(self):
+        self._wait()
         m = self.loop.tick(self.now, self.period)
         if m is None:
             raise BackendError(f"identify: the backend failed: {self.loop.last_fault}")
@@ -141,7 +151,7 @@ class Runner:
                 m = self._tick()
                 self._pending = safety.u
             record.u.append(applied)
-            record.t.append(self.now)
+            record.t.append(m.stamp if math.isfinite(m.stamp) else self.now)
             record.y.append(m.position)
             record.segment.append(segment)
             out[k] = m.position
@@ -203,7 +213,7 @@ def _segment(arrays: dict, index: int) -> np.ndarray:
 
 def _creep(arrays: dict, rate: float, y_rest: float) -> tuple[dict, tuple]:
     rows = _segment(arrays, 1)
-    t = (np.arange(len(rows)) + 1) / rate
+    t = arrays["t"][rows] - arrays["t"][rows[0]] + 1.0 / rate  # the backend's stamps
     y = arrays["y"][rows]
     fit = nonlin.fit_creep_step(t, y, y_rest)
     figures = {"per_decade": fit.per_decade, "per_decade_pct": 100.0 * fit.per_decade,
@@ -369,6 +379,21 @@ def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
                     "slew_rate_v_per_s": opts.slew_v_per_s, "samples": int(len(arrays["u"])),
                     "experiment_s": float(len(arrays["u"]) / opts.rate_hz),
                     "experiment_wall_s": experiment_s})
+    stamps = arrays["t"]
+    achieved = (len(stamps) - 1) / float(stamps[-1] - stamps[0])
+    results["achieved_rate_hz"] = achieved
+    results["warnings"] = []
+    if abs(achieved / opts.rate_hz - 1.0) > 0.02:
+        results["warnings"].append(
+            f"the loop ran at {achieved:.0f} Hz on average, not {opts.rate_hz:g} Hz: the "
+            "frequency-response fit (a0, a1, delay, second mode) assumes uniform sampling")
+    residual = results["residuals"]["frf_relative_rms"]
+    results["linear_fit_ok"] = bool(residual < 0.2)
+    if not results["linear_fit_ok"]:
+        results["warnings"].append(
+            f"the linear model misses the frequency response ({100 * residual:.0f} % RMS): "
+            "a0, a1, the delay and the second mode are not identified (is the first mode "
+            f"above the excited band, ≤ {results['excitation']['multisine_hz'][1]:.0f} Hz?)")
     outputs.write_all(out_dir, results, curves, plots=plots)
     return results
 

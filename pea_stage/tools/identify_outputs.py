@@ -11,8 +11,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..analysis.identification_nonlinear import creep_shape
+from ..analysis.plots import _pyplot
 from ..core.model import StageModel
+from ..params import check_all
 from ..recording.writer import TYPESTORE, BagWriter
+from . import controller_params
 
 SAMPLES_TOPIC = "/identify/samples"
 SAMPLES_TYPE = "std_msgs/msg/Float64MultiArray"
@@ -70,13 +74,25 @@ def stage_document(results: dict) -> dict:
 
 
 def controller_document(results: dict) -> dict:
+    """robust_ntsmc's shipped gains for the rate (config/controller's, where the rate has
+    them) with the identified model and the experiment's drive limits."""
+    rate = float(results["rate_hz"])
     low, high = results["safety_limits_v"]
-    return {"/**/controller": {"ros__parameters": {
-        "law": "robust_ntsmc", "rate_hz": float(results["rate_hz"]),
-        "u_min": float(low), "u_max": float(high),
-        "slew_rate": float(results["slew_rate_v_per_s"]),
-        "model": {"a0": float(results["a0"]), "a1": float(results["a1"]),
-                  "b0": float(results["b0"])}}}}
+    flat = {"law": "robust_ntsmc", "rate_hz": rate}
+    if rate in controller_params.RATES_HZ:
+        flat = controller_params.parameters("robust_ntsmc", rate)
+    flat.update({"u_min": float(low), "u_max": float(high),
+                 "slew_rate": float(results["slew_rate_v_per_s"]),
+                 "model.a0": float(results["a0"]), "model.a1": float(results["a1"]),
+                 "model.b0": float(results["b0"])})
+    section: dict = {}
+    for name, value in check_all("controller", flat).items():
+        head, _, tail = name.partition(".")
+        if tail:
+            section.setdefault(head, {})[tail] = value
+        else:
+            section[name] = value
+    return {"/**/controller": {"ros__parameters": section}}
 
 
 HEADER = ("# Written by identify from an open-loop experiment (D/identify.json has the fit).\n"
@@ -92,19 +108,21 @@ def write_all(out_dir: Path, results: dict, curves: dict, *, plots: bool = True)
     results["files"] = {k: str(v) for k, v in files.items()}
     files["stage"].write_text(HEADER + yaml.safe_dump(stage_document(results), sort_keys=False))
     files["controller"].write_text(
-        "# Controller parameters written by identify: the identified model, robust_ntsmc.\n"
+        "# Controller parameters written by identify: robust_ntsmc's shipped gains for the\n"
+        "# rate (config/controller) with the identified model and the drive limits used.\n"
         f"# Use: controller --ros-args --params-file {files['controller']}\n"
         + yaml.safe_dump(controller_document(results), sort_keys=False))
     files["json"].write_text(json.dumps(results, indent=2) + "\n")
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+def _finish(plt, fig, axes, path: Path, legend: str | None) -> None:
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    if legend:
+        axes[0].legend(loc=legend)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def write_plots(out_dir: Path, results: dict, curves: dict) -> dict[str, Path]:
@@ -123,12 +141,7 @@ def write_plots(out_dir: Path, results: dict, curves: dict) -> dict[str, Path]:
     mag.set_title(f"small-signal response around {results['bias_v']:.2f} V: fn "
                   f"{results['natural_frequency_hz']:.1f} Hz, ζ {results['damping_ratio']:.4f}, "
                   f"delay {results['delay_samples']:.2f} samples")
-    mag.legend()
-    for ax in (mag, phase):
-        ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(paths["bode"])
-    plt.close(fig)
+    _finish(plt, fig, (mag, phase), paths["bode"], "lower left")
 
     loop = curves["loop"]
     fig, ax = plt.subplots(figsize=(7, 5.5), dpi=100)
@@ -138,15 +151,9 @@ def write_plots(out_dir: Path, results: dict, curves: dict) -> dict[str, Path]:
     ax.set_xlabel("applied voltage (V)")
     ax.set_ylabel("measured position (µm)")
     ax.set_title(f"hysteresis loop: width {results['hysteresis_loop_pct']:.2f} % of the range")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left")
-    fig.tight_layout()
-    fig.savefig(paths["loop"])
-    plt.close(fig)
+    _finish(plt, fig, (ax,), paths["loop"], "upper left")
 
     t, y, creep = curves["creep"]
-    from ..analysis.identification_nonlinear import creep_shape
-
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
     keep = t >= 0.01
     ax.semilogx(t[keep], y[keep], label="measured")
@@ -155,11 +162,7 @@ def write_plots(out_dir: Path, results: dict, curves: dict) -> dict[str, Path]:
     ax.set_xlabel("time after the step (s)")
     ax.set_ylabel("position − rest (µm)")
     ax.set_title(f"creep after the step to {results['bias_v']:.2f} V")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(paths["creep"])
-    plt.close(fig)
+    _finish(plt, fig, (ax,), paths["creep"], "lower right")
     return paths
 
 
@@ -184,5 +187,5 @@ def summary(results: dict, out_dir: Path) -> str:
         f"{results['noise_rms_nm']:.2f} nm RMS; FRF residual "
         f"{100 * results['residuals']['frf_relative_rms']:.2f} % RMS",
         f"  files: {out_dir}/identify.json stage.yaml controller.yaml identify_bag/ and plots",
-    ]
+    ] + [f"  warning: {text}" for text in results.get("warnings", [])]
     return "\n".join(lines) + "\n"
