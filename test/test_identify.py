@@ -125,6 +125,14 @@ def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
     assert tool.main(["--stage", "nominal", "--out-dir", str(taken)]) == 2
     assert "is not empty: refusing to overwrite" in capsys.readouterr().err
     assert (taken / "identify.json").read_text() == "{}"
+    assert tool.main(["--backend", "no_such_backend", "--out-dir", str(tmp_path / "d")]) == 2
+    assert "unknown backend 'no_such_backend'" in capsys.readouterr().err
+    pytest.importorskip("pipython")
+    assert tool.main(["--backend", "pi_gcs", "--out-dir", str(tmp_path / "e"), "--rate-hz",
+                      "1000", "--option", "host=127.0.0.1", "--option", "port=1",
+                      "--option", "connect_timeout_s=0.5"]) == 2
+    assert "cannot connect to TCP 127.0.0.1:1" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
     with pytest.raises(tool.IdentifyError, match="--stage is required with --backend sim"):
         tool.identify(None, tmp_path / "b")
     with pytest.raises(tool.IdentifyError, match=r"--bias-v 30 V is outside the safety limits"):
@@ -157,6 +165,7 @@ def test_pi_gcs_against_the_emulator_recovers_the_large_signal_model(tmp_path):
     assert 0.5 < result["noise_rms_nm"] < 2.0
     assert not result["linear_fit_ok"]
     assert any("not identified" in text for text in result["warnings"])
+    assert "# WARNING: the linear model misses" in (tmp_path / "gcs" / "stage.yaml").read_text()
     # every voltage the emulator got was accepted and inside the safety limits
     low, high = result["safety_limits_v"]
     assert log and all(r.accepted and low <= r.value <= high for r in log)

@@ -121,7 +121,8 @@ def _grid_costs(u: np.ndarray, target: np.ndarray, fit_rows: np.ndarray, A: np.n
     return rms, np.stack([slope, offset], axis=1)
 
 
-def fit_bouc_wen(u: np.ndarray, y: np.ndarray, fit_rows: np.ndarray, *, rate_hz: float, creep_per_decade: float | None = None,
+def fit_bouc_wen(u: np.ndarray, y: np.ndarray, fit_rows: np.ndarray, *, rate_hz: float,
+                 creep_per_decade: float | None = None,
                  decimate: int = 10) -> BoucWenFit:
     """Bouc–Wen fit of the whole run ``u``/``y`` (from rest), scored on ``fit_rows``
     (indexes of the loop's samples). ``decimate``: keep every n-th sample of the path

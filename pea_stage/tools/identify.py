@@ -60,6 +60,10 @@ class IdentifyError(ValueError):
     """Bad input: an unknown stage, an out dir in the way, an impossible experiment."""
 
 
+class FitError(RuntimeError):
+    """The experiment ran but a fit failed (the bag is written)."""
+
+
 @dataclass
 class Options:
     rate_hz: float = 10_000.0
@@ -96,20 +100,27 @@ class Runner:
     def __init__(self, backend, options: Options, simulated: bool) -> None:
         period = 1.0 / options.rate_hz
         self.period, self.simulated = period, simulated
-        self.loop = HardwareLoop(backend, SafetyConfig(period=period, slew_rate=options.slew_v_per_s,
-                                                       u_min=options.u_limits[0],
-                                                       u_max=options.u_limits[1],
-                                                       watchdog_periods=1000),
+        safety = SafetyConfig(period=period, slew_rate=options.slew_v_per_s,
+                              u_min=options.u_limits[0], u_max=options.u_limits[1],
+                              watchdog_periods=1000)
+        self.loop = HardwareLoop(backend, safety,
                                  LoopConfig(rate_hz=options.rate_hz, realtime=not simulated),
                                  name="identify")
-        self.info = self.loop.configure()
+        self.info = self.loop.configure()  # shuts the backend down if it fails
         self.limits = self.loop.safety.limits
         self.record = Record()
         self.now = 0.0
+        try:
+            self._start(options)
+        except BaseException:
+            self.loop.stop(self.now)
+            raise
+
+    def _start(self, options: Options) -> None:
         self.loop.activate(self.now)
         self._deadline = time.monotonic()
         self._pending = self.limits.safe_voltage
-        if not simulated:  # the loop's ramp from the device's voltage, then one reading
+        if not self.simulated:  # the loop's ramp from the device's voltage, then a reading
             for _ in range(int(options.rate_hz * 2.0)):
                 if self.loop.tick(self.now, self.period) is not None:
                     break
@@ -162,7 +173,8 @@ class Runner:
 
 
 def _half_cosine(start: float, end: float, samples: int) -> np.ndarray:
-    return start + (end - start) * 0.5 * (1.0 - np.cos(np.pi * np.arange(1, samples + 1) / samples))
+    shape = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, samples + 1) / samples))
+    return start + (end - start) * shape
 
 
 def _triangle(low: float, high: float, per_cycle: int) -> np.ndarray:
@@ -343,6 +355,24 @@ def _check_out_dir(out_dir: Path, force: bool) -> None:
             shutil.rmtree(bag)
 
 
+def _add_warnings(results: dict, stamps: np.ndarray, rate_hz: float) -> None:
+    """The achieved rate, whether the linear fit holds, and warnings when not."""
+    achieved = (len(stamps) - 1) / float(stamps[-1] - stamps[0])
+    results["achieved_rate_hz"] = achieved
+    results["warnings"] = []
+    if abs(achieved / rate_hz - 1.0) > 0.02:
+        results["warnings"].append(
+            f"the loop ran at {achieved:.0f} Hz on average, not {rate_hz:g} Hz: the "
+            "frequency-response fit (a0, a1, delay, second mode) assumes uniform sampling")
+    residual = results["residuals"]["frf_relative_rms"]
+    results["linear_fit_ok"] = bool(residual < 0.2)
+    if not results["linear_fit_ok"]:
+        results["warnings"].append(
+            f"the linear model misses the frequency response ({100 * residual:.0f} % RMS): "
+            "a0, a1, the delay and the second mode are not identified (is the first mode "
+            f"above the excited band, ≤ {results['excitation']['multisine_hz'][1]:.0f} Hz?)")
+
+
 def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
              opts: Options | None = None, backend_options: dict | None = None,
              force: bool = False, plots: bool = True) -> dict:
@@ -359,7 +389,7 @@ def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
         stage_file = None
     _check_out_dir(out_dir, force)
     device = _backend(backend, stage, opts.rate_hz, backend_options or {})
-    simulated = getattr(device, "simulated", backend == "sim") is True or backend == "sim"
+    simulated = backend == "sim" or getattr(device, "simulated", False) is True
     start = time.monotonic()
     runner = Runner(device, opts, simulated)
     try:
@@ -371,7 +401,11 @@ def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
     out_dir.mkdir(parents=True, exist_ok=True)
     outputs.write_bag(out_dir / BAG_NAME, arrays, {"stage": stage or "", "backend": backend,
                                                    "rate_hz": opts.rate_hz})
-    results, curves = analyse(arrays, meta)
+    try:
+        results, curves = analyse(arrays, meta)
+    except (ValueError, np.linalg.LinAlgError) as error:
+        raise FitError(f"the fit failed ({error}); the experiment is in "
+                       f"{out_dir / BAG_NAME}") from None
     results.update({"stage": stage, "stage_file": stage_file, "backend": backend,
                     "device": runner.info.description,
                     "safety_limits_v": [runner.limits.u_min, runner.limits.u_max],
@@ -379,21 +413,7 @@ def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
                     "slew_rate_v_per_s": opts.slew_v_per_s, "samples": int(len(arrays["u"])),
                     "experiment_s": float(len(arrays["u"]) / opts.rate_hz),
                     "experiment_wall_s": experiment_s})
-    stamps = arrays["t"]
-    achieved = (len(stamps) - 1) / float(stamps[-1] - stamps[0])
-    results["achieved_rate_hz"] = achieved
-    results["warnings"] = []
-    if abs(achieved / opts.rate_hz - 1.0) > 0.02:
-        results["warnings"].append(
-            f"the loop ran at {achieved:.0f} Hz on average, not {opts.rate_hz:g} Hz: the "
-            "frequency-response fit (a0, a1, delay, second mode) assumes uniform sampling")
-    residual = results["residuals"]["frf_relative_rms"]
-    results["linear_fit_ok"] = bool(residual < 0.2)
-    if not results["linear_fit_ok"]:
-        results["warnings"].append(
-            f"the linear model misses the frequency response ({100 * residual:.0f} % RMS): "
-            "a0, a1, the delay and the second mode are not identified (is the first mode "
-            f"above the excited band, ≤ {results['excitation']['multisine_hz'][1]:.0f} Hz?)")
+    _add_warnings(results, arrays["t"], opts.rate_hz)
     outputs.write_all(out_dir, results, curves, plots=plots)
     return results
 
@@ -448,6 +468,9 @@ def main(argv: list[str] | None = None) -> int:
     except (IdentifyError, BackendError, ParameterError) as error:
         print(f"identify: {error}", file=sys.stderr)
         return 2
+    except FitError as error:
+        print(f"identify: {error}", file=sys.stderr)
+        return 1
     sys.stdout.write(outputs.summary(results, args.out_dir))
     return 0
 

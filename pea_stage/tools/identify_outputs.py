@@ -64,7 +64,8 @@ def stage_document(results: dict) -> dict:
         "creep": None if not creep > 1e-4 else
         {"per_decade": round(creep, 6), "tau_min_s": 0.03, "tau_max_s": 3000.0,
          "modes_per_decade": 1},
-        "second_mode": None if second is None else {k: round(float(v), 6) for k, v in second.items()},
+        "second_mode": None if second is None else
+        {k: round(float(v), 6) for k, v in second.items()},
         "sensor": sensor,
         "drive": drive,
         "model_error": {"a0": round(results["a0"] / nominal.a0, 6),
@@ -106,7 +107,9 @@ def write_all(out_dir: Path, results: dict, curves: dict, *, plots: bool = True)
     if plots:
         files.update(write_plots(out_dir, results, curves))
     results["files"] = {k: str(v) for k, v in files.items()}
-    files["stage"].write_text(HEADER + yaml.safe_dump(stage_document(results), sort_keys=False))
+    warnings = "".join(f"# WARNING: {text}\n" for text in results.get("warnings", []))
+    files["stage"].write_text(HEADER + warnings
+                              + yaml.safe_dump(stage_document(results), sort_keys=False))
     files["controller"].write_text(
         "# Controller parameters written by identify: robust_ntsmc's shipped gains for the\n"
         "# rate (config/controller) with the identified model and the drive limits used.\n"
@@ -175,8 +178,9 @@ def summary(results: dict, out_dir: Path) -> str:
         f"({results['experiment_s']:.2f} s of excitation)",
         f"  a0 {results['a0']:.5g} 1/s² (fn {results['natural_frequency_hz']:.2f} Hz), "
         f"a1 {results['a1']:.4g} 1/s (ζ {results['damping_ratio']:.4f})",
-        f"  b0 {results['b0']:.5g} µm/(V·s²) (chord gain {results['static_gain_chord_um_per_v']:.4f}"
-        f" µm/V × a0); small-signal b0 {results['b0_small_signal']:.5g}",
+        f"  b0 {results['b0']:.5g} µm/(V·s²) (chord gain "
+        f"{results['static_gain_chord_um_per_v']:.4f} µm/V × a0); small-signal b0 "
+        f"{results['b0_small_signal']:.5g}",
         f"  delay {results['delay_samples']:.3f} samples; second mode "
         + (f"{second['frequency_hz']:.1f} Hz (ζ {second['damping']:.4f}, "
            f"{100 * second['gain_fraction']:.2f} % of the gain)" if second else "none"),
