@@ -16,7 +16,8 @@ from pea_stage.stages import load_stage
 
 PERIOD = 1e-4
 PRESETS = ("nominal", "realistic", "realistic_a0_plus10", "realistic_b0_minus10",
-           "realistic_delay", "realistic_mode2")
+           "realistic_delay", "realistic_mode2", "realistic_delay_1p5", "realistic_delay_0p5",
+           "realistic_mode2_series")
 
 
 def single_stages():

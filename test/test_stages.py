@@ -78,7 +78,8 @@ def test_a_path_and_a_base_by_name(tmp_path):
     ("sensor: {adc_bits: 16.5}\n",
      r"sensor.adc_bits: expected an integer number of bits in 2..32, or null .*found 16.5"),
     ("sensor: {delay_samples: true}\n",
-     r"sensor.delay_samples: expected an integer in 0..100, found True"),
+     r"sensor.delay_samples: expected a number of samples in 0..100 \(a fraction: a "
+     r"first-order Thiran all-pass\), found True"),
     ("drive: {amplifier_limits_v: [20, -4]}\n",
      r"drive.amplifier_limits_v: expected \[low, high\] with low < high, finite, found \(20, -4\)"),
     ("drive: {slew_rate_v_per_s: 0}\n",

@@ -20,7 +20,8 @@ signal for 3 s, the 10 µm step and the 10 Hz triangle, 10 kHz only; it prints t
 robust-vs-baselines summary table on stdout. The filters narrow the grid (with
 ``--quick`` they replace the quick defaults they name). ``--seed`` is the sensor-noise
 seed of every stage preset. Writes DIR/results.json (a header: versions, command,
-seed, wall time; one row per case; the claim runs), DIR/report.md and, unless
+seed, wall time; one row per case; the claim runs; the stability margins per law ×
+stage × rate, :mod:`pea_stage.analysis.margins_report`), DIR/report.md and, unless
 --no-plots, DIR/*.png. An existing DIR/results.json is not overwritten without
 --force. Exit status: 0 done, 1 a case failed, 2 bad arguments or a results.json in
 the way.
@@ -46,6 +47,7 @@ import numpy as np
 
 from ..analysis import benchmark as bm
 from ..analysis import benchmark_report as report
+from ..analysis import margins_report
 from ..core.errors import ParameterError
 from ..progress import Progress
 from ..stages import load_stage
@@ -265,10 +267,12 @@ def run_suite(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     claims = {"finite_time": decay_runs}
     if loop is not None:
         claims["open_loop"] = _open_loop_claims(loop)
-    document = {"header": header, "rows": rows, "claims": claims}
+    margins = margins_report.margin_rows(specs, configs)
+    document = {"header": header, "rows": rows, "claims": claims, "margins": margins}
     results_path.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     text = report.markdown_report(rows, header, decay_runs=decay_runs, robust_trace=robust_trace,
                                   loop=loop, plots=plots)
+    text += "\n" + margins_report.margins_section(margins)
     (args.out_dir / "report.md").write_text(text)
     if args.quick:
         print(report.summary_text(rows))

@@ -40,12 +40,15 @@ def _rows(names: str, fields) -> range:
 
 (P11, P12, P21, P22, GW1, GW2, GP1, GP2, R1, R2, Q11, Q12, Q21, Q22, HW1, HW2, HR1, HR2,
  DAC, DAC_LO, DAC_LSB, DAC_MAX, AMP_LO, AMP_HI, MAX_MOVE, HYST, BW_A, BW_BETA, BW_GAMMA,
- DRIVE_GAIN, SIGMA, ADC, ADC_LO, ADC_LSB, ADC_MAX, DELAY, COS_GAIN, SIN_GAIN) = _rows(
+ DRIVE_GAIN, SIGMA, ADC, ADC_LO, ADC_LSB, ADC_MAX, DELAY, COS_GAIN, SIN_GAIN,
+ K11, K12, K21, K22, HP1, HP2, ALLPASS, AP_ETA) = _rows(
     "P11 P12 P21 P22 GW1 GW2 GP1 GP2 R1 R2 Q11 Q12 Q21 Q22 HW1 HW2 HR1 HR2 DAC DAC_LO "
     "DAC_LSB DAC_MAX AMP_LO AMP_HI MAX_MOVE HYST BW_A BW_BETA BW_GAMMA DRIVE_GAIN SIGMA ADC "
-    "ADC_LO ADC_LSB ADC_MAX DELAY COS_GAIN SIN_GAIN", PER_RUN_FIELDS)
+    "ADC_LO ADC_LSB ADC_MAX DELAY COS_GAIN SIN_GAIN K11 K12 K21 K22 HP1 HP2 ALLPASS AP_ETA",
+    PER_RUN_FIELDS)
 CX, CV, DX, DV, EZ, FZ, RZ = _rows("CX CV DX DV EZ FZ RZ", MODE_FIELDS)
-X1, V1, X2, V2, H, UA, MEASURED = _rows("X1 V1 X2 V2 H UA MEASURED", STATE_ROWS)
+X1, V1, X2, V2, H, UA, MEASURED, AP_IN, AP_OUT = _rows(
+    "X1 V1 X2 V2 H UA MEASURED AP_IN AP_OUT", STATE_ROWS)
 KP, KI, KD, FEEDFORWARD, POLE, PID_U_MIN, PID_U_MAX = _rows(
     "KP KI KD FEEDFORWARD A_ U_MIN_ U_MAX_", PID_FIELDS)
 INTEGRAL, VELOCITY, Y_LAST, S_PID = 0, 1, 2, 3  # PidState's rows
@@ -112,8 +115,10 @@ def stage_step(i, u, noise, slot, substeps, dt, P, M, S, z, history):
             zv += M[CV, j, i] * z[j, i]
             zx2 += M[DX, j, i] * z[j, i]
             zv2 += M[DV, j, i] * z[j, i]
-        x2, v2 = (P[Q11, i] * x2 + P[Q12, i] * v2 + P[HW1, i] * w + zx2 + P[HR1, i] * c,
-                  P[Q21, i] * x2 + P[Q22, i] * v2 + P[HW2, i] * w + zv2 + P[HR2, i] * c)
+        x2, v2 = (P[Q11, i] * x2 + P[Q12, i] * v2 + P[HW1, i] * w + zx2 + P[HR1, i] * c
+                  + P[K11, i] * x1 + P[K12, i] * v1 + P[HP1, i] * p,
+                  P[Q21, i] * x2 + P[Q22, i] * v2 + P[HW2, i] * w + zv2 + P[HR2, i] * c
+                  + P[K21, i] * x1 + P[K22, i] * v1 + P[HP2, i] * p)
         x1, v1 = (P[P11, i] * x1 + P[P12, i] * v1 + P[GW1, i] * w + P[GP1, i] * p + zx
                   + P[R1, i] * c,
                   P[P21, i] * x1 + P[P22, i] * v1 + P[GW2, i] * w + P[GP2, i] * p + zv
@@ -128,7 +133,18 @@ def stage_step(i, u, noise, slot, substeps, dt, P, M, S, z, history):
         y = _quantise(y, P[ADC_LO, i], P[ADC_LSB, i], P[ADC_MAX, i])
     rows = history.shape[0]
     history[slot, i] = y
-    S[MEASURED, i] = history[(slot - int(P[DELAY, i])) % rows, i]
+    S[MEASURED, i] = _allpass(i, history[(slot - int(P[DELAY, i])) % rows, i], P, S)
+
+
+@kernel
+def _allpass(i, y, P, S):
+    """RealisticStage._allpass for run i where the all-pass is on (y elsewhere)."""
+    if P[ALLPASS, i] == 0.0:
+        return y
+    eta = P[AP_ETA, i]
+    out = eta * y + S[AP_IN, i] - eta * S[AP_OUT, i]
+    S[AP_IN, i], S[AP_OUT, i] = y, out
+    return out
 
 
 # -- PID + feedforward ------------------------------------------------------------------

@@ -74,6 +74,14 @@ class StageArrays(NamedTuple):
     delay: np.ndarray  # int64 samples
     cos_gain: np.ndarray
     sin_gain: np.ndarray
+    k11: np.ndarray    # mode 1 (x1, v1, p) into a series second mode (zero otherwise)
+    k12: np.ndarray
+    k21: np.ndarray
+    k22: np.ndarray
+    hp1: np.ndarray
+    hp2: np.ndarray
+    allpass: np.ndarray  # bool: a fractional sensor delay's Thiran all-pass on
+    ap_eta: np.ndarray   # its coefficient (0 where off)
     dt: float          # sub-step, s
     substeps: int
 
@@ -81,7 +89,7 @@ class StageArrays(NamedTuple):
 PER_RUN_FIELDS = tuple(f for f in StageArrays._fields
                        if f not in ("dx", "dv", "cx", "cv", "ez", "fz", "rz", "dt", "substeps"))
 MODE_FIELDS = ("cx", "cv", "dx", "dv", "ez", "fz", "rz")
-STATE_ROWS = ("x1", "v1", "x2", "v2", "h", "ua", "measured")
+STATE_ROWS = ("x1", "v1", "x2", "v2", "h", "ua", "measured", "ap_in", "ap_out")
 
 
 class StageState(NamedTuple):
@@ -97,7 +105,9 @@ class StageState(NamedTuple):
     history: np.ndarray   # (L, N) sensed positions, µm
     measured: np.ndarray  # the measurement the controller reads now, µm
     slot: np.ndarray      # (1,) int64: the row of history written last
-    table: np.ndarray     # (7, N): x1, v1, x2, v2, h, ua, measured
+    table: np.ndarray     # (9, N): STATE_ROWS
+    ap_in: np.ndarray     # the all-pass's last input and output, µm
+    ap_out: np.ndarray
 
 
 # -- kernels (numpy, or compiled by numba: see jit.py) --------------------------
@@ -187,8 +197,10 @@ def stage_advance(u, noise, P, S):
             zv = zv + P.cv[j] * z[j]
             zx2 = zx2 + P.dx[j] * z[j]
             zv2 = zv2 + P.dv[j] * z[j]
-        x2, v2 = (P.q11 * x2 + P.q12 * v2 + P.hw1 * w + zx2 + P.hr1 * c,
-                  P.q21 * x2 + P.q22 * v2 + P.hw2 * w + zv2 + P.hr2 * c)
+        x2, v2 = (P.q11 * x2 + P.q12 * v2 + P.hw1 * w + zx2 + P.hr1 * c
+                  + P.k11 * x1 + P.k12 * v1 + P.hp1 * p,
+                  P.q21 * x2 + P.q22 * v2 + P.hw2 * w + zv2 + P.hr2 * c
+                  + P.k21 * x1 + P.k22 * v1 + P.hp2 * p)
         x1, v1 = (P.p11 * x1 + P.p12 * v1 + P.gw1 * w + P.gp1 * p + zx + P.r1 * c,
                   P.p21 * x1 + P.p22 * v1 + P.gw2 * w + P.gp2 * p + zv + P.r2 * c)
         for j in range(z.shape[0]):
@@ -203,7 +215,16 @@ def stage_advance(u, noise, P, S):
     S.history[slot] = _sense(x1 + x2, noise, P)
     n = x1.shape[0]
     index = ((slot - P.delay) % rows) * n + np.arange(n)
-    S.measured[:] = S.history.reshape(-1)[index]
+    S.measured[:] = _allpass(S.history.reshape(-1)[index], P, S)
+
+
+@kernel
+def _allpass(y, P, S):
+    """The Thiran all-pass of a fractional delay where it is on (y elsewhere)."""
+    out = P.ap_eta * y + S.ap_in - P.ap_eta * S.ap_out
+    S.ap_in[:] = y
+    S.ap_out[:] = out
+    return np.where(P.allpass, out, y)
 
 
 # -- the batch of stages -----------------------------------------------------------
@@ -219,7 +240,7 @@ def _coefficients(stage) -> dict:
                    mode2=None, dac=False, dac_lo=0.0, dac_lsb=1.0, dac_max=0.0,
                    amp_lo=-math.inf, amp_hi=math.inf, max_move=math.inf, hyst=None,
                    sigma=0.0, adc=False, adc_lo=0.0, adc_lsb=1.0, adc_max=0.0, delay=0,
-                   seed=0, substeps=s.substeps, period=s.period)
+                   seed=0, substeps=s.substeps, period=s.period, series=(0.0,) * 6, eta=None)
     elif isinstance(stage, RealisticStage):
         s = stage
         disturbance = s.disturbance
@@ -241,7 +262,8 @@ def _coefficients(stage) -> dict:
                    max_move=s._max_move, hyst=s._bw if s._hyst is not None else None,
                    sigma=s._sigma, adc=s._adc, adc_lo=s._adc_lo, adc_lsb=s._adc_lsb,
                    adc_max=float(s._adc_max_code), delay=s._delay, seed=s._seed,
-                   substeps=s.substeps, period=s.period)
+                   substeps=s.substeps, period=s.period, series=_series_coefficients(s),
+                   eta=s._eta)
     else:
         raise ParameterError("stages", type(stage).__name__,
                              "RealisticStage or MeasuredStage objects")
@@ -291,11 +313,11 @@ class BatchStage:
         first = self.draw_noise(1)[:, 0]
         y0 = _sense(x1, first, self.arrays)
         table = np.zeros((len(STATE_ROWS), n))
-        table[0], table[1], table[6] = x1, v1, y0
+        table[0], table[1], table[6], table[7], table[8] = x1, v1, y0, y0, y0
         self.state = StageState(
             table[0], table[1], table[2], table[3], np.zeros((self.arrays.cx.shape[0], n)),
             table[4], table[5], np.tile(y0, (self.rows, 1)), table[6],
-            np.zeros(1, dtype=np.int64), table)
+            np.zeros(1, dtype=np.int64), table, table[7], table[8])
 
     def draw_noise(self, count: int) -> np.ndarray:
         """The next ``count`` standard normal draws of every run's stream, (N, count)
@@ -325,6 +347,13 @@ class BatchStage:
         return self.state.v1 + self.state.v2
 
 
+def _series_coefficients(s: RealisticStage) -> tuple:
+    """Mode 1 into mode 2 (k11, k12, k21, k22, hp1, hp2): zero unless in series."""
+    if not (not s._simple and s._mode2 and s._series):
+        return (0.0,) * 6
+    return (s._k11, s._k12, s._k21, s._k22, s._hp1, s._hp2)
+
+
 def _build_arrays(runs: list[dict], m: int) -> StageArrays:
     n = len(runs)
     col = lambda key: np.array([r[key] for r in runs], dtype=float)  # noqa: E731
@@ -348,7 +377,11 @@ def _build_arrays(runs: list[dict], m: int) -> StageArrays:
         hyst[0], hyst[1], hyst[2], hyst[3],
         col("sigma"), np.array([r["adc"] for r in runs], dtype=bool), col("adc_lo"),
         col("adc_lsb"), col("adc_max"), np.array([r["delay"] for r in runs], dtype=np.int64),
-        col("cos_gain"), col("sin_gain"), runs[0]["period"] / runs[0]["substeps"],
+        col("cos_gain"), col("sin_gain"),
+        *np.array([r["series"] for r in runs], dtype=float).reshape(n, 6).T,
+        np.array([r["eta"] is not None for r in runs], dtype=bool),
+        np.array([r["eta"] or 0.0 for r in runs], dtype=float),
+        runs[0]["period"] / runs[0]["substeps"],
         int(runs[0]["substeps"]))
 
 

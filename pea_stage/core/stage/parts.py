@@ -42,6 +42,43 @@ def _bits(name: str, value) -> int:
         raise ParameterError(name, value, allowed)
     return int(value)
 
+TOPOLOGIES = ("parallel", "series")
+DELAY_ALLOWED = "a number of samples in 0..100 (a fraction: a first-order Thiran all-pass)"
+
+
+def _check_topology(value) -> None:
+    if value not in TOPOLOGIES:
+        raise ParameterError("second_mode.topology", value, f"one of {', '.join(TOPOLOGIES)}")
+
+
+def _delay(value) -> int | float:
+    """A sensor delay in samples: an int when whole, else a float in (0, 100)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not (math.isfinite(value) and 0 <= value <= 100):
+        raise ParameterError("sensor.delay_samples", value, DELAY_ALLOWED)
+    return int(value) if float(value).is_integer() else float(value)
+
+
+def thiran_split(delay: float) -> tuple[int, float | None]:
+    """(whole samples of the delay line, the all-pass coefficient η or None).
+
+    A whole delay is the delay line alone. A fractional delay D keeps
+    n = max(0, floor(D − 1/2)) samples in the line and gives the rest, d = D − n
+    (in [1/2, 3/2) from D = 1/2 on), to the first-order Thiran all-pass
+    (η + z⁻¹)/(1 + η z⁻¹), η = (1 − d)/(1 + d): unit gain at every frequency (the
+    sensor's noise keeps its RMS, a resonance its height), phase delay d at low
+    frequency (maximally flat group delay), stable for d > 0. For d in [1/2, 3/2]
+    its phase delay is within 2.5 % of d up to ωT = 0.5 (800 Hz at 10 kHz) and
+    within 18 % at a quarter of the sampling rate. Linear interpolation between
+    two samples would have the same low-frequency delay but a low-pass gain
+    (cos(ωT/2) at d = 1/2) that hides part of the noise and of a resonance.
+    """
+    if float(delay).is_integer():
+        return int(delay), None
+    whole = max(0, math.floor(delay - 0.5))
+    d = delay - whole
+    return whole, (1.0 - d) / (1.0 + d)
+
 
 
 @dataclass(frozen=True)
@@ -119,17 +156,23 @@ class Creep:
 
 @dataclass(frozen=True)
 class SecondMode:
-    """A second, lightly damped mode in parallel with the first (modal sum).
+    """A second, lightly damped mode above the first.
 
+    topology "parallel" (the default): in parallel with the first (modal sum);
     gain_fraction r of the static gain moves from the first mode to this one, so
-    the total static gain stays b0/a0.
+    the total static gain stays b0/a0. topology "series": in series with the first,
+    between it and the sensor (a non-collocated sensor: the position the sensor sees
+    is the first mode's through ω2²/(s² + 2ζ2ω2 s + ω2²), unit static gain);
+    gain_fraction is not used.
     """
 
     frequency_hz: float = 2000.0
     damping: float = 0.02
     gain_fraction: float = 0.05
+    topology: str = "parallel"
 
     def __post_init__(self) -> None:
+        _check_topology(self.topology)
         object.__setattr__(self, "frequency_hz", _number(
             "second_mode.frequency_hz", self.frequency_hz, "a finite frequency > 0 Hz",
             lambda v: v > 0))
@@ -145,14 +188,16 @@ class Sensor:
     """Position sensor chain: white noise, ADC (bits over range_um), delay in samples.
 
     noise_rms_nm = 0: no noise. adc_bits = None: no quantisation and no clipping.
-    delay_samples: the measurement at t_k is the sensor's value at t_(k−delay).
+    delay_samples: the measurement at t_k is the sensor's value at t_(k−delay); a
+    fractional delay is a delay line of whole samples followed by a first-order
+    Thiran all-pass (:func:`thiran_split`).
     seed: the noise generator's seed (reset() restarts the same sequence).
     """
 
     noise_rms_nm: float = 0.0
     adc_bits: int | None = None
     range_um: tuple[float, float] = (-25.0, 125.0)
-    delay_samples: int = 0
+    delay_samples: int | float = 0
     seed: int = 1
 
     def __post_init__(self) -> None:
@@ -161,12 +206,9 @@ class Sensor:
         if self.adc_bits is not None:
             object.__setattr__(self, "adc_bits", _bits("sensor.adc_bits", self.adc_bits))
         object.__setattr__(self, "range_um", _span("sensor.range_um", self.range_um))
-        for name in ("delay_samples", "seed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0 or \
-                    (name == "delay_samples" and value > 100):
-                allowed = "an integer in 0..100" if name == "delay_samples" else "an integer >= 0"
-                raise ParameterError(f"sensor.{name}", value, allowed)
+        object.__setattr__(self, "delay_samples", _delay(self.delay_samples))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError("sensor.seed", self.seed, "an integer >= 0")
 
     @property
     def lsb_um(self) -> float | None:

@@ -9,6 +9,12 @@ Signal path of one control period (command ``u`` in V, positions in µm)::
     mode 2:  x2'' + 2ζ2ω2 x2' + ω2² x2 = r·(b0/a0)·ω2²·(W + Σ z_i)     (optional)
     x = x1 + x2 ─ sensor (noise, ADC bits/range, delay) ─ measurement
 
+With ``second_mode.topology: series`` mode 2 is in series with mode 1 instead, between
+it and the sensor (r = 0): x'' + 2ζ2ω2 x' + ω2² x = ω2² x1, integrated as the
+deviation x2 = x − x1 (so x = x1 + x2 still), which mode 1 drives through x1, x1'
+and the disturbance p. A fractional sensor delay ends in a first-order Thiran
+all-pass (:func:`~pea_stage.core.stage.parts.thiran_split`).
+
 a0, a1, b0 are the caller's nominal model scaled by the hidden ``ModelError``
 factors. Every part is optional; with all of them off the stage is
 :class:`~pea_stage.core.model.SimulatedStage` (same matrices, same arithmetic).
@@ -38,7 +44,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..model import StageModel, TrigDisturbance, ZohModel, expm
 from .hysteresis import bouc_wen_increment
-from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor
+from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor, thiran_split
 
 NOISE_BLOCK = 8192  # normal samples drawn at a time (scalar reads in the step path)
 
@@ -141,7 +147,8 @@ class RealisticStage:
         taus = creep.time_constants if creep is not None else ()
         weights = creep.weights if creep is not None else ()
         n = len(taus)
-        r = second.gain_fraction if second is not None else 0.0
+        series = second is not None and second.topology == "series"
+        r = second.gain_fraction if second is not None and not series else 0.0
         m = 4 if second is not None else 2
         iw, ip, iq = m + n, m + n + 1, m + n + 2  # the held inputs W, p and W's slope
         a = np.zeros((m + n + 3, m + n + 3))
@@ -163,7 +170,10 @@ class RealisticStage:
             a[1, j] = (1.0 - r) * plant.b0
             if second is not None:
                 a[3, j] = gain2
+        if series:
+            _series_rows(a, second)
         e = expm(a * dt)
+        self._linear_zoh = (e[:m + n, :m + n], e[:m + n, iw])
         rows = e[:m + n].tolist()
         # response to a unit-slope ramp centred on the sub-step: ∫ e^{A(dt−τ)} B (τ − dt/2) dτ
         ramp = [row[iq] - 0.5 * dt * row[iw] for row in rows]
@@ -188,6 +198,10 @@ class RealisticStage:
             self._hr1, self._hr2 = ramp[2], ramp[3]
             self._dx = rows[2][m:m + n]
             self._dv = rows[3][m:m + n]
+            # mode 1 into mode 2 (x1, v1 and p; zero in parallel)
+            (self._k11, self._k12), (self._k21, self._k22) = (rows[2][0:2], rows[3][0:2])
+            self._hp1, self._hp2 = rows[2][ip], rows[3][ip]
+        self._series = series
         self._ez = [rows[m + i][m + i] for i in range(n)]
         self._fz = [rows[m + i][iw] for i in range(n)]
         self._rz = ramp[m:m + n]
@@ -198,7 +212,7 @@ class RealisticStage:
         self._adc_lo = sensor.range_um[0]
         self._adc_lsb = sensor.lsb_um or 1.0
         self._adc_max_code = (2**sensor.adc_bits - 1) if self._adc else 0
-        self._delay = sensor.delay_samples
+        self._delay, self._eta = thiran_split(sensor.delay_samples)
         self._seed = sensor.seed
 
     # -- state ---------------------------------------------------------------------
@@ -216,6 +230,7 @@ class RealisticStage:
         self._noise_i = 0
         y = self._sense()
         self._history = deque([y] * (self._delay + 1), maxlen=self._delay + 1)
+        self._ap_in = self._ap_out = y  # the all-pass at rest on y
         self._measured = y
 
     @property
@@ -336,6 +351,8 @@ class RealisticStage:
                 zv2 = sum(map(mul, self._dv, z))
                 x2, v2 = (self._q11 * x2 + self._q12 * v2 + self._hw1 * w + zx2 + self._hr1 * c,
                           self._q21 * x2 + self._q22 * v2 + self._hw2 * w + zv2 + self._hr2 * c)
+                if self._series:
+                    x2, v2 = self._series_terms(x2, v2, x1, v1, p)
             x1, v1 = (p11 * x1 + p12 * v1 + gw1 * w + gp1 * p + zx + r1 * c,
                       p21 * x1 + p22 * v1 + gw2 * w + gp2 * p + zv + r2 * c)
             if slewing:
@@ -362,8 +379,37 @@ class RealisticStage:
 
     def _next_measurement(self) -> float:
         y = self._sense()
-        if not self._delay:
-            return y
-        history = self._history
-        history.append(y)
-        return history[0]
+        if self._delay:
+            history = self._history
+            history.append(y)
+            y = history[0]
+        return y if self._eta is None else self._allpass(y)
+
+    def _allpass(self, y: float) -> float:
+        """The fractional part of the delay: first-order Thiran all-pass."""
+        eta = self._eta
+        out = eta * y + self._ap_in - eta * self._ap_out
+        self._ap_in, self._ap_out = y, out
+        return out
+
+    def _series_terms(self, x2: float, v2: float, x1: float, v1: float, p: float):
+        """Mode 2 in series: what mode 1's x1, v1 and p add to it over the sub-step."""
+        return (x2 + self._k11 * x1 + self._k12 * v1 + self._hp1 * p,
+                v2 + self._k21 * x1 + self._k22 * v1 + self._hp2 * p)
+
+    def linear_zoh(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Φ, Γ) of the linear part over one sub-step, input the drive W held: the
+        states x1, v1, [x2, v2 with a second mode], creep modes; x = x1 (+ x2)."""
+        return self._linear_zoh
+
+
+def _series_rows(a: np.ndarray, second: SecondMode) -> None:
+    """Rows 2, 3 of the continuous system for mode 2 in series (x2 = x − x1):
+    x2'' = −ω2² x2 − 2ζ2ω2 (v1 + v2) − x1'', x1'' being row 1."""
+    w2 = 2.0 * math.pi * second.frequency_hz
+    a[2, :] = 0.0
+    a[2, 3] = 1.0
+    a[3, :] = -a[1, :]
+    a[3, 1] -= 2.0 * second.damping * w2
+    a[3, 2] = -w2 * w2
+    a[3, 3] = -2.0 * second.damping * w2
