@@ -7,8 +7,11 @@ per part of :class:`~pea_stage.core.stage.StageConfig`::
     base: realistic            # optional: start from another preset (name or path)
     hysteresis: {A: 0.406, beta: 0.045, gamma: 0.045, d: 1.43}
     creep: {per_decade: 0.015, tau_min_s: 0.03, tau_max_s: 3000, modes_per_decade: 1}
-    second_mode: off           # off / null: the part is switched off
+    second_mode: off           # off / null: the part is switched off; or
+                               #   {frequency_hz, damping, gain_fraction, topology:
+                               #   parallel (modal sum) or series (seen by the sensor)}
     sensor: {noise_rms_nm: 1.0, adc_bits: 16, range_um: [-25, 125], delay_samples: 0}
+                               # delay_samples may be fractional (e.g. 1.5)
     drive: {dac_bits: 16, dac_range_v: [-5, 20], amplifier_limits_v: [-4, 20]}
     model_error: {a0: 1.1}
 

@@ -101,7 +101,7 @@ def test_delay_margin_against_simulation_on_both_sides(law, low, high):
 def test_margins_section_renders():
     rows = margins_report.margin_rows(
         {(law, 10_000.0): law_spec(law, 10_000.0) for law in ("pid_ff", "sign_smc")},
-        {"realistic": load_stage("realistic"), "realistic_delay_3": load_stage("realistic_delay_3")})
+        {name: load_stage(name) for name in ("realistic", "realistic_delay_3")})
     text = margins_report.margins_section(rows)
     assert "## Stability margins" in text and "| realistic | 14.2 / 56° / 1.79 | n/a |" in text
     assert "| realistic_delay_3 | **unstable**" in text  # 3 samples > pid_ff's 1.79

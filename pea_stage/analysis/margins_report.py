@@ -15,7 +15,8 @@ from ..core.model import StageModel
 from .benchmark import REFERENCE_LAW, LawSpec, build_law
 
 MARGIN_KEYS = ("gain_margin_db", "phase_margin_deg", "delay_margin_samples", "crossover_hz",
-               "phase_crossover_hz", "gain_reduction_margin_db", "stable", "reason")
+               "phase_crossover_hz", "gain_reduction_margin_db", "stable",
+               "delay_margin_checked", "reason")
 STATE_FEEDBACK = "state feedback (the true velocity): not a loop closed on the measurement"
 
 
@@ -69,7 +70,9 @@ def _cell(row) -> str:
         return "n/a"
     gm = "∞" if row["gain_margin_db"] is None else f"{row['gain_margin_db']:.1f}"
     text = f"{gm} / {row['phase_margin_deg']:.0f}° / {row['delay_margin_samples']:.2f}"
-    return text if row["stable"] else f"**unstable** ({text})"
+    if not row["stable"]:
+        return f"**unstable** ({text})"
+    return text + (" (not confirmed)" if row["delay_margin_checked"] is False else "")
 
 
 def margins_table(rows, rate_hz: float) -> str:
@@ -102,8 +105,10 @@ def margins_section(rows) -> str:
         "gain). The phase and delay margins are the smallest lag, and the smallest extra "
         "pure loop delay, that put a gain crossover on −1; ∞: no phase crossover with "
         "|L| < 1. **unstable**: the linearised closed loop diverges on that stage (its "
-        "figures are then not margins). `results.json` → `margins` has the crossovers "
-        "and the gain reduction margins too.\n",
+        "figures are then not margins). *not confirmed*: the law on the linear stage with "
+        f"max({mg.CHECK_SAMPLES:g} samples, {mg.CHECK_FRACTION:.0%}) less delay than the "
+        "margin does not decay, or with as much more does. `results.json` → `margins` has "
+        "the crossovers and the gain reduction margins too.\n",
     ]
     for rate in rates:
         parts.append(f"### {rate / 1000:g} kHz\n" if rate >= 1000 else f"### {rate:g} Hz\n")

@@ -36,9 +36,15 @@ The loop, cut at the measurement::
   of the negative real axis: ``gain_margin_db`` the smallest gain increase to −1
   (|L| < 1 there), ``gain_reduction_margin_db`` the smallest decrease (|L| > 1,
   negative dB: a conditionally stable loop, e.g. a double integrator's phase below
-  −180° at low frequency). ``stable``: the linearised closed loop (the law's update
-  on the linear stage, an impulse of the same amplitude) decays; the margins of a
-  loop that is not stable are not margins.
+  −180° at low frequency). ``stable``: the linearised closed loop (the law's
+  update on the linear stage, an impulse of the same amplitude) decays
+  (:func:`loop_decay`); the margins of a loop that is not stable are not margins.
+  ``delay_margin_checked``: the same check, with the stage's delay
+  max(CHECK_SAMPLES, CHECK_FRACTION × margin) under the delay margin, decays or is
+  decaying, and as much over it, neither (false flags a figure the law's
+  simulation does not confirm: the robust law is not linear, and a fractional
+  delay is a Thiran all-pass, not a pure delay, whose phase drifts above ωT ≈ 0.5;
+  see thiran_split).
 """
 
 from __future__ import annotations
@@ -62,6 +68,10 @@ WARM_UP = 16       # samples at rest before the impulse (a law's first sample is
 DIVERGED_UM = 1e3  # a linearised loop beyond this has diverged
 GRID = 1 << 16     # FFT length: the frequency grid's step is 2π / GRID rad/sample
 STABLE_S = 1.0     # the linearised closed loop's run for the stability check
+CHECK_SAMPLES = 0.15  # the delay margin is checked max(this, CHECK_FRACTION × it)
+CHECK_FRACTION = 0.05  #   on both sides of it
+STABLE_PERIODS = 30.0  # the check runs at least this many periods of the crossover
+DECAYING = 0.9         # last quarter's peak / second quarter's: decaying
 NONLINEAR_LAWS = {"sign_smc": "a sign (relay) law: no small-signal linearisation"}
 
 
@@ -76,6 +86,7 @@ class Margins(NamedTuple):
     stable: bool | None
     reason: str | None = None
     gain_reduction_margin_db: float | None = None
+    delay_margin_checked: bool | None = None
 
     def as_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -83,7 +94,7 @@ class Margins(NamedTuple):
 
 
 def unavailable(reason: str) -> Margins:
-    return Margins(None, None, None, None, None, None, reason, None)
+    return Margins(None, None, None, None, None, None, reason, None, None)
 
 
 # -- the controller ------------------------------------------------------------------
@@ -221,17 +232,29 @@ def loop_margins(loop: np.ndarray, omega: np.ndarray, period: float) -> Margins:
                    finite(low))
 
 
-def linear_loop_stable(law, config: StageConfig, model: StageModel, period: float, *,
-                       amplitude: float = IMPULSE_UM, duration_s: float = STABLE_S) -> bool:
-    """Whether the law on the linear stage (an impulse of ``amplitude`` on the
-    measurement) decays: the last tenth's peak under a tenth of the record's."""
-    samples = max(200, int(round(duration_s / period)))
+def loop_decay(law, config: StageConfig, model: StageModel, period: float, *,
+               amplitude: float = IMPULSE_UM, duration_s: float = STABLE_S) -> tuple[bool, bool]:
+    """The law on the linear stage, an impulse of ``amplitude`` on the measurement:
+    (decayed: the last tenth's peak under a tenth of the record's; decaying: the last
+    quarter's peak under DECAYING × the second quarter's, the envelope of a slow
+    oscillation near the stability limit falls). A divergence is neither."""
+    samples = max(400, int(round(duration_s / period)))
     y, _ = closed_loop_records(law, linear_stage(config, model, period),
                                _impulse(samples, amplitude))
-    y = y[WARM_UP:]
+    y = np.abs(y[WARM_UP:])
     if not np.all(np.isfinite(y)):
-        return False
-    return bool(np.max(np.abs(y[-(samples // 10):])) < 0.1 * np.max(np.abs(y)))
+        return False, False
+    quarter, peak = samples // 4, np.max(y)
+    decayed = np.max(y[-(samples // 10):]) < 0.1 * peak
+    decaying = np.max(y[-quarter:]) < DECAYING * min(np.max(y[quarter:2 * quarter]), 0.5 * peak)
+    return bool(decayed), bool(decaying)
+
+
+def linear_loop_stable(law, config: StageConfig, model: StageModel, period: float, *,
+                       amplitude: float = IMPULSE_UM, duration_s: float = STABLE_S) -> bool:
+    """Whether the law on the linear stage decays (:func:`loop_decay`'s ``decayed``)."""
+    return loop_decay(law, config, model, period, amplitude=amplitude,
+                      duration_s=duration_s)[0]
 
 
 def frequency_grid(points: int = GRID) -> np.ndarray:
@@ -254,7 +277,22 @@ def margins(law, config: StageConfig, model: StageModel = StageModel(), *, perio
     omega = frequency_grid()
     loop = -controller.response(GRID) * plant_response(config, model, period, omega)
     found = loop_margins(loop, omega, period)
-    return found._replace(stable=linear_loop_stable(law, config, model, period))
+    # long enough for the slowest crossover's oscillation to show its envelope
+    slowest = STABLE_PERIODS / found.crossover_hz if found.crossover_hz else 0.0
+    duration = max(STABLE_S, slowest)
+    found = found._replace(stable=linear_loop_stable(law, config, model, period,
+                                                     duration_s=duration))
+    margin = found.delay_margin_samples
+    if not found.stable or margin is None:
+        return found
+    step = max(CHECK_SAMPLES, CHECK_FRACTION * margin)
+    if margin + step > 100:
+        return found
+    inside = margin < step or any(loop_decay(law, with_delay(config, margin - step), model,
+                                             period, duration_s=duration))
+    outside = not any(loop_decay(law, with_delay(config, margin + step), model, period,
+                                 duration_s=duration))
+    return found._replace(delay_margin_checked=bool(inside and outside))
 
 
 def with_delay(config: StageConfig, extra_samples: float) -> StageConfig:
@@ -266,5 +304,5 @@ def with_delay(config: StageConfig, extra_samples: float) -> StageConfig:
 
 __all__ = ["Controller", "IMPULSE_UM", "Margins", "NONLINEAR_LAWS", "closed_loop_records",
            "delay_response", "frequency_grid", "identify_controller", "linear_loop_stable",
-           "linear_stage", "loop_margins", "margins", "plant_response", "unavailable",
-           "with_delay"]
+           "linear_stage", "loop_decay", "loop_margins", "margins", "plant_response",
+           "unavailable", "with_delay"]
