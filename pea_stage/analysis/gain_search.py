@@ -34,7 +34,6 @@ start on the objective. Log-uniform ranges are searched on a log scale.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, NamedTuple, Sequence
 

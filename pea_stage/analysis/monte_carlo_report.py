@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .benchmark_report import LAW_ORDER, _ordered, _pyplot, fmt
+from .benchmark_tables import LAW_ORDER, fmt, ordered
 from .monte_carlo import PERCENTILES
+from .plots import pyplot, save_figure
 from .tables import Table
 
 FIGURE_LABELS = {
@@ -24,7 +25,7 @@ QUANTILE_KEYS = tuple(f"p{q:g}" for q in PERCENTILES)
 
 
 def _laws(distributions: dict) -> list[str]:
-    return _ordered(distributions, LAW_ORDER)
+    return ordered(distributions, LAW_ORDER)
 
 
 def _references(distributions: dict) -> list[str]:
@@ -130,11 +131,11 @@ def _panels(rows) -> list[tuple[str, str]]:
 
 def write_plots(document: dict, out_dir: Path) -> list[Path]:
     """monte_carlo_<law>.png (histograms) and monte_carlo_box.png; returns the paths."""
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows, header = document["rows"], document["header"]
-    laws = _ordered({r["law"] for r in rows}, LAW_ORDER)
+    laws = ordered({r["law"] for r in rows}, LAW_ORDER)
     panels = _panels(rows)
     paths = []
     for law in laws:
@@ -150,11 +151,7 @@ def write_plots(document: dict, out_dir: Path) -> list[Path]:
             axis.grid(True, alpha=0.3)
         axes[0][0].set_ylabel("plants")
         figure.suptitle(f"{law}: {header['plants']} plants around {header['stage']}", fontsize=10)
-        figure.tight_layout()
-        path = out_dir / f"monte_carlo_{law}.png"
-        figure.savefig(path)
-        plt.close(figure)
-        paths.append(path)
+        paths.append(save_figure(figure, out_dir / f"monte_carlo_{law}.png"))
     figure, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 4), dpi=100,
                                 squeeze=False)
     for axis, (reference, name) in zip(axes[0], panels):
@@ -172,11 +169,7 @@ def write_plots(document: dict, out_dir: Path) -> list[Path]:
         axis.grid(True, alpha=0.3)
     figure.suptitle(f"{header['plants']} plants around {header['stage']}, seed {header['seed']}",
                     fontsize=10)
-    figure.tight_layout()
-    path = out_dir / "monte_carlo_box.png"
-    figure.savefig(path)
-    plt.close(figure)
-    paths.append(path)
+    paths.append(save_figure(figure, out_dir / "monte_carlo_box.png"))
     return paths
 
 

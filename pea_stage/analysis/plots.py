@@ -1,7 +1,8 @@
 """The published figures from recorded runs: PNG files drawn with matplotlib.
 
 tracking (x and xd), error e1, control input u, sliding variable s, and the
-e1–e2 phase plane; one run, or two overlaid.
+e1–e2 phase plane; one run, or two overlaid. :func:`pyplot` and :func:`save_figure`
+serve every figure of the analysis (the benchmark's and the Monte Carlo report's too).
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ from pathlib import Path
 from .run import RecordedRun
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no display)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -20,9 +22,17 @@ def _pyplot():
     return plt
 
 
+def save_figure(figure, path: Path) -> Path:
+    """Lay ``figure`` out tightly, write it to ``path``, close it; returns ``path``."""
+    figure.tight_layout()
+    figure.savefig(path)
+    pyplot().close(figure)
+    return path
+
+
 def write_plots(runs: list[RecordedRun], out_dir: Path, *, labels: list[str] | None = None) -> list[Path]:
     """Write tracking.png, error.png, control.png, sliding.png, phase.png; return paths."""
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     labels = labels or [run.source or f"run {i + 1}" for i, run in enumerate(runs)]
@@ -49,9 +59,5 @@ def write_plots(runs: list[RecordedRun], out_dir: Path, *, labels: list[str] | N
         axes.grid(True, alpha=0.3)
         if axes.get_legend_handles_labels()[0]:
             axes.legend(fontsize=8)
-        figure.tight_layout()
-        path = out_dir / f"{name}.png"
-        figure.savefig(path)
-        plt.close(figure)
-        paths.append(path)
+        paths.append(save_figure(figure, out_dir / f"{name}.png"))
     return paths
