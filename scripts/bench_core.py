@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Benchmark of the numerical core (issue 2). Prints measured figures; asserts nothing.
+"""Benchmark of the numerical core. Prints measured figures; asserts nothing.
 
   1. the sampled NTSMC law update: median µs per call (and p90), with a bare Python
      function call measured in the same process as the baseline;
   2. the full offline reproduction at 10 kHz (14 steps × 12 s + the 15.5 s complex
      run, sampled-data form), in one process and in two worker processes, with the
      ratio of simulated time to wall time.
-Targets (issue 2): law update ≤ 10 µs median; full reproduction ≤ 10 s.
+Targets: law update ≤ 10 µs median; full reproduction ≤ 10 s.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of recording and offline metrics (issue 4). Prints figures; asserts nothing.
+"""Benchmark of recording and offline metrics. Prints figures; asserts nothing.
 
   1. metrics on a 60 s, 10 kHz bag (600 k samples on measured_state, command and
      controller_state: 1.8 M messages), written synthetically with the package's

@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Benchmark of the realistic stage (issue 7). Prints measured figures; asserts nothing.
+"""Benchmark of the realistic stage. Prints measured figures; asserts nothing.
 
 One 10 kHz run of 15 s (150,000 calls of ``advance``) per stage, open loop, driven by
 the static inversion of the published complex signal (so the hysteresis moves at
 every sample), with SimulatedStage as the baseline measured in the same process.
 Rounds are interleaved (baseline, then each preset, repeated) so that a loaded
 machine slows them alike; the figures are the median and the best round.
-Target (issue 7): a few seconds at most for the realistic stage's 150 k steps.
+Target: a few seconds at most for the realistic stage's 150 k steps.
 
     .venv/bin/python scripts/bench_stage.py [--rounds 3] [--duration 15]
 """

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The robust NTSMC against a tuned PI + static feedforward, position only (issue 7).
+"""The robust NTSMC against a tuned PI + static feedforward, position only.
 
 Every case runs offline (pure core): the stage presets of config/stages/ (realistic
 and its uncertainty corners), the controller sees the sensor chain's output only

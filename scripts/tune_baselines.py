@@ -15,7 +15,7 @@ of RobustDesign, into config/robust/). For each law and rate:
    (% of p-p) on `realistic` + 10 × the excess of each corner's RMSE (a0, a1, b0
    ±10 %, one sample of delay, the second mode) over CORNER_BOUND_PCT + chattering
    penalty + 0.1 × the relative excess of the 10 µm step's overshoot over 2 % and of
-   its ±2 % settling time over 20 ms on each stage (issue 7's step specification;
+   its ±2 % settling time over 20 ms on each stage (the step specification;
    ``--tracking-only`` leaves it out); unstable on any of them, or on the 10 µm step,
    = 1000 + 100 × the fraction of runs not passed;
    the hand design (initial()) is the first candidate;
@@ -69,13 +69,13 @@ from pea_stage.stages import load_stage  # noqa: E402
 
 MODEL = StageModel()
 G = MODEL.static_gain
-# the primary stage first, then issue 7's corners (the ones the robust NTSMC must meet)
+# the primary stage first, then the uncertainty corners (the ones the robust NTSMC must meet)
 TUNING_STAGES = ("realistic", "realistic_delay", "realistic_mode2", "realistic_b0_plus10",
                  "realistic_b0_minus10", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10")
 STEP_STAGES = TUNING_STAGES  # the 10 µm step must stay stable on each (a constraint)
-CORNER_BOUND_PCT = 0.4  # issue 7: complex-signal RMSE <= 0.4 % of p-p on every corner
-STEP_OVERSHOOT_BOUND_PCT = 2.0  # issue 7: steps settle within ±2 % in <= 20 ms with
+CORNER_BOUND_PCT = 0.4  # target: complex-signal RMSE <= 0.4 % of p-p on every corner
+STEP_OVERSHOOT_BOUND_PCT = 2.0  # target: steps settle within ±2 % in <= 20 ms with
 STEP_SETTLING_BOUND_S = 0.02  # <= 2 % overshoot
 REPORT_STAGES = ("nominal", "realistic", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10", "realistic_b0_plus10",
@@ -362,7 +362,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|---|")
     rows_linear = [(f"{law} (tuned)", law, presets[(law, rate)], rate, True)
                    for rate in args.rates for law in args.laws]
-    # the anchor of issue 7 (Teo et al. 2014: PID ≈ 26 Hz, damping + tracking ≈ 255 Hz):
+    # the anchor (Teo et al. 2014: PID ≈ 26 Hz, damping + tracking ≈ 255 Hz):
     # a PI at ki = 30 V/(µm·s) without feedforward, and the IRC + PI hand design
     rows_linear += [("PI ki=30, no FF (anchor)", "pid_ff", {"ki": 30.0, "kp": 0.0}, rate, False)
                     for rate in args.rates]

@@ -43,7 +43,7 @@ def test_results_and_report_are_written(tmp_path, capsys):
         assert row["stable"] is True and math.isfinite(row["tv_u_per_s"])
     assert document["claims"]["finite_time"] == []  # 10 kHz not selected
     report = (out / "report.md").read_text()
-    for heading in ("## Where the robust NTSMC wins and where it loses", "## Issue 7's targets",
+    for heading in ("## Where the robust NTSMC wins and where it loses", "## Targets on the realistic stage",
                     "### Chattering-free", "### Non-singular", "complex signal, 1 kHz",
                     "steps from rest, 1 kHz", "against pid_ff"):
         assert heading in report
@@ -103,7 +103,7 @@ def test_plots_are_written_and_linked(tmp_path):
     for name in names:
         assert f"]({name})" in report
     loop = json.loads((out / "results.json").read_text())["claims"]["open_loop"]
-    assert 10.0 <= loop["full_width_pct"] <= 15.0  # issue 7's loop width of realistic
+    assert 10.0 <= loop["full_width_pct"] <= 15.0  # the target loop width of realistic
     assert 0.0 < loop["width_pct"] < loop["full_width_pct"]
     assert "TV ratio sign/robust" in report  # the chattering claim against sign_smc
 

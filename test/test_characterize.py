@@ -29,7 +29,7 @@ def test_realistic_figures_files_and_json(tmp_path, capsys):
     assert status == 0, out
     figures = json.loads((tmp_path / "characterize.json").read_text())
     loop, creep = figures["loop"], figures["creep"]
-    # issue 7's required figures on `realistic`
+    # the required figures on `realistic`
     assert 10.0 <= loop["width_pct"] <= 15.0
     assert 1.0 <= creep["per_decade_pct"] <= 2.0
     assert figures["checks"]["loop_width_pct"]["ok"] and figures["checks"]["creep_per_decade_pct"]["ok"]

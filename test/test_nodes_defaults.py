@@ -1,4 +1,4 @@
-"""The defaults form a working system (issue 9): the three executables of a colcon build,
+"""The defaults form a working system: the three executables of a colcon build,
 started with no arguments at all and in any order, close the loop on the simulated stage
 and run the default experiment (the 10 µm step, lockstep, 10 kHz); SIGINT ends each
 with exit 0 within 2 s. An explicit configuration that contradicts itself is still

@@ -1,4 +1,4 @@
-"""Issue 7 through the ROS graph: the realistic stage (position only) in the plant, the
+"""The realistic-stage targets through the ROS graph: the realistic stage (position only) in the plant, the
 robust NTSMC in the controller, lockstep, recorded; the bag's figures equal the offline
 position-only loop (pea_stage.core.closed_loop) on the same stage, law and reference."""
 

@@ -1,5 +1,5 @@
 """The controller killed with SIGKILL mid-run: the plant ramps to the safe voltage
-within the watchdog time, and the bag shows it (issue 8).
+within the watchdog time, and the bag shows it.
 
 Plant (backend sim, nominal stage, timing realtime at 1 kHz, safety.watchdog_periods
 20, a slew limit that makes the ramp last about 15 periods), the real controller node

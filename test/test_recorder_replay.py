@@ -1,4 +1,4 @@
-"""Recording runs of the ROS graph, replaying them, and metrics from the bags (issue 4).
+"""Recording runs of the ROS graph, replaying them, and metrics from the bags.
 
 Lockstep runs through scripts/run_experiment.sh with the recorder (-r) and with a
 replayed reference (-y); shortened runs keep the suite quick.

@@ -1,4 +1,4 @@
-"""The offline reproduction of the published tables (issue 2), through the CLI."""
+"""The offline reproduction of the published tables, through the CLI."""
 
 import json
 import subprocess

@@ -1,5 +1,5 @@
 """The robust sampled-data NTSMC: its linear analysis, its margins, and its figures on
-the realistic stage from position alone (issue 7 part 3; docs/robust_ntsmc.md)."""
+the realistic stage from position alone (docs/robust_ntsmc.md)."""
 
 import dataclasses
 import math
@@ -296,7 +296,7 @@ def test_design_gains_follow_the_published_rules():
         closed_loop_matrix(RobustNtsmc(period=T10), reaching_gain=1.5)
 
 
-# -- on the realistic stage, position only (targets of issue 7) ----------------------
+# -- on the realistic stage, position only (its targets) ----------------------------
 
 def realistic_run(stage_name, reference, *, law="robust", rate_hz=10_000.0, x0=0.0, v0=0.0,
                   config=None):
@@ -328,7 +328,7 @@ def test_complex_signal_on_the_realistic_stage_and_against_pi_feedforward():
     reference = published_complex(2.5)
     robust = realistic_run("realistic", reference, x0=5.0, v0=-2.0)
     rmse, peak = tracking_pct(robust, 1.0)
-    assert rmse <= 0.2 and peak <= 1.0  # issue 7 targets (measured ≈ 0.014 %, 0.04 %)
+    assert rmse <= 0.2 and peak <= 1.0  # the targets (measured ≈ 0.014 %, 0.04 %)
     pi = realistic_run("realistic", reference, law="pi", x0=5.0, v0=-2.0)
     pi_rmse, _ = tracking_pct(pi, 1.0)
     assert rmse < pi_rmse / 5.0  # measured ≈ 0.14 % for the tuned PI + feedforward

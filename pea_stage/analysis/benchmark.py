@@ -1,4 +1,4 @@
-"""The benchmark suite of issue 7, the pure part: the case grid, one case, its metrics.
+"""The benchmark suite, the pure part: the case grid, one case, its metrics.
 
 Every law × stage preset × reference × rate runs offline in closed loop
 (:func:`~pea_stage.core.closed_loop.simulate_position_feedback`): the controller sees

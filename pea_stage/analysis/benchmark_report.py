@@ -73,7 +73,7 @@ def markdown_report(rows, header: dict, *, decay_runs=(), robust_trace=None, loo
         "Counted over every case both laws ran (tracking: complex, sines, triangles; steps: "
         "settling and overshoot; TV(u): all).\n",
         wins_and_losses(rows),
-        "## Issue 7's targets\n",
+        "## Targets on the realistic stage\n",
         targets(rows),
         "## Published claims\n",
         "### Finite time (N < 1 against the published N = 7/6)\n",

@@ -3,7 +3,7 @@
 Everything written here is computed from the rows of
 :mod:`pea_stage.analysis.benchmark` (and the traces and claim runs the tool hands
 in): the tables, the "where the robust NTSMC wins and where it loses" paragraphs,
-the check of issue 7's targets and the published claims. No claim is hand-written.
+the check of the realistic-stage targets and the published claims. No claim is hand-written.
 :mod:`pea_stage.analysis.benchmark_report` assembles report.md from them.
 """
 
@@ -275,14 +275,14 @@ def wins_and_losses(rows) -> str:
     return "\n".join(out) + "\n"
 
 
-# -- issue 7's targets -----------------------------------------------------------------------
+# -- the realistic-stage targets ------------------------------------------------------
 
 def _check(label, value, ok) -> tuple[str, str, str]:
     return (label, value, "pass" if ok else "**fail**")
 
 
 def targets(rows) -> str:
-    """Issue 7's figures for the robust law, measured, with pass/fail."""
+    """The realistic-stage target figures for the robust law, measured, with pass/fail."""
     by = index(rows)
     checks = []
 
@@ -338,8 +338,8 @@ def targets(rows) -> str:
                                  + (f"; not on {', '.join(not_beaten)}" if not_beaten else ""),
                                  len(beaten) == len(pairs)))
     if not checks:
-        return "No case of issue 7's targets was run (filters).\n"
-    table = Table("issue 7's targets for the robust NTSMC (position only)",
+        return "No case of the realistic-stage targets was run (filters).\n"
+    table = Table("the realistic-stage targets for the robust NTSMC (position only)",
                   ["target", "measured (RMSE / max %, or settling (overshoot))", "result"])
     for check in checks:
         table.add(list(check))

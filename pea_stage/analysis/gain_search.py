@@ -1,4 +1,4 @@
-"""A gain search over a Monte Carlo set of plants (issue 10's ``tune``), with optuna.
+"""A gain search over a Monte Carlo set of plants (``tune``), with optuna.
 
 The pure part: no files. :func:`search_space` declares the ranges a law is searched
 over, :class:`MonteCarloObjective` scores one gain set on a fixed Monte Carlo set and
@@ -48,7 +48,7 @@ from . import benchmark as bm
 from . import monte_carlo as mc
 
 REFERENCES = ("complex", "step_10um")
-STEP_OVERSHOOT_BOUND_PCT = 2.0  # issue 7's step specification
+STEP_OVERSHOOT_BOUND_PCT = 2.0  # the step specification (settle within ±2 %)
 STEP_SETTLING_BOUND_S = 0.02
 QUANTILE = 95.0
 TUNING_SETTINGS = bm.Settings(complex_duration_s=3.0, step_duration_s=0.5)

@@ -1,4 +1,4 @@
-"""Monte Carlo robustness (issue 10): N plants drawn from a stage preset's uncertainty,
+"""Monte Carlo robustness: N plants drawn from a stage preset's uncertainty,
 every law of the suite on each, the distribution of the figures per law.
 
 The pure part: no files, no processes of its own. :func:`draw_plants` draws the plants,

@@ -13,7 +13,7 @@
 
 Writes loop.png, creep.png and characterize.json (the figures and the plotted
 data) to ``--out-dir``. ``--check`` exits 1 when the loop width is outside 10–15 %
-or the creep outside 1–2 % per decade (issue 7's targets for ``realistic``).
+or the creep outside 1–2 % per decade (the targets for ``realistic``).
 Exit status 2: an unknown or invalid stage preset, or a loop the drive cannot reach.
 """
 
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help="short version: the loop at 2 kHz, 10 s of creep")
     parser.add_argument("--check", action="store_true",
-                        help="exit 1 if a figure is outside issue 7's targets")
+                        help="exit 1 if a figure is outside the targets for realistic")
     args = parser.parse_args(argv)
     if args.quick:
         args.rate_hz, args.creep_duration = 2000.0, 10.0

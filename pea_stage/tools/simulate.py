@@ -10,7 +10,7 @@ continuous-time law and with the sampled-data law at ``--rate-hz``, prints each
 table beside the published values with the differences, compares the preset with
 ``--compare`` (effect of N < 1), checks the 100× disturbance claim, and writes
 ``results.json`` and ``steps.csv`` to ``--out-dir``. ``--check`` exits 1 when a
-reproduction tolerance of issue 2 is missed. Progress goes to stderr: a bar on a
+reproduction tolerance (README) is missed. Progress goes to stderr: a bar on a
 terminal, a line every 5 s otherwise (see :mod:`pea_stage.progress`).
 
 With ``--law`` (a law that estimates the velocity from the measured position), the
@@ -234,7 +234,7 @@ def write_results(out_dir: Path, document: dict, step_rows: dict[str, list[StepR
 
 NOMINAL_STAGE = "nominal"
 COMPLEX_X0_UM, COMPLEX_V0_UM_S = 5.0, -2.0
-PEAK_TO_PEAK_UM = 38.0  # the published complex signal's p-p, as in issue 7
+PEAK_TO_PEAK_UM = 38.0  # the published complex signal's p-p
 LAW_STEPS_UM = (1.0, 10.0, 100.0)
 
 
