@@ -12,7 +12,8 @@ from hypothesis import given, settings, strategies as st
 
 from pea_stage.backends.base import BackendInfo, Measurement
 from pea_stage.backends.errors import BackendFault
-from pea_stage.backends.loop import HardwareLoop, LoopConfig
+from pea_stage.backends.loop import HardwareLoop, LoopConfig, LoopState, LoopStateError
+from pea_stage.backends.loop_config import TRANSITIONS
 from pea_stage.backends.safety_config import SafetyConfig, State
 from pea_stage.backends.sim import SimBackend
 from pea_stage.core.errors import ParameterError
@@ -145,6 +146,40 @@ def test_a_simulated_stage_runs_behind_the_safety_layer_and_ramps_to_safe_on_sto
     ramp = loop.stop(t, sleep=False)
     assert ramp == 5  # 10 V at 2 V per period
     assert backend.u == 0.0
+
+
+def test_the_loop_goes_through_its_states_and_refuses_an_illegal_change():
+    """inactive → ramp_in → active → emergency_ramp → recovering → ramp_in → active →
+    finalized, and nothing else: activate() twice, or anything after stop(), is refused."""
+    assert set(TRANSITIONS) == set(LoopState)
+    backend = FakeBackend(present=5.0, blind=True)
+    loop = make_loop(backend, slew=2.0 * RATE)  # 2 V per period
+    assert loop.state is LoopState.INACTIVE
+    loop.configure()
+    loop.activate(0.0)
+    assert loop.state is LoopState.RAMP_IN and loop.ramping_in
+    with pytest.raises(LoopStateError, match=r"activate\(\) needs the inactive state, "
+                                             r"found ramp_in"):
+        loop.activate(0.0)
+    t = run(loop, 3, 0.0)  # 5 V → 3, 1, 0
+    assert loop.state is LoopState.ACTIVE and backend.voltages[-3:] == [3.0, 1.0, 0.0]
+    t = run(loop, 5, t, u=6.0)
+    assert backend.u == 6.0
+    backend.failing = True
+    t = run(loop, 1, t)  # detected by the read; the write is the ramp's first step
+    assert loop.state is LoopState.EMERGENCY_RAMP and backend.u == 4.0
+    assert loop.broken is not None and loop.reset(t)[0] is False
+    t = run(loop, 2, t)
+    assert loop.state is LoopState.RECOVERING and backend.u == 0.0
+    backend.failing = False
+    t = run(loop, 1, t)  # on_error (inline) succeeds: the device holds 0 V
+    assert loop.state is LoopState.ACTIVE and loop.broken is None and loop.recoveries == 1
+    assert loop.stop(t, sleep=False) == 0
+    assert loop.state is LoopState.FINALIZED and backend.calls[-1] == "shutdown"
+    assert loop.stop(t, sleep=False) == 0 and backend.calls.count("shutdown") == 1
+    with pytest.raises(LoopStateError, match="cannot go from finalized to active "
+                                             r"\(allowed: none\)"):
+        loop._enter(LoopState.ACTIVE)
 
 
 def test_a_rate_above_the_backends_is_refused_and_the_backend_shut_down():

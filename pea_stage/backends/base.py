@@ -10,7 +10,7 @@ Optional capabilities, each a runtime-checkable Protocol the loop and the plant 
 test with ``isinstance``: :class:`RecoverableBackend` (``emergency_write``),
 :class:`ResumableBackend` (``activate_from_present``), :class:`SimulatedBackend` (the
 ``simulated`` flag that allows lockstep timing) and :class:`TrueStateBackend`
-(``true_state``). Units: µm, µm/s, V, s. Pure Python (no rclpy).
+(``true_state`` and ``u``). Units: µm, µm/s, V, s. Pure Python (no rclpy).
 """
 
 from __future__ import annotations
@@ -96,7 +96,11 @@ class SimulatedBackend(Protocol):
 
 @runtime_checkable
 class TrueStateBackend(Protocol):
-    """A simulation that reports the stage's true state."""
+    """A simulation that reports the stage's true state and the voltage it holds."""
+
+    @property
+    def u(self) -> float:
+        """The voltage held now (V)."""
 
     def true_state(self) -> tuple[float, float]:
         """The true (position µm, velocity µm/s)."""

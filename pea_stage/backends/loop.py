@@ -10,38 +10,34 @@ device's present voltage to the safe voltage (after a reconnection), which keeps
 the same slew limit and voltage limits. The plant node only wires topics, services,
 diagnostics and timers onto it; tests drive it directly with any backend.
 
-Two ways to run it:
+Real time (``LoopConfig.realtime``): :meth:`HardwareLoop.tick` once a period reads the
+backend, runs the safety layer and writes the voltage (ros2_control's loop);
+:meth:`HardwareLoop.command` applies a command when it arrives. Lockstep (a
+simulation): :meth:`HardwareLoop.step_lockstep` applies the command for ``t_k``,
+advances one period and reads the measurement of ``t_{k+1}``.
 
-* real time (``LoopConfig.realtime``): :meth:`HardwareLoop.tick` once a period reads
-  the backend, runs the safety layer and writes the voltage; :meth:`HardwareLoop.command`
-  applies a command when it arrives.
-* lockstep (a simulation): :meth:`HardwareLoop.step_lockstep` applies the command for
-  ``t_k``, advances one period and reads the measurement of ``t_{k+1}``.
-
-After a backend fault (a :class:`~.errors.BackendError` from read, write or
-activate):
-
-1. the safety layer goes to ``fault`` and its output ramps to the safe voltage; a
-   :class:`~.base.RecoverableBackend` (``emergency_write(u) -> bool``; pi_gcs:
-   ``SVA`` sent without waiting for any reply, which works while replies are late or
-   garbled, or the device reports an error code) gets that ramp at once, one step a
-   period, so the stage
-   reaches the safe voltage within ``ramp_periods`` periods of the loop after the
-   detection (:attr:`HardwareLoop.safe_after_periods` counts the loop's ticks, which
-   is what the loop guarantees; :attr:`~HardwareLoop.safe_after_s` is the loop time it
-   took, which a stall of the process lengthens);
-2. ``on_error`` is tried, the first time at once (after the ramp), then after
-   ``recovery_backoff_s`` doubling up to ``recovery_backoff_max_s``. In real time it
-   runs in a worker thread (``threaded_recovery``), so the node's thread keeps
-   answering its services and publishing diagnostics while a reconnection blocks (up
-   to seconds against an unreachable host); the loop does not touch the backend
-   meanwhile;
-3. on success the backend is activated again. A :class:`~.base.ResumableBackend`
-   (``activate_from_present() -> float``; pi_gcs: servo off, then ``SVA?``) reports
-   the voltage the device holds, and the loop ramps from there to the safe voltage
-   at the slew limit before the safety layer takes over (a dropped link could not
-   take the ramp of step 1: nothing jumps when it comes back); others start at the
-   safe voltage (their ``activate``).
+States: :class:`~.loop_config.LoopState`, each change through
+:meth:`HardwareLoop._enter`, which refuses one :data:`~.loop_config.TRANSITIONS` (the
+diagram) does not list. After a backend fault (a :class:`~.errors.BackendError` from
+read, write or activate) the safety layer goes to ``fault`` and its output ramps to the
+safe voltage. ``emergency_ramp``: a :class:`~.base.RecoverableBackend`
+(``emergency_write(u) -> bool``; pi_gcs: ``SVA`` sent without waiting for any reply,
+which works while replies are late or garbled, or the device reports an error code)
+gets that ramp at once, one step a period, so the stage reaches the safe voltage
+within ``ramp_periods`` periods of the loop after the detection
+(:attr:`~HardwareLoop.safe_after_periods` counts the loop's ticks, which the loop
+guarantees; :attr:`~HardwareLoop.safe_after_s` is the loop time it took, which a stall
+of the process lengthens). ``recovering``: ``on_error`` is tried, the first time at
+once (after the ramp), then after ``recovery_backoff_s`` doubling up to
+``recovery_backoff_max_s``; in real time in a worker thread (``threaded_recovery``):
+the node's thread keeps answering its services and publishing diagnostics while a
+reconnection blocks (seconds against an unreachable host); the loop leaves the backend
+alone meanwhile. On success the backend is activated again; a
+:class:`~.base.ResumableBackend` (``activate_from_present() -> float``; pi_gcs: servo
+off, then ``SVA?``) reports the voltage the device holds, and ``ramp_in`` goes from
+there to the safe voltage at the slew limit before the safety layer takes over (a
+dropped link could not take the emergency ramp: nothing jumps when it comes back);
+others start at the safe voltage (their ``activate``).
 
 Pure Python (no rclpy). Times: ``now`` in s on the caller's clock (the safety layer's
 time); back-off and worker waits on ``clock`` (monotonic wall time). Units: V, µm, s.
@@ -56,18 +52,14 @@ from typing import Callable
 from ..core.errors import ParameterError
 from .base import BackendInfo, Measurement, RecoverableBackend, ResumableBackend
 from .errors import BackendError, BackendFault
-from .loop_config import LoopConfig
+from .loop_config import TRANSITIONS, LoopConfig, LoopState, LoopStateError
 from .loop_latency import LatencyStats
-from .loop_recovery import Backoff, RecoveryWorker
+from .loop_recovery import Backoff, RecoveryWorker, fault_text
 from .safety import SafetyLayer
 from .safety_config import SafetyConfig, State, Transition
 
 Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
-
-
-def _fault_text(error: Exception) -> str:
-    """A BackendError's text; any other exception (a plugin's bug) with its type."""
-    return str(error) if isinstance(error, BackendError) else f"{type(error).__name__}: {error}"
+FAULTED = (LoopState.EMERGENCY_RAMP, LoopState.RECOVERING)  # a backend fault not recovered
 
 
 class HardwareLoop(LatencyStats):
@@ -95,32 +87,59 @@ class HardwareLoop(LatencyStats):
         self._log = log or (lambda level, text: None)
         self._on_transition = on_transition
         self._clock = clock
+        self._state = LoopState.INACTIVE
         self.info: BackendInfo | None = None
         self.safety: SafetyLayer | None = None
-        self.active = False
         self.u: float | None = None         # the last voltage the backend took (V)
         self.measurement: Measurement | None = None  # the last reading
         self.measurement_ok = True
-        self.broken: Exception | None = None  # a backend fault not recovered yet
         self.last_fault = ""
         self.recoveries = 0
         self.safe_after_periods: int | None = None  # the last fault's ramp, loop periods
         self.safe_after_s: float | None = None      # ... and in s of the loop's time
         self.ramp_in_periods: int | None = None     # the last ramp from the device, periods
+        self._error: Exception | None = None  # faulted: what on_error gets
         self._backoff = Backoff(config.recovery_backoff_s, config.recovery_backoff_max_s,
                                 clock)
-        self._worker: RecoveryWorker | None = None
-        self._sent: float | None = None  # the last voltage handed to the backend (V),
-        self._sent_t: float | None = None  # taken or not (a failed write may have
-        #                                    reached the device), and its time
-        self._blind = False          # emergency ramp in progress after a fault
-        self._blind_periods = 0
+        self._worker: RecoveryWorker | None = None  # recovering: on_error under way
+        # the last voltage handed to the backend (V; taken or not: a failed write may
+        self._sent: float | None = None  # have reached the device), and its time
+        self._sent_t: float | None = None
+        self._blind_periods = 0  # emergency_ramp: loop periods since the detection
         self._fault_t = self._blind_t = 0.0
-        self._ramp_in: float | None = None  # ramping from the device's present voltage
-        self._ramp_in_count = 0
-        self._ramp_in_reason = ""
-        self._recovered_from = ""
+        self._ramp_in_count, self._ramp_in_reason = 0, ""  # ramp_in: steps so far, why
+        self._recovered_from = ""  # the fault the backend recovered from, until resumed
+        self._writers = {LoopState.ACTIVE: self._write, LoopState.EMERGENCY_RAMP: self._write,
+                         LoopState.RECOVERING: lambda u, now: self._recover(now),
+                         LoopState.RAMP_IN: lambda u, now: self._ramp_in_step(now)}
         super().__init__()
+
+    # -- state -----------------------------------------------------------------------
+    @property
+    def state(self) -> LoopState:
+        return self._state
+
+    def _enter(self, state: LoopState) -> None:
+        """The one place the state changes: refuses what TRANSITIONS does not allow."""
+        if state not in TRANSITIONS[self._state]:
+            allowed = ", ".join(sorted(map(str, TRANSITIONS[self._state]))) or "none"
+            raise LoopStateError(f"{self.name}: the loop cannot go from {self._state} to "
+                                 f"{state} (allowed: {allowed})")
+        self._state = state
+
+    @property
+    def broken(self) -> Exception | None:
+        """The backend fault not recovered yet (emergency_ramp, recovering), else None."""
+        return self._error if self._state in FAULTED else None
+
+    @property
+    def ramping_in(self) -> bool:
+        return self._state is LoopState.RAMP_IN
+
+    @property
+    def recovering(self) -> bool:
+        """True while on_error runs in its worker thread."""
+        return self._worker is not None
 
     # -- life cycle ----------------------------------------------------------------
     def configure(self) -> BackendInfo:
@@ -129,13 +148,11 @@ class HardwareLoop(LatencyStats):
         that do not overlap the device's); the backend is shut down then."""
         try:
             info = self.backend.configure()
-            if self.config.realtime and \
-                    self.config.rate_hz > info.max_rate_hz * (1 + 1e-9):
+            if self.config.realtime and self.config.rate_hz > info.max_rate_hz * (1 + 1e-9):
                 raise ParameterError("rate_hz", self.config.rate_hz,
                                      f"<= {info.max_rate_hz:g} Hz, the fastest loop of "
                                      f"backend {self.name!r} (its max_rate_hz)")
-            self.safety = SafetyLayer(self._safety_config, info,
-                                      on_transition=self._transition)
+            self.safety = SafetyLayer(self._safety_config, info, on_transition=self._transition)
         except BaseException:
             self.backend.shutdown()
             raise
@@ -147,17 +164,20 @@ class HardwareLoop(LatencyStats):
         """Activate the backend; the safety layer takes over at the safe voltage. A
         backend that reports its present voltage (``activate_from_present``) is first
         ramped from there to the safe voltage by :meth:`tick` (commands are ignored
-        meanwhile). Raises BackendError (the caller shuts down)."""
+        meanwhile). Raises BackendError (the caller shuts down), LoopStateError if
+        not inactive."""
         if self.safety is None:
             raise BackendError(f"{self.name}: activate before configure")
+        if self._state is not LoopState.INACTIVE:
+            raise LoopStateError(f"{self.name}: activate() needs the inactive state, found "
+                                 f"{self._state}")
         present = self._activate_backend()
-        self.active = True
         if present is not None and present != self.safety.limits.safe_voltage:
             self._start_ramp_in(present, "activation")
             return
         self.u = self._sent = self.safety.limits.safe_voltage
         self._sent_t = now
-        self.safety.activate(now)
+        self._resume(now)
 
     def _activate_backend(self) -> float | None:
         """activate(), or activate_from_present() (the device's voltage, V)."""
@@ -169,14 +189,14 @@ class HardwareLoop(LatencyStats):
 
     def stop(self, now: float, *, sleep: bool | None = None) -> int:
         """Ramp to the safe voltage at the slew limit (at most close_ramp_max_s; real
-        time: one step a period of wall time), then deactivate and shut the backend
-        down; safe to call in any state. Returns the ramp's length in periods. An
-        on_error still running is waited for (at most join_timeout_s): the backend is
-        not thread-safe; if it recovered, the backend is activated and ramped from its
-        voltage first. An emergency ramp after a fault, or a ramp from the device's
-        voltage, in progress is finished first. Where no ramp can be sent (the link is
-        down), the backend's own deactivate/shutdown applies the safe voltage if it
-        can (at once)."""
+        time: a step a period of wall time), deactivate, shut the backend down: any
+        state (finalized: nothing). Returns the ramp's length in periods. A running
+        on_error is waited for (at most join_timeout_s: the backend is not
+        thread-safe); an emergency_ramp or ramp_in is finished first. Where no ramp can
+        be sent (link down) the backend's deactivate/shutdown applies the safe voltage
+        if it can (at once)."""
+        if self._state is LoopState.FINALIZED:
+            return 0
         backend, safety = self.backend, self.safety
         sleep = self.config.realtime if sleep is None else sleep
         ramp = 0
@@ -184,36 +204,35 @@ class HardwareLoop(LatencyStats):
         if worker is not None:
             worker.join(self.config.join_timeout_s)
             if worker.is_alive():
-                self._log("error", f"{self.name}: on_error still running after "
-                          f"{self.config.join_timeout_s:g} s; shutting down without "
-                          "deactivate")
-                self.active = False
+                wait = self.config.join_timeout_s
+                self._log("error", f"{self.name}: on_error still running after {wait:g} s; "
+                          "shutting down without deactivate")
+                self._enter(LoopState.FINALIZED)
                 return 0
             self._recovered(now)  # recovered: activated, maybe a ramp from its voltage
         try:
             limit = max(1, int(self.config.close_ramp_max_s / self.period))
             # a fault's emergency ramp, then a ramp from the device's voltage: finish them
-            now, ramp = self._ramp(now, ramp, limit, sleep, self._blind_step,
-                                   lambda: self._blind and self.broken is not None)
-            now, ramp = self._ramp(now, ramp, limit, sleep, self._ramp_in_step,
-                                   lambda: self._ramp_in is not None and self.broken is None)
-            if safety is not None and self.active and self.broken is None:
+            for state, step in ((LoopState.EMERGENCY_RAMP, self._blind_step),
+                                (LoopState.RAMP_IN, self._ramp_in_step)):
+                now, ramp = self._ramp(now, ramp, limit, sleep, step,
+                                       lambda state=state: self._state is state)
+            if self._state is LoopState.ACTIVE:
                 safety.deactivate(now, "node stopping")
 
                 def step(now: float) -> None:
                     self._write(safety.output(now), now)
                     backend.advance(self.period)
 
-                now, ramp = self._ramp(now, ramp, limit, sleep, step,
-                                       lambda: not safety.at_safe and self.broken is None)
-            self.active = False
+                now, ramp = self._ramp(now, ramp, limit, sleep, step, lambda: (
+                    not safety.at_safe and self._state is LoopState.ACTIVE))
             if safety is not None:
                 backend.deactivate()
                 self.u = safety.limits.safe_voltage
         except Exception as error:  # noqa: BLE001 - the shutdown below must still run
             self._log("error", f"deactivating the backend: {type(error).__name__}: {error}")
         finally:
-            self.active = False
+            self._enter(LoopState.FINALIZED)
             try:
                 backend.shutdown()
             except Exception as error:  # noqa: BLE001
@@ -222,9 +241,8 @@ class HardwareLoop(LatencyStats):
 
     def _ramp(self, now: float, ramp: int, limit: int, sleep: bool,
               step: Callable[[float], None], going: Callable[[], bool]) -> tuple[float, int]:
-        """``step(now)`` once a period (real time: sleeping a period) while ``going()``
-        and the ramp is shorter than ``limit`` periods; the time and the ramp's length
-        after it."""
+        """``step(now)`` a period (``sleep``: a period of wall time) while ``going()``, at
+        most ``limit`` periods in all; the time and the ramp's length after it."""
         while going() and ramp < limit:
             now += self.period
             if sleep:
@@ -243,36 +261,32 @@ class HardwareLoop(LatencyStats):
 
     def tick(self, now: float, dt: float) -> Measurement | None:
         """One real-time period: ``dt`` s (wall) since the last one, ``now`` the safety
-        layer's time. Returns the measurement to publish, or None (a fault, a
-        recovery or a ramp in progress)."""
-        if self._worker is not None:
-            if self._worker.is_alive():
-                self.safety.output(now)  # the layer's timers and ramp go on
-                return None
-            self._recovered(now)
-        if self._ramp_in is not None:
-            self._ramp_in_step(now)
-            return None
-        if self.broken is not None:
-            if self._blind:
-                self._write(self.safety.output(now), now)
-            else:
-                self._recover(now)
-                if self.broken is not None or self._worker is not None:
-                    self.safety.output(now)
-                return None
-            return None
-        self.backend.advance(dt)
-        m = self._measure(now)
-        self._write(self.safety.output(now), now)
+        layer's time. Read, the safety layer, write (ros2_control's loop); returns the
+        measurement to publish, or None (a fault, a recovery or a ramp in progress)."""
+        state, m = self._read_period(now, dt)
+        u = self.safety.output(now)  # the layer's timers and ramp go on in every state
+        self._writers.get(state, lambda u, now: None)(u, now)
         return m
+
+    def _read_period(self, now: float, dt: float) -> tuple[LoopState, Measurement | None]:
+        """A finished on_error's outcome; active: the backend advances ``dt``, is read.
+        The state the period runs in (before the read: a fault it detects is left to
+        the write) and the measurement (None unless active and read)."""
+        worker = self._worker
+        if worker is not None and not worker.is_alive():
+            self._recovered(now)
+        state = self._state
+        if state is not LoopState.ACTIVE:
+            return state, None
+        self.backend.advance(dt)
+        return state, self._measure(now)
 
     def step_lockstep(self, now: float, u: float, period: float) -> Measurement | None:
         """Lockstep: the command ``u`` for time ``now`` applied, one period simulated,
         the measurement at ``now + period`` read (None if the backend failed). A
         simulation recovers at once (on_error inline, no back-off)."""
-        if self.broken is not None:
-            self._next_try = 0.0
+        if self._state is LoopState.RECOVERING:
+            self._backoff.restart()
             self._recover(now)
         self.safety.command(u, now)
         self._write(self.safety.output(now), now)
@@ -284,7 +298,7 @@ class HardwareLoop(LatencyStats):
         return self._measure(now)
 
     def _measure(self, now: float) -> Measurement | None:
-        if self.broken is not None:
+        if self._state in FAULTED or self._state is LoopState.FINALIZED:
             return None
         try:
             m = self.backend.read()
@@ -296,12 +310,13 @@ class HardwareLoop(LatencyStats):
         return m
 
     def _write(self, u: float, now: float) -> None:
-        if self._worker is not None:
-            return  # on_error owns the backend
-        if self.broken is not None:
+        """Active: ``u`` to the backend; emergency_ramp (a fault this period, or
+        since): the ramp's next step instead; otherwise nothing (the backend is
+        on_error's or the ramp's)."""
+        if self._state is LoopState.EMERGENCY_RAMP:
             self._blind_step(now)
             return
-        if u == self.u:
+        if self._state is not LoopState.ACTIVE or u == self.u:
             return
         self._sent, self._sent_t = u, now
         try:
@@ -328,24 +343,25 @@ class HardwareLoop(LatencyStats):
         text = str(error) or type(error).__name__
         if not isinstance(error, BackendFault):  # a life-cycle error: a bug somewhere
             text = f"{type(error).__name__}: {text}"
-        self.broken, self.last_fault = error, text
+        self._error, self.last_fault = error, text
         self._backoff.restart()  # the first try at once (after the ramp)
-        self._ramp_in = None
         self._log("error", f"backend fault: {text}; recovering (on_error, back-off from "
                   f"{self._backoff.delay:g} s)")
-        self.safety.fault(f"backend fault: {text}", now)
-        self._blind = self.active and isinstance(self.backend, RecoverableBackend) and \
+        blind = self._state in (LoopState.ACTIVE, LoopState.RAMP_IN) and \
+            isinstance(self.backend, RecoverableBackend) and \
             self._sent is not None and self._sent != self.safety.limits.safe_voltage
+        self._enter(LoopState.EMERGENCY_RAMP if blind else LoopState.RECOVERING)
+        self.safety.fault(f"backend fault: {text}", now)
         self._fault_t = self._blind_t = now
         self._blind_periods = 0
-        self.safe_after_periods = None if self._blind else 0
-        self.safe_after_s = None if self._blind else 0.0
+        self.safe_after_periods = None if blind else 0
+        self.safe_after_s = None if blind else 0.0
 
     def _blind_step(self, now: float) -> None:
         """After a fault: one step of the ramp to the safe voltage from the last
         voltage sent, at the slew limit, sent without waiting for a reply (the
         backend's emergency_write)."""
-        if not self._blind:
+        if self._state is not LoopState.EMERGENCY_RAMP:
             return
         u = self._toward_safe(now)
         if u == self._sent and u != self.safety.limits.safe_voltage:
@@ -358,14 +374,14 @@ class HardwareLoop(LatencyStats):
         except Exception:  # noqa: BLE001 - the link is gone: recovery will ramp
             sent = False
         if not sent:
-            self._blind = False
+            self._enter(LoopState.RECOVERING)
             self._log("warning", f"{self.name}: the safe-voltage ramp could not be sent "
                       f"(the device holds about {self._sent:.6g} V); ramping from the "
                       "device's voltage after the recovery")
             return
         self.u, self._sent, self._sent_t = u, u, now
         if u == self.safety.limits.safe_voltage:
-            self._blind = False
+            self._enter(LoopState.RECOVERING)
             # in periods of the loop (its ticks: one ramp step each) since the detection,
             # which the loop guarantees; in seconds of the loop's time, which a stall of
             # this process lengthens
@@ -376,49 +392,54 @@ class HardwareLoop(LatencyStats):
                       "after detecting the fault (emergency ramp)")
 
     def _recover(self, now: float) -> None:
-        """One on_error attempt if due (threaded in real time, else inline)."""
-        if not self._backoff.due():
+        """One on_error attempt if due and none under way (threaded in real time, else
+        inline)."""
+        if self._worker is not None or not self._backoff.due():
             return
+        self._worker = RecoveryWorker(self.backend, self._error)
         if self.config.realtime and self.config.threaded_recovery:
-            self._worker = RecoveryWorker(self.backend, self.broken)
             self._worker.start()
             return
-        worker = RecoveryWorker(self.backend, self.broken)
-        worker.run()
-        self._worker = worker
+        self._worker.run()
         self._recovered(now)
 
     def _recovered(self, now: float) -> None:
         """The worker's outcome: re-activate (and ramp), or back off."""
         worker, self._worker = self._worker, None
-        error, ok = self.broken, worker.ok
+        error, ok = self._error, worker.ok
         present = None
         if worker.failure is not None:
             ok, error = False, worker.failure
-            self.last_fault = _fault_text(error)
+            self.last_fault = fault_text(error)
         if ok:
             try:
                 present = self._activate_backend()
             except Exception as failure:  # noqa: BLE001 - a plugin's bug must not kill it
                 ok, error = False, failure
-                self.last_fault = _fault_text(failure)
+                self.last_fault = fault_text(failure)
         if not ok:
-            self.broken = error
+            self._error = error
             wait = self._backoff.failed()
             self._log("warning", f"backend still failing ({self.last_fault}); next "
                       f"on_error in {wait:g} s")
             return
-        self.broken = None
         self.recoveries += 1  # counted first: the transitions below publish the status
         self._recovered_from = self.last_fault
-        self.safety.deactivate(now, f"backend recovered from: {self.last_fault}")
+        # the loop's state first: the safety layer's transitions publish it
         if present is not None and present != self.safety.limits.safe_voltage:
             self._start_ramp_in(present, "reconnecting")
+            self.safety.deactivate(now, f"backend recovered from: {self.last_fault}")
             return
         self.u = self._sent = self.safety.limits.safe_voltage  # what activate applied
+        self._enter(LoopState.ACTIVE)
+        self.safety.deactivate(now, f"backend recovered from: {self.last_fault}")
         self._resume(now)
 
     def _resume(self, now: float) -> None:
+        """Active: the safety layer takes over (after a recovery: said, and held in
+        fault without auto_resume)."""
+        if self._state is not LoopState.ACTIVE:
+            self._enter(LoopState.ACTIVE)
         was = self._recovered_from
         self.safety.activate(now)
         if not was:
@@ -430,11 +451,11 @@ class HardwareLoop(LatencyStats):
 
     # -- the ramp from the device's voltage ------------------------------------------
     def _start_ramp_in(self, present: float, reason: str) -> None:
-        self._ramp_in, self._ramp_in_count, self._ramp_in_reason = present, 0, reason
+        self._enter(LoopState.RAMP_IN)
+        self._ramp_in_count, self._ramp_in_reason = 0, reason
         self.u = self._sent = present
-        self._log("warning", f"{self.name}: the device holds {present:.6g} V after "
-                  f"{reason}: ramping to the safe voltage "
-                  f"{self.safety.limits.safe_voltage:g} V at "
+        self._log("warning", f"{self.name}: the device holds {present:.6g} V after {reason}: "
+                  f"ramping to the safe voltage {self.safety.limits.safe_voltage:g} V at "
                   f"{self.safety.config.slew_rate:g} V/s")
 
     def _ramp_in_step(self, now: float) -> None:
@@ -445,25 +466,14 @@ class HardwareLoop(LatencyStats):
         try:
             self.backend.write(u)
         except BackendError as error:
-            self._ramp_in = None
             self._failed(error, now)
             return
-        self._ramp_in = self.u = u
+        self.u = u
         if u == safe:
-            self._ramp_in = None
             self.ramp_in_periods = self._ramp_in_count
             self._log("info", f"{self.name}: safe voltage {safe:g} V reached "
                       f"{self._ramp_in_count} period(s) after {self._ramp_in_reason}")
             self._resume(now)
-
-    @property
-    def ramping_in(self) -> bool:
-        return self._ramp_in is not None
-
-    @property
-    def recovering(self) -> bool:
-        """True while on_error runs in its worker thread."""
-        return self._worker is not None
 
     # -- services --------------------------------------------------------------------
     def estop(self, now: float, reason: str = "e-stop requested") -> tuple[bool, str]:
@@ -472,23 +482,19 @@ class HardwareLoop(LatencyStats):
     def reset(self, now: float) -> tuple[bool, str]:
         """The safety layer's reset, refused while the backend fault or a bad
         measurement persists."""
-        if self.broken is not None or self._ramp_in is not None:
+        if self._state in FAULTED or self._state is LoopState.RAMP_IN:
             return False, f"refused: the backend fault persists: {self.last_fault}"
         if self.safety.state is State.FAULT and not self.measurement_ok:
-            return False, (f"refused: the fault persists: "
-                           f"{self.safety.status().last_fault}")
+            return False, f"refused: the fault persists: {self.safety.status().last_fault}"
         return self.safety.reset(now)
 
     def _transition(self, transition: Transition) -> None:
-        text = f"safety: {transition.old} → {transition.new}: {transition.reason}"
-        if transition.new in (State.ESTOP, State.FAULT):
-            self._log("error", text)
-        elif transition.new is State.SAFE:
-            self._log("warning", text)
-        else:
-            self._log("info", text)
+        new = transition.new
+        level = "error" if new in (State.ESTOP, State.FAULT) else \
+            "warning" if new is State.SAFE else "info"
+        self._log(level, f"safety: {transition.old} → {new}: {transition.reason}")
         if self._on_transition is not None:
             self._on_transition(transition)
 
 
-__all__ = ["HardwareLoop", "LoopConfig"]
+__all__ = ["HardwareLoop", "LoopConfig", "LoopState", "LoopStateError"]

@@ -1,12 +1,60 @@
-"""How the plant's hardware loop runs (:class:`LoopConfig`); the safety layer has its
-own :class:`~.safety_config.SafetyConfig`."""
+"""How the plant's hardware loop runs (:class:`LoopConfig`) and the states it goes
+through (:class:`LoopState`, :data:`TRANSITIONS`); the safety layer has its own
+:class:`~.safety_config.SafetyConfig`."""
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
 from ..core.errors import ParameterError
+from .errors import BackendError
+
+
+class LoopState(enum.Enum):
+    """The hardware loop's state (:class:`~.loop.HardwareLoop`).
+
+    ``inactive``: configured or not, not activated yet. ``active``: the safety layer's
+    output goes to the backend. ``emergency_ramp``: after a backend fault, steps to the
+    safe voltage sent with ``emergency_write``. ``recovering``: after a fault, on_error
+    tried (back-off; real time: in a worker thread). ``ramp_in``: from the voltage the
+    device holds to the safe voltage (after an activation or a reconnection), before
+    the safety layer takes over. ``finalized``: stopped, the backend shut down.
+    """
+
+    INACTIVE = "inactive"
+    ACTIVE = "active"
+    EMERGENCY_RAMP = "emergency_ramp"
+    RECOVERING = "recovering"
+    RAMP_IN = "ramp_in"
+    FINALIZED = "finalized"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+S = LoopState
+TRANSITIONS: dict[LoopState, frozenset[LoopState]] = {
+    # activate (ramp_in: the device holds another voltage); a read failed before it
+    S.INACTIVE: frozenset({S.ACTIVE, S.RAMP_IN, S.RECOVERING, S.FINALIZED}),
+    # a fault: emergency_ramp if the backend has emergency_write and is off safe
+    S.ACTIVE: frozenset({S.EMERGENCY_RAMP, S.RECOVERING, S.FINALIZED}),
+    # the safe voltage reached, or a step could not be sent
+    S.EMERGENCY_RAMP: frozenset({S.RECOVERING, S.FINALIZED}),
+    # on_error succeeded (ramp_in: the device holds another voltage)
+    S.RECOVERING: frozenset({S.ACTIVE, S.RAMP_IN, S.FINALIZED}),
+    # the safe voltage reached; a fault
+    S.RAMP_IN: frozenset({S.ACTIVE, S.EMERGENCY_RAMP, S.RECOVERING, S.FINALIZED}),
+    S.FINALIZED: frozenset(),  # stop() leads here from every other state
+}
+"""state → the states the loop may go to from it (every other change is refused)."""
+del S
+
+
+class LoopStateError(BackendError):
+    """A change of the loop's state that :data:`TRANSITIONS` does not allow (a bug in
+    the caller or the loop, e.g. activate() twice)."""
 
 
 @dataclass(frozen=True)
@@ -46,4 +94,4 @@ class LoopConfig:
         return 1.0 / self.rate_hz
 
 
-__all__ = ["LoopConfig"]
+__all__ = ["LoopConfig", "LoopState", "LoopStateError", "TRANSITIONS"]

@@ -6,6 +6,13 @@ from __future__ import annotations
 import threading
 from typing import Callable
 
+from .errors import BackendError
+
+
+def fault_text(error: Exception) -> str:
+    """A BackendError's text; any other exception (a plugin's bug) with its type."""
+    return str(error) if isinstance(error, BackendError) else f"{type(error).__name__}: {error}"
+
 
 class RecoveryWorker(threading.Thread):
     """One on_error call off the loop's thread."""
@@ -47,4 +54,4 @@ class Backoff:
         return wait
 
 
-__all__ = ["Backoff", "RecoveryWorker"]
+__all__ = ["Backoff", "RecoveryWorker", "fault_text"]

@@ -514,12 +514,12 @@ class PlantNode(Node):
         if loop is None:
             return
         ramp = loop.stop(self._now())
-        backend = loop.backend
-        held = getattr(backend, "u", loop.u)
-        try:
-            x = backend.true_state()[0] if isinstance(backend, TrueStateBackend) else math.nan
-        except Exception:  # noqa: BLE001
-            x = math.nan
+        backend, held, x = loop.backend, loop.u, math.nan
+        if isinstance(backend, TrueStateBackend):  # a simulation: what the stage holds
+            try:
+                held, x = backend.u, backend.true_state()[0]
+            except Exception:  # noqa: BLE001
+                pass
         self.get_logger().info(f"stopping at x = {x:.6g} µm, u = {held:.6g} V (safe "
                                f"voltage applied after a ramp of {ramp} period(s))")
 
