@@ -13,8 +13,8 @@ from pea_stage.core.position_pid import PositionPid
 from pea_stage.core.reference import ReferenceSample
 from pea_stage.core.robust_ntsmc import ROBUST_10KHZ, RobustDesign, RobustNtsmc
 from pea_stage.core.sign_smc import SignSmc
-from pea_stage.core.laws import (POSITION_ONLY_LAWS, ROBUST_NAMES, build_law, needs_velocity,
-                                  velocity_refusal)
+from pea_stage.core.laws import (LAW_NAMES, POSITION_ONLY_LAWS, ROBUST_NAMES, build_law,
+                                  elapsed_aware, needs_velocity, velocity_refusal)
 from pea_stage.core.laws import LAW_NAMES as CONTROLLER_LAWS
 from pea_stage.params import defaults, specs
 
@@ -123,3 +123,12 @@ def test_pid_with_kd_zero_ignores_the_velocity_it_is_given():
     ys = [0.01 * k for k in range(100)]
     assert [a.update(y, 0.0, REFERENCE) for y in ys] == \
         [b.update(y, 123.0, REFERENCE) for y in ys]
+
+
+@pytest.mark.parametrize("law", LAW_NAMES)
+def test_the_registry_says_which_laws_take_the_elapsed_time(law):
+    """elapsed_aware in the registry is what the law's update accepts: a dt argument."""
+    import inspect
+    update = inspect.signature(build_law(config(law=law)).update)
+    assert ("dt" in update.parameters) is elapsed_aware(law)
+    assert elapsed_aware("pid") and elapsed_aware("ntsmc_1khz") and not elapsed_aware("ntsmc")

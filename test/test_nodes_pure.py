@@ -98,3 +98,45 @@ def test_loop_timing_counts_stalls_and_measurement_gaps():
     for start, duration in ((0.000, 0.0001), (0.001, 0.2), (0.2011, 0.0001)):
         inside.record(start, duration)
     assert inside.total_stalls == 1 and inside.longest_gap == pytest.approx(0.2009)
+
+
+def _self_assignments(function) -> dict[str, int]:
+    """attribute → the first line of ``function`` that assigns ``self.<attribute>``."""
+    import ast
+    found: dict[str, int] = {}
+    for node in ast.walk(function):
+        targets = node.targets if isinstance(node, ast.Assign) else \
+            [node.target] if isinstance(node, (ast.AnnAssign, ast.AugAssign)) else []
+        for target in targets:
+            for item in ast.walk(target):
+                if isinstance(item, ast.Attribute) and isinstance(item.value, ast.Name) \
+                        and item.value.id == "self":
+                    found[item.attr] = min(found.get(item.attr, node.lineno), node.lineno)
+    return found
+
+
+@pytest.mark.parametrize("module, name", [("controller", "ControllerNode"),
+                                          ("plant", "PlantNode")])
+def test_a_node_names_every_attribute_in_init_before_its_configuration_runs(module, name):
+    """Each attribute a method of the node assigns is first named in __init__; those the
+    configuration (_configure, run by the ParameterGuard) assigns, before the guard."""
+    import ast
+    from pathlib import Path
+    path = Path(__file__).parent.parent / "pea_stage" / "nodes" / f"{module}.py"
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    node_class = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == name)
+    methods = {f.name: f for f in node_class.body if isinstance(f, ast.FunctionDef)}
+    init = methods.pop("__init__")
+    guard = next(n.lineno for n in ast.walk(init) if isinstance(n, ast.Call)
+                 and getattr(n.func, "id", "") == "ParameterGuard")
+    declared = _self_assignments(init)
+    configuring = {"_configure"} | {
+        n.func.attr for n in ast.walk(methods["_configure"]) if isinstance(n, ast.Call)
+        and isinstance(n.func, ast.Attribute) and getattr(n.func.value, "id", "") == "self"}
+    assert configuring and guard
+    for method_name, method in methods.items():
+        for attribute in _self_assignments(method):
+            assert attribute in declared, f"{name}.{method_name} sets {attribute}"
+            if method_name in configuring:
+                assert declared[attribute] < guard, \
+                    f"{name}.{attribute} (set by {method_name}) is named after the guard"

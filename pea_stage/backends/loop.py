@@ -316,15 +316,19 @@ class HardwareLoop(LatencyStats):
         if self._state is LoopState.EMERGENCY_RAMP:
             self._blind_step(now)
             return
-        if self._state is not LoopState.ACTIVE or u == self.u:
-            return
+        if self._state is LoopState.ACTIVE and u != self.u:
+            self._send(u, now)
+
+    def _send(self, u: float, now: float) -> bool:
+        """``backend.write(u)``; False after a fault (the loop's state changed)."""
         self._sent, self._sent_t = u, now
         try:
             self.backend.write(u)
         except BackendError as error:
             self._failed(error, now)
-            return
+            return False
         self.u = u
+        return True
 
     def _toward_safe(self, now: float) -> float:
         """The next voltage of a ramp from the last one sent to the safe voltage: at
@@ -462,14 +466,7 @@ class HardwareLoop(LatencyStats):
         safe = self.safety.limits.safe_voltage
         u = self._toward_safe(now)
         self._ramp_in_count += 1
-        self._sent, self._sent_t = u, now
-        try:
-            self.backend.write(u)
-        except BackendError as error:
-            self._failed(error, now)
-            return
-        self.u = u
-        if u == safe:
+        if self._send(u, now) and u == safe:
             self.ramp_in_periods = self._ramp_in_count
             self._log("info", f"{self.name}: safe voltage {safe:g} V reached "
                       f"{self._ramp_in_count} period(s) after {self._ramp_in_reason}")

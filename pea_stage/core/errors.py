@@ -1,4 +1,7 @@
-"""Errors raised by the numerical core."""
+"""Errors raised by the numerical core, and the number checks that raise them."""
+
+import dataclasses
+import math
 
 
 class CoreError(Exception):
@@ -20,3 +23,22 @@ class ParameterError(CoreError, ValueError):
 
 class ShapeError(CoreError, ValueError):
     """An array argument does not have the expected shape or content."""
+
+
+def check_number(name: str, value, allowed: str, ok) -> float:
+    """``value`` as a float if it is a finite number (not a bool) with ``ok(value)``;
+    else ParameterError(name, value, allowed)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(name, value, allowed)
+    value = float(value)
+    if not (math.isfinite(value) and ok(value)):
+        raise ParameterError(name, value, allowed)
+    return value
+
+
+def check_fields(instance, allowed: str, ok, prefix: str = "") -> None:
+    """Every field of the (frozen) dataclass ``instance`` through :func:`check_number`
+    and stored as its float; an error names ``prefix`` + the field."""
+    for field in dataclasses.fields(instance):
+        value = check_number(prefix + field.name, getattr(instance, field.name), allowed, ok)
+        object.__setattr__(instance, field.name, value)

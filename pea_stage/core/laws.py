@@ -31,20 +31,25 @@ from .robust_ntsmc import RobustDesign, RobustNtsmc
 @dataclass(frozen=True)
 class Law:
     """A law of the registry: its parameter prefix (``robust.``, ``pid_ff.`` …), whether
-    it needs a measured velocity, whether it has a compiled per-run kernel, and what
-    it is (one line)."""
+    it needs a measured velocity, whether it has a compiled per-run kernel, what it is
+    (one line), and whether its ``update(x, v, reference, dt=None)`` takes the time
+    since the previous update (``elapsed_aware``: a wall-clock loop passes the actual
+    elapsed time; the others assume one period)."""
 
     name: str
     prefix: str
     needs_velocity: bool
     compiled: bool
     description: str
+    elapsed_aware: bool = False
 
 
 LAWS: dict[str, Law] = {law.name: law for law in (
     Law("ntsmc", "ntsmc.", True, False, "sampled NTSMC, exact-ZOH design for ≈ 10 kHz"),
-    Law("ntsmc_1khz", "ntsmc.", True, False, "quasi-static NTSMC design stable at 1 kHz"),
-    Law("pid", "pid.", True, False, "PID baseline (a measured velocity only with pid.kd > 0)"),
+    Law("ntsmc_1khz", "ntsmc.", True, False, "quasi-static NTSMC design stable at 1 kHz",
+        elapsed_aware=True),
+    Law("pid", "pid.", True, False, "PID baseline (a measured velocity only with pid.kd > 0)",
+        elapsed_aware=True),
     Law("robust_ntsmc", "robust.", False, True, "robust NTSMC with an extended state "
         "observer (the compiled kernel: the dynamic discretisation)"),
     Law("pid_ff", "pid_ff.", False, True, "PID + feedforward + anti-windup"),
@@ -83,6 +88,11 @@ def needs_velocity(config: dict) -> bool:
     if law == "pid":
         return config["pid.kd"] > 0.0
     return LAWS[law].needs_velocity
+
+
+def elapsed_aware(law: str) -> bool:
+    """Whether law ``law``'s update takes ``dt``, the time since the previous update."""
+    return LAWS[law].elapsed_aware
 
 
 def velocity_refusal(law: str) -> str:

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from .errors import ParameterError, check_fields
 from .model import StageModel
 from .reference import ReferenceSample
 
@@ -45,12 +45,7 @@ class PidGains:
     kd: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(name, value, "a number")
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ParameterError(name, value, "a finite number >= 0")
+        check_fields(self, "a finite number >= 0", lambda v: v >= 0.0)
 
 
 class Pid:

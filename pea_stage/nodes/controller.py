@@ -22,11 +22,13 @@ velocity (robust_ntsmc, pid_ff, irc_pi, sign_smc: they get v = NaN; pid with pid
 gets v = 0, which it does not use); for a law that needs a measured velocity it is the
 same kind of fault: safe output, one error line naming the law and the fix, and
 diagnostics ERROR until ``law`` is changed to one that estimates it.
+
+The two timings are two drivers (:mod:`.controller_drivers`) the node picks at start;
+the node itself holds the law, the inputs and the outputs.
 """
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
 import os
@@ -44,32 +46,41 @@ from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard,
                      apply_rt_options, finite, rt_request, run_node, settle_sim_time, stamp_ns,
                      to_m, to_um)
-from ..core.laws import build_law, needs_velocity, velocity_refusal
+from ..core.laws import build_law, elapsed_aware, needs_velocity, velocity_refusal
+from .controller_drivers import driver_for
 from .loop_timing import LoopTiming
 from .reference_buffer import ReferenceBuffer
 from .reference_cdr import ChunkCodec
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
-OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+OK, ERROR = DiagnosticStatus.OK, DiagnosticStatus.ERROR
 LOG_COLUMNS = "stamp_ns,t,x,v,u,xd,xd_dot,s,fault,wall_ns"  # wall_ns: when it was computed
 
 
 class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__("controller")
+        # the law and its settings: set by _configure, at start-up (ParameterGuard) and
+        # on every accepted live change
         self.law = None
+        self.elapsed_aware = False  # the law's update takes dt (core.laws registry)
+        self.u_min = self.u_max = self.safe_voltage = math.nan
+        self.hold = False  # safe_output = hold: keep the last good command on a fault
+        self.joint = ""
+        self._velocity_refusal = ""  # why a position-only measurement is refused, or ""
+        self._no_velocity = math.nan  # the v a position-only measurement gives the law
+        self._last_good_u: float | None = None
+        self.rt_outcomes: list = []  # the rt.* options applied (start_realtime)
         self._guard = ParameterGuard(self, "controller", self._configure)
         c = self._guard.config
-        self.lockstep = c["timing"] == "lockstep"
-        # lockstep needs no ROS clock (the measurement's stamp is the sample time);
-        # real time runs on the wall clock
-        settle_sim_time(self, c["timing"], None if self.lockstep else False)
+        driver_class = driver_for(c["timing"])
+        settle_sim_time(self, c["timing"], driver_class.USE_SIM_TIME)
         self.period_ns = int(round(1e9 / c["rate_hz"]))
         self.timeout_ns = c["measurement_timeout_periods"] * self.period_ns
         self.references = ReferenceBuffer()
         self.measurement = None  # (stamp_ns, x µm, v µm/s, fault or "")
         self.fault = "no measurement yet"
-        self._last_computed_ns = -1
+        self.controlling = False  # from the first sample computed from good data on
         self._samples: list[tuple] = []
         self._logged = -1  # samples in the log file written last
         self._log_path = c["sample_log"]
@@ -83,25 +94,26 @@ class ControllerNode(Node):
                                      effort=[0.0])
         self._command_msg = JointState(name=[self.joint], effort=[0.0])
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.driver = driver_class(self)  # lockstep or real time (a timer at rate_hz)
         self.create_subscription(JointState, "measured_state", self._on_measurement, SAMPLE_QOS)
         codec = ChunkCodec(self.joint)  # the trajectory's chunks without per-point objects
         self._codec = codec if codec.verified else None
         self.create_subscription(JointTrajectory, "reference", self._on_reference_cdr,
                                  LATCHED_QOS, raw=True)
         self.create_subscription(Header, "experiment_done", self._on_done, DONE_QOS)
-        if not self.lockstep:
-            timer = self.create_timer(self.period_ns / 1e9, self._on_timer)
-            timer.timer_period_ns = self.period_ns  # exactly the period, no rounding
         self.create_timer(c["diagnostics_period"], self._publish_diagnostics, clock=WALL)
         self.create_timer(0.1, self._watch_connection, clock=WALL)
         self._connected = False
-        self._controlling = False
-        self._wall_start = time.monotonic()
         published = "command" + (", controller_state" if self.state_pub is not None else "")
         # real time publishes from the first tick on: scripts/run_experiment.sh waits for
         # a recorder to receive these topics before it starts the experiment
         self.get_logger().info(f"loop: {c['timing']} {c['law']} at {c['rate_hz']:g} Hz, "
                                f"publishes {published}")
+
+    @property
+    def config(self) -> dict:
+        """The node's configuration (the last accepted one)."""
+        return self._guard.config
 
     def start_realtime(self) -> None:
         """run_node's rt hook, in the thread that spins the loop: apply the rt.*
@@ -112,9 +124,8 @@ class ControllerNode(Node):
     def _configure(self, c: dict) -> None:
         rt_request(c)  # a malformed rt.* value stops the node (exit 2)
         law = build_law(c)  # raises ParameterError naming the parameter
-        self._elapsed_aware = "dt" in inspect.signature(law.update).parameters
-        self._last_update_ns = None
         self.law, self.u_min, self.u_max = law, c["u_min"], c["u_max"]
+        self.elapsed_aware = elapsed_aware(c["law"])
         # position-only measurements: refused for a law that needs the velocity, else
         # v = NaN (the law estimates it) or 0 for pid with kd = 0 (it multiplies 0)
         self._velocity_refusal = velocity_refusal(c["law"]) if needs_velocity(c) else ""
@@ -140,8 +151,7 @@ class ControllerNode(Node):
             self.measurement = (t, 0.0, 0.0, "NaN or inf in the measurement")
         else:
             self.measurement = (t, to_um(position[0]), to_um(velocity[0]), "")
-        if self.lockstep:
-            self._try_lockstep()
+        self.driver.on_input()
 
     def _on_reference_cdr(self, data: bytes) -> None:
         chunk = self._codec.decode(data) if self._codec is not None else None
@@ -154,8 +164,7 @@ class ControllerNode(Node):
             if math.isfinite(position):
                 add(start + offset, ReferenceSample(to_um(position), to_um(velocity),
                                                     to_um(acceleration)))
-        if self.lockstep:
-            self._try_lockstep()
+        self.driver.on_input()
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         start = stamp_ns(msg.header.stamp)
@@ -167,70 +176,16 @@ class ControllerNode(Node):
             offset = point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
             self.references.add(start + offset, ReferenceSample(
                 to_um(point.positions[0]), to_um(velocity), to_um(acceleration)))
-        if self.lockstep:
-            self._try_lockstep()
+        self.driver.on_input()
 
     def _on_done(self, msg: Header) -> None:
         self.get_logger().info(f"experiment '{msg.frame_id}' done")
-        if self.lockstep:  # nothing else to do; in real time writing would stall the loop
-            self.write_log()
+        self.driver.on_done()
 
-    # -- the sample -----------------------------------------------------------
-    def _on_timer(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        start = time.monotonic()
-        m = self.measurement
-        if m is None:
-            fault = "no measurement yet"
-        else:
-            age = now - m[0]
-            if self._controlling:  # measurement gaps from the first controlled sample on
-                self.timing.record_measurement_age(age / 1e9)
-            fault = m[3] if age <= self.timeout_ns else \
-                f"measurement missing for more than {self.timeout_ns // self.period_ns} periods"
-        reference = self.references.at(now)
-        if reference is None and not fault:
-            fault = "no reference yet"
-        self._compute(now, m, reference, fault)
-        if self._controlling:  # loop timing from the first controlled sample on
-            self.timing.record(start, time.monotonic() - start)
-        self.references.prune(now)
-
-    def _try_lockstep(self) -> None:
-        """Compute sample t_k = the measurement's stamp once its reference point is there.
-
-        The plant sends t_{k+1} only after the command for t_k, so the newest
-        measurement is the pending sample; a re-sent one (same stamp) is not computed
-        twice."""
-        m = self.measurement
-        if m is None or m[0] <= self._last_computed_ns:
-            return
-        due, last = m[0], self._last_computed_ns
-        if last < 0 and not self._subscribers_ready():
-            return  # the first sample waits for its recorder (the plant re-sends it)
-        reference = self.references.exact(due)
-        if reference is None:
-            return  # the trajectory's point for this sample has not arrived yet: wait
-        fault = m[3]
-        if last >= 0 and due - last != self.period_ns and not fault:
-            fault = (f"samples {(due - last) / 1e9:g} s apart, the control period is "
-                     f"{self.period_ns / 1e9:g} s (the plant's rate_hz must equal the "
-                     "controller's)")
-        start = time.monotonic()
-        self._compute(due, m, reference, fault)
-        self.timing.record(start, time.monotonic() - start)
-        if due % (1000 * self.period_ns) == 0:
-            self.references.prune(due)
-
-    def _subscribers_ready(self) -> bool:
-        """start_subscribers matched on command (and, less the plant, controller_state)."""
-        wanted = self._guard.config["start_subscribers"]
-        if self.command_pub.get_subscription_count() < wanted:
-            return False
-        return self.state_pub is None or self.state_pub.get_subscription_count() >= wanted - 1
-
-    def _compute(self, t_ns: int, m, reference, fault: str) -> None:
-        self._last_computed_ns = t_ns
+    # -- the sample (when: the driver) ---------------------------------------------
+    def compute(self, t_ns: int, m, reference, fault: str) -> None:
+        """Sample ``t_ns``: the law's output from measurement ``m`` and ``reference``,
+        or the safe output on ``fault``; published and logged."""
         if not fault and m[2] != m[2] and self._velocity_refusal:  # position only
             fault = self._velocity_refusal
         if fault:
@@ -243,17 +198,10 @@ class ControllerNode(Node):
             _, x, v, _ = m
             if v != v:  # position only
                 v = self._no_velocity
-            if self.fault and (not self._controlling or not self.hold):
+            if self.fault and (not self.controlling or not self.hold):
                 self.law.reset()  # (re)start the law from the measured state
-            self._controlling = True
-            if self.lockstep or not self._elapsed_aware or self._last_update_ns is None:
-                u = self.law.update(x, v, reference)
-            else:  # real time: the law gets the actual elapsed time, uncapped; what a
-                # gap means is the law's business (ntsmc_1khz re-synchronises its command
-                # with the reference, pid integrates at most 2 periods)
-                dt = max(t_ns - self._last_update_ns, 0) / 1e9
-                u = self.law.update(x, v, reference, dt=dt)
-            self._last_update_ns = t_ns
+            self.controlling = True
+            u = self.driver.update(self.law, x, v, reference, t_ns)
             u = min(max(u, self.u_min), self.u_max)
             s = self.law.sliding_variable
             self._last_good_u = u
@@ -303,10 +251,7 @@ class ControllerNode(Node):
             level=ERROR if self.fault else OK, name=f"{name}: measurement",
             message=self.fault or "ok", hardware_id=self.joint)
         stats = self.timing.report(reset=window)
-        if self.lockstep:
-            elapsed = time.monotonic() - self._wall_start
-            stats["lockstep_samples_per_wall_s"] = self.timing.total_samples / max(elapsed, 1e-9)
-        level = WARN if (not self.lockstep and stats["overruns_total"] > 0) else OK
+        level = self.driver.loop_level(stats)
         loop = DiagnosticStatus(
             level=level, name=f"{name}: loop timing", hardware_id=self.joint,
             message=f"{self._guard.config['timing']} {self._guard.config['law']} "
@@ -314,7 +259,7 @@ class ControllerNode(Node):
             values=[KeyValue(key=k, value=f"{v:.6g}") for k, v in stats.items()]
             + [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else
                                                      "refused: ") + o.detail)
-               for o in getattr(self, "rt_outcomes", ())])
+               for o in self.rt_outcomes])
         array = DiagnosticArray(status=[measurement, loop])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)

@@ -37,19 +37,18 @@ timer at rate_hz (at most the backend's max_rate_hz) reads the backend, runs the
 safety layer and writes the voltage; a command is written when it arrives. A
 simulation integrates the elapsed wall time; the safety layer runs on the loop's own
 time, in which a stall of this process counts as STALL_PERIODS periods at most (the
-controller is not blamed for the plant's stall).
+controller is not blamed for the plant's stall). The two timings are two drivers
+(:mod:`.plant_drivers`) the node picks at start.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -62,14 +61,12 @@ from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
 from . import discovery
 from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, apply_rt_options,
-                     finite, ns_stamp, rt_request, run_node, settle_sim_time, stamp_ns, to_m)
+                     finite, rt_request, run_node, settle_sim_time, stamp_ns, to_m)
 from .ownership import Ownership, publishers_of
+from .plant_drivers import driver_for
 from .rt_options import RtOutcome
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
-START_SETTLE_S = 0.5  # wall time between the subscribers showing up and the first sample
-RESEND_MAX_S = 2.0  # lockstep: the longest wait between two re-sends without progress
-STALL_PERIODS = 10  # realtime: a tick later than this many periods is logged as a stall
 CLOSE_RAMP_MAX_S = 1.5  # on exit: the longest ramp to the safe voltage before deactivate()
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -138,20 +135,17 @@ def safety_config(c: dict) -> SafetyConfig:
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
-        self.loop: HardwareLoop | None = None
+        self.loop: HardwareLoop | None = None  # made by _configure at start-up
+        self.driver = None  # lockstep or real time: made once the loop is there
         self.diag_pub = None
         self.ownership = Ownership(self.resolve_topic_name("command"))
-        self.lockstep = True
-        self._m = None  # lockstep: the last measurement (the one of t_k, re-sent as is)
-        self._m_u = 0.0  # lockstep: the voltage the stage held when self._m was read (V)
         self.rt_outcomes: list[RtOutcome] = []
         self._guard = ParameterGuard(self, "plant", self._configure)
         c = self._guard.config
+        driver_class = driver_for(c["timing"])
         self.period_ns = int(round(1e9 / c["rate_hz"]))
         self.period = 1.0 / c["rate_hz"]
-        # lockstep: the plant's own t_k stamps everything (sim time not needed);
-        # real time: measurements are stamped with the wall clock
-        settle_sim_time(self, c["timing"], None if self.lockstep else False)
+        settle_sim_time(self, c["timing"], driver_class.USE_SIM_TIME)
         self.joint = c["joint_name"]
         self.state_pub = self.create_publisher(JointState, "measured_state",
                                                SAMPLE_PUBLISHER_QOS)
@@ -166,34 +160,15 @@ class PlantNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.rejected = 0
         self._connected = False
-        if self.lockstep:
-            self.clock_pub = self.create_publisher(ClockMsg, "/clock", SAMPLE_QOS)
-            self.t_ns = int(round(c["clock_start"] * 1e9))
-            # /clock every clock_period of simulated time (whole samples), not per sample:
-            # nothing in the loop waits for it (the controller uses the measurement's stamp)
-            self._clock_start_ns = self.t_ns
-            self._clock_every_ns = \
-                max(1, round(c["clock_period"] * c["rate_hz"])) * self.period_ns
-            self._clock_ns = None  # the last /clock published
-            self._last_progress = time.monotonic()
-            self._resent_ns = None  # t_k of the last re-send
-            self._resend_wait = c["resend_period"]
-            self._start_subscribers = c["start_subscribers"]
-            self._started = False
-            self._gate_since = None
-            # one period before t_0: the first command (for t_0) may move the output
-            self._activate(self.t_ns * 1e-9 - self.period)
-            self._m = self.loop.read(self.t_ns * 1e-9)
-            self._m_u = self.loop.u
-            self.create_timer(min(c["resend_period"], 0.05), self._resend, clock=WALL)
-            self._resend()
-        else:
-            self._loop_t = 0.0  # s, the safety layer's time (see the module's text)
-            self._last_wall = time.monotonic()
-            self._activate(0.0)
-            self.create_timer(1.0 / c["rate_hz"], self._tick, clock=WALL)
+        self.driver = driver_class(self, c)
+        self.driver.start()  # activates the loop, starts the driver's timer
         self.create_timer(0.1, self._watch_connection, clock=WALL)
         self.create_timer(c["diagnostics_period"], self._publish_diagnostics, clock=WALL)
+
+    @property
+    def config(self) -> dict:
+        """The node's configuration (the last accepted one)."""
+        return self._guard.config
 
     # -- configuration ----------------------------------------------------------
     def _configure(self, c: dict) -> None:
@@ -201,7 +176,6 @@ class PlantNode(Node):
             raise ParameterError("u_max", c["u_max"], f"> u_min = {c['u_min']}")
         config = safety_config(c)  # raises ParameterError naming the value
         if self.loop is None:  # start-up
-            self.lockstep = c["timing"] == "lockstep"
             rt_request(c)  # a malformed rt.* value stops the node (exit 2)
             self._start_backend(c, config)
             return
@@ -242,7 +216,7 @@ class PlantNode(Node):
                                  "simulated backend)")
         loop = HardwareLoop(
             backend, config,
-            LoopConfig(rate_hz=c["rate_hz"], realtime=not self.lockstep,
+            LoopConfig(rate_hz=c["rate_hz"], realtime=driver_for(c["timing"]).REALTIME,
                        recovery_backoff_s=c["recovery_backoff_s"],
                        recovery_backoff_max_s=max(c["recovery_backoff_max_s"],
                                                   c["recovery_backoff_s"]),
@@ -266,7 +240,9 @@ class PlantNode(Node):
         if decision.hardware or name not in discovery.SIMULATED:
             self._log(*decision.line())
 
-    def _activate(self, now: float) -> None:
+    def activate(self, now: float) -> None:
+        """The loop activated at ``now`` (the driver's start); BackendRefused if the
+        backend cannot."""
         try:
             self.loop.activate(now)
         except BackendError as error:
@@ -295,11 +271,8 @@ class PlantNode(Node):
             self._publish_diagnostics()
 
     def _now(self) -> float:
-        """The safety layer's time now."""
-        if self.lockstep:
-            return self.t_ns * 1e-9
-        return self._loop_t + min(time.monotonic() - self._last_wall,
-                                  STALL_PERIODS * self.period)
+        """The safety layer's time now (the driver's; 0 before there is one)."""
+        return self.driver.now() if self.driver is not None else 0.0
 
     def _on_estop(self, request, response):  # noqa: ARG002
         ok, message = self.loop.estop(self._now(), "e-stop requested (~/estop)")
@@ -331,81 +304,11 @@ class PlantNode(Node):
             self.get_logger().warning("ignoring a malformed command (need one finite effort, V)",
                                       throttle_duration_sec=1.0)
             return
-        if not self.lockstep:
-            arrival = time.time_ns()
-            loop.command(float(msg.effort[0]), self._now())
-            loop.note_command(stamp_ns(msg.header.stamp), arrival, time.time_ns())
-            return
-        if stamp_ns(msg.header.stamp) != self.t_ns:
-            return  # a duplicate or stale command: lockstep waits for the one for t_k
-        m = loop.step_lockstep(self.t_ns * 1e-9, float(msg.effort[0]), self.period)
-        self.t_ns += self.period_ns
-        self._last_progress = time.monotonic()
-        if m is not None:
-            self._m, self._m_u = m, loop.u  # the voltage written for t_k, then read
-        self._publish_sample()
+        self.driver.on_command(float(msg.effort[0]), stamp_ns(msg.header.stamp))
 
-    # -- lockstep -------------------------------------------------------------
-    def _publish_sample(self, clock: bool = False) -> None:
-        # The state first: it is what the controller waits for.
-        stamp = ns_stamp(self.t_ns)
-        self._publish_state(stamp)
-        if clock or (self.t_ns - self._clock_start_ns) % self._clock_every_ns == 0:
-            self._publish_clock(stamp)
-
-    def _publish_clock(self, stamp) -> None:
-        self.clock_pub.publish(ClockMsg(clock=stamp))
-        self._clock_ns = self.t_ns
-
-    def _resend(self) -> None:
-        if not self._started:  # the first sample waits for its subscribers (e.g. a recorder)
-            now = time.monotonic()
-            if self.state_pub.get_subscription_count() < self._start_subscribers:
-                self._gate_since = None
-                return
-            if self._gate_since is None:
-                self._gate_since = now
-            if self._start_subscribers and now - self._gate_since < START_SETTLE_S:
-                return  # let the other endpoints of those nodes match too
-            self._started = True
-            self._last_progress = now
-            self._publish_sample(clock=True)
-            return
-        # Re-send after resend_period without progress, then at doubling intervals (up
-        # to RESEND_MAX_S): a finished run goes quiet, so a recorder can close its bag.
-        if self.t_ns != self._resent_ns:  # progress since the last re-send
-            self._resend_wait = self._guard.config["resend_period"]
-        if time.monotonic() - self._last_progress >= self._resend_wait:
-            self._last_progress = time.monotonic()
-            self._resent_ns = self.t_ns
-            self._resend_wait = max(self._resend_wait, min(2 * self._resend_wait, RESEND_MAX_S))
-            self._publish_sample(clock=True)
-        elif self._clock_ns != self.t_ns:  # between clock_period steps (e.g. the loop
-            self._publish_clock(ns_stamp(self.t_ns))  # paused): /clock up to date
-
-    # -- real time ------------------------------------------------------------
-    def _tick(self) -> None:
-        wall = time.monotonic()
-        elapsed = wall - self._last_wall
-        self._last_wall = wall
-        self._loop_t += min(elapsed, STALL_PERIODS * self.period)
-        # After a stall of this process the stage has gone on under the held voltage:
-        # a simulation integrates all of it (hardware has nothing to do); say so (one
-        # line per stall, not throttled: a stall is rare, and each one is news).
-        if elapsed > STALL_PERIODS * self.period:
-            self.get_logger().warning(
-                f"plant loop stalled for {elapsed * 1e3:.0f} ms (the stage held "
-                f"{self.loop.u:.6g} V)")
-        held = self.loop.u  # what the stage holds while tick() reads it (then writes)
-        m = self.loop.tick(self._loop_t, elapsed)
-        if m is not None:
-            self._publish_state(self.get_clock().now().to_msg(), m, held)
-
-    def _publish_state(self, stamp, m=None, u=None) -> None:
-        if m is None:
-            m, u = self._m, self._m_u
-            if m is None:
-                return
+    def publish_state(self, stamp, m, u: float) -> None:
+        """measured_state: measurement ``m`` stamped ``stamp``, the voltage ``u`` the
+        stage held when it was read (V, as written to the backend)."""
         msg = self._state_msg
         msg.header.stamp = stamp
         msg.position[0] = to_m(m.position)
@@ -413,8 +316,6 @@ class PlantNode(Node):
             msg.velocity[0] = to_m(m.velocity)
         msg.effort[0] = u  # V, as written to the backend
         self.state_pub.publish(msg)
-        if not self.lockstep:
-            self.loop.note_published(stamp_ns(stamp))
 
     def _watch_connection(self) -> None:
         publishers = self._check_ownership()
@@ -481,7 +382,7 @@ class PlantNode(Node):
         else:
             message = f"{info.name}: {info.description}"
         latency = [KeyValue(key=k, value=(str(v) if k == "latency_samples" else f"{v:.6g}"))
-                   for k, v in (loop.take_latency().items() if not self.lockstep else ())]
+                   for k, v in (self.driver.latency() if self.driver else {}).items()]
         rt = [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else "REFUSED: ")
                        + f"{o.requested} ({o.detail})") for o in self.rt_outcomes]
         safe_after = loop.safe_after_periods

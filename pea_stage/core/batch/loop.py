@@ -38,22 +38,12 @@ from .stage import BatchStage, stage_advance
 NOISE_CHUNK = 4096  # samples of sensor noise drawn per run at a time
 
 
-class BatchRun(NamedTuple):
-    """N runs: t (n+1,) s; x, y, u, xd, xd_dot, s of shape (N, n+1) as in
-    :class:`~pea_stage.core.closed_loop.PositionRun`; diverged (N,) bool."""
+class BatchRun(NamedTuple("_BatchRunFields", [(name, np.ndarray) for name in PositionRun._fields])):
+    """N runs: the fields of :class:`~pea_stage.core.closed_loop.PositionRun`, each an
+    array: t (n+1,) s; x, y, u, xd, xd_dot, s of shape (N, n+1); diverged (N,) bool."""
 
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    xd: np.ndarray
-    xd_dot: np.ndarray
-    s: np.ndarray
-    diverged: np.ndarray
-
-    @property
-    def error(self) -> np.ndarray:
-        return self.x - self.xd
+    __slots__ = ()
+    error = PositionRun.error  # x − xd
 
     def run(self, i: int) -> PositionRun:
         """Run i as the single-run loop's record."""

@@ -11,17 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, check_fields, check_number
 from ..model import StageModel
 
 
-def _number(name: str, value, allowed: str, ok) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, value, allowed)
-    value = float(value)
-    if not (math.isfinite(value) and ok(value)):
-        raise ParameterError(name, value, allowed)
-    return value
+_number = check_number
 
 
 def _span(name: str, value, allowed: str = "[low, high] with low < high, finite"):
@@ -218,10 +212,7 @@ class ModelError:
     b0: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("a0", "a1", "b0"):
-            object.__setattr__(self, name, _number(
-                f"model_error.{name}", getattr(self, name), "a finite factor in (0, 10]",
-                lambda v: 0 < v <= 10))
+        check_fields(self, "a finite factor in (0, 10]", lambda v: 0 < v <= 10, "model_error.")
 
     def apply(self, model: StageModel) -> StageModel:
         return StageModel(model.a1 * self.a1, model.a0 * self.a0, model.b0 * self.b0)
