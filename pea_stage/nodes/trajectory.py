@@ -34,8 +34,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core.reference import (SineSumReference, StepReference, StepSeriesReference,
-                              TriangleReference, published_complex, sine)
+from ..core.reference import (StepReference, StepSeriesReference, TriangleReference,
+                              published_complex, sine)
 from ..progress import progress_line
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, ns_stamp, run_node,
                      settle_sim_time, to_m)
