@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 .PHONY: run test reproduce bench bench-ros bench-recording bench-suite bench-fastloop venv clean
 
 DEPS    := $(VENV)/.deps-installed
-SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/baselines/*.yaml) $(wildcard config/robust/*.yaml) $(wildcard config/controller/*.yaml)
+SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/controller/*.yaml)
 
 venv: $(STAMP)
 

@@ -23,8 +23,6 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/stages", glob("config/stages/*.yaml")),
-        ("share/" + package_name + "/config/baselines", glob("config/baselines/*.yaml")),
-        ("share/" + package_name + "/config/robust", glob("config/robust/*.yaml")),
         ("share/" + package_name + "/config/controller", glob("config/controller/*.yaml")),
         ("share/" + package_name + "/config/tuned", glob("config/tuned/*.yaml")),
     ],

@@ -2,111 +2,33 @@
 
 Pure Python (no rclpy): the nodes declare their parameters from this table
 (:mod:`pea_stage.nodes.common`), validate proposed values with :func:`check`, and
-``docs/ros_interface.md`` lists it (:func:`markdown_table`).
+``docs/ros_interface.md`` lists it (:func:`markdown_table`). The declaration and its
+check: :mod:`pea_stage.param_spec` (types: ``double`` accepts integers too). Positions
+in parameters are in µm (names end in ``_um``) because the published gains are defined
+in µm; everything on topics is SI (m, m/s, V).
 
-Types: ``double`` accepts integers too (a YAML ``1`` for a double is common and is
-coerced to 1.0); ``integer``; ``bool``; ``string`` (``choices`` if given);
-``double_array``. Positions in parameters are in µm (names end in ``_um``) because the
-published gains are defined in µm; everything on topics is SI (m, m/s, V).
+Written elsewhere, once, and read here: the backends' options and the safety layer's
+(the fields of PiGcsOptions, DaqOptions, SafetyConfig, :func:`option_specs`), and the
+defaults of the position-only laws' gains (``robust.*``, ``pid_ff.*``, ``irc_pi.*``,
+``sign_smc.*``), read at import from the laws' 10 kHz params files
+``config/controller/<law>_10khz.yaml`` (:func:`pea_stage.presets.law_gains`; a missing
+or unreadable file, or a gain it lacks, is a PresetError naming the file).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
+from .backends.nidaqmx_options import DaqOptions
+from .backends.pi_gcs_options import PiGcsOptions
+from .backends.safety_config import SafetyConfig
 from .core.errors import ParameterError
 from .core.gains import THESIS
 from .core.laws import COMPILED_LAWS, LAW_NAMES
-from .core.robust_ntsmc import DISCRETISATIONS, ROBUST_10KHZ
-
-DOUBLE = "double"
-INTEGER = "integer"
-BOOL = "bool"
-STRING = "string"
-DOUBLE_ARRAY = "double_array"
-STRING_ARRAY = "string_array"
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    name: str
-    type: str
-    default: object
-    unit: str
-    description: str
-    minimum: float | None = None  # inclusive
-    maximum: float | None = None  # inclusive
-    choices: tuple[str, ...] = ()
-    read_only: bool = False  # fixed after start-up (changing it live is refused)
-    exclusive_minimum: bool = False
-
-    def allowed(self) -> str:
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        kind = {DOUBLE: "a finite number", INTEGER: "an integer", BOOL: "true or false",
-                STRING: "a string", DOUBLE_ARRAY: "a non-empty list of finite numbers",
-                STRING_ARRAY: "a list of strings"}[self.type]
-        bounds = []
-        if self.minimum is not None:
-            bounds.append(f"{'>' if self.exclusive_minimum else '>='} {self.minimum:g}")
-        if self.maximum is not None:
-            bounds.append(f"<= {self.maximum:g}")
-        return kind + (" " + " and ".join(bounds) if bounds else "")
-
-
-def check(spec: ParamSpec, value: object) -> object:
-    """Return ``value`` coerced to the spec's type, or raise :class:`ParameterError`."""
-    bad = ParameterError(spec.name, value, spec.allowed())
-    if spec.type == BOOL:
-        if not isinstance(value, bool):
-            raise bad
-        return value
-    if spec.type == STRING:
-        if not isinstance(value, str) or (spec.choices and value not in spec.choices):
-            raise bad
-        return value
-    if spec.type == STRING_ARRAY:
-        if value is None:  # what `name:=[]` gives: an empty array of no type
-            return ()
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-            raise bad
-        items = list(value)
-        if not all(isinstance(item, str) for item in items):
-            raise bad
-        return tuple(items)
-    if spec.type == DOUBLE_ARRAY:
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-            raise bad
-        items = list(value)
-        if not items:
-            raise bad
-        return tuple(_bounded(spec, item, bad) for item in items)
-    if spec.type == INTEGER:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad
-        return int(_bounded(spec, value, bad))
-    return _bounded(spec, value, bad)
-
-
-def _bounded(spec: ParamSpec, value: object, bad: ParameterError) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad
-    number = float(value)
-    if not math.isfinite(number):
-        raise bad
-    if spec.minimum is not None:
-        if number < spec.minimum or (spec.exclusive_minimum and number == spec.minimum):
-            raise bad
-    if spec.maximum is not None and number > spec.maximum:
-        raise bad
-    return number
-
-
-def _d(name, default, unit, description, lo=None, hi=None, *, gt=False, ro=False):
-    return ParamSpec(name, DOUBLE, float(default), unit, description, lo, hi,
-                     read_only=ro, exclusive_minimum=gt)
-
+from .core.robust_ntsmc import DISCRETISATIONS
+from .param_spec import (BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY,  # noqa: F401
+                         ParamSpec, _d, _i, _s, check, option_specs)
+from .presets import LAW_PREFIXES, PresetError, law_gains
 
 TIMING = ParamSpec(
     "timing", STRING, "lockstep", "-",
@@ -126,14 +48,6 @@ MODEL = (
     _d("model.b0", 5.876e7, "µm/(V·s²)", "input gain of the stage model", 0, gt=True),
 )
 
-def _i(name, default, unit, description, lo=None, hi=None, *, ro=True):
-    return ParamSpec(name, INTEGER, int(default), unit, description, lo, hi, read_only=ro)
-
-
-def _s(name, default, description, choices=(), *, unit="-", ro=True):
-    return ParamSpec(name, STRING, default, unit, description, choices=choices, read_only=ro)
-
-
 # The plant's backend, its options (each backend's own constructor options) and the
 # safety layer between every command and the backend (pea_stage/backends/safety.py).
 PLANT_BACKEND: tuple[ParamSpec, ...] = (
@@ -147,90 +61,15 @@ PLANT_BACKEND: tuple[ParamSpec, ...] = (
     _d("safe_voltage", 0.0, "V", "the voltage every safe state ramps to (watchdog, "
        "e-stop, fault, deactivation, exit); must lie within the effective limits "
        "(u_min..u_max ∩ the backend's)", -1000, 1000, ro=True),
-    _d("safety.slew_rate", 1.0e6, "V/s", "largest rate of change of the voltage the "
-       "backend gets (the default lets the published 10 kHz runs through unchanged: "
-       "≤ 25 V per 0.1 ms; set your amplifier's for hardware)", 0.0, 1e9, gt=True, ro=True),
-    _i("safety.watchdog_periods", 500, "periods", "no fresh command for this many "
-       "periods (default: 0.5 s at 1 kHz, longer than the stalls a loaded machine "
-       "gives) → state safe, ramp to safe_voltage; the next command resumes from the "
-       "present output (lockstep: simulated time, which only advances with commands; "
-       "realtime: the plant's loop time, its own stalls counted as 10 periods at most)",
-       1, 10_000_000),
-    _d("safety.position_min_um", -1e6, "µm", "lowest plausible measured position "
-       "(intersected with the backend's sensor range); outside → fault", -1e9, 1e9, ro=True),
-    _d("safety.position_max_um", 1e6, "µm", "highest plausible measured position "
-       "(intersected with the backend's sensor range); outside → fault", -1e9, 1e9, ro=True),
-    _d("safety.max_speed_um_s", 0.0, "µm/s", "a measurement farther than max_speed·Δt + "
-       "jump_tolerance from the last good one → fault (0: no check)", 0.0, 1e12, ro=True),
-    _d("safety.jump_tolerance_um", 0.0, "µm", "see safety.max_speed_um_s (noise margin)",
-       0.0, 1e6, ro=True),
-    _i("safety.measurement_timeout_periods", 0, "periods", "realtime: no measurement "
-       "for this many periods → fault (0: off)", 0, 10_000_000),
-    _i("safety.stuck_periods", 0, "periods", "this many identical positions in a row → "
-       "fault \"sensor stuck\" (0: off; only for a noisy sensor; ≥ 2)", 0, 10_000_000),
-    _i("safety.resume_periods", 10, "periods", "with safety.auto_resume: consecutive "
-       "good measurements that clear a fault", 1, 10_000_000),
-    ParamSpec("safety.auto_resume", BOOL, True, "-", "a fault clears by itself after "
-              "safety.resume_periods good measurements (false: it needs ~/reset)",
-              read_only=True),
+    *option_specs("safety", SafetyConfig, label=False),
     _d("recovery_backoff_s", 0.1, "s (wall)", "after a backend fault: the first "
        "on_error retry waits this long, then twice as long each time", 0.0, 60.0, ro=True),
     _d("recovery_backoff_max_s", 5.0, "s (wall)", "the longest wait between two on_error "
        "retries", 0.0, 600.0, ro=True),
     _d("diagnostics_period", 1.0, "s (wall)", "period of the plant's /diagnostics "
        "(also sent at every safety state change)", 0.01, 60.0, ro=True),
-    # pi_gcs (pea_stage/backends/pi_gcs.py PiGcsOptions)
-    _s("pi_gcs.host", "127.0.0.1", "pi_gcs: controller's TCP host"),
-    _i("pi_gcs.port", 50000, "-", "pi_gcs: controller's TCP port", 1, 65535),
-    _s("pi_gcs.serial_port", "", "pi_gcs: RS-232 device instead of TCP (empty: TCP)"),
-    _i("pi_gcs.baudrate", 115200, "Bd", "pi_gcs: RS-232 baud rate", 300, 4_000_000),
-    _s("pi_gcs.axis", "1", "pi_gcs: GCS axis for SVO/SVA/POS?"),
-    _i("pi_gcs.channel", 1, "-", "pi_gcs: sensor and piezo channel for TSP?/VOL?/VMA?/VMI?",
-       1, 1000),
-    _s("pi_gcs.sensor_query", "TSP?", "pi_gcs: position query", ("TSP?", "POS?")),
-    _d("pi_gcs.timeout_s", 0.25, "s", "pi_gcs: time-out of every query", 0.0, 60.0, gt=True,
-       ro=True),
-    _d("pi_gcs.connect_timeout_s", 1.0, "s", "pi_gcs: time-out of a connection attempt",
-       0.0, 60.0, gt=True, ro=True),
-    _i("pi_gcs.reconnect_tries", 4, "-", "pi_gcs: reconnection attempts per on_error "
-       "(the first at once)", 0, 100),
-    _d("pi_gcs.reconnect_backoff_s", 0.05, "s", "pi_gcs: wait before the second attempt, "
-       "doubling", 0.0, 60.0, ro=True),
-    _d("pi_gcs.reconnect_backoff_max_s", 1.0, "s", "pi_gcs: longest wait between attempts",
-       0.0, 600.0, ro=True),
-    _d("pi_gcs.stall_timeout_s", 0.05, "s", "pi_gcs: a position unchanged this long (and "
-       "pi_gcs.stall_reads reads) is a stalled sensor (0: off)", 0.0, 60.0, ro=True),
-    _i("pi_gcs.stall_reads", 100, "-", "pi_gcs: see pi_gcs.stall_timeout_s", 2, 100_000),
-    _d("pi_gcs.max_rate_hz", 1000.0, "Hz", "pi_gcs: the loop rate the link holds, reported "
-       "as the backend's limit (rate_hz above it is refused)", 0.0, 100000.0, gt=True,
-       ro=True),
-    _i("pi_gcs.error_check_periods", 1, "periods", "pi_gcs: ERR? rides with every N-th "
-       "position query (in the same write); a device error is reported within N periods",
-       1, 10_000),
-    # nidaqmx (pea_stage/backends/nidaqmx_backend.py DaqOptions; its rate is rate_hz)
-    _s("nidaqmx.ao_channel", "Dev1/ao0", "nidaqmx: AO channel to the amplifier input"),
-    _s("nidaqmx.ai_channel", "Dev1/ai0", "nidaqmx: AI channel from the sensor module"),
-    ParamSpec("nidaqmx.ao_range_v", DOUBLE_ARRAY, (-10.0, 10.0), "V", "nidaqmx: AO range "
-              "[low, high]", -10.5, 10.5, read_only=True),
-    ParamSpec("nidaqmx.ai_range_v", DOUBLE_ARRAY, (-10.0, 10.0), "V", "nidaqmx: AI range "
-              "[low, high]", -10.5, 10.5, read_only=True),
-    _s("nidaqmx.ai_terminal", "default", "nidaqmx: AI terminal configuration",
-       ("default", "rse", "nrse", "diff", "pseudo_diff")),
-    _d("nidaqmx.amplifier_gain", 10.0, "V/V", "nidaqmx: piezo volts per amplifier-input "
-       "volt", 0.0, 1000.0, gt=True, ro=True),
-    ParamSpec("nidaqmx.piezo_limits_v", DOUBLE_ARRAY, (-20.0, 120.0), "V", "nidaqmx: "
-              "[low, high] at the piezo (divided by the gain, intersected with the AO "
-              "range)", -10000, 10000, read_only=True),
-    _d("nidaqmx.sensor_um_per_v", 10.0, "µm/V", "nidaqmx: position per sensor-module volt",
-       -10000, 10000, ro=True),
-    _d("nidaqmx.sensor_offset_um", 0.0, "µm", "nidaqmx: position at 0 V from the sensor",
-       -10000, 10000, ro=True),
-    ParamSpec("nidaqmx.sensor_output_v", DOUBLE_ARRAY, (-10.5, 10.5), "V", "nidaqmx: the "
-              "sensor module's output span [low, high] (intersected with the AI range)",
-              -10.5, 10.5, read_only=True),
-    _d("nidaqmx.timeout_s", 0.1, "s", "nidaqmx: per read / write", 0.001, 10.0, ro=True),
-    _s("nidaqmx.ao_clock_source", "", "nidaqmx: AO sample clock terminal (empty: the AI "
-       "task's)"),
+    *option_specs("pi_gcs", PiGcsOptions),  # pea_stage/backends/pi_gcs_options.py
+    *option_specs("nidaqmx", DaqOptions),  # pea_stage/backends/nidaqmx_options.py
 )
 
 # Real-time options of a node's loop (pea_stage/nodes/rt_options.py), applied in the
@@ -284,55 +123,63 @@ PLANT: tuple[ParamSpec, ...] = (
     *RT_OPTIONS,
 )
 
-_R = ROBUST_10KHZ
-ROBUST: tuple[ParamSpec, ...] = (
-    _d("robust.control_bandwidth_hz", _R.control_bandwidth_hz, "Hz", "robust_ntsmc: "
-       "ω_c/2π of the linearised error dynamics e'' + 2ζω_c e' + ω_c² e = 0", 0.0, 1e5,
-       gt=True),
-    _d("robust.damping", _R.damping, "-", "robust_ntsmc: ζ of those error dynamics", 0.0,
-       100.0, gt=True),
-    _d("robust.exponent_n", _R.exponent_n, "-", "robust_ntsmc: N = α1, α2 = N/(2 − N); "
-       "0 < N <= 1 (N < 1: finite time)", 0.0, 1.0, gt=True),
-    _d("robust.error_scale_um", _R.error_scale_um, "µm", "robust_ntsmc: the error at "
-       "which the power-law gains equal the linear ones (ω_c², 2ζω_c)", 0.0, 1e4, gt=True),
-    _d("robust.observer_bandwidth_hz", _R.observer_bandwidth_hz, "Hz", "robust_ntsmc: "
-       "ω_o/2π of the extended state observer, all poles at exp(−ω_o T) (quasi_static: "
-       "the static disturbance observer, <= 29 Hz)", 0.0, 1e5, gt=True),
-    ParamSpec("robust.extended_states", INTEGER, _R.extended_states, "-", "robust_ntsmc: "
-              "extended states of the observer: 1 (f) or 2 (f and f')", 1, 2),
-    _d("robust.k1", _R.k1, "-", "robust_ntsmc: reaching gain of sig^β1(s) (0 with k2 = "
-       "eta2 = 0: reaching law off)", 0.0, 1e9),
-    _d("robust.k2", _R.k2, "-", "robust_ntsmc: reaching gain of sig^β2(s)", 0.0, 1e9),
-    _d("robust.rho3", _R.rho3, "-", "robust_ntsmc: β1 = 1 − 1/ρ3, β2 = 1 + 1/ρ3, ρ3 > 1",
-       1.0, 1e6, gt=True),
-    _d("robust.eta2", _R.eta2, "µm/s³", "robust_ntsmc: switching gain of the reaching "
-       "law (implicit: no chattering)", 0.0, 1e9),
-    _d("robust.b0_scale", _R.b0_scale, "-", "robust_ntsmc: the input gain the law "
-       "assumes, as a factor of model.b0", 0.0, 100.0, gt=True),
-    ParamSpec("robust.discretisation", STRING, _R.discretisation, "-", "robust_ntsmc: "
-              "dynamic (the fast loop, ≈ 10 kHz) or quasi_static (a rate below twice the "
-              "522 Hz resonance, e.g. 1 kHz)", choices=DISCRETISATIONS),
-)
-# The tuned baselines at 10 kHz (config/baselines/*_10000hz.yaml, written by
-# scripts/tune_baselines.py; test_params checks these defaults against them).
+_TUNED = {law: law_gains(law, 10_000.0) for law in LAW_PREFIXES}  # (gains, file)
+
+
+def _g(law, name, unit, description, lo=None, hi=None, *, gt=False, kind=DOUBLE, choices=()):
+    """``<prefix>.<name>`` of a position-only law, its default from the law's 10 kHz file."""
+    gains, path = _TUNED[law]
+    spec = ParamSpec(f"{LAW_PREFIXES[law]}.{name}", kind, gains.get(name), unit,
+                     f"{law}: {description}", lo, hi, choices, exclusive_minimum=gt)
+    if name not in gains:
+        raise PresetError(f"{path}: no {spec.name}, the default of that parameter")
+    try:
+        return replace(spec, default=check(spec, gains[name]))
+    except ParameterError as error:
+        raise PresetError(f"{path}: {error}") from None
+
+
+ROBUST: tuple[ParamSpec, ...] = tuple(_g("robust_ntsmc", *row[:-1], **row[-1]) for row in (
+    ("control_bandwidth_hz", "Hz", "ω_c/2π of the linearised error dynamics e'' + 2ζω_c e' "
+     "+ ω_c² e = 0", 0.0, 1e5, dict(gt=True)),
+    ("damping", "-", "ζ of those error dynamics", 0.0, 100.0, dict(gt=True)),
+    ("exponent_n", "-", "N = α1, α2 = N/(2 − N); 0 < N <= 1 (N < 1: finite time)", 0.0, 1.0,
+     dict(gt=True)),
+    ("error_scale_um", "µm", "the error at which the power-law gains equal the linear ones "
+     "(ω_c², 2ζω_c)", 0.0, 1e4, dict(gt=True)),
+    ("observer_bandwidth_hz", "Hz", "ω_o/2π of the extended state observer, all poles at "
+     "exp(−ω_o T) (quasi_static: the static disturbance observer, <= 29 Hz)", 0.0, 1e5,
+     dict(gt=True)),
+    ("extended_states", "-", "extended states of the observer: 1 (f) or 2 (f and f')", 1, 2,
+     dict(kind=INTEGER)),
+    ("k1", "-", "reaching gain of sig^β1(s) (0 with k2 = eta2 = 0: reaching law off)", 0.0,
+     1e9, {}),
+    ("k2", "-", "reaching gain of sig^β2(s)", 0.0, 1e9, {}),
+    ("rho3", "-", "β1 = 1 − 1/ρ3, β2 = 1 + 1/ρ3, ρ3 > 1", 1.0, 1e6, dict(gt=True)),
+    ("eta2", "µm/s³", "switching gain of the reaching law (implicit: no chattering)", 0.0,
+     1e9, {}),
+    ("b0_scale", "-", "the input gain the law assumes, as a factor of model.b0", 0.0, 100.0,
+     dict(gt=True)),
+    ("discretisation", "-", "dynamic (the fast loop, ≈ 10 kHz) or quasi_static (a rate "
+     "below twice the 522 Hz resonance, e.g. 1 kHz)", None, None,
+     dict(kind=STRING, choices=DISCRETISATIONS)),
+))
 BASELINES: tuple[ParamSpec, ...] = (
-    _d("pid_ff.kp", 0.00138042, "V/µm", "pid_ff: proportional gain", 0.0, 1e3),
-    _d("pid_ff.ki", 52.0871, "V/(µm·s)", "pid_ff: integral gain", 0.0, 1e6),
-    _d("pid_ff.kd", 6.34323e-05, "V·s/µm", "pid_ff: derivative gain, on the filtered "
-       "difference of the measured position", 0.0, 1e3),
-    _d("pid_ff.derivative_cutoff_hz", 3070.93, "Hz", "pid_ff: cut-off of that filter "
-       "(below Nyquist)", 0.0, 1e5, gt=True),
-    _d("irc_pi.irc_gain", 355.242, "V/(µm·s)", "irc_pi: gain k of the IRC integrator",
-       0.0, 1e7, gt=True),
-    _d("irc_pi.feedthrough", 6.92726, "µm/V", "irc_pi: feedthrough D' (> the static "
-       "gain b0/a0)", 0.0, 1e4, gt=True),
-    _d("irc_pi.kp", 1.40891, "-", "irc_pi: proportional gain of the outer PI", 0.0, 1e3),
-    _d("irc_pi.ki", 568.438, "1/s", "irc_pi: integral gain of the outer PI", 0.0, 1e7),
-    _d("sign_smc.lam", 6260.29, "1/s", "sign_smc: λ of s = e' + λe", 0.0, 1e7, gt=True),
-    _d("sign_smc.k_switch", 0.656046, "V", "sign_smc: switching gain K of −K·sgn(s)",
-       0.0, 1e3, gt=True),
-    _d("sign_smc.observer_bandwidth_hz", 248.688, "Hz", "sign_smc: ω_o/2π of its "
-       "velocity observer", 0.0, 1e5, gt=True),
+    _g("pid_ff", "kp", "V/µm", "proportional gain", 0.0, 1e3),
+    _g("pid_ff", "ki", "V/(µm·s)", "integral gain", 0.0, 1e6),
+    _g("pid_ff", "kd", "V·s/µm", "derivative gain, on the filtered difference of the "
+       "measured position", 0.0, 1e3),
+    _g("pid_ff", "derivative_cutoff_hz", "Hz", "cut-off of that filter (below Nyquist)",
+       0.0, 1e5, gt=True),
+    _g("irc_pi", "irc_gain", "V/(µm·s)", "gain k of the IRC integrator", 0.0, 1e7, gt=True),
+    _g("irc_pi", "feedthrough", "µm/V", "feedthrough D' (> the static gain b0/a0)", 0.0, 1e4,
+       gt=True),
+    _g("irc_pi", "kp", "-", "proportional gain of the outer PI", 0.0, 1e3),
+    _g("irc_pi", "ki", "1/s", "integral gain of the outer PI", 0.0, 1e7),
+    _g("sign_smc", "lam", "1/s", "λ of s = e' + λe", 0.0, 1e7, gt=True),
+    _g("sign_smc", "k_switch", "V", "switching gain K of −K·sgn(s)", 0.0, 1e3, gt=True),
+    _g("sign_smc", "observer_bandwidth_hz", "Hz", "ω_o/2π of its velocity observer", 0.0,
+       1e5, gt=True),
 )
 
 CONTROLLER: tuple[ParamSpec, ...] = (

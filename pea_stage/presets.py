@@ -3,10 +3,19 @@
 A preset is a ROS 2 parameter file (``node: ros__parameters: …``). The offline tools
 read the ``controller`` section; the nodes get the whole file with
 ``--ros-args --params-file``.
+
+The gains of each position-only law at each rate live in one such file,
+``config/controller/<law>_<10khz|1khz>.yaml`` (:func:`law_gains`): the controller's
+params file, the defaults of the law's parameters (the 10 kHz files, read by
+:mod:`pea_stage.params` at import), and what the benchmark and the tuners start from.
+The config dirs (:func:`_search_dirs`): the directories of ``$PEA_STAGE_CONFIG_PATH``
+(``os.pathsep``-separated) first, then the source checkout's config/, then the installed
+share directories.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -20,15 +29,23 @@ class PresetError(ValueError):
     """A preset cannot be found or read."""
 
 
+CONFIG_PATH_ENV = "PEA_STAGE_CONFIG_PATH"
+LAW_PREFIXES = {"robust_ntsmc": "robust", "pid_ff": "pid_ff", "irc_pi": "irc_pi",
+                "sign_smc": "sign_smc"}
+"""The laws with a params file per rate, and the prefix of their gains' parameters."""
+LAW_RATES_HZ = (10_000.0, 1_000.0)
+
+
 def _search_dirs() -> list[Path]:
-    dirs = [Path(sys.prefix) / "share" / "pea_stage" / "config"]
+    dirs = [Path(d) for d in os.environ.get(CONFIG_PATH_ENV, "").split(os.pathsep) if d]
+    dirs.append(Path(__file__).resolve().parents[1] / "config")  # a source checkout
+    dirs.append(Path(sys.prefix) / "share" / "pea_stage" / "config")
     try:
         from ament_index_python.packages import get_package_share_directory
 
         dirs.append(Path(get_package_share_directory("pea_stage")) / "config")
     except Exception:  # noqa: BLE001 - no ament index, or the package is not in it
         pass
-    dirs.append(Path(__file__).resolve().parents[1] / "config")  # a source checkout
     return dirs
 
 
@@ -83,3 +100,46 @@ def preset_gains(name_or_path: str) -> NtsmcGains:
         return NtsmcGains.from_mapping(gains)
     except ParameterError as error:
         raise PresetError(f"{path}: ntsmc.{error}") from None
+
+
+def law_file_name(law: str, rate_hz: float) -> str:
+    """``<law>_<10khz|1khz>.yaml``, the name of the params file of ``law`` at ``rate_hz``."""
+    return f"{law}_{int(rate_hz) // 1000}khz.yaml"
+
+
+def find_law_file(law: str, rate_hz: float, dirs: list[Path] | None = None) -> Path:
+    """config/controller/<law>_<rate>.yaml in the first config dir that has it."""
+    if law not in LAW_PREFIXES or float(rate_hz) not in LAW_RATES_HZ:
+        raise PresetError(f"no params file for law {law!r} at {rate_hz:g} Hz: there are "
+                          f"{', '.join(LAW_PREFIXES)} at 10000 and 1000 Hz")
+    dirs = _search_dirs() if dirs is None else dirs
+    name = law_file_name(law, rate_hz)
+    for directory in dirs:
+        if (directory / "controller" / name).is_file():
+            return directory / "controller" / name
+    raise PresetError(f"controller params file {name} not found in "
+                      + ", ".join(str(d / "controller") for d in dirs))
+
+
+def law_gains(law: str, rate_hz: float, dirs: list[Path] | None = None) -> tuple[dict, Path]:
+    """(the gains of ``law`` at ``rate_hz`` by name, the file they come from): the
+    ``<prefix>.*`` parameters of the controller section of its params file, which must
+    name this law and rate. A PresetError names the file and what is wrong."""
+    path = find_law_file(law, rate_hz, dirs)
+    return read_law_gains(path, law, rate_hz), path
+
+
+def read_law_gains(path: Path, law: str, rate_hz: float) -> dict:
+    """The ``<prefix>.*`` parameters of the controller section of ``path``, checked to
+    be for ``law`` at ``rate_hz``."""
+    parameters = node_parameters(path, "controller")
+    found_law, found_rate = parameters.get("law"), parameters.get("rate_hz")
+    if found_law != law or not isinstance(found_rate, (int, float)) \
+            or float(found_rate) != float(rate_hz):
+        raise PresetError(f"{path}: expected law {law} at {rate_hz:g} Hz, found law "
+                          f"{found_law!r} at {found_rate!r} Hz")
+    prefix = LAW_PREFIXES[law] + "."
+    gains = {k[len(prefix):]: v for k, v in parameters.items() if k.startswith(prefix)}
+    if not gains:
+        raise PresetError(f"{path}: no {prefix}* gains in its controller section")
+    return gains

@@ -4,7 +4,7 @@
     python scripts/bench_batch.py [--quick]
 
 Stage ``realistic`` (hysteresis, creep, noise, ADC/DAC, slew) at 10 kHz, the complex
-signal, laws robust_ntsmc (ROBUST_10KHZ) and pid_ff (config/baselines). Every figure
+signal, laws robust_ntsmc (ROBUST_10KHZ) and pid_ff (config/controller/pid_ff_10khz.yaml). Every figure
 is measured in this run: the single-run loop
 (:func:`~pea_stage.core.closed_loop.simulate_position_feedback`, one run at a time),
 then :func:`~pea_stage.core.batch.simulate_batch` with N = 1, 10, 100, 1000 runs
@@ -30,7 +30,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -40,6 +39,7 @@ from pea_stage.core.batch import available_backends, simulate_batch  # noqa: E40
 from pea_stage.core.closed_loop import simulate_position_feedback  # noqa: E402
 from pea_stage.core.reference import published_complex  # noqa: E402
 from pea_stage.core.robust_ntsmc import ROBUST_10KHZ, RobustDesign, RobustNtsmc  # noqa: E402
+from pea_stage.presets import law_gains  # noqa: E402
 from pea_stage.stages import load_stage  # noqa: E402
 
 PERIOD = 1e-4
@@ -66,7 +66,7 @@ def laws(kind: str, count: int):
         return [RobustNtsmc(replace(ROBUST_10KHZ, control_bandwidth_hz=240.0 + 20.0 * i / count)
                             if count > 1 else ROBUST_10KHZ, period=PERIOD, u_min=-4.0,
                             u_max=20.0, slew_rate=SLEW) for i in range(count)]
-    gains = yaml.safe_load((ROOT / "config/baselines/pid_ff_10000hz.yaml").read_text())["gains"]
+    gains, _ = law_gains("pid_ff", 10_000.0)
     return [make_baseline("pid_ff", {**gains, "ki": gains["ki"] * (0.9 + 0.2 * i / count)},
                           period=PERIOD) for i in range(count)]
 

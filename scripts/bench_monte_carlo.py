@@ -28,6 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pea_stage import presets  # noqa: E402
 from pea_stage.tools import benchmark as tool  # noqa: E402
 
 
@@ -56,10 +57,8 @@ def main(argv=None) -> int:
     if args.complex_duration:
         common += ["--complex-duration", str(args.complex_duration)]
     snapshot = Path(tempfile.mkdtemp(prefix="mc_presets_"))
-    for name in ("baselines", "robust"):
-        if (ROOT / "config" / name).is_dir():
-            shutil.copytree(ROOT / "config" / name, snapshot / name)
-    tool._search_dirs = lambda: [snapshot]  # the law presets only; stages come from config
+    shutil.copytree(ROOT / "config" / "controller", snapshot / "controller")
+    presets._search_dirs = lambda: [snapshot]  # the law presets only; stages come from config
     try:
         local_dir, dask_dir = args.out_dir / "local", args.out_dir / "dask"
         if tool.main([*common, "--workers", "2", "--out-dir", str(local_dir)]) != 0:

@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Tune the baselines and the robust NTSMC by one procedure and budget, write their presets, measure them.
+"""Tune the baselines and the robust NTSMC by one procedure and budget, write their gains, measure them.
 
 The baselines (pea_stage.core.baselines, all from the measured position only):
 ``pid_ff`` (PID + static feedforward + anti-windup, derivative on a filtered
 difference), ``irc_pi`` (integral resonant control of the first mode + outer PI),
 ``sign_smc`` (first-order sign SMC); and ``robust_ntsmc`` (pea_stage.core.robust_ntsmc,
 the law the baselines are compared with: tuned the same way, over the design parameters
-of RobustDesign, into config/robust/). For each law and rate:
+of RobustDesign). For each law and rate:
 
 1. tuning (pea_stage.core.tuning.tune): the same search (budget, seed, global and
    local phases) over the ranges declared in spaces() below, on the same objective:
@@ -19,9 +19,11 @@ of RobustDesign, into config/robust/). For each law and rate:
    ``--tracking-only`` leaves it out); unstable on any of them, or on the 10 µm step,
    = 1000 + 100 × the fraction of runs not passed;
    the hand design (initial()) is the first candidate;
-2. the tuned gains go to config/baselines/<law>_<rate>hz.yaml (robust_ntsmc:
-   config/robust/) (``gains`` is a plain mapping of gain names to values, with the
-   objective value beside it);
+2. the tuned gains go to the law's params file config/controller/<law>_<rate>.yaml
+   (``<rate>``: 10khz, 1khz; robust_ntsmc: every RobustDesign field, the untuned ones
+   the hand design's), the one file of those gains (the controller loads it, the
+   benchmark and ``tune`` start from it, the 10 kHz ones are the parameters' defaults),
+   and the objective and the search beside it, in <law>_<rate>.tuning.yaml;
 3. the report: every law on REPORT_STAGES, the complex signal over REPORT_DURATION
    (errors after T_START) and a 10 µm step from rest (STEP_DURATION), with
    chattering index and stability; and for the linear laws the closed-loop poles,
@@ -31,8 +33,8 @@ Usage:
   scripts/tune_baselines.py [--laws pid_ff irc_pi sign_smc robust_ntsmc] [--rates 10000 1000]
       [--budget 160] [--seed 7] [--workers 2] [--no-tune] [--quick]
       [--config-dir DIR] [--json runs/baselines/results.json]
-``--no-tune`` measures the presets already in --config-dir (default: config/robust for
-robust_ntsmc, config/baselines for the others). ``--quick``: the report
+``--no-tune`` measures the params files already in --config-dir (default:
+config/controller). ``--quick``: the report
 runs 3 s of the complex signal and the realistic stage only.
 """
 
@@ -51,8 +53,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # run from the source tree
 
-import yaml  # noqa: E402
-
 from pea_stage.analysis.gain_search import search_space  # noqa: E402
 from pea_stage.core import damping  # noqa: E402
 from pea_stage.core.baselines import BASELINE_LAWS, make_baseline  # noqa: E402
@@ -65,7 +65,9 @@ from pea_stage.core.tuning import (CHATTER_FREE_RATIO, CHATTER_WEIGHT,  # noqa: 
                                    CORNER_WEIGHT, STEP_WEIGHT, Parameter, UNSTABLE_COST,
                                    UNSTABLE_SPAN,
                                    step_case, tracking_case, tune)
+from pea_stage.presets import PresetError, law_file_name, read_law_gains  # noqa: E402
 from pea_stage.stages import load_stage  # noqa: E402
+from pea_stage.tools.controller_params import write_law_file  # noqa: E402
 
 MODEL = StageModel()
 G = MODEL.static_gain
@@ -133,60 +135,50 @@ def factory(name: str, params, period: float):
     return make_baseline(name, params, period=period, model=MODEL, slew_rate=SLEW_V_PER_S)
 
 
-def default_config_dir(law: str) -> Path:
-    return ROOT / "config" / ("robust" if law == "robust_ntsmc" else "baselines")
-
-
 def preset_path(config_dir: Path | None, law: str, rate_hz: float) -> Path:
-    return (config_dir or default_config_dir(law)) / f"{law}_{int(rate_hz)}hz.yaml"
+    return (config_dir or ROOT / "config" / "controller") / law_file_name(law, rate_hz)
 
 
 def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float,
                  step_spec: bool = True) -> None:
+    """The params file of the tuned gains (robust_ntsmc: over the hand design's other
+    fields) and its tuning record beside it."""
     best = result.best_evaluation
-    document = {
-        "law": law,
-        "rate_hz": float(rate_hz),
-        "gains": {k: float(f"{v:.6g}") for k, v in result.best.items()},
-        "tuning": {
-            "objective": round(float(result.value), 6),
-            "stable_on_every_run": bool(result.value < UNSTABLE_COST),
-            "per_stage_rmse_pct": {s: round(c.rmse_pct, 6)
-                                   for s, c in zip(TUNING_STAGES, best.cases)},
-            "worst_rmse_pct": round(max(c.rmse_pct for c in best.cases), 6),
-            "corner_bound_pct": CORNER_BOUND_PCT,
-            "step_overshoot_bound_pct": STEP_OVERSHOOT_BOUND_PCT if step_spec else None,
-            "step_settling_bound_s": STEP_SETTLING_BOUND_S if step_spec else None,
-            "step_overshoot_pct": {s: round(c.overshoot_pct, 4)
-                                   for s, c in zip(STEP_STAGES, best.steps)},
-            "step_settling_s": {s: round(c.settling_s, 6)
-                                for s, c in zip(STEP_STAGES, best.steps)},
-            "budget": result.budget,
-            "seed": result.seed,
-            "best_index": result.best_index,
-            "stages": list(TUNING_STAGES),
-            "reference": f"published complex signal from x(0) = {X0} um, x'(0) = {V0} um/s",
-            "window_s": [T_START, TUNE_DURATION],
-        },
+    tuning = {
+        "objective": round(float(result.value), 6),
+        "stable_on_every_run": bool(result.value < UNSTABLE_COST),
+        "per_stage_rmse_pct": {s: round(c.rmse_pct, 6)
+                               for s, c in zip(TUNING_STAGES, best.cases)},
+        "worst_rmse_pct": round(max(c.rmse_pct for c in best.cases), 6),
+        "corner_bound_pct": CORNER_BOUND_PCT,
+        "step_overshoot_bound_pct": STEP_OVERSHOOT_BOUND_PCT if step_spec else None,
+        "step_settling_bound_s": STEP_SETTLING_BOUND_S if step_spec else None,
+        "step_overshoot_pct": {s: round(c.overshoot_pct, 4)
+                               for s, c in zip(STEP_STAGES, best.steps)},
+        "step_settling_s": {s: round(c.settling_s, 6) for s, c in zip(STEP_STAGES, best.steps)},
+        "budget": result.budget,
+        "seed": result.seed,
+        "best_index": result.best_index,
+        "stages": list(TUNING_STAGES),
+        "reference": f"published complex signal from x(0) = {X0} um, x'(0) = {V0} um/s",
+        "window_s": [T_START, TUNE_DURATION],
     }
-    built_by = ("the RobustDesign fields for pea_stage.core.robust_ntsmc.RobustNtsmc (the "
-                "others: the preset's)" if law == "robust_ntsmc"
-                else "pea_stage.core.baselines.make_baseline")
-    header = (f"# {'Robust NTSMC' if law == 'robust_ntsmc' else 'Baseline'} preset: {law} at "
-              f"{rate_hz:g} Hz, tuned by scripts/tune_baselines.py\n"
-              f"# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values\n"
-              f"# for {built_by}; 'tuning' records the objective\n"
-              f"# (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the\n"
-              f"# search that found it ({result.budget} evaluations, {seconds:.0f} s).\n")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header + yaml.safe_dump(document, sort_keys=False))
+    gains = dict(result.best)
+    if law == "robust_ntsmc":
+        gains = {**robust_preset(rate_hz).as_dict(), **gains}
+    note = (f"# Tuning record of {path.name} (beside it): {law} at {rate_hz:g} Hz, tuned by\n"
+            "# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective\n"
+            "# (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the\n"
+            f"# search that found the gains ({result.budget} evaluations, {seconds:.0f} s).\n")
+    write_law_file(path.parent, law, rate_hz, gains, tuning=tuning, note=note)
 
 
-def read_preset(path: Path) -> dict:
-    document = yaml.safe_load(path.read_text())
-    if not isinstance(document, dict) or not isinstance(document.get("gains"), dict):
-        raise SystemExit(f"{path}: expected a mapping with a 'gains' mapping, found {document!r}")
-    return document
+def read_preset(path: Path, law: str, rate_hz: float) -> dict:
+    """The gains of the params file ``path`` (for ``law`` at ``rate_hz``)."""
+    try:
+        return read_law_gains(path, law, rate_hz)
+    except PresetError as error:
+        raise SystemExit(str(error)) from None
 
 
 # -- the report ----------------------------------------------------------------------
@@ -291,8 +283,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-tune", action="store_true")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--config-dir", type=Path, default=None,
-                        help="where presets are written and read (default: config/robust "
-                             "for robust_ntsmc, config/baselines for the others)")
+                        help="where the params files are written and read (default: "
+                             "config/controller)")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--tracking-only", action="store_true",
                         help="leave the step specification out of the objective")
@@ -335,7 +327,7 @@ def main(argv=None) -> int:
                       f"gains {json.dumps({k: float(f'{v:.4g}') for k, v in result.best.items()})}",
                       flush=True)
 
-    presets = {(law, rate): read_preset(preset_path(args.config_dir, law, rate))["gains"]
+    presets = {(law, rate): read_preset(preset_path(args.config_dir, law, rate), law, rate)
                for rate in args.rates for law in args.laws}
     stages = ("realistic",) if args.quick else REPORT_STAGES
     duration = QUICK_DURATION if args.quick else REPORT_DURATION

@@ -1,16 +1,17 @@
-"""make_baseline: the baselines by name from a mapping of gains (config/baselines)."""
+"""make_baseline: the baselines by name from a mapping of gains (the params files of
+config/controller)."""
 
 import math
 from pathlib import Path
 
 import pytest
-import yaml
 
 from pea_stage.core.baselines import BASELINE_LAWS, make_baseline
 from pea_stage.core.damping import IrcPi
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.reference import ReferenceSample
 from pea_stage.core.sign_smc import SignSmc
+from pea_stage.presets import law_gains
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,13 +42,11 @@ def test_the_slew_limit_goes_to_the_sign_smc_only():
         0.0, math.nan, ReferenceSample(10.0, 0.0, 0.0)) > 1.0
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "config" / "baselines").glob("*.yaml")),
-                         ids=lambda p: p.name)
-def test_the_tuned_presets_build(path):
-    document = yaml.safe_load(path.read_text())
-    assert document["law"] in BASELINE_LAWS
-    assert path.name == f"{document['law']}_{int(document['rate_hz'])}hz.yaml"
-    law = make_baseline(document["law"], document["gains"], period=1.0 / document["rate_hz"])
-    assert law.period == pytest.approx(1.0 / document["rate_hz"])
-    assert document["tuning"]["budget"] >= 2
-    assert document["tuning"]["stable_on_every_run"] == (document["tuning"]["objective"] < 1000)
+@pytest.mark.parametrize("law", sorted(BASELINE_LAWS))
+@pytest.mark.parametrize("rate_hz", [10_000.0, 1_000.0])
+def test_the_tuned_gains_build(law, rate_hz):
+    gains, path = law_gains(law, rate_hz)
+    assert path.name == f"{law}_{int(rate_hz) // 1000}khz.yaml"
+    built = make_baseline(law, gains, period=1.0 / rate_hz)
+    assert built.period == pytest.approx(1.0 / rate_hz)
+    assert {name: getattr(built.gains, name) for name in gains} == gains

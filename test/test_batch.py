@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from pea_stage.core.baselines import make_baseline
 from pea_stage.core.batch import available_backends, simulate_batch
@@ -14,6 +13,7 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.reference import StepReference, published_complex
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustDesign, RobustNtsmc
 from pea_stage.core.sign_smc import SignSmc, SignSmcGains
+from pea_stage.presets import law_gains
 from pea_stage.stages import load_stage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,8 +23,7 @@ DESIGNS = (RobustDesign(), RobustDesign(control_bandwidth_hz=200.0),
            RobustDesign(observer_bandwidth_hz=400.0, extended_states=1),
            RobustDesign(k1=0.0, k2=0.0, eta2=0.0), RobustDesign(b0_scale=1.2))
 U_MAX = (20.0, 20.0, 12.0, 20.0, 15.0)  # per run: two runs saturate on the step
-TUNED = {name: yaml.safe_load((ROOT / f"config/baselines/{name}_10000hz.yaml").read_text())["gains"]
-         for name in ("pid_ff", "irc_pi", "sign_smc")}
+TUNED = {name: law_gains(name, 10_000.0)[0] for name in ("pid_ff", "irc_pi", "sign_smc")}
 KINDS = ["robust_ntsmc", "pid_ff", "irc_pi", "sign_smc"]
 REFERENCES = {
     "complex": published_complex(0.1),

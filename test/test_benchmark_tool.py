@@ -7,8 +7,8 @@ import math
 
 import pytest
 
+from pea_stage import presets
 from pea_stage.analysis import benchmark as bm
-from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ
 from pea_stage.tools import benchmark as tool
 
 TINY = ["--laws", "robust_ntsmc", "pid_ff", "--stages", "realistic", "--references", "complex",
@@ -31,7 +31,7 @@ def test_results_and_report_are_written(tmp_path, capsys):
     assert header["command"].startswith("benchmark --laws robust_ntsmc pid_ff")
     assert header["seed"] == 1 and header["cases"] == 4 and header["wall_time_s"] > 0
     assert {"python", "numpy"} <= set(header["versions"])
-    assert header["law_sources"]["pid_ff@1000Hz"] == "config/baselines/pid_ff_1000hz.yaml"
+    assert header["law_sources"]["pid_ff@1000Hz"] == "config/controller/pid_ff_1khz.yaml"
     rows = document["rows"]
     assert [(r["law"], r["reference"]) for r in rows] == [
         ("robust_ntsmc", "complex"), ("robust_ntsmc", "step_10um"),
@@ -116,7 +116,7 @@ def test_quick_selection_is_realistic_two_corners_three_references_10_khz():
 
 def test_law_presets_come_from_the_config_files():
     spec = tool.law_spec("pid_ff", 10_000.0)
-    assert spec.source == "config/baselines/pid_ff_10000hz.yaml"
+    assert spec.source == "config/controller/pid_ff_10khz.yaml"
     assert spec.gains["ki"] > 0
     published = tool.law_spec("ntsmc", 10_000.0)
     assert published.gains["alpha1"] == pytest.approx(7 / 6)
@@ -124,24 +124,23 @@ def test_law_presets_come_from_the_config_files():
     assert robust.gains["discretisation"] == "quasi_static"
 
 
-def test_a_malformed_robust_preset_is_refused(tmp_path, monkeypatch):
-    (tmp_path / "robust").mkdir()
-    (tmp_path / "robust" / "robust_ntsmc_10000hz.yaml").write_text("law: robust_ntsmc\ngains: 3\n")
-    monkeypatch.setattr(tool, "_search_dirs", lambda: [tmp_path])
-    with pytest.raises(tool.BenchmarkError, match="expected a mapping with a 'gains' mapping"):
+def test_a_malformed_law_file_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(presets, "_search_dirs", lambda: [tmp_path])
+    with pytest.raises(tool.BenchmarkError, match="robust_ntsmc_10khz.yaml not found"):
         tool.law_spec("robust_ntsmc", 10_000.0)
-    (tmp_path / "robust" / "robust_ntsmc_10000hz.yaml").write_text(
-        "law: robust_ntsmc\nrate_hz: 10000\ngains: {observer_bandwidth_hz: 400.0}\n")
+    (tmp_path / "controller").mkdir()
+    path = tmp_path / "controller" / "robust_ntsmc_10khz.yaml"
+    path.write_text("/**/controller: {ros__parameters: {law: robust_ntsmc, rate_hz: 10000.0, "
+                    "robust: 3}}\n")
+    with pytest.raises(tool.BenchmarkError, match="no robust.[*] gains"):
+        tool.law_spec("robust_ntsmc", 10_000.0)
+    path.write_text(path.read_text().replace("robust: 3", "robust: {damping: 0.7}"))
     spec = tool.law_spec("robust_ntsmc", 10_000.0)
-    assert spec.source == "config/robust/robust_ntsmc_10000hz.yaml (over the built-in ROBUST_10KHZ)"
-    assert spec.gains == {**ROBUST_10KHZ.as_dict(), "observer_bandwidth_hz": 400.0}
-    (tmp_path / "robust" / "robust_ntsmc_1000hz.yaml").write_text(
-        "law: robust_ntsmc\nrate_hz: 1000\ngains: {damping: 0.7}\n")
-    slow = tool.law_spec("robust_ntsmc", 1_000.0)  # the 1 kHz preset's other fields
-    assert slow.gains == {**ROBUST_1KHZ.as_dict(), "damping": 0.7}
-    (tmp_path / "robust" / "robust_ntsmc_1000hz.yaml").write_text(
-        "law: robust_ntsmc\nrate_hz: 10000\ngains: {damping: 0.7}\n")
-    with pytest.raises(tool.BenchmarkError, match="rate_hz: expected 1000, found 10000"):
+    assert spec.source == "config/controller/robust_ntsmc_10khz.yaml"
+    assert spec.gains == {"damping": 0.7}  # the others: the RobustDesign defaults
+    (tmp_path / "controller" / "robust_ntsmc_1khz.yaml").write_text(path.read_text())
+    with pytest.raises(tool.BenchmarkError, match="expected law robust_ntsmc at 1000 Hz, "
+                                                  "found law 'robust_ntsmc' at 10000.0 Hz"):
         tool.law_spec("robust_ntsmc", 1_000.0)
-    with pytest.raises(tool.BenchmarkError, match="no tuned preset for pid_ff at 10000 Hz"):
+    with pytest.raises(tool.BenchmarkError, match="pid_ff_10khz.yaml not found"):
         tool.law_spec("pid_ff", 10_000.0)

@@ -11,12 +11,13 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 from pea_stage.core.position_pid import PositionPid
 from pea_stage.core.reference import ReferenceSample
-from pea_stage.core.robust_ntsmc import ROBUST_10KHZ, RobustDesign, RobustNtsmc
+from pea_stage.core.robust_ntsmc import RobustDesign, RobustNtsmc
 from pea_stage.core.sign_smc import SignSmc
 from pea_stage.core.laws import (POSITION_ONLY_LAWS, ROBUST_NAMES, build_law, needs_velocity,
                                   velocity_refusal)
 from pea_stage.core.laws import LAW_NAMES as CONTROLLER_LAWS
 from pea_stage.params import defaults, specs
+from pea_stage.presets import law_gains
 
 REFERENCE = ReferenceSample(2.0, 0.0, 0.0)
 
@@ -38,7 +39,7 @@ def test_each_position_only_law_is_built_from_the_defaults_and_runs_on_position_
 
 def test_the_robust_defaults_are_the_committed_10khz_design():
     controller = build_law(config(law="robust_ntsmc"))
-    assert controller.design == ROBUST_10KHZ
+    assert controller.design == RobustDesign(**law_gains("robust_ntsmc", 10_000.0)[0])
     assert controller.period == pytest.approx(1e-4)
     assert (controller.u_min, controller.u_max) == (-5.0, 20.0)
     assert controller.max_step == math.inf  # slew_rate 0: no limit

@@ -1,6 +1,10 @@
 """The parameter table (pea_stage.params): types, ranges, presets and docs in sync."""
 
 import math
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,6 +15,7 @@ from pea_stage.core.laws import build_law
 from pea_stage.core.laws import LAW_NAMES as CONTROLLER_LAWS
 from pea_stage.params import (NODES, check, check_all, defaults,
                               markdown_table, specs)
+from pea_stage.presets import PresetError, law_gains
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -140,16 +145,71 @@ def test_the_interface_document_lists_every_parameter():
             assert line in text, f"docs/ros_interface.md is out of date: {line[:60]}"
 
 
-@pytest.mark.parametrize("law", ["pid_ff", "irc_pi", "sign_smc"])
-def test_the_baseline_defaults_are_the_tuned_10khz_presets(law):
-    """params.py repeats config/baselines/<law>_10000hz.yaml: no drift between them."""
-    preset = yaml.safe_load((ROOT / "config" / "baselines" / f"{law}_10000hz.yaml").read_text())
-    declared = {name[len(law) + 1:]: value for name, value in defaults("controller").items()
-                if name.startswith(law + ".")}
-    assert declared == {name: float(value) for name, value in preset["gains"].items()}
+LAW_FILE_CODE = ("import sys\nfrom pea_stage.params import defaults\n"
+                 "print(repr(defaults('controller')[sys.argv[1]]))")
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "config" / "controller").glob("*.yaml")),
+def _default_with(config_dir, name):
+    """The default of controller parameter ``name`` in a fresh interpreter with
+    ``config_dir`` first on the config search path."""
+    env = dict(os.environ, PEA_STAGE_CONFIG_PATH=str(config_dir), PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-c", LAW_FILE_CODE, name], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+
+
+def _law_file_copy(tmp_path, law):
+    (tmp_path / "controller").mkdir(exist_ok=True)
+    path = tmp_path / "controller" / f"{law}_10khz.yaml"
+    path.write_text((ROOT / "config" / "controller" / path.name).read_text())
+    return path
+
+
+@pytest.mark.parametrize("law, prefix", [("robust_ntsmc", "robust"), ("pid_ff", "pid_ff"),
+                                         ("irc_pi", "irc_pi"), ("sign_smc", "sign_smc")])
+def test_the_law_defaults_are_the_gains_of_the_10khz_params_file(law, prefix):
+    gains, path = law_gains(law, 10_000.0)
+    assert path == ROOT / "config" / "controller" / f"{law}_10khz.yaml"
+    declared = {name[len(prefix) + 1:]: value for name, value in defaults("controller").items()
+                if name.startswith(prefix + ".")}
+    assert declared == gains and len(declared) >= 3
+
+
+def test_a_changed_law_file_changes_the_default(tmp_path):
+    path = _law_file_copy(tmp_path, "pid_ff")
+    path.write_text(path.read_text().replace("ki: 52.0871", "ki: 61.5"))
+    changed = _default_with(tmp_path, "pid_ff.ki")
+    assert changed.returncode == 0, changed.stderr
+    assert float(changed.stdout) == 61.5
+    assert float(_default_with(tmp_path / "none", "pid_ff.ki").stdout) == 52.0871
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda text: text.replace("ros__parameters:", "ros__parameters: ["),
+     "cannot read preset .*pid_ff_10khz.yaml"),
+    (lambda text: text.replace("      kd: 6.34323e-05\n", ""),
+     "pid_ff_10khz.yaml: no pid_ff.kd, the default of that parameter"),
+    (lambda text: text.replace("ki: 52.0871", "ki: -3.0"),
+     "pid_ff_10khz.yaml: pid_ff.ki = -3.0"),
+    (lambda text: text.replace("rate_hz: 10000.0", "rate_hz: 1000.0"),
+     "pid_ff_10khz.yaml: expected law pid_ff at 10000 Hz, found law 'pid_ff' at 1000.0 Hz"),
+])
+def test_a_broken_law_file_stops_the_import_naming_the_file(tmp_path, edit, message):
+    path = _law_file_copy(tmp_path, "pid_ff")
+    path.write_text(edit(path.read_text()))
+    broken = _default_with(tmp_path, "pid_ff.ki")
+    assert broken.returncode != 0
+    assert "PresetError" in broken.stderr and re.search(message, broken.stderr), broken.stderr
+
+
+def test_a_missing_law_file_is_a_clear_error(tmp_path):
+    with pytest.raises(PresetError, match=r"controller params file sign_smc_10khz.yaml not "
+                                          r"found in .*controller"):
+        law_gains("sign_smc", 10_000.0, [tmp_path])
+    with pytest.raises(PresetError, match="no params file for law 'pid' at 10000 Hz"):
+        law_gains("pid", 10_000.0)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "config" / "controller").glob("*khz.yaml")),
                          ids=lambda p: p.name)
 def test_every_controller_params_file_is_declared_valid_and_builds_its_law(path):
     document = yaml.safe_load(path.read_text())
@@ -163,5 +223,29 @@ def test_every_controller_params_file_is_declared_valid_and_builds_its_law(path)
 
 def test_the_controller_params_files_cover_every_position_only_law_and_rate():
     names = {p.name for p in (ROOT / "config" / "controller").glob("*.yaml")}
-    assert names == {f"{law}_{rate}.yaml" for law in ("robust_ntsmc", "pid_ff", "irc_pi",
-                                                      "sign_smc") for rate in ("10khz", "1khz")}
+    assert names == {f"{law}_{rate}{kind}.yaml" for law in ("robust_ntsmc", "pid_ff", "irc_pi",
+                                                            "sign_smc")
+                     for rate in ("10khz", "1khz") for kind in ("", ".tuning")}
+
+
+def test_the_backend_parameters_are_the_fields_of_the_options_dataclasses():
+    from pea_stage.backends.field_options import parameter_fields
+    from pea_stage.backends.nidaqmx_options import DaqOptions
+    from pea_stage.backends.pi_gcs_options import PiGcsOptions
+    from pea_stage.backends.safety_config import SafetyConfig
+
+    plant = specs("plant")
+    for prefix, cls in (("pi_gcs", PiGcsOptions), ("nidaqmx", DaqOptions),
+                        ("safety", SafetyConfig)):
+        declared = [name for name in plant if name.startswith(prefix + ".")]
+        assert declared == [f"{prefix}.{name}" for name in parameter_fields(cls).values()]
+        assert all(plant[name].read_only for name in declared)
+    # the field's default unless the parameter names its own (None / ±inf have no parameter)
+    assert plant["pi_gcs.port"].default == PiGcsOptions().port == 50000
+    assert plant["pi_gcs.serial_port"].default == "" and PiGcsOptions().serial_port is None
+    assert plant["nidaqmx.ao_range_v"].default == DaqOptions().ao_range_v
+    assert plant["safety.position_min_um"].default == -1e6
+    assert parameter_fields(SafetyConfig)["max_speed"] == "max_speed_um_s"
+    assert check(plant["pi_gcs.sensor_query"], "POS?") == "POS?"
+    with pytest.raises(ParameterError):
+        check(plant["pi_gcs.port"], 70000)

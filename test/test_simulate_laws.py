@@ -14,6 +14,7 @@ from pea_stage.core.closed_loop import MeasuredStage, simulate_position_feedback
 from pea_stage.core.model import SimulatedStage, StageModel
 from pea_stage.core.reference import StepReference
 from pea_stage.core.robust_ntsmc import ROBUST_10KHZ, RobustNtsmc
+from pea_stage.presets import law_gains
 from pea_stage.core.tuning import step_case
 from pea_stage.tools import simulate
 
@@ -29,8 +30,8 @@ def test_the_law_comes_from_its_params_file_and_equals_the_core_law():
         return simulate_position_feedback(law, reference, simulate.make_stage("nominal", 1e4),
                                           period=1e-4)
     ours = run(simulate.build_law(config))
-    tuned = yaml.safe_load((ROOT / "config" / "robust" / "robust_ntsmc_10000hz.yaml").read_text())
-    design = dataclasses.replace(ROBUST_10KHZ, **tuned["gains"])  # what the params file holds
+    tuned, _ = law_gains("robust_ntsmc", 10_000.0)
+    design = dataclasses.replace(ROBUST_10KHZ, **tuned)  # what the params file holds
     core = run(RobustNtsmc(design, StageModel(), period=1e-4, u_min=-4.0, u_max=20.0,
                            slew_rate=1e4))
     np.testing.assert_array_equal(ours.u, core.u)

@@ -1,8 +1,9 @@
 # Controller parameters: law pid_ff at 10000 Hz, from the measured position alone.
-# Gains: config/baselines/pid_ff_10000hz.yaml (scripts/tune_baselines.py).
+# Gains: tuned by scripts/tune_baselines.py (the record: pid_ff_10khz.tuning.yaml, beside this file).
 # Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).
 # Use: controller --ros-args --params-file config/controller/pid_ff_10khz.yaml
-# Written by python -m pea_stage.tools.controller_params: do not edit.
+# Written by scripts/tune_baselines.py; the defaults of these parameters
+#   (pea_stage.params) are read from it.
 /**/controller:
   ros__parameters:
     law: pid_ff

@@ -1,8 +1,8 @@
 # Controller parameters: law pid_ff at 1000 Hz, from the measured position alone.
-# Gains: config/baselines/pid_ff_1000hz.yaml (scripts/tune_baselines.py).
+# Gains: tuned by scripts/tune_baselines.py (the record: pid_ff_1khz.tuning.yaml, beside this file).
 # Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).
 # Use: controller --ros-args --params-file config/controller/pid_ff_1khz.yaml
-# Written by python -m pea_stage.tools.controller_params: do not edit.
+# Written by scripts/tune_baselines.py.
 /**/controller:
   ros__parameters:
     law: pid_ff

@@ -1,8 +1,8 @@
 # Controller parameters: law robust_ntsmc at 1000 Hz, from the measured position alone.
-# Gains: config/robust/robust_ntsmc_1000hz.yaml (scripts/tune_baselines.py) over pea_stage.core.robust_ntsmc.ROBUST_1KHZ.
+# Gains: tuned by scripts/tune_baselines.py (the record: robust_ntsmc_1khz.tuning.yaml, beside this file).
 # Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).
 # Use: controller --ros-args --params-file config/controller/robust_ntsmc_1khz.yaml
-# Written by python -m pea_stage.tools.controller_params: do not edit.
+# Written by scripts/tune_baselines.py.
 /**/controller:
   ros__parameters:
     law: robust_ntsmc

@@ -1,9 +1,9 @@
 # Controller parameters: law sign_smc at 1000 Hz, from the measured position alone.
-# Gains: config/baselines/sign_smc_1000hz.yaml (scripts/tune_baselines.py;
-#   no candidate was stable on every tuning run: the hand design is kept).
+# Gains: tuned by scripts/tune_baselines.py (the record: sign_smc_1khz.tuning.yaml, beside this file);
+#   no candidate was stable on every tuning run: the hand design is kept.
 # Drive limits: the realistic stage's amplifier (u_min, u_max, slew_rate).
 # Use: controller --ros-args --params-file config/controller/sign_smc_1khz.yaml
-# Written by python -m pea_stage.tools.controller_params: do not edit.
+# Written by scripts/tune_baselines.py.
 /**/controller:
   ros__parameters:
     law: sign_smc

@@ -1,5 +1,7 @@
 """The options of the NI-DAQmx analog chain (``nidaqmx.*`` parameters): channels, rate,
-calibration, limits, validated on construction (:class:`DaqOptions`)."""
+calibration, limits, validated on construction (:class:`DaqOptions`). The fields
+declared with :func:`~.field_options.option` are the plant's ``nidaqmx.*`` parameters
+(unit, description, range written there, once)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ import math
 from dataclasses import dataclass, fields
 
 from ..core.errors import ParameterError
+from .field_options import option
 
 TERMINALS = ("default", "rse", "nrse", "diff", "pseudo_diff")
 
@@ -56,20 +59,31 @@ class DaqOptions:
     ('/<device of ai_channel>/ai/SampleClock').
     """
 
-    ao_channel: str = "Dev1/ao0"
-    ai_channel: str = "Dev1/ai0"
+    ao_channel: str = option("Dev1/ao0", description="AO channel to the amplifier input")
+    ai_channel: str = option("Dev1/ai0", description="AI channel from the sensor module")
     rate_hz: float = 1000.0
-    ao_range_v: tuple[float, float] = (-10.0, 10.0)
-    ai_range_v: tuple[float, float] = (-10.0, 10.0)
-    ai_terminal: str = "default"
-    amplifier_gain: float = 10.0
-    piezo_limits_v: tuple[float, float] | None = (-20.0, 120.0)
-    sensor_um_per_v: float = 10.0
-    sensor_offset_um: float = 0.0
-    sensor_output_v: tuple[float, float] | None = None
+    ao_range_v: tuple[float, float] = option((-10.0, 10.0), "V", "AO range [low, high]",
+                                             -10.5, 10.5)
+    ai_range_v: tuple[float, float] = option((-10.0, 10.0), "V", "AI range [low, high]",
+                                             -10.5, 10.5)
+    ai_terminal: str = option("default", description="AI terminal configuration",
+                              choices=TERMINALS)
+    amplifier_gain: float = option(10.0, "V/V", "piezo volts per amplifier-input volt",
+                                   0.0, 1000.0, gt=True)
+    piezo_limits_v: tuple[float, float] | None = option(
+        (-20.0, 120.0), "V", "[low, high] at the piezo (divided by the gain, intersected "
+        "with the AO range)", -10000, 10000)
+    sensor_um_per_v: float = option(10.0, "µm/V", "position per sensor-module volt",
+                                    -10000, 10000)
+    sensor_offset_um: float = option(0.0, "µm", "position at 0 V from the sensor", -10000,
+                                     10000)
+    sensor_output_v: tuple[float, float] | None = option(
+        None, "V", "the sensor module's output span [low, high] (intersected with the AI "
+        "range)", -10.5, 10.5, parameter_default=(-10.5, 10.5))
     safe_voltage: float = 0.0
-    timeout_s: float = 0.1
-    ao_clock_source: str = ""
+    timeout_s: float = option(0.1, "s", "per read / write", 0.001, 10.0)
+    ao_clock_source: str = option("", description="AO sample clock terminal (empty: the "
+                                  "AI task's)")
 
     def __post_init__(self) -> None:
         def put(name, value):

@@ -1,5 +1,7 @@
 """Options of the ``pi_gcs`` backend (:class:`PiGcsOptions`): how to reach the
-controller and drive it, each checked when made (a ParameterError names the field)."""
+controller and drive it, each checked when made (a ParameterError names the field).
+The fields declared with :func:`~.field_options.option` are the plant's ``pi_gcs.*``
+parameters (unit, description, range written there, once)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ import math
 from dataclasses import dataclass, fields
 
 from ..core.errors import ParameterError
+from .field_options import option
 
 SENSOR_QUERIES = ("TSP?", "POS?")
 IO_WAITS = ("select", "spin")
@@ -56,25 +59,36 @@ class PiGcsOptions:
     once a period; voltages are sent without waiting for any reply.
     """
 
-    host: str = "127.0.0.1"
-    port: int = 50000
-    serial_port: str | None = None
-    baudrate: int = 115200
-    axis: str = "1"
-    channel: int = 1
-    sensor_query: str = "TSP?"
-    timeout_s: float = 0.25
-    connect_timeout_s: float = 1.0
-    reconnect_tries: int = 4
-    reconnect_backoff_s: float = 0.05
-    reconnect_backoff_max_s: float = 1.0
+    host: str = option("127.0.0.1", description="controller's TCP host")
+    port: int = option(50000, "-", "controller's TCP port", 1, 65535)
+    serial_port: str | None = option(None, description="RS-232 device instead of TCP "
+                                     "(empty: TCP)", parameter_default="")
+    baudrate: int = option(115200, "Bd", "RS-232 baud rate", 300, 4_000_000)
+    axis: str = option("1", description="GCS axis for SVO/SVA/POS?")
+    channel: int = option(1, "-", "sensor and piezo channel for TSP?/VOL?/VMA?/VMI?", 1, 1000)
+    sensor_query: str = option("TSP?", description="position query", choices=SENSOR_QUERIES)
+    timeout_s: float = option(0.25, "s", "time-out of every query", 0.0, 60.0, gt=True)
+    connect_timeout_s: float = option(1.0, "s", "time-out of a connection attempt", 0.0,
+                                      60.0, gt=True)
+    reconnect_tries: int = option(4, "-", "reconnection attempts per on_error (the first "
+                                  "at once)", 0, 100)
+    reconnect_backoff_s: float = option(0.05, "s", "wait before the second attempt, "
+                                        "doubling", 0.0, 60.0)
+    reconnect_backoff_max_s: float = option(1.0, "s", "longest wait between attempts", 0.0,
+                                            600.0)
     safe_voltage_v: float = 0.0
-    stall_timeout_s: float | None = 0.05
-    stall_reads: int = 100
-    max_rate_hz: float = 1000.0
+    stall_timeout_s: float | None = option(
+        0.05, "s", "a position unchanged this long (and pi_gcs.stall_reads reads) is a "
+        "stalled sensor (0: off)", 0.0, 60.0)
+    stall_reads: int = option(100, "-", "see pi_gcs.stall_timeout_s", 2, 100_000)
+    max_rate_hz: float = option(1000.0, "Hz", "the loop rate the link holds, reported as "
+                                "the backend's limit (rate_hz above it is refused)", 0.0,
+                                100000.0, gt=True)
     io_wait: str = "select"
     recovery_voltage: str = "safe"
-    error_check_periods: int = 1
+    error_check_periods: int = option(
+        1, "periods", "ERR? rides with every N-th position query (in the same write); a "
+        "device error is reported within N periods", 1, 10_000)
 
     def __post_init__(self) -> None:
         _check("host", self.host, "a host name or IP address",

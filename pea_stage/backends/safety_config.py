@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 from ..core.errors import ParameterError
 from .base import BackendInfo
+from .field_options import option
 
 
 class SafetyStateError(RuntimeError):
@@ -70,16 +71,43 @@ class SafetyConfig:
     u_min: float = -5.0
     u_max: float = 20.0
     safe_voltage: float = 0.0
-    slew_rate: float = 1.0e4
-    watchdog_periods: int = 10
-    position_min: float = -math.inf
-    position_max: float = math.inf
-    max_speed: float | None = None
-    jump_tolerance: float = 0.0
-    measurement_timeout_periods: int = 0
-    stuck_periods: int = 0
-    resume_periods: int = 10
-    auto_resume: bool = True
+    slew_rate: float = option(
+        1.0e4, "V/s", "largest rate of change of the voltage the backend gets (the default "
+        "lets the published 10 kHz runs through unchanged: ≤ 25 V per 0.1 ms; set your "
+        "amplifier's for hardware)", 0.0, 1e9, gt=True, parameter_default=1.0e6)
+    watchdog_periods: int = option(
+        10, "periods", "no fresh command for this many periods (default: 0.5 s at 1 kHz, "
+        "longer than the stalls a loaded machine gives) → state safe, ramp to safe_voltage; "
+        "the next command resumes from the present output (lockstep: simulated time, which "
+        "only advances with commands; realtime: the plant's loop time, its own stalls "
+        "counted as 10 periods at most)", 1, 10_000_000,
+        parameter_default=500)
+    position_min: float = option(
+        -math.inf, "µm", "lowest plausible measured position (intersected with the "
+        "backend's sensor range); outside → fault", -1e9, 1e9, name="position_min_um",
+        parameter_default=-1e6)
+    position_max: float = option(
+        math.inf, "µm", "highest plausible measured position (intersected with the "
+        "backend's sensor range); outside → fault", -1e9, 1e9, name="position_max_um",
+        parameter_default=1e6)
+    max_speed: float | None = option(
+        None, "µm/s", "a measurement farther than max_speed·Δt + jump_tolerance from the "
+        "last good one → fault (0: no check)", 0.0, 1e12, name="max_speed_um_s",
+        parameter_default=0.0)
+    jump_tolerance: float = option(0.0, "µm", "see safety.max_speed_um_s (noise margin)",
+                                   0.0, 1e6, name="jump_tolerance_um")
+    measurement_timeout_periods: int = option(
+        0, "periods", "realtime: no measurement for this many periods → fault (0: off)", 0,
+        10_000_000)
+    stuck_periods: int = option(
+        0, "periods", "this many identical positions in a row → fault \"sensor stuck\" "
+        "(0: off; only for a noisy sensor; ≥ 2)", 0, 10_000_000)
+    resume_periods: int = option(
+        10, "periods", "with safety.auto_resume: consecutive good measurements that clear "
+        "a fault", 1, 10_000_000)
+    auto_resume: bool = option(True, "-", "a fault clears by itself after "
+                               "safety.resume_periods good measurements (false: it needs "
+                               "~/reset)")
 
     def __post_init__(self) -> None:
         period = _finite("period", self.period, "a finite period > 0 s")
@@ -133,6 +161,19 @@ class Limits(NamedTuple):
     position_max: float
 
 
+def _overlap(config: SafetyConfig, device: BackendInfo, low: str, high: str, noun: str,
+             unit: str) -> tuple[float, float]:
+    """The configured range ``low``..``high`` ∩ the device's; a clear error if empty."""
+    lo = max(getattr(config, low), getattr(device, low))
+    hi = min(getattr(config, high), getattr(device, high))
+    if not lo < hi:
+        raise ParameterError(
+            f"{low}/{high}", (getattr(config, low), getattr(config, high)),
+            f"a range overlapping the device {device.name!r}'s {noun}"
+            f"[{getattr(device, low):g}, {getattr(device, high):g}] {unit}")
+    return lo, hi
+
+
 def effective_limits(config: SafetyConfig, device: BackendInfo | None = None) -> Limits:
     """Intersect the configured limits with the device's; a clear error if empty."""
     u_min, u_max = config.u_min, config.u_max
@@ -144,18 +185,9 @@ def effective_limits(config: SafetyConfig, device: BackendInfo | None = None) ->
                     math.isnan(value):
                 raise ParameterError(f"device {device.name!r} {name}", value,
                                      "a number (±inf: no limit)")
-        u_min, u_max = max(u_min, device.u_min), min(u_max, device.u_max)
-        if not u_min < u_max:
-            raise ParameterError(
-                "u_min/u_max", (config.u_min, config.u_max),
-                f"a range overlapping the device {device.name!r}'s "
-                f"[{device.u_min:g}, {device.u_max:g}] V")
-        p_min, p_max = max(p_min, device.position_min), min(p_max, device.position_max)
-        if not p_min < p_max:
-            raise ParameterError(
-                "position_min/position_max", (config.position_min, config.position_max),
-                f"a range overlapping the device {device.name!r}'s sensor range "
-                f"[{device.position_min:g}, {device.position_max:g}] µm")
+        u_min, u_max = _overlap(config, device, "u_min", "u_max", "", "V")
+        p_min, p_max = _overlap(config, device, "position_min", "position_max",
+                                "sensor range ", "µm")
     if not u_min <= config.safe_voltage <= u_max:
         raise ParameterError("safe_voltage", config.safe_voltage,
                              f"within the effective limits [{u_min:g}, {u_max:g}] V "

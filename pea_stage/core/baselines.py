@@ -1,9 +1,10 @@
 """The baseline laws by name, built from a mapping of gain names to values.
 
 ``make_baseline(name, gains, period=...)`` builds one of :data:`BASELINE_LAWS` from
-a mapping such as the ``gains`` section of a config/baselines preset, so the
-benchmark, the tuning script and (later) the controller node build them the same
-way. Every baseline uses the measured position only.
+a mapping such as the gains of the law's params file (the ``<name>.*`` parameters of
+config/controller/<name>_<10khz|1khz>.yaml, :func:`pea_stage.presets.law_gains`), so
+the benchmark, the tuning script and the controller node build them the same way.
+Every baseline uses the measured position only.
 """
 
 from __future__ import annotations

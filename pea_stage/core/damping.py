@@ -69,7 +69,7 @@ class IrcGains:
     kp (dimensionless) and ki (1/s) of the outer PI.
 
     The defaults are a hand design at 10 kHz (not the tuned values, which live in
-    config/baselines/): D' = 1.5 g puts the zero at 0.58 fn and k ≈ 0.9 ωn/g
+    config/controller/irc_pi_*.yaml): D' = 1.5 g puts the zero at 0.58 fn and k ≈ 0.9 ωn/g
     gives the largest damping of the first mode for that D' (ζ ≈ 0.4, continuous
     time); ki = 300 /s, kp = 0.
     """

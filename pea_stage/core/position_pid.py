@@ -41,7 +41,7 @@ class PositionPidGains:
 
     @classmethod
     def from_mapping(cls, gains: Mapping[str, float]) -> "PositionPidGains":
-        """From a mapping of gain names to values (e.g. a config/baselines preset)."""
+        """From a mapping of gain names to values (e.g. the pid_ff.* gains of a params file)."""
         return _from_mapping(cls, gains)
 
 

@@ -480,22 +480,15 @@ def least_damping(matrix: np.ndarray, period: float) -> tuple[float, float]:
 
 
 ROBUST_10KHZ = RobustDesign()
-"""The robust preset at 10 kHz (gains and their reasons: docs/robust_ntsmc.md)."""
+"""The hand design at 10 kHz (its reasons: docs/robust_ntsmc.md); the tuned gains are
+config/controller/robust_ntsmc_10khz.yaml's."""
 
 ROBUST_1KHZ = RobustDesign(discretisation="quasi_static", control_bandwidth_hz=50.0,
                            damping=1.0, observer_bandwidth_hz=8.0, k1=0.0, k2=0.0,
                            b0_scale=1.0)
-"""The robust preset at 1 kHz, where the 522 Hz mode is above Nyquist."""
+"""The hand design at 1 kHz, where the 522 Hz mode is above Nyquist (tuned:
+config/controller/robust_ntsmc_1khz.yaml)."""
 
-__all__ = [
-    "ROBUST_10KHZ",
-    "ROBUST_1KHZ",
-    "RobustDesign",
-    "RobustNtsmc",
-    "TruePlant",
-    "closed_loop_matrix",
-    "implicit_feedback",
-    "implicit_reaching_step",
-    "least_damping",
-    "spectral_radius",
-]
+__all__ = ["ROBUST_10KHZ", "ROBUST_1KHZ", "RobustDesign", "RobustNtsmc", "TruePlant",
+           "closed_loop_matrix", "implicit_feedback", "implicit_reaching_step",
+           "least_damping", "spectral_radius"]

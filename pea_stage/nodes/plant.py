@@ -56,7 +56,10 @@ from std_srvs.srv import Trigger
 from ..backends import registry
 from ..backends.base import SimulatedBackend, TrueStateBackend
 from ..backends.errors import BackendError
+from ..backends.field_options import parameter_fields
 from ..backends.loop import HardwareLoop, LoopConfig
+from ..backends.nidaqmx_options import DaqOptions
+from ..backends.pi_gcs_options import PiGcsOptions
 from ..backends.safety_config import SafetyConfig, State, effective_limits
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
@@ -73,13 +76,6 @@ STALL_PERIODS = 10  # realtime: a tick later than this many periods is logged as
 CLOSE_RAMP_MAX_S = 1.5  # on exit: the longest ramp to the safe voltage before deactivate()
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
-PI_GCS_KEYS = ("host", "port", "serial_port", "baudrate", "axis", "channel", "sensor_query",
-               "timeout_s", "connect_timeout_s", "reconnect_tries", "reconnect_backoff_s",
-               "reconnect_backoff_max_s", "stall_timeout_s", "stall_reads", "max_rate_hz",
-               "error_check_periods")
-NIDAQMX_KEYS = ("ao_channel", "ai_channel", "ao_range_v", "ai_range_v", "ai_terminal",
-                "amplifier_gain", "piezo_limits_v", "sensor_um_per_v", "sensor_offset_um",
-                "sensor_output_v", "timeout_s", "ao_clock_source")
 OWNERSHIP = "ownership: "  # the start of the e-stop reason while two publishers command
 # what main() found and did about DDS discovery before rclpy.init (None: not run by main)
 _discovery: discovery.Decision | None = None
@@ -107,14 +103,14 @@ def backend_options(c: dict) -> dict:
                     x0=c["initial_position_um"], v0=c["initial_velocity_um_s"],
                     safe_voltage=c["safe_voltage"], start_time=c["clock_start"])
     if name == "pi_gcs":
-        options = {key: c[f"pi_gcs.{key}"] for key in PI_GCS_KEYS}
+        options = {key: c[f"pi_gcs.{key}"] for key in parameter_fields(PiGcsOptions)}
         options["serial_port"] = options["serial_port"] or None
         options["stall_timeout_s"] = options["stall_timeout_s"] or None
         options["safe_voltage_v"] = c["safe_voltage"]
         options["recovery_voltage"] = "hold"  # the loop ramps from VOL? after a fault
         return options
     if name == "nidaqmx":
-        options = {key: c[f"nidaqmx.{key}"] for key in NIDAQMX_KEYS}
+        options = {key: c[f"nidaqmx.{key}"] for key in parameter_fields(DaqOptions)}
         return {**options, "rate_hz": c["rate_hz"], "safe_voltage": c["safe_voltage"]}
     # a plugin: the loop rate and the safe voltage (its own settings are its business)
     return {"rate_hz": c["rate_hz"], "safe_voltage": c["safe_voltage"]}

@@ -8,7 +8,7 @@ parameter file, and compare it with the starting gains on a fresh Monte Carlo se
 LAW is one of the laws the batch loop runs (robust_ntsmc at 10 kHz, pid_ff, irc_pi,
 sign_smc). The search (:mod:`pea_stage.analysis.gain_search`): ``--budget`` trials of
 optuna's TPE sampler seeded with ``--seed`` over the law's declared ranges, the first
-trial the shipped preset (config/robust or config/baselines); each trial runs the law on
+trial the shipped gains (config/controller/<law>_<rate>.yaml); each trial runs the law on
 the same ``--plants`` plants drawn around ``--stage`` with ``--plant-seed``, on the
 complex signal (3 s) and the 10 µm step (0.5 s); objective: p95 of the complex-signal
 RMSE (% of p-p) + chattering penalty + step-specification penalty, unstable runs worse

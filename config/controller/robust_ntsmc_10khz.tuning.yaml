@@ -1,17 +1,9 @@
-# Robust NTSMC preset: robust_ntsmc at 10000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for the RobustDesign fields for pea_stage.core.robust_ntsmc.RobustNtsmc (the others: the preset's); 'tuning' records the objective
+# Tuning record of robust_ntsmc_10khz.yaml (beside it): robust_ntsmc at 10000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 1983 s).
+# search that found the gains (160 evaluations, 1983 s).
 law: robust_ntsmc
 rate_hz: 10000.0
-gains:
-  control_bandwidth_hz: 400.271
-  damping: 1.46568
-  exponent_n: 0.981934
-  error_scale_um: 0.631485
-  observer_bandwidth_hz: 697.807
-  b0_scale: 1.23713
 tuning:
   objective: 0.004078
   stable_on_every_run: true

@@ -1,14 +1,9 @@
-# Baseline preset: sign_smc at 1000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
+# Tuning record of sign_smc_1khz.yaml (beside it): sign_smc at 1000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 6 s).
+# search that found the gains (160 evaluations, 6 s).
 law: sign_smc
 rate_hz: 1000.0
-gains:
-  lam: 10.0
-  k_switch: 0.2
-  observer_bandwidth_hz: 50.0
 tuning:
   objective: 1088.888889
   stable_on_every_run: false

@@ -1,15 +1,9 @@
-# Baseline preset: irc_pi at 10000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
+# Tuning record of irc_pi_10khz.yaml (beside it): irc_pi at 10000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 779 s).
+# search that found the gains (160 evaluations, 779 s).
 law: irc_pi
 rate_hz: 10000.0
-gains:
-  irc_gain: 355.242
-  feedthrough: 6.92726
-  kp: 1.40891
-  ki: 568.438
 tuning:
   objective: 4.045281
   stable_on_every_run: true

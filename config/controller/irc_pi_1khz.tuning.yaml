@@ -1,15 +1,9 @@
-# Baseline preset: irc_pi at 1000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
+# Tuning record of irc_pi_1khz.yaml (beside it): irc_pi at 1000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 125 s).
+# search that found the gains (160 evaluations, 125 s).
 law: irc_pi
 rate_hz: 1000.0
-gains:
-  irc_gain: 3.01251
-  feedthrough: 40.4899
-  kp: 2.69195
-  ki: 210.087
 tuning:
   objective: 7.113071
   stable_on_every_run: true

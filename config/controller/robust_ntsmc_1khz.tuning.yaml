@@ -1,17 +1,9 @@
-# Robust NTSMC preset: robust_ntsmc at 1000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for the RobustDesign fields for pea_stage.core.robust_ntsmc.RobustNtsmc (the others: the preset's); 'tuning' records the objective
+# Tuning record of robust_ntsmc_1khz.yaml (beside it): robust_ntsmc at 1000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 61 s).
+# search that found the gains (160 evaluations, 61 s).
 law: robust_ntsmc
 rate_hz: 1000.0
-gains:
-  control_bandwidth_hz: 122.291
-  damping: 0.91056
-  exponent_n: 0.605821
-  error_scale_um: 0.939047
-  observer_bandwidth_hz: 15.3055
-  b0_scale: 0.920906
 tuning:
   objective: 0.949833
   stable_on_every_run: true

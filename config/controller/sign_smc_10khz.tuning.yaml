@@ -1,14 +1,9 @@
-# Baseline preset: sign_smc at 10000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
+# Tuning record of sign_smc_10khz.yaml (beside it): sign_smc at 10000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 480 s).
+# search that found the gains (160 evaluations, 480 s).
 law: sign_smc
 rate_hz: 10000.0
-gains:
-  lam: 6260.29
-  k_switch: 0.656046
-  observer_bandwidth_hz: 248.688
 tuning:
   objective: 235.586476
   stable_on_every_run: true

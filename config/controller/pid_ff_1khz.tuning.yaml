@@ -1,15 +1,9 @@
-# Baseline preset: pid_ff at 1000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
+# Tuning record of pid_ff_1khz.yaml (beside it): pid_ff at 1000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 37 s).
+# search that found the gains (160 evaluations, 37 s).
 law: pid_ff
 rate_hz: 1000.0
-gains:
-  kp: 0.00100378
-  ki: 12.7927
-  kd: 1.61327e-08
-  derivative_cutoff_hz: 167.077
 tuning:
   objective: 43.418002
   stable_on_every_run: true

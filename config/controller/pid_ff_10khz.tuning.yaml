@@ -1,15 +1,9 @@
-# Baseline preset: pid_ff at 10000 Hz, tuned by scripts/tune_baselines.py
-# (procedure and ranges: docs/baselines.md). 'gains' maps gain names to values
-# for pea_stage.core.baselines.make_baseline; 'tuning' records the objective
+# Tuning record of pid_ff_10khz.yaml (beside it): pid_ff at 10000 Hz, tuned by
+# scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found it (160 evaluations, 885 s).
+# search that found the gains (160 evaluations, 885 s).
 law: pid_ff
 rate_hz: 10000.0
-gains:
-  kp: 0.00138042
-  ki: 52.0871
-  kd: 6.34323e-05
-  derivative_cutoff_hz: 3070.93
 tuning:
   objective: 4.953843
   stable_on_every_run: true
