@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
         common += ["--complex-duration", str(args.complex_duration)]
     snapshot = Path(tempfile.mkdtemp(prefix="mc_presets_"))
     shutil.copytree(ROOT / "config" / "controller", snapshot / "controller")
-    presets._search_dirs = lambda: [snapshot]  # the law presets only; stages come from config
+    os.environ[presets.CONFIG_PATH_ENV] = str(snapshot)  # the law presets, searched first
     try:
         local_dir, dask_dir = args.out_dir / "local", args.out_dir / "dask"
         if tool.main([*common, "--workers", "2", "--out-dir", str(local_dir)]) != 0:

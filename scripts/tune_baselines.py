@@ -273,6 +273,47 @@ def markdown_tables(rows: list[dict], rates, laws) -> str:
     return "\n".join(out)
 
 
+def tune_all(args) -> dict:
+    """Tune every law of ``args.laws`` at every rate of ``args.rates``, write each one's
+    params file and tuning record; the log of the searches by "<law>@<rate>"."""
+    step_bounds = {} if args.tracking_only else dict(
+        step_overshoot_bound_pct=STEP_OVERSHOOT_BOUND_PCT,
+        step_settling_bound_s=STEP_SETTLING_BOUND_S)
+    tuning_log = {}
+    reference = published_complex(TUNE_DURATION)
+    stages = tuple(load_stage(s) for s in TUNING_STAGES)
+    step_stages = tuple(load_stage(s) for s in STEP_STAGES)
+
+    def shown(value):
+        return f"{value:.4f}" + (" (unstable)" if value >= UNSTABLE_COST else " %")
+
+    for rate in args.rates:
+        space = spaces(rate)
+        for law in args.laws:
+            start = time.perf_counter()
+            result = tune(functools.partial(factory, law), space[law], stages, reference,
+                          period=1.0 / rate, budget=args.budget, seed=args.seed,
+                          initial=initial(law, rate), x0=X0, v0=V0, t_start=T_START,
+                          model=MODEL, corner_bound_pct=CORNER_BOUND_PCT,
+                          step_stages=step_stages, step_um=STEP_UM,
+                          step_duration=STEP_DURATION, workers=args.workers, **step_bounds)
+            seconds = time.perf_counter() - start
+            unstable = sum(e.value >= UNSTABLE_COST for e in result.evaluations)
+            first = result.evaluations[0].value
+            write_preset(preset_path(args.config_dir, law, rate), law, rate, result,
+                         seconds=seconds, step_spec=not args.tracking_only)
+            tuning_log[f"{law}@{rate:g}"] = {
+                "objective_pct": result.value, "hand_design_pct": first,
+                "best_index": result.best_index, "unstable_candidates": unstable,
+                "gains": result.best, "seconds": seconds}
+            print(f"tuned {law} at {rate:g} Hz: objective {shown(result.value)} "
+                  f"(hand design {shown(first)}), best at evaluation {result.best_index} "
+                  f"of {result.budget}, {unstable} unstable candidates, {seconds:.0f} s; "
+                  f"gains {json.dumps({k: float(f'{v:.4g}') for k, v in result.best.items()})}",
+                  flush=True)
+    return tuning_log
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--laws", nargs="+", default=list(LAWS), choices=list(LAWS))
@@ -289,43 +330,7 @@ def main(argv=None) -> int:
     parser.add_argument("--tracking-only", action="store_true",
                         help="leave the step specification out of the objective")
     args = parser.parse_args(argv)
-    step_bounds = {} if args.tracking_only else dict(
-        step_overshoot_bound_pct=STEP_OVERSHOOT_BOUND_PCT,
-        step_settling_bound_s=STEP_SETTLING_BOUND_S)
-
-    tuning_log = {}
-    if not args.no_tune:
-        reference = published_complex(TUNE_DURATION)
-        stages = tuple(load_stage(s) for s in TUNING_STAGES)
-        step_stages = tuple(load_stage(s) for s in STEP_STAGES)
-        for rate in args.rates:
-            space = spaces(rate)
-            for law in args.laws:
-                start = time.perf_counter()
-                result = tune(functools.partial(factory, law), space[law], stages, reference,
-                              period=1.0 / rate, budget=args.budget, seed=args.seed,
-                              initial=initial(law, rate), x0=X0, v0=V0, t_start=T_START,
-                              model=MODEL, corner_bound_pct=CORNER_BOUND_PCT,
-                              step_stages=step_stages, step_um=STEP_UM,
-                              step_duration=STEP_DURATION, workers=args.workers,
-                              **step_bounds)
-                seconds = time.perf_counter() - start
-                unstable = sum(e.value >= UNSTABLE_COST for e in result.evaluations)
-                first = result.evaluations[0].value
-                write_preset(preset_path(args.config_dir, law, rate), law, rate, result,
-                             seconds=seconds, step_spec=not args.tracking_only)
-                tuning_log[f"{law}@{rate:g}"] = {
-                    "objective_pct": result.value, "hand_design_pct": first,
-                    "best_index": result.best_index, "unstable_candidates": unstable,
-                    "gains": result.best, "seconds": seconds}
-                def shown(value):
-                    return f"{value:.4f}" + (" (unstable)" if value >= UNSTABLE_COST else " %")
-
-                print(f"tuned {law} at {rate:g} Hz: objective {shown(result.value)} "
-                      f"(hand design {shown(first)}), best at evaluation {result.best_index} "
-                      f"of {result.budget}, {unstable} unstable candidates, {seconds:.0f} s; "
-                      f"gains {json.dumps({k: float(f'{v:.4g}') for k, v in result.best.items()})}",
-                      flush=True)
+    tuning_log = {} if args.no_tune else tune_all(args)
 
     presets = {(law, rate): read_preset(preset_path(args.config_dir, law, rate), law, rate)
                for rate in args.rates for law in args.laws}

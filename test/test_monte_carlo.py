@@ -32,10 +32,8 @@ def presets(tmp_path, monkeypatch):
     """The law presets as they are now, so a preset retuned meanwhile cannot change
     one run of a comparison and not the other."""
     config = tmp_path / "config"
-    for name in ("baselines", "robust"):
-        if (ROOT / "config" / name).is_dir():
-            shutil.copytree(ROOT / "config" / name, config / name)
-    monkeypatch.setattr(tool, "_search_dirs", lambda: [config])
+    shutil.copytree(ROOT / "config" / "controller", config / "controller")
+    monkeypatch.setenv("PEA_STAGE_CONFIG_PATH", str(config))  # first in the search
     return config
 
 
