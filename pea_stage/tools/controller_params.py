@@ -32,7 +32,6 @@ RATES_HZ = LAW_RATES_HZ
 # baselines were tuned against and the robust law was designed for
 DRIVE = {"u_min": -4.0, "u_max": 20.0, "slew_rate": 10_000.0}
 SOURCE_CONFIG = Path(__file__).resolve().parents[2] / "config"
-file_name = law_file_name
 
 
 def tuning_name(law: str, rate_hz: float) -> str:
@@ -77,7 +76,7 @@ def write_law_file(directory: Path, law: str, rate_hz: float, gains: dict, *,
     """Write ``<law>_<rate>.yaml`` (the params file, gains rounded to 6 digits) and its
     tuning record ``tuning`` (``note``: the record's header comment) in ``directory``."""
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / file_name(law, rate_hz)
+    path = directory / law_file_name(law, rate_hz)
     record = tuning_name(law, rate_hz)
     rounded = {k: float(f"{v:.6g}") if isinstance(v, float) else v for k, v in gains.items()}
     source = f"tuned by scripts/tune_baselines.py (the record: {record}, beside this file)"
@@ -98,7 +97,7 @@ def problems(directory: Path) -> list[str]:
     out = []
     for law in LAWS:
         for rate in RATES_HZ:
-            path = directory / file_name(law, rate)
+            path = directory / law_file_name(law, rate)
             try:
                 read_law_gains(path, law, rate)
                 check_all("controller", node_parameters(path, "controller"))

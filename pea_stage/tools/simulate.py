@@ -60,9 +60,8 @@ from ..core.reference import published_complex
 from ..core.tuning import step_case, tracking_case
 from ..core.laws import POSITION_ONLY_LAWS, build_law
 from ..params import check_all, defaults
-from ..presets import _search_dirs, node_parameters
+from ..presets import find_law_file, node_parameters
 from ..stages import StageError, load_stage
-from .controller_params import SOURCE_CONFIG, file_name
 from ..core.reference import PUBLISHED_STEPS_UM
 from ..presets import PresetError, preset_gains
 from ..progress import Progress
@@ -247,13 +246,7 @@ def controller_params_path(law: str, rate_hz: float) -> Path:
     if rate_hz not in (10_000.0, 1_000.0):
         raise PresetError(f"no committed params file for {law} at {rate_hz:g} Hz (there are "
                           "10000 and 1000 Hz): give --params FILE")
-    name = file_name(law, rate_hz)
-    dirs = [SOURCE_CONFIG, *_search_dirs()]
-    for directory in dirs:
-        if (directory / "controller" / name).is_file():
-            return directory / "controller" / name
-    raise PresetError(f"controller params file {name} not found in "
-                      + ", ".join(str(d / "controller") for d in dirs))
+    return find_law_file(law, rate_hz)
 
 
 def law_config(law: str, rate_hz: float, params: Path | None) -> dict:
