@@ -335,7 +335,7 @@ def _named(table: tuple[ParamSpec, ...], keep) -> tuple[ParamSpec, ...]:
 
 
 _EXPERIMENT_PREFIXES = ("step.", "step_series.", "complex.", "sine.", "triangle.")
-_LIVE_LAW_PREFIXES = ("robust.", "pid_ff.", "irc_pi.", "sign_smc.")
+_LIVE_LAW_PREFIXES = tuple(f"{prefix}." for prefix in LAW_PREFIXES.values())
 # The in-process fast loop (nodes/stage.py): the controller's position-only laws and
 # limits, the trajectory's experiments and the plant's initial state, declared there
 # once and taken here by name; only the gains change live (at a sample boundary).

@@ -23,6 +23,7 @@ import yaml
 
 from .core.errors import ParameterError
 from .core.gains import NtsmcGains
+from .core.laws import LAWS, POSITION_ONLY_LAWS
 
 
 class PresetError(ValueError):
@@ -30,9 +31,9 @@ class PresetError(ValueError):
 
 
 CONFIG_PATH_ENV = "PEA_STAGE_CONFIG_PATH"
-LAW_PREFIXES = {"robust_ntsmc": "robust", "pid_ff": "pid_ff", "irc_pi": "irc_pi",
-                "sign_smc": "sign_smc"}
-"""The laws with a params file per rate, and the prefix of their gains' parameters."""
+LAW_PREFIXES = {name: LAWS[name].prefix.rstrip(".") for name in POSITION_ONLY_LAWS}
+"""The laws with a params file per rate (the position-only laws of the registry,
+pea_stage.core.laws), and the prefix of their gains' parameters."""
 LAW_RATES_HZ = (10_000.0, 1_000.0)
 
 

@@ -117,18 +117,14 @@ def backend_options(c: dict) -> dict:
 
 
 def safety_config(c: dict) -> SafetyConfig:
-    """The safety layer's configuration from the node's parameters."""
-    return SafetyConfig(
-        period=1.0 / c["rate_hz"], u_min=c["u_min"], u_max=c["u_max"],
-        safe_voltage=c["safe_voltage"], slew_rate=c["safety.slew_rate"],
-        watchdog_periods=c["safety.watchdog_periods"],
-        position_min=c["safety.position_min_um"], position_max=c["safety.position_max_um"],
-        max_speed=c["safety.max_speed_um_s"] or None,
-        jump_tolerance=c["safety.jump_tolerance_um"],
-        measurement_timeout_periods=(c["safety.measurement_timeout_periods"]
-                                     if c["timing"] == "realtime" else 0),
-        stuck_periods=c["safety.stuck_periods"], resume_periods=c["safety.resume_periods"],
-        auto_resume=c["safety.auto_resume"])
+    """The safety layer's configuration from the node's parameters (``safety.*``: the
+    parameter fields of SafetyConfig)."""
+    options = {key: c[f"safety.{name}"] for key, name in parameter_fields(SafetyConfig).items()}
+    options["max_speed"] = options["max_speed"] or None  # 0: no check
+    if c["timing"] != "realtime":
+        options["measurement_timeout_periods"] = 0
+    return SafetyConfig(period=1.0 / c["rate_hz"], u_min=c["u_min"], u_max=c["u_max"],
+                        safe_voltage=c["safe_voltage"], **options)
 
 
 class PlantNode(Node):
