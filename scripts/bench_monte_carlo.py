@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Wall time of ``benchmark --monte-carlo N`` on 2 local processes and on a 2-worker
+"""Wall time of ``benchmark monte-carlo N`` on 2 local processes and on a 2-worker
 Dask LocalCluster, and whether both give the same results.
 
     python scripts/bench_monte_carlo.py [--plants 200] [--stage realistic] [--seed 1]
         [--chunk 25] [--complex-duration S] [--out-dir runs/monte_carlo]
 
-Runs ``benchmark --monte-carlo N --stage S --workers 2`` into OUT/local, then starts
+Runs ``benchmark monte-carlo N --stage S --workers 2`` into OUT/local, then starts
 ``distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1)`` (its
 start-up is timed apart) and runs the same with ``--dask <its address>`` into OUT/dask;
 prints both wall times (as the command measured them: from the first chunk submitted
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
         from distributed import LocalCluster
     except ImportError:
         p.error("needs distributed: expected it importable, found it missing")
-    common = ["--monte-carlo", str(args.plants), "--stage", args.stage, "--seed", str(args.seed),
+    common = ["monte-carlo", str(args.plants), "--stage", args.stage, "--seed", str(args.seed),
               "--force"]
     if args.chunk:
         common += ["--chunk", str(args.chunk)]

@@ -65,3 +65,4 @@ def test_write_law_file_round_trips_and_refuses_an_unknown_gain(tmp_path):
     with pytest.raises(ParameterError, match="pid_ff.kq"):
         render_parameters("pid_ff", 1000.0, {"kq": 1.0}, source="-", use="-", written_by="-")
     assert parameters("irc_pi", 10_000.0, {"ki": 3})["irc_pi.ki"] == 3.0
+    assert parameters("irc_pi", 1000.0)["irc_pi.ki"] == law_gains("irc_pi", 1000.0)[0]["ki"]

@@ -23,8 +23,8 @@ from pathlib import Path
 import yaml
 
 from ..params import check_all
-from ..presets import (LAW_PREFIXES, LAW_RATES_HZ, PresetError, law_file_name, node_parameters,
-                       read_law_gains)
+from ..presets import (LAW_PREFIXES, LAW_RATES_HZ, PresetError, law_file_name, law_gains,
+                       node_parameters, read_law_gains)
 
 LAWS = tuple(LAW_PREFIXES)  # the laws with a params file per rate (config/controller)
 RATES_HZ = LAW_RATES_HZ
@@ -39,9 +39,11 @@ def tuning_name(law: str, rate_hz: float) -> str:
     return law_file_name(law, rate_hz).replace(".yaml", ".tuning.yaml")
 
 
-def parameters(law: str, rate_hz: float, gains: dict) -> dict:
-    """The controller's parameters for ``law`` at ``rate_hz`` with ``gains``, checked
-    against the parameter table (flat names)."""
+def parameters(law: str, rate_hz: float, gains: dict | None = None) -> dict:
+    """The controller's parameters for ``law`` at ``rate_hz`` with ``gains`` (default: the
+    gains of its params file), checked against the parameter table (flat names)."""
+    if gains is None:
+        gains, _ = law_gains(law, rate_hz)
     flat = {"law": law, "rate_hz": float(rate_hz), **DRIVE,
             **{f"{LAW_PREFIXES[law]}.{name}": value for name, value in gains.items()}}
     return check_all("controller", flat)
