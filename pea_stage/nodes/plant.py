@@ -55,7 +55,10 @@ from std_srvs.srv import Trigger
 from ..backends import registry
 from ..backends.base import SimulatedBackend, TrueStateBackend
 from ..backends.errors import BackendError
+from ..backends.field_options import parameter_fields
 from ..backends.loop import HardwareLoop, LoopConfig
+from ..backends.nidaqmx_options import DaqOptions
+from ..backends.pi_gcs_options import PiGcsOptions
 from ..backends.safety_config import SafetyConfig, State, effective_limits
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
@@ -70,13 +73,6 @@ WALL = Clock(clock_type=ClockType.STEADY_TIME)
 CLOSE_RAMP_MAX_S = 1.5  # on exit: the longest ramp to the safe voltage before deactivate()
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
-PI_GCS_KEYS = ("host", "port", "serial_port", "baudrate", "axis", "channel", "sensor_query",
-               "timeout_s", "connect_timeout_s", "reconnect_tries", "reconnect_backoff_s",
-               "reconnect_backoff_max_s", "stall_timeout_s", "stall_reads", "max_rate_hz",
-               "error_check_periods")
-NIDAQMX_KEYS = ("ao_channel", "ai_channel", "ao_range_v", "ai_range_v", "ai_terminal",
-                "amplifier_gain", "piezo_limits_v", "sensor_um_per_v", "sensor_offset_um",
-                "sensor_output_v", "timeout_s", "ao_clock_source")
 OWNERSHIP = "ownership: "  # the start of the e-stop reason while two publishers command
 # what main() found and did about DDS discovery before rclpy.init (None: not run by main)
 _discovery: discovery.Decision | None = None
@@ -104,32 +100,28 @@ def backend_options(c: dict) -> dict:
                     x0=c["initial_position_um"], v0=c["initial_velocity_um_s"],
                     safe_voltage=c["safe_voltage"], start_time=c["clock_start"])
     if name == "pi_gcs":
-        options = {key: c[f"pi_gcs.{key}"] for key in PI_GCS_KEYS}
+        options = {key: c[f"pi_gcs.{key}"] for key in parameter_fields(PiGcsOptions)}
         options["serial_port"] = options["serial_port"] or None
         options["stall_timeout_s"] = options["stall_timeout_s"] or None
         options["safe_voltage_v"] = c["safe_voltage"]
         options["recovery_voltage"] = "hold"  # the loop ramps from VOL? after a fault
         return options
     if name == "nidaqmx":
-        options = {key: c[f"nidaqmx.{key}"] for key in NIDAQMX_KEYS}
+        options = {key: c[f"nidaqmx.{key}"] for key in parameter_fields(DaqOptions)}
         return {**options, "rate_hz": c["rate_hz"], "safe_voltage": c["safe_voltage"]}
     # a plugin: the loop rate and the safe voltage (its own settings are its business)
     return {"rate_hz": c["rate_hz"], "safe_voltage": c["safe_voltage"]}
 
 
 def safety_config(c: dict) -> SafetyConfig:
-    """The safety layer's configuration from the node's parameters."""
-    return SafetyConfig(
-        period=1.0 / c["rate_hz"], u_min=c["u_min"], u_max=c["u_max"],
-        safe_voltage=c["safe_voltage"], slew_rate=c["safety.slew_rate"],
-        watchdog_periods=c["safety.watchdog_periods"],
-        position_min=c["safety.position_min_um"], position_max=c["safety.position_max_um"],
-        max_speed=c["safety.max_speed_um_s"] or None,
-        jump_tolerance=c["safety.jump_tolerance_um"],
-        measurement_timeout_periods=(c["safety.measurement_timeout_periods"]
-                                     if c["timing"] == "realtime" else 0),
-        stuck_periods=c["safety.stuck_periods"], resume_periods=c["safety.resume_periods"],
-        auto_resume=c["safety.auto_resume"])
+    """The safety layer's configuration from the node's parameters (``safety.*``: the
+    parameter fields of SafetyConfig)."""
+    options = {key: c[f"safety.{name}"] for key, name in parameter_fields(SafetyConfig).items()}
+    options["max_speed"] = options["max_speed"] or None  # 0: no check
+    if c["timing"] != "realtime":
+        options["measurement_timeout_periods"] = 0
+    return SafetyConfig(period=1.0 / c["rate_hz"], u_min=c["u_min"], u_max=c["u_max"],
+                        safe_voltage=c["safe_voltage"], **options)
 
 
 class PlantNode(Node):
