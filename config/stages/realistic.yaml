@@ -1,5 +1,5 @@
 # Stage preset "realistic": the published model (SPEC section 1) with the behaviour of
-# a real piezo stage (SPEC section 5, issue 7): hysteresis, creep, sensor noise,
+# a real piezo stage (SPEC section 5): hysteresis, creep, sensor noise,
 # 16-bit ADC and DAC, amplifier limits and slew. `characterize --stage realistic`
 # measures the figures quoted below.
 description: hysteresis, creep, 1 nm RMS noise, 16-bit ADC/DAC, amplifier limits and slew
@@ -24,7 +24,7 @@ creep:                  # sum of first-order modes on the hysteretic drive (a li
 second_mode: off        # see realistic_mode2
 
 sensor:                 # capacitive position sensor and its ADC
-  noise_rms_nm: 1.0     # issue 7: 1 nm RMS (capacitive sensors: 0.3-2.4 nm RMS on 100 um)
+  noise_rms_nm: 1.0     # 1 nm RMS (capacitive sensors: 0.3-2.4 nm RMS on 100 um)
   adc_bits: 16          # SPEC 5: 16-bit ADC
   range_um: [-25.0, 125.0]  # the 100 um stroke with margin: the published complex signal
                         #   swings +-19 um about 0 and steps overshoot; LSB 2.29 nm

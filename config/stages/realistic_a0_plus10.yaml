@@ -1,6 +1,6 @@
-# Uncertainty corner of issue 7: the realistic stage with the plant's a0 + 10 %.
+# Uncertainty corner: the realistic stage with the plant's a0 + 10 %.
 # The controller keeps the nominal model; only the plant changes.
 description: realistic, plant a0 x 1.10 (the controller does not know)
 base: realistic
 model_error:
-  a0: 1.10   # issue 7: a0 + 10 %
+  a0: 1.10   # a0 + 10 %
