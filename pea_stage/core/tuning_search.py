@@ -17,14 +17,21 @@ import math
 import multiprocessing
 import traceback
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Mapping, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
 from .errors import ParameterError
 
-if TYPE_CHECKING:  # the objective's result type; tuning imports this module
-    from .tuning import Evaluation
+
+
+class Evaluation(Protocol):
+    """What the search needs of an objective's result (e.g.
+    :class:`pea_stage.core.tuning.Evaluation`): the candidate and its value."""
+
+    params: dict
+    value: float
+
 
 LOCAL_SCALE = 0.15  # the local phase's first step, as a fraction of each range
 LOCAL_SCALE_MIN = 0.01
