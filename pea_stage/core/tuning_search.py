@@ -24,7 +24,6 @@ import numpy as np
 from .errors import ParameterError
 
 
-
 class Evaluation(Protocol):
     """What the search needs of an objective's result (e.g.
     :class:`pea_stage.core.tuning.Evaluation`): the candidate and its value."""
