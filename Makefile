@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test reproduce bench bench-ros bench-recording bench-suite bench-fastloop venv clean
+.PHONY: run test reproduce bench bench-ros bench-recording bench-suite bench-fastloop venv clean browser
 
 DEPS    := $(VENV)/.deps-installed
 SOURCES := $(shell find pea_stage -name '*.py' -o -name '*.csv' -o -name '*.json') $(wildcard config/*.yaml) $(wildcard config/stages/*.yaml) $(wildcard config/controller/*.yaml)
@@ -47,8 +47,14 @@ bench-fastloop: $(STAMP)
 reproduce: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh --full -o runs/reproduce_full
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -q test
+
+# Headless Chromium and its driver for test/test_html_report.py (Debian packages;
+# installed only when missing, so a machine that has them never calls apt-get).
+browser:
+	@test -x /usr/bin/chromium -a -x /usr/bin/chromedriver || { \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; }
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_core.py

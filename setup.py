@@ -51,6 +51,7 @@ setup(
             "benchmark = pea_stage.tools.benchmark:main",
             "tune = pea_stage.tools.tune:main",
             "identify = pea_stage.tools.identify:main",
+            "live = pea_stage.nodes.live:main",
         ],
         # stage backends of the plant, by name; a lab adds its own in its package
         "pea_stage.backends": [
@@ -60,5 +61,5 @@ setup(
         ],
     },
     extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"], "batch": ["numba"], "tune": ["optuna"],
-                    "dask": ["dask[distributed]", "distributed"]},
+                    "dask": ["dask[distributed]", "distributed"], "live": ["foxglove-sdk"]},
 )

@@ -1,6 +1,7 @@
 """Metrics of recorded runs, computed from the bag alone (no ROS graph).
 
-    metrics BAG [BAG2] [--format text|markdown|csv|json] [--plots DIR] [--namespace NS]
+    metrics BAG [BAG2] [--format text|markdown|csv|json] [--plots DIR] [--html OUT.html]
+            [--namespace NS]
 
 Recognises the experiment from the recorded reference: a step experiment gets the
 published step table (rise 10–90 %, settling ±2 %, overshoot), a tracking run max
@@ -84,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="one bag, or two to compare")
     parser.add_argument("--format", choices=("text", "markdown", "csv", "json"), default="text")
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures here")
+    parser.add_argument("--html", type=Path, metavar="OUT.html",
+                        help="write the first bag's one-page HTML report here")
     parser.add_argument("--namespace", help="the stage's namespace when a bag holds several")
     parser.add_argument("--output", type=Path, help="write the table here instead of stdout")
     add_strict(parser)
@@ -110,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
         paths = write_plots(runs, args.plots)
         print(f"plots: {', '.join(str(p) for p in paths)}",
               file=sys.stderr if args.format in ("csv", "json") and not args.output else sys.stdout)
+    if args.html:
+        from .html_report import write_html_report
+
+        print(f"html: {write_html_report(args.html, runs[0], reports[0])}", file=sys.stderr)
     return 0
 
 

@@ -1,0 +1,206 @@
+"""The live view: the `live` node's Foxglove WebSocket server beside a running fast loop.
+
+A WebSocket client speaking Foxglove's protocol (foxglove-sdk 0.30 names it
+``foxglove.sdk.v1``, the successor of ``foxglove.websocket.v1``; the client offers
+both) lists the channels, subscribes, and the position and error it receives equal
+the samples the recorder took into the bag from the same run, sample for sample (k).
+The parameters are served read-only. Without foxglove-sdk, `live` exits 2 naming
+the extra to install.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from nodes_support import ROOT, node_env, script_module, start_node, stop, wait_for_line
+from pea_stage.params import defaults
+from pea_stage.recording.reader import open_bag
+from pea_stage.recording.samples import fast_samples
+
+pytest.importorskip("foxglove")
+websockets_client = pytest.importorskip("websockets.sync.client")
+
+DURATION = 2.0
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+WANTED = ("/measured_state", "/controller_state", "/live/error", "/live/timing",
+          "/live/safety", "/diagnostics")
+
+
+class FoxgloveClient:
+    """A minimal client of the Foxglove WebSocket protocol: text ops (JSON) and binary
+    message data (opcode 1, subscription id u32, log time u64, payload)."""
+
+    def __init__(self, url: str) -> None:
+        self.ws = websockets_client.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=20,
+                                             legacy=True)
+        self.channels: dict[str, dict] = {}
+        self.ops: list[dict] = []
+        self.messages: dict[str, list[tuple[int, dict]]] = {}
+        self._topic_of: dict[int, str] = {}
+        self._lock = threading.RLock()
+        self._running = True
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while self._running:
+            try:
+                frame = self.ws.recv(timeout=0.2)
+            except TimeoutError:
+                continue
+            except Exception:  # noqa: BLE001 - the connection closed
+                return
+            with self._lock:
+                if isinstance(frame, str):
+                    op = json.loads(frame)
+                    self.ops.append(op)
+                    if op["op"] == "advertise":
+                        self.channels.update({c["topic"]: c for c in op["channels"]})
+                elif frame[0] == 1:
+                    _, sub, log_time = struct.unpack_from("<BIQ", frame)
+                    self.messages.setdefault(self._topic_of[sub], []).append(
+                        (log_time, json.loads(frame[13:])))
+
+    def wait(self, predicate, timeout: float = 30.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                if predicate():
+                    return True
+            time.sleep(0.05)
+        return False
+
+    def subscribe(self, topics) -> None:
+        with self._lock:
+            subscriptions = []
+            for i, topic in enumerate(topics, start=1):
+                self._topic_of[i] = topic
+                subscriptions.append({"id": i, "channelId": self.channels[topic]["id"]})
+        self.send({"op": "subscribe", "subscriptions": subscriptions})
+
+    def send(self, op: dict) -> None:
+        self.ws.send(json.dumps(op))
+
+    def replies(self, name: str) -> list[dict]:
+        with self._lock:
+            return [op for op in self.ops if op["op"] == name]
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(5)
+        self.ws.close()
+
+
+def start_live(log, *options):
+    return subprocess.Popen([sys.executable, "-m", "pea_stage.nodes.live", *options],
+                            cwd=ROOT, env=node_env(), stdout=open(log, "w"),  # noqa: SIM115
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def test_the_live_view_serves_the_samples_the_recorder_took(tmp_path):
+    params = script_module("bench_fastloop").stage_parameters(DURATION, 10_000.0, 0)
+    params["start_subscribers"] = 2  # the recorder and the live node
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"stage": {"ros__parameters": params}}))
+    recorder = start_node("recorder", "-p", f"output:={tmp_path / 'bag'}", "-p",
+                          "topics:=[samples,/diagnostics,experiment_done]",
+                          log=tmp_path / "recorder.log")
+    live = start_live(tmp_path / "live.log", "--port", "0")
+    node = client = None
+    try:
+        assert wait_for_line(tmp_path / "live.log", "serving on ws://127.0.0.1:", 60), \
+            (tmp_path / "live.log").read_text()
+        port = re.search(r"serving on ws://127\.0\.0\.1:(\d+)",
+                         (tmp_path / "live.log").read_text()).group(1)
+        client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+        assert client.wait(lambda: set(WANTED) <= set(client.channels)), client.channels
+        assert client.ws.subprotocol in SUBPROTOCOLS
+        client.subscribe(WANTED)
+        assert wait_for_line(tmp_path / "recorder.log", "recording to", 60)
+        node = start_node("stage", "--params-file", str(tmp_path / "params.yaml"),
+                          log=tmp_path / "stage.log")
+        assert node.wait(180) == 0, (tmp_path / "stage.log").read_text()
+        assert recorder.wait(60) == 0, (tmp_path / "recorder.log").read_text()
+        last = int(round(DURATION * 1e4))
+        assert client.wait(lambda: any(m["k"] == last for _, m in
+                                       client.messages.get("/live/error", [])), 30)
+        # the parameters, read-only: a set request is answered with the value unchanged
+        client.send({"op": "getParameters", "parameterNames": ["rate_hz", "u_max"], "id": "g"})
+        client.send({"op": "setParameters", "id": "s",
+                     "parameters": [{"name": "u_max", "value": 1.0}]})
+        assert client.wait(lambda: len(client.replies("parameterValues")) >= 2)
+    finally:
+        if client is not None:
+            client.close()
+        for process in (node, recorder, live):
+            if process is not None:
+                stop(process)
+    check_against_the_bag(client.messages, open_bag(tmp_path / "bag"))
+    values = {r["id"]: {p["name"]: p["value"] for p in r["parameters"]}
+              for r in client.replies("parameterValues") if r.get("id")}
+    u_max = (defaults("stage") | params)["u_max"]
+    assert values["g"] == {"rate_hz": 10_000.0, "u_max": u_max}
+    assert values["s"] == {"u_max": u_max}  # unchanged
+
+
+def check_against_the_bag(messages: dict, bag) -> None:
+    records = fast_samples(bag)
+    k = records["k"].astype(int)
+    errors = messages["/live/error"]
+    got_k = np.array([m["k"] for _, m in errors])
+    # ≈ 1 kHz: every 10th sample of the 10 kHz loop, each once, in order, none lost
+    assert np.all(got_k % 10 == 0) and np.all(np.diff(got_k) == 10), got_k[:20]
+    assert got_k[0] == 0 and got_k[-1] == k[-1]
+    index = np.searchsorted(k, got_k)
+    np.testing.assert_array_equal(k[index], got_k)
+    y, xd = records["y_m"][index], records["xd_m"][index]
+    np.testing.assert_array_equal([m["position_m"] for _, m in errors], y)
+    np.testing.assert_array_equal([m["error_m"] for _, m in errors], y - xd)
+    np.testing.assert_array_equal([m["voltage_v"] for _, m in errors], records["u_v"][index])
+    assert np.ptp(y) > 1e-6  # the stage moved: the equalities compare real data
+    # the JointState mirror: the same position, stamped like the error message
+    states = messages["/measured_state"]
+    assert len(states) == len(errors)
+    np.testing.assert_array_equal([m["position"][0] for _, m in states], y)
+    stamps = [(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for _, m in errors]
+    assert stamps == [(m["header"]["stamp"]["sec"], m["header"]["stamp"]["nsec"])
+                      for _, m in states]
+    ns = np.array([s * 1_000_000_000 + n for s, n in stamps])
+    assert np.all(np.abs(np.diff(ns) - 1_000_000) <= 2)  # 1 kHz, on the samples' clock
+    references = [m["position"][0] for _, m in messages["/controller_state"]]
+    np.testing.assert_array_equal(references, xd)
+    # the loop's timing and safety state, from /diagnostics
+    timing = messages["/live/timing"]
+    assert timing and all(m["target_rate_hz"] == 10_000.0 for _, m in timing)
+    assert any("lateness_us_p99" in m for _, m in timing)
+    safety = messages["/live/safety"]
+    assert safety and all(m["level"] == 0 and m["state"] == "ok" for _, m in safety)
+    assert any(m.get("u_max_v") is not None for _, m in safety)
+    assert messages["/diagnostics"][0][1]["status"][0]["name"].endswith("fast loop")
+
+
+def test_live_without_foxglove_says_how_to_install_it_and_exits_2():
+    code = ("import sys; sys.modules['foxglove'] = None\n"
+            "from pea_stage.nodes.live import main\nmain(['live'])")
+    result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=node_env(),
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert "pip install .[live]" in result.stderr and "foxglove-sdk" in result.stderr
+
+
+def test_live_binds_to_this_machine_unless_told(monkeypatch):
+    from pea_stage.nodes.live import parse_options
+
+    assert parse_options([]).host == "127.0.0.1" and parse_options([]).port == 8765
+    assert parse_options(["--host", "0.0.0.0"]).host == "0.0.0.0"
+    with pytest.raises(SystemExit):
+        parse_options(["--port", "70000"])
