@@ -19,9 +19,11 @@ is the wake-up after each deadline; latency is measurement → write inside the 
 RMSE is the true position's error over t ≥ 0.5 s in % of the 38 µm p-p.
 
     .venv/bin/python scripts/bench_fastloop.py [--duration S] [--out F.json]
-        [--rate HZ] [--hog] [--keep DIR] [--priority P]
+        [--rate HZ] [--hog] [--keep DIR] [--priority P] [--live]
 
---hog runs a busy Python loop beside it (`python3 -c 'while True: pass'`).
+--hog runs a busy Python loop beside it (`python3 -c 'while True: pass'`). --live
+runs the fast loop once more with the `live` node (Foxglove server) and a client
+subscribed to all its channels, and prints the lateness p99 both ways.
 Figures depend on the machine and its load: compare the runs of one invocation.
 """
 
@@ -107,12 +109,42 @@ def bare_p99_us(rate_hz: float, duration: float, priority: int) -> tuple[float, 
     return float(np.percentile(lateness, 99)), outcomes
 
 
-def _node(name: str, *ros_args: str, log: Path) -> subprocess.Popen:
+def _node(name: str, *ros_args: str, log: Path, options=()) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0",
                RCUTILS_COLORIZED_OUTPUT="0")
-    return subprocess.Popen([sys.executable, "-m", f"pea_stage.nodes.{name}", "--ros-args",
-                             *ros_args], cwd=ROOT, env=env, stdout=log.open("w"),
+    return subprocess.Popen([sys.executable, "-m", f"pea_stage.nodes.{name}", *options,
+                             "--ros-args", *ros_args], cwd=ROOT, env=env, stdout=log.open("w"),
                             stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _started(process: subprocess.Popen, log: Path, line: str, what: str) -> None:
+    """Wait (60 s at most) for the node to log ``line``."""
+    deadline = time.monotonic() + 60
+    while line not in log.read_text():
+        if process.poll() is not None or time.monotonic() > deadline:
+            raise RuntimeError(f"{what} did not start: {log}")
+        time.sleep(0.05)
+
+
+def with_live_client(out: Path, params: dict, timeout: float) -> dict:
+    """:func:`recorded_run` beside the live node, a Foxglove client subscribed to all."""
+    from pea_stage.live.client import FoxgloveClient
+
+    out.mkdir(parents=True, exist_ok=True)
+    live = _node("live", log=out / "live.log", options=("--port", "0"))
+    try:
+        _started(live, out / "live.log", "serving on ws://", "the live node")
+        url = (out / "live.log").read_text().split("serving on ", 1)[1].split()[0]
+        client = FoxgloveClient(url)
+        client.wait(lambda: len(client.channels) >= 7)
+        client.subscribe(sorted(client.channels))
+        try:
+            return recorded_run(out, params | {"start_subscribers": 2}, timeout)
+        finally:
+            client.close()
+    finally:
+        os.killpg(live.pid, signal.SIGTERM)
+        live.wait(10)
 
 
 def recorded_run(out: Path, params: dict, timeout: float) -> dict:
@@ -123,11 +155,7 @@ def recorded_run(out: Path, params: dict, timeout: float) -> dict:
                      "-p", "topics:=[samples,measured_state,/diagnostics,experiment_done]",
                      log=out / "recorder.log")
     try:
-        deadline = time.monotonic() + 60
-        while "recording to" not in (out / "recorder.log").read_text():
-            if recorder.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the recorder did not start: {out / 'recorder.log'}")
-            time.sleep(0.05)
+        _started(recorder, out / "recorder.log", "recording to", "the recorder")
         stage = _node("stage", "--params-file", str(params_file), log=out / "stage.log")
         try:
             code = stage.wait(timeout)
@@ -184,6 +212,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the figures here (JSON)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the run (bag, logs) here")
     parser.add_argument("--hog", action="store_true", help="a busy Python loop beside the run")
+    parser.add_argument("--live", action="store_true",
+                        help="once more with the live node and a subscribed client")
     args = parser.parse_args(argv)
     params = stage_parameters(args.duration, args.rate, args.priority)
     threshold = defaults("stage")["late_threshold_us"]
@@ -195,6 +225,9 @@ def main(argv=None) -> int:
     try:
         bare, outcomes = bare_p99_us(args.rate, args.duration, args.priority)
         records = recorded_run(work, params, timeout=120.0 + 5.0 * args.duration)
+        if args.live:
+            live = figures(with_live_client(work / "live", params, 120.0 + 5.0 * args.duration),
+                           args.rate, threshold)
     finally:
         if hog is not None:
             hog.kill()
@@ -204,6 +237,13 @@ def main(argv=None) -> int:
               "offline_rmse_pct": offline_rmse_pct(params), "duration_s": args.duration,
               "late_threshold_us": threshold, "hog": args.hog,
               "sched_fifo_priority": args.priority, "rt_outcomes": outcomes}
+    if args.live:
+        result["live"] = live
+        print(f"lateness p99 / max without a live client {result['lateness_p99_us']:.1f} / "
+              f"{result['lateness_max_us']:.1f} µs, with the live node and a subscribed client "
+              f"{live['lateness_p99_us']:.1f} / {live['lateness_max_us']:.1f} µs (late samples "
+              f"{result['late_samples']} / {live['late_samples']}; {live['recorded_samples']} "
+              "samples in its bag)")
     verdicts = checks(result)
     result["checks"] = {name: ok for name, ok in verdicts}
     print(f"fast loop at {args.rate:g} Hz for {args.duration:g} s"

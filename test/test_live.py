@@ -12,93 +12,25 @@ from __future__ import annotations
 
 import json
 import re
-import struct
 import subprocess
 import sys
-import threading
-import time
 
 import numpy as np
 import pytest
 import yaml
 
 from nodes_support import ROOT, node_env, script_module, start_node, stop, wait_for_line
+from pea_stage.live.client import SUBPROTOCOLS, FoxgloveClient
 from pea_stage.params import defaults
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.samples import fast_samples
 
 pytest.importorskip("foxglove")
-websockets_client = pytest.importorskip("websockets.sync.client")
+pytest.importorskip("websockets")
 
 DURATION = 2.0
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 WANTED = ("/measured_state", "/controller_state", "/live/error", "/live/timing",
           "/live/safety", "/diagnostics")
-
-
-class FoxgloveClient:
-    """A minimal client of the Foxglove WebSocket protocol: text ops (JSON) and binary
-    message data (opcode 1, subscription id u32, log time u64, payload)."""
-
-    def __init__(self, url: str) -> None:
-        self.ws = websockets_client.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=20,
-                                             legacy=True)
-        self.channels: dict[str, dict] = {}
-        self.ops: list[dict] = []
-        self.messages: dict[str, list[tuple[int, dict]]] = {}
-        self._topic_of: dict[int, str] = {}
-        self._lock = threading.RLock()
-        self._running = True
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
-
-    def _read(self) -> None:
-        while self._running:
-            try:
-                frame = self.ws.recv(timeout=0.2)
-            except TimeoutError:
-                continue
-            except Exception:  # noqa: BLE001 - the connection closed
-                return
-            with self._lock:
-                if isinstance(frame, str):
-                    op = json.loads(frame)
-                    self.ops.append(op)
-                    if op["op"] == "advertise":
-                        self.channels.update({c["topic"]: c for c in op["channels"]})
-                elif frame[0] == 1:
-                    _, sub, log_time = struct.unpack_from("<BIQ", frame)
-                    self.messages.setdefault(self._topic_of[sub], []).append(
-                        (log_time, json.loads(frame[13:])))
-
-    def wait(self, predicate, timeout: float = 30.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self._lock:
-                if predicate():
-                    return True
-            time.sleep(0.05)
-        return False
-
-    def subscribe(self, topics) -> None:
-        with self._lock:
-            subscriptions = []
-            for i, topic in enumerate(topics, start=1):
-                self._topic_of[i] = topic
-                subscriptions.append({"id": i, "channelId": self.channels[topic]["id"]})
-        self.send({"op": "subscribe", "subscriptions": subscriptions})
-
-    def send(self, op: dict) -> None:
-        self.ws.send(json.dumps(op))
-
-    def replies(self, name: str) -> list[dict]:
-        with self._lock:
-            return [op for op in self.ops if op["op"] == name]
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(5)
-        self.ws.close()
 
 
 def start_live(log, *options):
@@ -204,3 +136,23 @@ def test_live_binds_to_this_machine_unless_told(monkeypatch):
     assert parse_options(["--host", "0.0.0.0"]).host == "0.0.0.0"
     with pytest.raises(SystemExit):
         parse_options(["--port", "70000"])
+
+
+def test_the_layout_reads_topics_the_live_server_and_a_bag_both_have():
+    from pea_stage.live.schemas import CHANNELS
+    from pea_stage.params import defaults
+
+    layout = json.loads((ROOT / "docs" / "foxglove" / "pea_stage_layout.json").read_text())
+    text = json.dumps(layout)
+    topics = {re.match(r"(/[\w/]+?)(\.|$)", path).group(1) for path in
+              re.findall(r'"(?:value|path|topicToRender)": "(/[^"]+)"', text)}
+    panels = set(re.findall(r'"panelType": "(\w+)"', text))
+    assert {"Plot", "Gauge", "Indicator", "DiagnosticsSummary", "Parameters"} <= panels
+    assert topics <= set(CHANNELS), topics - set(CHANNELS)
+    recorded = {"/" + t.lstrip("/") for t in defaults("recorder")["topics"]}
+    shared = topics - {t for t in topics if t.startswith("/live/")}
+    assert shared == {"/measured_state", "/controller_state", "/diagnostics"} <= recorded
+    # every plotted path names a field of its channel's schema
+    for path in re.findall(r'"value": "(/[^"]+)"', text):
+        topic, field = re.match(r"(/[\w/]+?)\.(\w+)", path).groups()
+        assert field in CHANNELS[topic][0]["properties"], path

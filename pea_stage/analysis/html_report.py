@@ -108,7 +108,20 @@ def _finish(figure, axes) -> str:
     return _png(figure)
 
 
-def _signal_figures(run: RecordedRun, limits) -> list[tuple[str, str]]:
+def _clip(axes, t: np.ndarray, y: np.ndarray, after: float | None) -> str:
+    """Clip the y axis to the signal after ``after`` when the initial transient is more
+    than 5 times larger (it would flatten the rest); the caption's note, or ""."""
+    if after is None or not t.size:
+        return ""
+    late = np.abs(y[t >= after])
+    peak = float(np.nanmax(late)) if late.size else 0.0
+    if not 0.0 < 5.0 * peak < float(np.nanmax(np.abs(y))):
+        return ""
+    axes.set_ylim(-1.2 * peak, 1.2 * peak)
+    return f" (y clipped to its range after t = {after:.3g} s; the initial transient leaves the plot)"
+
+
+def _signal_figures(run: RecordedRun, limits, after: float | None) -> list[tuple[str, str]]:
     out = []
     figure, axes = _axes("t (s)", "position (µm)")
     axes.plot(run.t, run.x, lw=0.9, label="x (measured)")
@@ -116,7 +129,7 @@ def _signal_figures(run: RecordedRun, limits) -> list[tuple[str, str]]:
     out.append(("tracking: measured position and reference", _finish(figure, axes)))
     figure, axes = _axes("t (s)", "e1 = x − xd (µm)")
     axes.plot(run.t, run.error, lw=0.8)
-    out.append(("tracking error", _finish(figure, axes)))
+    out.append(("tracking error" + _clip(axes, run.t, run.error, after), _finish(figure, axes)))
     figure, axes = _axes("t (s)", "u (V)")
     axes.plot(run.t, run.u, lw=0.8, label="u (commanded)")
     if limits is not None:
@@ -126,7 +139,8 @@ def _signal_figures(run: RecordedRun, limits) -> list[tuple[str, str]]:
     if run.s is not None:
         figure, axes = _axes("t (s)", "s (law's unit)")
         axes.plot(run.t, run.s, lw=0.8)
-        out.append(("sliding variable", _finish(figure, axes)))
+        out.append(("sliding variable" + _clip(axes, run.t, run.s, after),
+                    _finish(figure, axes)))
     rate = run.error_rate
     if not np.any(np.isfinite(rate)) and run.t.size > 2:  # position only: the derivative
         rate = np.gradient(run.error, run.t)
@@ -193,7 +207,9 @@ def render_html(run: RecordedRun, report: dict, *, details=None, published_steps
     experiment = run.experiment.get("experiment") or next(
         (v["experiment"] for v in (details.parameters.values() if details else [])
          if isinstance(v.get("experiment"), str)), None)
-    figures = _signal_figures(run, limits) + (_status_figures(details) if details else [])
+    after = report["tracking"]["after_transient"]["t_start_s"] if report["kind"] == "tracking" \
+        else None
+    figures = _signal_figures(run, limits, after) + (_status_figures(details) if details else [])
     title = f"{report['source']}: {report['kind']} run"
     parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
              f"<title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
