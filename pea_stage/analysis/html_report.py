@@ -17,7 +17,7 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from .plots import _pyplot
+from .plots import pyplot
 from .run import RecordedRun
 from .tables import CONTROL_ROWS, STEP_COLUMNS, TRACKING_ROWS, _fmt, incomplete_note, window_note
 
@@ -89,12 +89,12 @@ def metric_tables(report: dict, published_steps: dict | None = None,
 def _png(figure) -> str:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
-    _pyplot().close(figure)
+    pyplot().close(figure)
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
 def _axes(xlabel: str, ylabel: str):
-    figure, axes = _pyplot().subplots(figsize=(9, 3.6), dpi=100)
+    figure, axes = pyplot().subplots(figsize=(9, 3.6), dpi=100)
     axes.set_xlabel(xlabel)
     axes.set_ylabel(ylabel)
     axes.grid(True, alpha=0.3)
