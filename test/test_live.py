@@ -14,12 +14,14 @@ import json
 import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 import yaml
 
-from nodes_support import ROOT, node_env, script_module, start_node, stop, wait_for_line
+from nodes_support import (ROOT, node_env, run_experiment, script_module, start_node, stop,
+                           wait_for_line)
 from pea_stage.live.client import SUBPROTOCOLS, FoxgloveClient
 from pea_stage.params import defaults
 from pea_stage.recording.reader import open_bag
@@ -156,3 +158,42 @@ def test_the_layout_reads_topics_the_live_server_and_a_bag_both_have():
     for path in re.findall(r'"value": "(/[^"]+)"', text):
         topic, field = re.match(r"(/[\w/]+?)\.(\w+)", path).groups()
         assert field in CHANNELS[topic][0]["properties"], path
+
+
+def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
+    from pea_stage.recording.runs import load_run, measured_states
+
+    live = start_live(tmp_path / "live.log", "--port", "0")
+    client = None
+    try:
+        assert wait_for_line(tmp_path / "live.log", "serving on ws://", 60)
+        port = re.search(r"serving on ws://127\.0\.0\.1:(\d+)",
+                         (tmp_path / "live.log").read_text()).group(1)
+        client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+        assert client.wait(lambda: "/live/error" in client.channels)
+        client.subscribe(["/live/error", "/controller_state"])
+        result = run_experiment(tmp_path / "run", "thesis", "trajectory:step.duration:=0.5",
+                                bag=tmp_path / "bag")
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert client.wait(lambda: len(client.messages.get("/live/error", [])) >= 400, 30)
+        time.sleep(1.0)  # the last batches
+    finally:
+        if client is not None:
+            client.close()
+        stop(live)
+    errors = client.messages["/live/error"]
+    stamps = np.array([m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"] for _, m in errors])
+    assert np.all(np.diff(stamps) == 1_000_000), np.unique(np.diff(stamps))  # every 10th, 1 kHz
+    states = measured_states(tmp_path / "bag")
+    run = load_run(tmp_path / "bag")
+    index = np.searchsorted(states.stamp_ns, stamps)
+    assert np.all(index < states.stamp_ns.size)
+    np.testing.assert_array_equal(states.stamp_ns[index], stamps)  # the bag's own stamps
+    y = states.x[index] * 1e-6
+    np.testing.assert_allclose([m["position_m"] for _, m in errors], y, rtol=0, atol=1e-18)
+    # the reference: the bag's controller_state at those stamps (run.t: from the first
+    # sample, stamped like the first measurement in lockstep)
+    first = int(states.stamp_ns[0])
+    xd = np.interp(stamps, first + np.round(run.t * 1e9), run.xd) * 1e-6
+    np.testing.assert_allclose([m["reference_m"] for _, m in errors], xd, rtol=0, atol=1e-15)
+    assert np.ptp(y) > 1e-6 and len(errors) >= 400  # the step's rise, 0.5 s at 1 kHz

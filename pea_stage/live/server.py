@@ -107,17 +107,19 @@ class LiveServer:
             channel.log(message, log_time=ns)
 
     # -- samples ------------------------------------------------------------------
-    def publish_samples(self, columns: dict[str, np.ndarray], *, now_ns: int | None = None) -> int:
+    def publish_samples(self, columns: dict[str, np.ndarray], *, now_ns: int | None = None,
+                        epoch_ns: int | None = None) -> int:
         """Send every decimation-th of these records (fields of SAMPLE_COLUMNS, SI) on
         the per-sample channels; their stamps are t_s on an epoch fixed at the first
-        batch (the wall time then, less the batch's last t_s). Returns how many."""
+        batch: ``epoch_ns`` (the stamp of t_s = 0, when known), else the wall time
+        then less the batch's last t_s. Returns how many."""
         k = np.asarray(columns["k"])
         if k.size == 0:
             return 0
         t = np.asarray(columns["t_s"])
         if self._epoch_ns is None:
             now = time.time_ns() if now_ns is None else now_ns
-            self._epoch_ns = now - int(round(t[-1] * 1e9))
+            self._epoch_ns = epoch_ns if epoch_ns is not None else now - int(round(t[-1] * 1e9))
             if not self.decimation:
                 self.decimation = decimation_for(float(np.median(np.diff(t))) if t.size > 1
                                                  else float("nan"))

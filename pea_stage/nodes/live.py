@@ -3,7 +3,8 @@
     live [--host 127.0.0.1] [--port 8765] [--node /stage] [--decimation N] [--ros-args ...]
 
 Subscribes the fast loop's ``samples`` (reliable, deep: every sample reaches the
-decimation) and ``/diagnostics``, reads the stage node's parameters through its
+decimation), or the lockstep graph's ``measured_state`` and ``controller_state``
+(paired by stamp), and ``/diagnostics``, reads the stage node's parameters through its
 parameter services, and serves them on ws://HOST:PORT (docs/ros_interface.md, *Live
 view*: the channels; docs/foxglove/pea_stage_layout.json: a layout). It binds to
 127.0.0.1 unless --host says otherwise; --port 0 takes a free port (the log line
@@ -22,8 +23,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ..live.lockstep import LockstepPairer
 from ..live.server import (DEFAULT_HOST, DEFAULT_PORT, SAMPLE_COLUMNS, LiveServer,
                            MissingFoxglove, require_foxglove)
 from .common import reliable_qos, run_node
@@ -74,6 +77,12 @@ class LiveNode(Node):
                                  reliable_qos(1000))
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  reliable_qos(10))
+        # the lockstep graph: measured_state and controller_state, paired by stamp
+        self._pairer = LockstepPairer()
+        self.create_subscription(JointState, "measured_state", self._on_state, reliable_qos(1000))
+        self.create_subscription(JointState, "controller_state", self._on_law,
+                                 reliable_qos(1000))
+        self.create_timer(0.02, self._flush_lockstep)
         self.create_timer(0.2, self._read_parameters)
         self.get_logger().info(f"serving on {self.server.url()} (foxglove-sdk; the stage "
                                f"{self.target}'s samples, /diagnostics, parameters)")
@@ -85,6 +94,23 @@ class LiveNode(Node):
                                       "ignored", throttle_duration_sec=5.0)
             return
         self.server.publish_samples(columns)
+
+    def _on_state(self, msg: JointState) -> None:
+        if len(msg.position) == 1:
+            self._pairer.state(_ns(msg.header.stamp), msg.position[0],
+                               msg.effort[0] if len(msg.effort) else float("nan"))
+
+    def _on_law(self, msg: JointState) -> None:
+        if len(msg.position) == 1 and len(msg.velocity) == 1 and len(msg.effort) == 1:
+            self._pairer.law(_ns(msg.header.stamp), msg.position[0], msg.velocity[0],
+                             msg.effort[0])
+
+    def _flush_lockstep(self) -> None:
+        if not self.server.decimation and self._pairer.pending < 2:
+            return  # the first batch sets the decimation from the samples' period
+        columns = self._pairer.drain()
+        if columns is not None:
+            self.server.publish_samples(columns, epoch_ns=self._pairer.first_ns)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.server.publish_diagnostics(diagnostics_dict(msg), ns=_ns(msg.header.stamp) or None)
