@@ -139,9 +139,13 @@ def with_live_client(out: Path, params: dict, timeout: float) -> dict:
         client.wait(lambda: len(client.channels) >= 7)
         client.subscribe(sorted(client.channels))
         try:
-            return recorded_run(out, params | {"start_subscribers": 2}, timeout)
+            records = recorded_run(out, params | {"start_subscribers": 2}, timeout)
+            time.sleep(0.5)  # the last batches
+            return records
         finally:
             client.close()
+            print(f"the live client received {sum(map(len, client.messages.values()))} "
+                  f"messages on {len(client.messages)} channels")
     finally:
         os.killpg(live.pid, signal.SIGTERM)
         live.wait(10)

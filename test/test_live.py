@@ -186,14 +186,17 @@ def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
     assert np.all(np.diff(stamps) == 1_000_000), np.unique(np.diff(stamps))  # every 10th, 1 kHz
     states = measured_states(tmp_path / "bag")
     run = load_run(tmp_path / "bag")
+    # the live node counts among the subscribers the run's start waits for, so the
+    # recorder may join a few samples late: compare where both have the sample
+    both = np.isin(stamps, states.stamp_ns)
+    assert both.mean() > 0.9 and both[-1], both.mean()
+    errors, stamps = [m for (_, m), b in zip(errors, both) if b], stamps[both]
     index = np.searchsorted(states.stamp_ns, stamps)
-    assert np.all(index < states.stamp_ns.size)
-    np.testing.assert_array_equal(states.stamp_ns[index], stamps)  # the bag's own stamps
     y = states.x[index] * 1e-6
-    np.testing.assert_allclose([m["position_m"] for _, m in errors], y, rtol=0, atol=1e-18)
+    np.testing.assert_allclose([m["position_m"] for m in errors], y, rtol=0, atol=1e-18)
     # the reference: the bag's controller_state at those stamps (run.t: from the first
     # sample, stamped like the first measurement in lockstep)
     first = int(states.stamp_ns[0])
     xd = np.interp(stamps, first + np.round(run.t * 1e9), run.xd) * 1e-6
-    np.testing.assert_allclose([m["reference_m"] for _, m in errors], xd, rtol=0, atol=1e-15)
+    np.testing.assert_allclose([m["reference_m"] for m in errors], xd, rtol=0, atol=1e-15)
     assert np.ptp(y) > 1e-6 and len(errors) >= 400  # the step's rise, 0.5 s at 1 kHz
