@@ -108,6 +108,7 @@ def test_the_html_report_is_one_self_contained_page(fast_bag, tmp_path):
                     "parameters of /stage", "versions", "safety state changes"):
         assert heading in page, heading
     assert "0.2208" in page  # the published RMSE beside the run's
+    assert "e2 from the derivative of e1" in page  # position only
 
 
 @pytest.mark.skipif(not (CHROMIUM.exists() and CHROMEDRIVER.exists()),
@@ -142,3 +143,18 @@ def test_the_html_report_renders_in_headless_chromium(fast_bag, tmp_path):
     assert len(images) >= 5, images
     assert all(done and width > 0 and height > 0 for done, width, height in images), images
     assert shot[:8] == b"\x89PNG\r\n\x1a\n" and len(shot) > 10_000
+
+
+def test_a_lockstep_bag_with_velocity_gets_its_measured_phase_plane(tmp_path):
+    from test_recording import write_run
+
+    from pea_stage.analysis.report import report
+    from pea_stage.recording.runs import load_run
+    from pea_stage.tools.html_report import write_html_report
+
+    write_run(tmp_path / "bag")  # measured_state with velocity, command, controller_state
+    run = load_run(tmp_path / "bag")
+    page = write_html_report(tmp_path / "report.html", run, report(run)).read_text()
+    assert "step response" in page and page.count("data:image/png;base64,") >= 5
+    assert "phase plane (e1, e2)</figcaption>" in page  # e2 measured, not derived
+    assert "parameters of" not in page  # none recorded: no such table

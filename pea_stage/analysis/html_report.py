@@ -141,13 +141,12 @@ def _signal_figures(run: RecordedRun, limits, after: float | None) -> list[tuple
         axes.plot(run.t, run.s, lw=0.8)
         out.append(("sliding variable" + _clip(axes, run.t, run.s, after),
                     _finish(figure, axes)))
-    rate = run.error_rate
+    rate, derived = run.error_rate, False
     if not np.any(np.isfinite(rate)) and run.t.size > 2:  # position only: the derivative
-        rate = np.gradient(run.error, run.t)
+        rate, derived = np.gradient(run.error, run.t), True
     figure, axes = _axes("e1 (µm)", "e2 = x' − xd' (µm/s)")
     axes.plot(run.error, rate, lw=0.6)
-    out.append(("phase plane (e1, e2)" + (" — e2 from the derivative of e1"
-                                          if rate is not run.error_rate else ""),
+    out.append(("phase plane (e1, e2)" + (" — e2 from the derivative of e1" if derived else ""),
                 _finish(figure, axes)))
     return out
 
