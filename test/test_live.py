@@ -183,7 +183,11 @@ def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
         stop(live)
     errors = client.messages["/live/error"]
     stamps = np.array([m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"] for _, m in errors])
-    assert np.all(np.diff(stamps) == 1_000_000), np.unique(np.diff(stamps))  # every 10th, 1 kHz
+    # every 10th sample (1 kHz), on the 1 ms grid; a lockstep loop does not wait for the
+    # live node, which may lose a message on a loaded machine: a gap, never a shift
+    steps = np.diff(stamps)
+    assert np.all(steps % 1_000_000 == 0) and np.all(steps > 0), np.unique(steps)
+    assert len(stamps) >= 0.9 * (1 + (stamps[-1] - stamps[0]) // 1_000_000), len(stamps)
     states = measured_states(tmp_path / "bag")
     run = load_run(tmp_path / "bag")
     # the live node counts among the subscribers the run's start waits for, so the
@@ -200,3 +204,20 @@ def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
     xd = np.interp(stamps, first + np.round(run.t * 1e9), run.xd) * 1e-6
     np.testing.assert_allclose([m["reference_m"] for m in errors], xd, rtol=0, atol=1e-15)
     assert np.ptp(y) > 1e-6 and len(errors) >= 400  # the step's rise, 0.5 s at 1 kHz
+
+
+def test_a_lost_lockstep_message_leaves_a_gap_not_a_shift():
+    from pea_stage.live.lockstep import LockstepPairer
+
+    pairer = LockstepPairer()
+    period = 100_000  # 10 kHz
+    for k in range(30):
+        ns = 1_000_000_000 + k * period
+        pairer.state(ns, float(k), 0.5)
+        if k != 7:  # the law's message of sample 7 is lost
+            assert pairer.law(ns, 2.0 * k, 0.0, 0.0)
+    columns = pairer.drain()
+    assert pairer.period_ns == period
+    assert list(columns["k"]) == [k for k in range(30) if k != 7]
+    np.testing.assert_array_equal(columns["y_m"], columns["k"])
+    assert pairer.drain() is None

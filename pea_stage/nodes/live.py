@@ -79,9 +79,11 @@ class LiveNode(Node):
                                  reliable_qos(10))
         # the lockstep graph: measured_state and controller_state, paired by stamp
         self._pairer = LockstepPairer()
-        self.create_subscription(JointState, "measured_state", self._on_state, reliable_qos(1000))
+        # (deep: a lockstep loop does not wait for this node, 10 kHz for 1 s may queue)
+        self.create_subscription(JointState, "measured_state", self._on_state,
+                                 reliable_qos(10_000))
         self.create_subscription(JointState, "controller_state", self._on_law,
-                                 reliable_qos(1000))
+                                 reliable_qos(10_000))
         self.create_timer(0.02, self._flush_lockstep)
         self.create_timer(0.2, self._read_parameters)
         self.get_logger().info(f"serving on {self.server.url()} (foxglove-sdk; the stage "
