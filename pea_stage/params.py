@@ -163,6 +163,8 @@ ROBUST: tuple[ParamSpec, ...] = tuple(_g("robust_ntsmc", *row[:-1], **row[-1]) f
     ("discretisation", "-", "dynamic (the fast loop, ≈ 10 kHz) or quasi_static (a rate "
      "below twice the 522 Hz resonance, e.g. 1 kHz)", None, None,
      dict(kind=STRING, choices=DISCRETISATIONS)),
+    ("delay_samples", "samples", "the known loop delay the observer predicts across (0: "
+     "none; fractional allowed)", 0.0, 8.0, {}),
 ))
 BASELINES: tuple[ParamSpec, ...] = (
     _g("pid_ff", "kp", "V/µm", "proportional gain", 0.0, 1e3),

@@ -24,3 +24,4 @@
       eta2: 0.2
       b0_scale: 1.23713
       discretisation: dynamic
+      delay_samples: 0.0

@@ -23,3 +23,4 @@
       eta2: 0.2
       b0_scale: 0.920906
       discretisation: quasi_static
+      delay_samples: 0.0

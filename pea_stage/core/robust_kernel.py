@@ -12,22 +12,31 @@ import math
 
 import numpy as np
 
+from .estimators import discretise_zoh
 from .jit import compiled, kernel, numba
 
 ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2",
                  "reaching", "b0", "a0", "a1", "u_min", "u_max", "max_step", "quasi_static",
-                 "disturbance_gain")
+                 "disturbance_gain", "delay_samples")
 """The parameter rows: the NTSMC gains, the reaching switch, the assumed input gain
 b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period, the
-discretisation (1: quasi-static) and the quasi-static observer's gain ω_o·T."""
+discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T and the known
+loop delay d (samples, 0: none). After them, PREDICTOR_ROWS rows of the delay's
+predictor (:func:`predictor_rows`): Γa (4), φ(δ) (4 × 4), Γ(δ) (4)."""
+MAX_DELAY_SAMPLES = 8.0
+"""The largest known loop delay the law compensates (the input ring holds 9 samples)."""
+RING = 9
 ROBUST_STATE_ROWS = ("u_held", "u_r", "s", "e2", "feedback", "acceleration", "last",
-                     "saturated")
+                     "saturated") + tuple(f"past_{j + 1}" for j in range(RING))
 """The state rows: the observer's held input, u_r, the sliding variable, e2, the
-feedback and xd'' of the last sample, the last output (V), saturated (1/0)."""
+feedback and xd'' of the last sample, the last output (V), saturated (1/0); the ring of
+the last RING outputs (past_1 = u_{k−1} …; quasi-static, with a delay: of x_c)."""
 (C1, C2, ALPHA1, ALPHA2, K1, K2, BETA1, BETA2, ETA2, REACHING, B0, A0, A1, U_MIN, U_MAX,
- MAX_STEP, QUASI_STATIC, DISTURBANCE_GAIN) = range(len(ROBUST_FIELDS))
-U_HELD, U_R, S_ROBUST, E2, FEEDBACK, ACCELERATION, LAST, SATURATED = range(
-    len(ROBUST_STATE_ROWS))
+ MAX_STEP, QUASI_STATIC, DISTURBANCE_GAIN, DELAY) = range(len(ROBUST_FIELDS))
+GAMMA_A = len(ROBUST_FIELDS)
+PHI_D, GAMMA_D = GAMMA_A + 4, GAMMA_A + 20
+PREDICTOR_ROWS = 24
+U_HELD, U_R, S_ROBUST, E2, FEEDBACK, ACCELERATION, LAST, SATURATED, PAST = range(9)
 
 
 @kernel
@@ -127,8 +136,11 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     ``first``: no sample since reset."""
     if P[QUASI_STATIC, i] != 0.0:
         return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
-    observer_step(i, y, S[U_HELD, i], first, phi, gamma, gain, z)
-    xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
+    if P[DELAY, i] == 0.0:
+        observer_step(i, y, S[U_HELD, i], first, phi, gamma, gain, z)
+        xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
+    else:
+        xh, vh, fh, dfh = _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z)
     e1 = xh - position
     e2 = vh - velocity
     feedback = -implicit_feedback(e1, e2, t, P[C1, i], P[ALPHA1, i], P[C2, i], P[ALPHA2, i])
@@ -151,7 +163,73 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     if S[SATURATED, i] == 0.0:
         S[U_R, i] = u_r
     S[U_HELD, i] = u
+    _remember(i, u, S)  # kept at every delay: a live change of it finds the past inputs
     return u
+
+
+@kernel
+def _remember(i, value, S):
+    """Push ``value`` into the ring: past_1 = value, past_j = the former past_(j−1)."""
+    for j in range(RING - 1, 0, -1):
+        S[PAST + j, i] = S[PAST + j - 1, i]
+    S[PAST, i] = value
+
+
+@kernel
+def _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z):
+    """The ESO across a known loop delay d = m + δ (0 <= δ < 1): y_k = x(t_k − dT).
+
+    z is the ESO's estimate at t_k − dT, corrected with y_k; over its last period the
+    input was u_{k−m−2} for δT, then u_{k−m−1}: Γ = Γa + Γb, Γa = φ(1−δ)Γ(δ). It is then
+    predicted to t_k through the ESO's own model with the stored inputs: a sub-sample
+    step φ(δ), Γ(δ) with u_{k−m−1}, then m periods with u_{k−m} … u_{k−1}; returns
+    (x̂, x̂', f̂, f̂') at t_k."""
+    m = int(P[DELAY, i])
+    fraction = P[DELAY, i] - m
+    if first:
+        z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
+    else:
+        u_b = S[PAST + m, i]
+        u_a = S[PAST + m + 1, i] if fraction > 0.0 else 0.0
+        z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
+        p0 = _input_row(0, i, u_a, u_b, P, gamma) + _phi_row(phi, 0, i, z0, z1, z2, z3)
+        p1 = _input_row(1, i, u_a, u_b, P, gamma) + _phi_row(phi, 1, i, z0, z1, z2, z3)
+        p2 = _input_row(2, i, u_a, u_b, P, gamma) + _phi_row(phi, 2, i, z0, z1, z2, z3)
+        p3 = _input_row(3, i, u_a, u_b, P, gamma) + _phi_row(phi, 3, i, z0, z1, z2, z3)
+        innovation = y - p0
+        z[0, i], z[1, i] = p0 + gain[0, i] * innovation, p1 + gain[1, i] * innovation
+        z[2, i], z[3, i] = p2 + gain[2, i] * innovation, p3 + gain[3, i] * innovation
+    w0, w1, w2, w3 = z[0, i], z[1, i], z[2, i], z[3, i]
+    if fraction > 0.0:
+        u = S[PAST + m, i]
+        w0, w1, w2, w3 = (
+            _stored_row(P, PHI_D, i, w0, w1, w2, w3) + P[GAMMA_D, i] * u,
+            _stored_row(P, PHI_D + 4, i, w0, w1, w2, w3) + P[GAMMA_D + 1, i] * u,
+            _stored_row(P, PHI_D + 8, i, w0, w1, w2, w3) + P[GAMMA_D + 2, i] * u,
+            _stored_row(P, PHI_D + 12, i, w0, w1, w2, w3) + P[GAMMA_D + 3, i] * u)
+    for j in range(m - 1, -1, -1):
+        u = S[PAST + j, i]
+        w0, w1, w2, w3 = (_phi_row(phi, 0, i, w0, w1, w2, w3) + gamma[0, i] * u,
+                          _phi_row(phi, 1, i, w0, w1, w2, w3) + gamma[1, i] * u,
+                          _phi_row(phi, 2, i, w0, w1, w2, w3) + gamma[2, i] * u,
+                          _phi_row(phi, 3, i, w0, w1, w2, w3) + gamma[3, i] * u)
+    return w0, w1, w2, w3
+
+
+@kernel
+def _phi_row(phi, r, i, w0, w1, w2, w3):
+    return phi[r, 0, i] * w0 + phi[r, 1, i] * w1 + phi[r, 2, i] * w2 + phi[r, 3, i] * w3
+
+
+@kernel
+def _input_row(r, i, u_a, u_b, P, gamma):
+    """Row r of the ESO's input over its last period: Γa u_a + (Γ − Γa) u_b."""
+    return P[GAMMA_A + r, i] * u_a + (gamma[r, i] - P[GAMMA_A + r, i]) * u_b
+
+
+@kernel
+def _stored_row(P, row, i, w0, w1, w2, w3):
+    return P[row, i] * w0 + P[row + 1, i] * w1 + P[row + 2, i] * w2 + P[row + 3, i] * w3
 
 
 @kernel
@@ -176,6 +254,21 @@ def _limit(i, u, P, S):
 
 
 @kernel
+def _delayed_command(i, x_c, first, P, S):
+    """x_c at t_k − dT, interpolated linearly in the ring of past commands (the static
+    model's Smith predictor: y_k is compared with the command it answers); pushes x_c."""
+    if first:
+        for j in range(RING):
+            S[PAST + j, i] = x_c
+    m = int(P[DELAY, i])
+    fraction = P[DELAY, i] - m
+    near = x_c if m == 0 else S[PAST + m - 1, i]
+    value = near if fraction == 0.0 else (1.0 - fraction) * near + fraction * S[PAST + m, i]
+    _remember(i, x_c, S)
+    return value
+
+
+@kernel
 def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z):
     """The quasi-static discretisation (RobustNtsmc's text): an NTSMC command (x_c, v_c)
     started at the measured position, the static inverse of the model along it at the
@@ -185,7 +278,7 @@ def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S,
     else:
         x_c, v_c, a_c = z[0, i], z[1, i], z[2, i]
         x_c, v_c = x_c + t * v_c + 0.5 * t * t * a_c, v_c + t * a_c
-    deviation = y - x_c
+    deviation = y - (x_c if P[DELAY, i] == 0.0 else _delayed_command(i, x_c, first, P, S))
     S[S_ROBUST, i] = deviation
     disturbance = z[3, i] + P[DISTURBANCE_GAIN, i] * P[A0, i] * deviation
     feedback = -implicit_feedback(x_c - position, v_c - velocity, t, P[C1, i], P[ALPHA1, i],
@@ -204,20 +297,49 @@ def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S,
     return u
 
 
-P_ROWS, S_ROWS = len(ROBUST_FIELDS), len(ROBUST_STATE_ROWS)
-PARAMETER_SIZE = P_ROWS + 16 + 4 + 4  # P, φ (4 × 4), Γ, L
+P_ROWS, S_ROWS = len(ROBUST_FIELDS) + PREDICTOR_ROWS, len(ROBUST_STATE_ROWS)
+PARAMETER_SIZE = P_ROWS + 16 + 4 + 4  # P (with the predictor), φ (4 × 4), Γ, L
 STATE_SIZE = S_ROWS + 4 + 1  # the state rows, z (4), the sample count
 
 
+def predictor_rows(law) -> np.ndarray:
+    """The PREDICTOR_ROWS rows of a RobustNtsmc's delay predictor, for δ = d − ⌊d⌋ of
+    its delay d (zeros unless δ > 0): Γa = φ(1 − δ)Γ(δ), φ(δ), Γ(δ) of the ESO's model
+    (zero-padded to 4 states; φ(τ), Γ(τ): its ZOH step over τ periods)."""
+    out = np.zeros(PREDICTOR_ROWS)
+    delay = float(law.design.delay_samples)
+    fraction = delay - math.floor(delay)
+    if fraction == 0.0 or law.quasi_static:
+        return out
+    obs, n = law.observer, law.observer.order
+    a = np.zeros((n, n))
+    a[0, 1], a[1, 0], a[1, 1], a[1, 2] = 1.0, -obs.a0, -obs.a1, 1.0
+    if n == 4:
+        a[2, 3] = 1.0
+    b = np.zeros(n)
+    b[1] = obs.b0
+    phi_d, gamma_d = discretise_zoh(a, b, fraction * law.period)
+    phi_rest, _ = discretise_zoh(a, b, (1.0 - fraction) * law.period)
+    padded = np.zeros((4, 4))
+    padded[:n, :n] = phi_d
+    out[:n] = phi_rest @ gamma_d
+    out[4:20] = padded.ravel()
+    out[20:20 + n] = gamma_d
+    return out
+
+
 def parameter_column(law) -> np.ndarray:
-    """The kernel's parameters of a RobustNtsmc as one flat array
-    (PARAMETER_SIZE: P, then φ, Γ, L zero-padded to 4 states); :func:`columns` views it."""
+    """The kernel's parameters of a RobustNtsmc as one flat array (PARAMETER_SIZE: P
+    with the predictor's rows, then φ, Γ, L zero-padded to 4 states); :func:`columns`
+    views it."""
     g = law.gains
     values = (g.c1, g.c2, g.alpha1, g.alpha2, g.k1, g.k2, g.beta1, g.beta2, g.eta2,
               1.0 if law.reaching else 0.0, law.b0, law.model.a0, law.model.a1, law.u_min,
-              law.u_max, law.max_step, 1.0 if law.quasi_static else 0.0, law.disturbance_gain)
+              law.u_max, law.max_step, 1.0 if law.quasi_static else 0.0, law.disturbance_gain,
+              float(law.design.delay_samples))
     out = np.zeros(PARAMETER_SIZE)
-    out[:P_ROWS] = values
+    out[:GAMMA_A] = values
+    out[GAMMA_A:P_ROWS] = predictor_rows(law)
     phi, gamma, gain = _observer(out)
     order = law.observer.order
     phi[:order, :order, 0] = law.observer.phi
@@ -255,6 +377,6 @@ robust_step = compiled(_step) if numba is not None else _step
 flat arrays of :func:`parameter_column` and a zeroed STATE_SIZE state (updated in place;
 its last word counts the samples since reset)."""
 
-__all__ = ["observer_step", "PARAMETER_SIZE", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
+__all__ = ["MAX_DELAY_SAMPLES", "observer_step", "PARAMETER_SIZE", "predictor_rows", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
            "columns", "implicit_feedback", "implicit_reaching_step", "parameter_column",
            "robust_step", "robust_update"]

@@ -89,6 +89,8 @@ class RobustDesign:
         disturbance whose bandwidth, observer_bandwidth_hz, stays below
         QUASI_STATIC_BANDWIDTH_LIMIT_HZ; the reaching law is then inert, see
         :class:`RobustNtsmc`).
+    delay_samples: the known loop delay d (samples, 0 … 8, fractional allowed): the
+        observer predicts across it (docs/robust_ntsmc.md, "Across a known delay").
     """
 
     control_bandwidth_hz: float = 250.0
@@ -103,6 +105,7 @@ class RobustDesign:
     eta2: float = 0.2
     b0_scale: float = 1.4
     discretisation: str = "dynamic"
+    delay_samples: float = 0.0
 
     def __post_init__(self) -> None:
         if self.discretisation not in DISCRETISATIONS:
@@ -128,11 +131,14 @@ class RobustDesign:
             raise ParameterError("extended_states", self.extended_states, "1 or 2")
         if not (isinstance(self.rho3, (int, float)) and self.rho3 > 1.0):
             raise ParameterError("rho3", self.rho3, "> 1")
-        for name in ("k1", "k2", "eta2"):
+        for name in ("k1", "k2", "eta2", "delay_samples"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not (math.isfinite(value) and value >= 0.0):
                 raise ParameterError(name, value, "a finite number >= 0")
+        if self.delay_samples > kernel.MAX_DELAY_SAMPLES:
+            raise ParameterError("delay_samples", self.delay_samples,
+                                 f"a delay of 0 … {kernel.MAX_DELAY_SAMPLES:g} samples")
 
     @property
     def omega_c(self) -> float:
@@ -370,6 +376,8 @@ def closed_loop_matrix(law: RobustNtsmc, plant: TruePlant = TruePlant(), *,
     """
     if not 0.0 <= reaching_gain <= 1.0:
         raise ParameterError("reaching_gain", reaching_gain, "κ in [0, 1]")
+    if law.design.delay_samples:  # the predictor is not in this linearisation
+        raise ParameterError("delay_samples", law.design.delay_samples, "0 for the analysis")
     if law.quasi_static:
         return _quasi_static_matrix(law, plant, c1_scale, c2_scale)
     design = law.design

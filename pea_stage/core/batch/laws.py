@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..position_pid import PositionPid
-from ..robust_kernel import ROBUST_FIELDS, ROBUST_STATE_ROWS
+from ..robust_kernel import ROBUST_FIELDS, ROBUST_STATE_ROWS, predictor_rows
 from ..robust_ntsmc import RobustNtsmc
 from ..jit import kernel
 
@@ -77,6 +77,7 @@ class RobustArrays(NamedTuple):
     max_step: np.ndarray  # V per period (inf: no slew limit)
     quasi_static: np.ndarray      # 1: the quasi-static discretisation (per-run kernel only)
     disturbance_gain: np.ndarray  # its observer's ω_o·T
+    delay_samples: np.ndarray     # the known loop delay (per-run kernel only)
     phi: np.ndarray       # (4, 4, N) observer, zero-padded for one extended state
     gamma: np.ndarray     # (4, N)
     gain: np.ndarray      # (4, N)
@@ -93,10 +94,10 @@ class RobustState(NamedTuple):
     acceleration: np.ndarray
     last: np.ndarray      # the last output, V
     samples: np.ndarray   # (1,) int64: updates since reset
-    table: np.ndarray     # (8, N): ROBUST_STATE_ROWS as rows, one memory
+    table: np.ndarray     # ROBUST_STATE_ROWS as rows (N columns), one memory
 
 
-if RobustArrays._fields[:18] != ROBUST_FIELDS or \
+if RobustArrays._fields[:len(ROBUST_FIELDS)] != ROBUST_FIELDS or \
         RobustState._fields[1:8] != ROBUST_STATE_ROWS[:7]:  # the kernel's rows, by name
     raise RuntimeError("BatchRobust's fields do not match robust_kernel's rows")
 
@@ -243,11 +244,14 @@ class BatchRobust:
             _column(laws, lambda law: law.model.a1), _column(laws, lambda law: law.u_min),
             _column(laws, lambda law: law.u_max), _column(laws, lambda law: law.max_step),
             _column(laws, lambda law: law.quasi_static),
-            _column(laws, lambda law: law.disturbance_gain), phi, gamma, gain,
+            _column(laws, lambda law: law.disturbance_gain),
+            _column(laws, lambda law: law.design.delay_samples), phi, gamma, gain,
             float(laws[0].period))
+        self.delayed = bool(np.any(self.arrays.delay_samples != 0.0))
         self.period = self.arrays.period
-        self.table = np.array([np.asarray(getattr(self.arrays, f), dtype=float)
-                               for f in ROBUST_FIELDS])
+        self.table = np.concatenate([
+            np.array([np.asarray(getattr(self.arrays, f), dtype=float) for f in ROBUST_FIELDS]),
+            np.array([predictor_rows(law) for law in laws]).T])
 
     def reset(self) -> None:
         table = np.zeros((len(ROBUST_STATE_ROWS), self.n))

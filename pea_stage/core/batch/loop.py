@@ -180,9 +180,10 @@ def _references(reference, n: int):
 
 def _driver_for(backend: str, batch, stage: BatchStage, period: float):
     """The chunk loop of ``backend``, called as the array drivers are."""
-    if backend != "numba" and getattr(batch, "quasi_static", False):
-        raise ParameterError("backend", backend, "numba: the quasi-static robust law has "
-                             "the per-run kernel only")
+    if backend != "numba" and (getattr(batch, "quasi_static", False)
+                               or getattr(batch, "delayed", False)):
+        raise ParameterError("backend", backend, "numba: the quasi-static robust law and a "
+                             "robust law with delay_samples have the per-run kernel only")
     if backend == "numpy":
         return _ARRAY_DRIVERS[batch.kind]
     if backend == "numba-arrays":

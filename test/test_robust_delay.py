@@ -1,0 +1,138 @@
+"""The robust NTSMC across a known loop delay (RobustDesign.delay_samples)."""
+
+import dataclasses
+import hashlib
+import math
+
+import numpy as np
+import pytest
+
+from pea_stage.core.batch import simulate_batch
+from pea_stage.core.closed_loop import simulate_position_feedback
+from pea_stage.core.errors import ParameterError
+from pea_stage.core.laws import build_law
+from pea_stage.core.model import StageModel
+from pea_stage.core.reference import published_complex
+from pea_stage.core.robust_kernel import MAX_DELAY_SAMPLES, predictor_rows
+from pea_stage.core.robust_ntsmc import (ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign, RobustNtsmc,
+                                         closed_loop_matrix)
+from pea_stage.params import defaults
+from pea_stage.stages import load_stage
+from pea_stage.tools.simulate import law_config
+
+PEAK_TO_PEAK_UM = 38.0
+# sha256 of u (little-endian float64) of the law before delay_samples existed: the
+# published complex signal on `realistic` from x(0) = 5 µm, x'(0) = −2 µm/s
+# (every design field spelt out, so that a change of the presets' defaults leaves it)
+BEFORE = {10_000.0: (0.05, "cae8d1cdd89e98a6aae10eb9909e1a67b836e3daebf7a103a7b34a9c46bfb4ef"),
+          1_000.0: (0.3, "6e5fbe889551060fa71967f21028371919b312c3d854346fe0f8ea78238fd6a4")}
+FIXED = {10_000.0: RobustDesign(
+    control_bandwidth_hz=250.0, damping=2.0, exponent_n=0.9, error_scale_um=1.0,
+    observer_bandwidth_hz=500.0, extended_states=2, k1=1000.0, k2=1000.0, rho3=8.0, eta2=0.2,
+    b0_scale=1.4, discretisation="dynamic"), 1_000.0: RobustDesign(
+    control_bandwidth_hz=50.0, damping=1.0, exponent_n=0.9, error_scale_um=1.0,
+    observer_bandwidth_hz=8.0, extended_states=2, k1=0.0, k2=0.0, rho3=8.0, eta2=0.2,
+    b0_scale=1.0, discretisation="quasi_static")}
+
+
+def law(design, rate_hz, delay=0.0):
+    return RobustNtsmc(dataclasses.replace(design, delay_samples=delay), StageModel(),
+                       period=1.0 / rate_hz, u_min=-4.0, u_max=20.0, slew_rate=1e4)
+
+
+def shipped(rate_hz, delay=0.0):
+    """The shipped design at ``rate_hz`` (its controller params file) with ``delay``."""
+    return build_law(law_config("robust_ntsmc", rate_hz, None)
+                     | {"robust.delay_samples": float(delay)})
+
+
+def stage(rate_hz, delay=0):
+    config = load_stage("realistic")
+    config = config.with_parts(sensor=dataclasses.replace(config.sensor, delay_samples=delay))
+    return config.build(StageModel(), period=1.0 / rate_hz)
+
+
+def digest(u):
+    return hashlib.sha256(np.ascontiguousarray(u, dtype="<f8").tobytes()).hexdigest()
+
+
+@pytest.mark.parametrize("rate_hz", [10_000.0, 1_000.0])
+def test_delay_zero_is_the_law_as_it_was(rate_hz):
+    assert ROBUST_10KHZ.delay_samples == ROBUST_1KHZ.delay_samples == 0.0
+    design = FIXED[rate_hz]
+    assert design.delay_samples == 0.0
+    duration, expected = BEFORE[rate_hz]
+    run = simulate_position_feedback(law(design, rate_hz), published_complex(duration),
+                                     stage(rate_hz), period=1.0 / rate_hz, x0=5.0, v0=-2.0)
+    assert digest(run.u) == expected, run.u[:4]
+    batch = simulate_batch([law(design, rate_hz)], published_complex(duration),
+                           [stage(rate_hz)], period=1.0 / rate_hz, x0=5.0, v0=-2.0)
+    assert digest(batch.u[0]) == expected
+
+
+def complex_rmse(laws, delays, rate_hz, duration, start):
+    """(RMSE % p-p after ``start``, or inf when lost) of each law on realistic with its delay."""
+    run = simulate_batch(laws, published_complex(duration), [stage(rate_hz, d) for d in delays],
+                         period=1.0 / rate_hz, x0=5.0, v0=-2.0, limit_um=100.0)
+    window = run.t >= start
+    out = []
+    for i in range(len(laws)):
+        error = (run.x[i] - run.xd[i])[window]
+        lost = run.diverged[i] or not np.all(np.isfinite(error))
+        out.append(math.inf if lost else 100.0 * float(np.sqrt(np.mean(error ** 2)))
+                   / PEAK_TO_PEAK_UM)
+    return out
+
+
+def test_two_samples_of_sensor_delay_are_compensated_at_10khz():
+    compensated, fractional, uncompensated, none = complex_rmse(
+        [shipped(1e4, 2.0), shipped(1e4, 2.5), shipped(1e4), shipped(1e4)], [2, 2, 2, 0],
+        1e4, 1.5, 0.5)
+    assert compensated < 0.05 and compensated < 2.0 * none, (compensated, none)
+    assert fractional < 0.05  # half a sample assumed too many
+    assert uncompensated > 20.0 * compensated  # lost (diverged) on this stage
+
+
+def test_the_quasi_static_law_compares_the_measurement_with_the_delayed_command():
+    compensated, uncompensated, none = complex_rmse(
+        [shipped(1e3, 2.0), shipped(1e3), shipped(1e3)],
+        [2, 2, 0], 1e3, 4.0, 1.0)
+    assert compensated < 1.1 * none, (compensated, none)
+    assert uncompensated > 2.0 * compensated, (uncompensated, compensated)
+
+
+@pytest.mark.parametrize("fraction", [0.25, 0.5, 0.75])
+def test_the_sub_sample_step_composes_to_the_observer_period(fraction):
+    """φ(δ), Γ(δ) and Γa = φ(1−δ)Γ(δ) of the ESO's model: two sub-steps of δ = 1/2 make
+    one period; Γa, the share of the older input, grows with δ."""
+    half = law(ROBUST_10KHZ, 1e4, 2.5)
+    rows = predictor_rows(half)
+    phi_d, gamma_d = rows[4:20].reshape(4, 4), rows[20:24]
+    phi, gamma = half.observer.phi, half.observer.gamma
+    np.testing.assert_allclose(phi_d @ phi_d, phi, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(phi_d @ gamma_d + gamma_d, gamma, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(rows[:4], phi_d @ gamma_d, rtol=1e-12, atol=1e-18)
+    share = predictor_rows(law(ROBUST_10KHZ, 1e4, 1.0 + fraction))[1] / gamma[1]
+    assert share == pytest.approx(fraction, rel=0.05)
+    assert not predictor_rows(law(ROBUST_10KHZ, 1e4, 3.0)).any()  # whole samples: none
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -0.5, MAX_DELAY_SAMPLES + 0.5, True, "2"])
+def test_a_bad_delay_is_a_parameter_error(value):
+    with pytest.raises(ParameterError, match="delay_samples"):
+        RobustDesign(delay_samples=value)
+    config = defaults("controller") | {"law": "robust_ntsmc", "robust.delay_samples": value}
+    with pytest.raises(ParameterError, match="robust.delay_samples"):
+        build_law(config)
+
+
+def test_a_delayed_law_runs_on_the_per_run_kernel_only_and_has_no_linearisation():
+    delayed = law(ROBUST_10KHZ, 1e4, 1.0)
+    with pytest.raises(ParameterError, match="delay_samples"):
+        simulate_batch([delayed], published_complex(0.01), [stage(1e4)], period=1e-4,
+                       backend="numpy")
+    with pytest.raises(ParameterError, match="delay_samples"):
+        closed_loop_matrix(delayed)
+    assert build_law(defaults("controller") | {"law": "robust_ntsmc",
+                                               "robust.delay_samples": 1.5}
+                     ).design.delay_samples == 1.5
