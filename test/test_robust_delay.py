@@ -136,3 +136,30 @@ def test_a_delayed_law_runs_on_the_per_run_kernel_only_and_has_no_linearisation(
     assert build_law(defaults("controller") | {"law": "robust_ntsmc",
                                                "robust.delay_samples": 1.5}
                      ).design.delay_samples == 1.5
+
+
+@pytest.mark.parametrize("delay", [1.0, 2.25, 3.5])
+def test_the_prediction_is_the_state_now_on_the_observers_own_model(delay):
+    """A plant that is the ESO's model (f = 0), at rest before t = 0 and measured d
+    samples late: the predicted (x̂, x̂') is the state at t_k, to rounding."""
+    from pea_stage.core import robust_kernel as rk
+
+    law_ = law(ROBUST_10KHZ, 1e4, delay)
+    obs, sub = law_.observer, 4  # the true plant on a grid of T/4
+    a = np.array([[0.0, 1.0], [-obs.a0, -obs.a1]])
+    phi_q, gamma_q = rk.discretise_zoh(a, np.array([0.0, obs.b0]), law_.period / sub)
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-1.0, 1.0, 400)
+    lag = int(round(delay * sub))
+    states = [np.zeros(2)] * (lag + 1)  # at rest before t = 0
+    for k in range(len(u)):
+        for _ in range(sub):
+            states.append(phi_q @ states[-1] + gamma_q * u[k])
+    P, phi, gamma, gain, S, z = rk.columns(law_._parameters, np.zeros(rk.STATE_SIZE))
+    for k in range(len(u)):
+        now, y = states[lag + sub * k], states[sub * k][0]  # x(t_k), x(t_k − dT)
+        w = rk._predicted_estimate(0, y, k == 0, P, phi, gamma, gain, S, z)
+        rk._remember(0, u[k], S)
+        assert w[0] == pytest.approx(now[0], rel=1e-9, abs=1e-9)
+        assert w[1] == pytest.approx(now[1], rel=1e-9, abs=1e-6)
+    assert np.ptp([s[0] for s in states]) > 1.0  # the inputs moved the stage
