@@ -4,15 +4,17 @@ the uncompensated law and the tuned baselines (docs/robust_ntsmc.md, "Across a k
 delay").
 
 Every case is the published complex signal (from x(0) = 5 µm, x'(0) = −2 µm/s) on the
-``realistic`` stage preset with the sensor delay replaced (0 … 3 samples), 10 kHz,
+``realistic`` stage preset with the sensor delay replaced (0 … 3 samples; a fraction is
+the preset's Thiran all-pass after the whole samples), 10 kHz,
 position only; the laws are built from config/controller/<law>_10khz.yaml by the
 controller's own builder, the robust law with ``robust.delay_samples`` set as listed
 (STUDY_GAINS: the gains of a design retuned for the delay, if any, are given there and
 nowhere else). Printed: RMSE and max error in % of 38 µm p-p after t = 1 s, and "lost"
 when the run diverged or the max error exceeded the tracking criterion of
-pea_stage.core.tuning. Then the mismatch table: true delay 2, assumed 1.5 / 2 / 2.5.
+pea_stage.core.tuning. Then the mismatch tables (true delay 2, assumed 1 … 3; assumed 3,
+true 0 … 6) and realistic_mode2 (whole delays).
 
-Usage: scripts/delay_study.py [--duration S] [--delays 0,1,2,3]
+Usage: scripts/delay_study.py [--duration S] [--delays 0,0.5,1,1.5,2,2.5,3]
 """
 
 from __future__ import annotations
@@ -40,9 +42,12 @@ STUDY_GAINS: dict[str, float] = {}
 """Changes to the shipped robust gains for the delayed cases (empty: none needed)."""
 
 
-def stage(delay: int, name: str = "realistic"):
+def stage(delay: float, name: str = "realistic"):
+    """The preset with its sensor delay replaced (a fraction: the preset's Thiran
+    all-pass after the whole samples)."""
     config = load_stage(name)
-    config = config.with_parts(sensor=replace(config.sensor, delay_samples=int(delay)))
+    delay = int(delay) if float(delay).is_integer() else float(delay)
+    config = config.with_parts(sensor=replace(config.sensor, delay_samples=delay))
     return config.build(StageModel(), period=PERIOD)
 
 
@@ -99,9 +104,9 @@ def table(columns: dict, heads: list[str]) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=15.5)
-    parser.add_argument("--delays", default="0,1,2,3")
+    parser.add_argument("--delays", default="0,0.5,1,1.5,2,2.5,3")
     args = parser.parse_args(argv)
-    delays = [int(d) for d in args.delays.split(",")]
+    delays = [float(d) for d in args.delays.split(",")]
     n = len(delays)
     columns = {
         "robust_ntsmc, delay_samples = true": robust(delays, delays, args.duration),
@@ -111,7 +116,7 @@ def main(argv=None) -> int:
     }
     print(f"Complex signal, {RATE_HZ:g} Hz, RMSE / max error % of {PEAK_TO_PEAK_UM:g} µm p-p "
           f"after {WINDOW_START_S:g} s ({args.duration:g} s run); realistic, sensor delay:")
-    heads = [f"delay {d}" for d in delays]
+    heads = [f"delay {d:g}" for d in delays]
     table(columns, heads)
     assumed = [1.0, 1.5, 2.0, 2.5, 3.0]
     print("\nMismatch on realistic, true sensor delay 2 samples; assumed delay_samples:")
@@ -122,10 +127,12 @@ def main(argv=None) -> int:
     table({"robust_ntsmc": robust([3] * len(true), true, args.duration)},
           [f"{d}" for d in true])
     print("\nrealistic_mode2 (unmodelled 2 kHz mode), sensor delay:")
-    table({"robust_ntsmc, delay_samples = true": robust(delays, delays, args.duration,
+    whole = [d for d in delays if d.is_integer()]
+    table({"robust_ntsmc, delay_samples = true": robust(whole, whole, args.duration,
                                                         "realistic_mode2"),
-           "robust_ntsmc, delay_samples = 0": robust([0] * n, delays, args.duration,
-                                                     "realistic_mode2")}, heads)
+           "robust_ntsmc, delay_samples = 0": robust([0] * len(whole), whole, args.duration,
+                                                     "realistic_mode2")},
+          [f"delay {d:g}" for d in whole])
     return 0
 
 

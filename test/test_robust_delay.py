@@ -85,12 +85,13 @@ def complex_rmse(laws, delays, rate_hz, duration, start):
 
 
 def test_two_samples_of_sensor_delay_are_compensated_at_10khz():
-    compensated, fractional, uncompensated, none = complex_rmse(
-        [shipped(1e4, 2.0), shipped(1e4, 2.5), shipped(1e4), shipped(1e4)], [2, 2, 2, 0],
-        1e4, 1.5, 0.5)
+    compensated, mismatched, uncompensated, fraction, fraction_off, none = complex_rmse(
+        [shipped(1e4, 2.0), shipped(1e4, 2.5), shipped(1e4), shipped(1e4, 1.5), shipped(1e4),
+         shipped(1e4)], [2, 2, 2, 1.5, 1.5, 0], 1e4, 1.5, 0.5)
     assert compensated < 0.05 and compensated < 2.0 * none, (compensated, none)
-    assert fractional < 0.05  # half a sample assumed too many
+    assert mismatched < 0.05  # half a sample assumed too many
     assert uncompensated > 20.0 * compensated  # lost (diverged) on this stage
+    assert fraction < 0.05 and fraction_off > 20.0 * fraction  # 1.5 samples (Thiran sensor)
 
 
 def test_the_quasi_static_law_compares_the_measurement_with_the_delayed_command():
