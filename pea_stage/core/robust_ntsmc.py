@@ -89,8 +89,7 @@ class RobustDesign:
         disturbance whose bandwidth, observer_bandwidth_hz, stays below
         QUASI_STATIC_BANDWIDTH_LIMIT_HZ; the reaching law is then inert, see
         :class:`RobustNtsmc`).
-    delay_samples: the known loop delay d (samples, 0 … 8, fractional allowed): the
-        observer predicts across it (docs/robust_ntsmc.md, "Across a known delay").
+    delay_samples: the known loop delay the observer predicts across (docs/robust_ntsmc.md §9).
     """
 
     control_bandwidth_hz: float = 250.0
@@ -136,9 +135,8 @@ class RobustDesign:
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not (math.isfinite(value) and value >= 0.0):
                 raise ParameterError(name, value, "a finite number >= 0")
-        if self.delay_samples > kernel.MAX_DELAY_SAMPLES:
-            raise ParameterError("delay_samples", self.delay_samples,
-                                 f"a delay of 0 … {kernel.MAX_DELAY_SAMPLES:g} samples")
+        if self.delay_samples > (most := kernel.MAX_DELAY_SAMPLES):  # the input ring's
+            raise ParameterError("delay_samples", self.delay_samples, f"<= {most:g} samples")
 
     @property
     def omega_c(self) -> float:
