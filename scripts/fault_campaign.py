@@ -37,6 +37,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -88,7 +89,7 @@ def disk_full_enospc(out: Path, limit: int = 256 * 1024) -> dict:
     cdr, bag = _joint_state_cdr(), out / "enospc_bag"
     real_open = open
     writer_module.open = lambda *a, **k: FullDisk(real_open(*a, **k), limit)
-    written, raised, t_ns = [], "nothing", time.time_ns()
+    written, wall, raised, t_ns = [], [], "nothing", time.time_ns()
     try:
         writer = writer_module.BagWriter(bag, flush_period=0.1).open()
         connection = writer.add_connection(f"/{NS}/measured_state", "sensor_msgs/msg/JointState")
@@ -97,6 +98,7 @@ def disk_full_enospc(out: Path, limit: int = 256 * 1024) -> dict:
                 stamp = t_ns + k * 500_000
                 writer.write(connection, stamp, cdr)
                 written.append(stamp)
+                wall.append(time.monotonic())
                 if k % 200 == 0:
                     time.sleep(0.02)  # wall time for the flush period
         except OSError as error:
@@ -111,9 +113,10 @@ def disk_full_enospc(out: Path, limit: int = 256 * 1024) -> dict:
     try:
         recovered = open_bag(bag)
         kept = recovered.log_times(f"/{NS}/measured_state")
-        lost_ms = max(0.0, (written[-1] - int(kept[-1])) / 1e6) if kept.size else float("inf")
+        index = min(kept.size, len(written)) - 1  # the newest acknowledged write kept
+        lost_ms = 1e3 * (wall[-1] - wall[index]) if index >= 0 else float("inf")
         lost = f"{max(0, len(written) - kept.size)} of {len(written)} acknowledged " \
-               f"({lost_ms:.0f} ms of stream)"
+               f"writes, the last {lost_ms:.0f} ms of wall time"
         opens = f"bag opens ({kept.size} messages, complete {recovered.complete})"
     except Exception as error:  # noqa: BLE001
         lost, lost_ms, opens = "all (unreadable)", float("inf"), f"bag unreadable: {error}"
@@ -207,13 +210,22 @@ class TmpfsRecorder:
                                str(self.mount)], capture_output=True, text=True)
         self.ok = done.returncode == 0
         if self.ok:
+            threading.Thread(target=self._watch, daemon=True).start()
             rig.start_extra("recorder_tmpfs", "recorder", "-r", f"__ns:=/{NS}",
                             "-r", "__node:=recorder_tmpfs", "-p", f"output:={self.mount / 'bag'}",
                             "-p", "stop_on_done:=false")
 
+    def _watch(self) -> None:  # the time the disk filled, to 20 ms
+        while self.full_at is None:
+            self.poll()
+            time.sleep(0.02)
+
     def poll(self) -> None:
         if self.ok and self.full_at is None:
-            stat = os.statvfs(self.mount)
+            try:
+                stat = os.statvfs(self.mount)
+            except OSError:
+                return
             if stat.f_bavail * stat.f_frsize < 16 * 1024:
                 self.full_at = time.time_ns()
 
@@ -227,14 +239,16 @@ class TmpfsRecorder:
                      if "No space" in line or "ENOSPC" in line or "Errno 28" in line), "")
         try:
             stamps = bag_stamps(self.mount / "bag")
-            lost_ms = (self.full_at - int(stamps[-1])) / 1e6 if self.full_at and stamps.size \
-                else None
+            failed = re.search(r"\] \[(\d+\.\d+)\]", said)  # the ENOSPC line's time
+            lost_ms = (float(failed.group(1)) * 1e9 - int(stamps[-1])) / 1e6 \
+                if failed and stamps.size else None
             opens = f"opens, {stamps.size} measured_state"
         except Exception as error:  # noqa: BLE001
             opens, lost_ms = f"unreadable: {error}", None
         return {"case": "disk full (tmpfs 2 MB) while recording", "voltage_ok": None,
                 "t_safe_ms": None, "lost_ms": lost_ms,
-                "bag_lost": (f"{lost_ms:.0f} ms before the disk filled" if lost_ms is not None
+                "bag_lost": (f"the last {lost_ms:.0f} ms before the failed write (flush period "
+                             f"{FLUSH_PERIOD_S:g} s)" if lost_ms is not None
                              else "unknown") + f"; {opens}",
                 "recovered": "recorder alive" if alive else f"recorder exited {process.poll()}",
                 "notes": (said[:160] or "no ENOSPC message in its log")
@@ -351,7 +365,7 @@ GROUPS = {
         r for name, make in (
             ("disk full (ENOSPC, patched writer file)", lambda: disk_full_enospc(out)),
             ("bag truncated at random offsets", lambda: bag_truncation(
-                out, None if quick else out / "rig" / "bag", cuts=8 if quick else 16)))
+                out, None if quick else out.parent / "rig" / "bag", cuts=8 if quick else 16)))
         if wanted(name) for r in [_logged(make())]],
 }
 QUICK = ("daq", "recording")

@@ -334,21 +334,20 @@ def _stage_one(name, node, listener, messages, lo, hi, safe) -> dict:
         node.send_signal(signal.SIGSTOP)
         time.sleep(0.05 if how == "stop50ms" else 2.0)
         node.send_signal(signal.SIGCONT)
+    fault_ms = 1e3 * (time.monotonic() - t_fault)
     time.sleep(1.0)
     with listener.lock:
         before = len(messages)
-    time.sleep(0.5)
+    going = _wait(lambda: node.poll() is None and len(messages) > before + 5, 10.0)
     records = _stage_records(listener, messages, max(start - 10, 0))
     u, late = records[:, 5], records[:, 7]
     figures = voltage_figures(name, np.zeros(u.size, np.int64), u, 0, lo, hi, safe)
     figures["t_safe_ms"] = None  # the process holds the output while stopped
-    with listener.lock:
-        going = node.poll() is None and len(messages) > before
     return figures | {
         "recovered": "yes" if going and how != "kill" else
                      ("no: the process is gone (restart)" if how == "kill" else "no"),
         "bag_lost": "n/a (not recorded)",
-        "notes": f"{u.size} samples in the 1.5 s after, {int(np.sum(late > 0))} late "
+        "notes": f"{u.size} samples to the check, {int(np.sum(late > 0))} late "
                  f"(max {1e3 * float(late.max(initial=0)):.1f} ms); fault "
-                 f"{1e3 * (time.monotonic() - t_fault - 1.5):.0f} ms; output held while "
+                 f"{fault_ms:.0f} ms; output held while "
                  "stopped (a DAQ's hardware watchdog: see the daq kill case)"}

@@ -190,8 +190,13 @@ class Rig:
         else:
             ok = self.wait_settled(t_resumed)
             recovered = "yes" if ok else f"no: not settled {RECOVER_TIMEOUT_S:g} s after"
-        return self.measure(f"{how} {node}", t_fault, time.time_ns(), recovered,
-                            notes=f"fault lasted {(t_resumed - t_fault) / 1e6:.0f} ms")
+        notes = f"fault lasted {(t_resumed - t_fault) / 1e6:.0f} ms"
+        if how == "kill" and node == "plant":
+            _, before = self.window(t_fault - 10**9, t_fault)
+            notes += (f"; no plant, no measurement after: the output stays at the last "
+                      f"applied {before[-1]:.3f} V (no process left to ramp it)"
+                      if before.size else "")
+        return self.measure(f"{how} {node}", t_fault, time.time_ns(), recovered, notes=notes)
 
     def reset_plant(self) -> str:
         from std_srvs.srv import Trigger
@@ -272,7 +277,7 @@ def voltage_figures(case: str, stamps: np.ndarray, u: np.ndarray, t_fault: int,
     """Range of the applied voltage, within [u_min, u_max] or not, and the time from
     the fault to the first sample at the safe voltage (None: never reached)."""
     finite = np.isfinite(u)
-    within = bool(u.size and finite.all() and np.all((u >= u_min) & (u <= u_max)))
+    within = bool(finite.all() and np.all((u >= u_min) & (u <= u_max))) if u.size else None
     at_safe = np.flatnonzero((u == safe) & (stamps >= t_fault))
     return {"case": case, "samples": int(u.size), "voltage_ok": within,
             "u_lo": float(np.nanmin(u)) if finite.any() else None,
