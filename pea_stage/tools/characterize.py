@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.plots import pyplot
 from ..core.errors import ParameterError
 from ..core.model import StageModel
 from ..core.stage.openloop import (CREEP_T0_S, WAVEFORMS, calibrate_loop, fit_creep,
@@ -35,15 +36,6 @@ from ..stages import StageError, find_stage, load_stage, stage_description
 
 LOOP_WIDTH_TARGET_PCT = (10.0, 15.0)
 CREEP_TARGET_PCT = (1.0, 2.0)
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _within(value: float, bounds: tuple[float, float]) -> bool:
@@ -120,7 +112,7 @@ def characterize(stage: str, *, frequency_hz: float = 1.0, waveform: str = "tria
 
 
 def write_plots(figures: dict, curves: dict, out_dir: Path) -> dict[str, Path]:
-    plt = _pyplot()
+    plt = pyplot()
     paths = {"loop": out_dir / "loop.png", "creep": out_dir / "creep.png"}
     lp, cp = figures["loop"], figures["creep"]
 

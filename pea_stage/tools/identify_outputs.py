@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 
 from ..analysis.identification_nonlinear import creep_shape
-from ..analysis.plots import _pyplot
+from ..analysis.plots import pyplot
 from ..core.model import StageModel
 from ..params import check_all
 from ..recording.writer import TYPESTORE, BagWriter
@@ -129,7 +129,7 @@ def _finish(plt, fig, axes, path: Path, legend: str | None) -> None:
 
 
 def write_plots(out_dir: Path, results: dict, curves: dict) -> dict[str, Path]:
-    plt = _pyplot()
+    plt = pyplot()
     paths = {"bode": out_dir / "bode.png", "loop": out_dir / "loop.png",
              "creep": out_dir / "creep.png"}
     fr, fit = curves["fr"], curves["fit"]
