@@ -286,3 +286,21 @@ def test_the_expected_end_comes_from_the_recorded_experiment():
         (6.0, "3 step_series levels × dwell 2 s")
     assert experiment_duration({}) is None  # no description: the end is unknown
     assert experiment_duration({"experiment": "sine"}) is None
+
+
+def test_a_writer_abandoned_after_a_failed_write_keeps_what_it_flushed(tmp_path):
+    """The recorder's path on ENOSPC: abandon() closes without writing more, never
+    raises, and the bag reads up to its last flush."""
+    writer = BagWriter(tmp_path / "run", chunk_size=4096).open()
+    connection = writer.add_connection("/measured_state", "sensor_msgs/msg/JointState")
+    for k in range(3000):
+        writer.write(connection, START_NS + k * PERIOD_NS, joint_state(k, [1e-6 * k]))
+    writer.flush()
+    for k in range(3000, 3100):  # written after the last flush: may be lost
+        writer.write(connection, START_NS + k * PERIOD_NS, joint_state(k, [1e-6 * k]))
+    writer._file.close()  # the file system is gone: every further write fails
+    writer.abandon()
+    writer.abandon()  # idempotent, never raises
+    bag = open_bag(tmp_path / "run")
+    assert not bag.complete
+    assert 3000 <= bag.message_count("/measured_state") <= 3100

@@ -83,6 +83,8 @@ class RecorderNode(Node):
             raise ParameterError("output", output, f"a path where a new bag can be made ({error})")
         self.get_logger().info(f"recording to {Path(output).resolve()}")
         self.finished = False
+        self.exit_code = 0
+        self.failure: str | None = None  # why recording stopped (a write failed)
         self._done_at = None
         self._last_message_at = 0.0
         self._linger = c["linger"]
@@ -100,7 +102,7 @@ class RecorderNode(Node):
         self.create_timer(0.2, self._snapshot_parameters, clock=WALL)
         self.create_timer(0.1, self._check_done, clock=WALL)
         # flush also when no message arrives (the writer flushes on write otherwise)
-        self.create_timer(c["flush_period"], self.writer.flush, clock=WALL)
+        self.create_timer(c["flush_period"], self._flush, clock=WALL)
 
     def _resolve(self, name: str) -> str:
         return self.resolve_topic_name(name)
@@ -135,7 +137,13 @@ class RecorderNode(Node):
         counts[topic] = 0
 
         def on_message(cdr: bytes, connection=connection, topic=topic) -> None:
-            write(connection, time.time_ns(), cdr)
+            if self.failure is not None:
+                return
+            try:
+                write(connection, time.time_ns(), cdr)
+            except OSError as error:
+                self._stop_recording(error)
+                return
             counts[topic] += 1
             if counts[topic] == 1:  # scripts/run_experiment.sh waits for these lines
                 self.get_logger().info(f"receiving {topic}")
@@ -147,6 +155,25 @@ class RecorderNode(Node):
         self._recording_subscriptions.append(self.create_subscription(cls, topic, on_message, qos, raw=True))
         self._pending.pop(topic, None)
         self.get_logger().info(f"recording {topic} [{msgtype}]")
+
+    def _flush(self) -> None:
+        if self.failure is None:
+            try:
+                self.writer.flush()
+            except OSError as error:
+                self._stop_recording(error)
+
+    def _stop_recording(self, error: OSError) -> None:
+        """A write failed (a full disk, a lost file system): stop, keep the bag as it
+        is on disk, exit 1 saying what was kept."""
+        self.failure = f"{error.strerror or error} (errno {error.errno})"
+        self.writer.abandon()
+        self.get_logger().error(
+            f"recording stopped: writing {self.writer.path} failed: {self.failure}; the "
+            f"bag keeps what was flushed before (flush_period), read it with metrics or "
+            f"rosbags; exiting 1")
+        self.exit_code = 1
+        self.finished = True
 
     # -- what ran -------------------------------------------------------------
     def _snapshot_parameters(self) -> None:
@@ -186,8 +213,12 @@ class RecorderNode(Node):
             names = self._parameter_names[node_name]
             values = {n: json.dumps(_parameter_value(v))
                       for n, v in zip(names, future.result().values)}
-            self.writer.add_metadata(f"parameters:{node_name}", values,
-                                     custom_key=f"parameters:{node_name}")
+            if self.failure is None:
+                try:
+                    self.writer.add_metadata(f"parameters:{node_name}", values,
+                                             custom_key=f"parameters:{node_name}")
+                except OSError as error:
+                    self._stop_recording(error)
             del self._parameter_nodes[node_name]
             self.get_logger().info(f"stored the parameters of {node_name}")
 
@@ -203,7 +234,13 @@ class RecorderNode(Node):
         if self._parameter_nodes:
             self.get_logger().warning(
                 f"no parameters stored for {sorted(self._parameter_nodes)} (not reachable)")
-        self.writer.close()
+        if self.failure is not None:
+            return  # said by _stop_recording; the bag stays as it is on disk
+        try:
+            self.writer.close()
+        except OSError as error:
+            self._stop_recording(error)
+            return
         summary = ", ".join(f"{t}: {n}" for t, n in sorted(self._counts.items()))
         self.get_logger().info(f"bag closed: {self.writer.path} ({summary})")
 

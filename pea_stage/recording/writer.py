@@ -161,6 +161,18 @@ class BagWriter:
     def message_count(self) -> int:
         return sum(self._counts.values())
 
+    def abandon(self) -> None:
+        """Stop writing after a write failed (e.g. ENOSPC): close the file without
+        adding anything; the bag keeps what reached the file (readable as a bag that
+        was not closed). Never raises."""
+        if self._writer is None:
+            return
+        self._writer = None
+        try:
+            self._file.close()
+        except OSError:
+            pass  # its buffer could not go out either: what is on disk stays
+
     def close(self) -> None:
         if self._writer is None:
             return
