@@ -66,12 +66,18 @@ LAWS = (ROBUST_LAW, *BASELINES)
 REFERENCE_LAW = "ntsmc"  # the published law, state feedback, nominal stage only
 ALL_LAWS = (*LAWS, REFERENCE_LAW)
 NOMINAL_STAGE = "nominal"
-STAGES = ("nominal", "realistic",
-          "realistic_a0_plus10", "realistic_a0_minus10",
-          "realistic_a1_plus10", "realistic_a1_minus10",
-          "realistic_b0_plus10", "realistic_b0_minus10",
-          "realistic_delay", "realistic_mode2")
-CORNERS = STAGES[2:]
+CORNERS = ("realistic_a0_plus10", "realistic_a0_minus10",
+           "realistic_a1_plus10", "realistic_a1_minus10",
+           "realistic_b0_plus10", "realistic_b0_minus10",
+           "realistic_delay", "realistic_mode2")
+# What real loops have beyond the corners (config/stages, each value with its reason):
+# fractional loop delay, a second mode in series seen by the sensor, a payload, a
+# weaker drive, more noise. Run and reported; the corners' targets do not apply.
+REAL_LOOP_STAGES = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_delay_3",
+                    "realistic_mode2_series", "realistic_mode2_series_2p5k",
+                    "realistic_payload", "realistic_drive_gain_minus30",
+                    "realistic_noise_4nm")
+STAGES = ("nominal", "realistic", *CORNERS, *REAL_LOOP_STAGES)
 STEP_AMPLITUDES_UM = (1.0, 10.0, 100.0)
 PERIODIC_FREQUENCIES_HZ = (1.0, 10.0, 50.0, 100.0)
 REFERENCES = ("complex",
@@ -472,7 +478,7 @@ def compare(rows, baseline: str, rate_hz: float, metric: str, families) -> Compa
 
 __all__ = [
     "ALL_LAWS", "BASELINES", "CORNERS", "Case", "CaseResult", "Comparison", "FAMILIES", "LAWS",
-    "LawSpec", "QUICK_REFERENCES", "QUICK_RATES_HZ", "QUICK_STAGES", "RATES_HZ", "REFERENCES",
+    "LawSpec", "REAL_LOOP_STAGES", "QUICK_REFERENCES", "QUICK_RATES_HZ", "QUICK_STAGES", "RATES_HZ", "REFERENCES",
     "REFERENCE_LAW", "ROBUST_LAW", "ROW_KEYS", "ReferenceSpec", "STAGES", "Settings",
     "TrueVelocity", "build_law", "case_metrics", "case_samples", "compare", "decay_times",
     "grid", "index", "reference_spec", "robust_variant", "run_case", "run_reference",
