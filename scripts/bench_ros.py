@@ -195,7 +195,8 @@ def main() -> None:
               f"{100 * loop / bare:.1f} % of the default-executor bare round trip")
         print(f"  per cycle (1 / median period, what a sample costs without the stalls of a "
               f"shared machine): loop {loop_cycle:6.0f} /s = {100 * cycle:.1f} % of the bare "
-              f"round trip's {bare_cycle:.0f} /s")
+              f"round trip's {bare_cycle:.0f} /s ({1e6 / loop_cycle:.0f} us per sample vs "
+              f"{1e6 / bare_cycle:.0f} us per round trip)")
         rt = run_experiment("realtime_1khz", Path(tmp) / "realtime",
                             "trajectory:experiment:=complex",
                             f"trajectory:complex.duration:={args.realtime_duration}")

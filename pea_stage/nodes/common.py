@@ -6,6 +6,9 @@
   change returns a reason and leaves the last good configuration in place.
 * :func:`settle_sim_time` gives ``use_sim_time`` the value a node's timing mode
   needs unless the user set it, and refuses an explicit value that contradicts it.
+* :func:`decode_joint_state` and :class:`JointStateBytes` read and write the
+  per-sample sensor_msgs/JointState as CDR bytes (raw subscriptions, raw publishes):
+  no message objects per sample.
 * :func:`run_node` owns init / spin / shutdown: SIGINT and SIGTERM both end the
   spin loop and the process exits 0 (2 when the configuration is refused at start).
 """
@@ -15,6 +18,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import struct
 import sys
 from typing import Callable
 
@@ -24,6 +28,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.errors import ParameterError
@@ -89,6 +94,80 @@ def ns_stamp(ns: int) -> Time:
 
 def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time, right after the CDR header
+_DOUBLE = struct.Struct("<d")
+_DOUBLES = [struct.Struct(f"<{n}d") for n in range(4)]
+_CDR_LE = b"\x00\x01"  # the encapsulation header of little-endian CDR
+
+
+def _joint_state_layout(data: bytes) -> tuple[int, ...]:
+    """(offset, count) of position, velocity and effort in a serialized JointState
+    (little-endian CDR: alignment counts from the end of the 4-byte header)."""
+    if data[:2] != _CDR_LE:
+        raise ValueError("not little-endian CDR")
+    o = 12
+    o += 4 + _U32.unpack_from(data, o)[0]  # header.frame_id
+    o += -o & 3
+    names = _U32.unpack_from(data, o)[0]
+    o += 4
+    for _ in range(names):
+        o += 4 + _U32.unpack_from(data, o)[0]
+        o += -o & 3
+    layout = []
+    for _ in range(3):  # position, velocity, effort
+        o += -o & 3
+        count = _U32.unpack_from(data, o)[0]
+        o += 4
+        if count:
+            o += -(o - 4) & 7
+        layout += (o, count)
+        o += 8 * count
+    if o > len(data):
+        raise ValueError("truncated")
+    return tuple(layout)
+
+
+def decode_joint_state(data: bytes):
+    """(stamp ns, position, velocity, effort) of a serialized sensor_msgs/JointState,
+    the arrays as tuples; None if ``data`` is not one (a caller then deserializes)."""
+    try:
+        op, np_, ov, nv, oe, ne = _joint_state_layout(data)
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        if max(np_, nv, ne) < len(_DOUBLES):
+            return (sec * 1_000_000_000 + nanosec, _DOUBLES[np_].unpack_from(data, op),
+                    _DOUBLES[nv].unpack_from(data, ov), _DOUBLES[ne].unpack_from(data, oe))
+        return (sec * 1_000_000_000 + nanosec, struct.unpack_from(f"<{np_}d", data, op),
+                struct.unpack_from(f"<{nv}d", data, ov), struct.unpack_from(f"<{ne}d", data, oe))
+    except (ValueError, struct.error):
+        return None
+
+
+class JointStateBytes:
+    """A JointState of fixed shape serialized once (``template``); per sample the
+    stamp and the first element of position, velocity and effort are written into
+    the bytes in place, and :meth:`publish` sends them: what publishing the message
+    with those values sends, without converting a message object."""
+
+    def __init__(self, publisher, template) -> None:
+        self._publisher = publisher
+        self._buf = bytearray(serialize_message(template))
+        op, np_, ov, nv, oe, ne = _joint_state_layout(bytes(self._buf))
+        self.position_at = op if np_ else None
+        self.velocity_at = ov if nv else None
+        self.effort_at = oe if ne else None
+
+    def set(self, at: int | None, value: float) -> None:
+        """One double at offset ``at`` (``position_at`` ...; None: no such element)."""
+        if at is not None:
+            _DOUBLE.pack_into(self._buf, at, value)
+
+    def publish(self, t_ns: int) -> None:
+        """Stamped ``t_ns``, published."""
+        _STAMP.pack_into(self._buf, 4, *divmod(t_ns, 1_000_000_000))
+        self._publisher.publish(bytes(self._buf))
 
 
 class ParameterGuard:

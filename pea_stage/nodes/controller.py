@@ -43,9 +43,9 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.reference import ReferenceSample
-from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard,
-                     apply_rt_options, finite, rt_request, run_node, settle_sim_time, stamp_ns,
-                     to_m, to_um)
+from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, JointStateBytes,
+                     ParameterGuard, apply_rt_options, decode_joint_state, finite, rt_request,
+                     run_node, settle_sim_time, stamp_ns, to_m, to_um)
 from ..core.laws import build_law, elapsed_aware, needs_velocity, velocity_refusal
 from .controller_drivers import driver_for
 from .loop_timing import LoopTiming
@@ -89,13 +89,16 @@ class ControllerNode(Node):
         self.state_pub = self.create_publisher(JointState, "controller_state",
                                                SAMPLE_PUBLISHER_QOS) \
             if c["publish_controller_state"] else None
-        # reused messages, updated in place (no per-sample setter checks)
-        self._state_msg = JointState(name=[self.joint], position=[0.0], velocity=[0.0],
-                                     effort=[0.0])
-        self._command_msg = JointState(name=[self.joint], effort=[0.0])
+        # serialized once, updated in place: no message object converted per sample
+        self._state_bytes = JointStateBytes(self.state_pub, JointState(
+            name=[self.joint], position=[0.0], velocity=[0.0], effort=[0.0])) \
+            if self.state_pub is not None else None
+        self._command_bytes = JointStateBytes(self.command_pub,
+                                              JointState(name=[self.joint], effort=[0.0]))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.driver = driver_class(self)  # lockstep or real time (a timer at rate_hz)
-        self.create_subscription(JointState, "measured_state", self._on_measurement, SAMPLE_QOS)
+        self.create_subscription(JointState, "measured_state", self._on_measurement_cdr,
+                                 SAMPLE_QOS, raw=True)
         codec = ChunkCodec(self.joint)  # the trajectory's chunks without per-point objects
         self._codec = codec if codec.verified else None
         self.create_subscription(JointTrajectory, "reference", self._on_reference_cdr,
@@ -136,9 +139,15 @@ class ControllerNode(Node):
         self.joint = c["joint_name"]
 
     # -- inputs ---------------------------------------------------------------
-    def _on_measurement(self, msg: JointState) -> None:
-        t = stamp_ns(msg.header.stamp)
-        position, velocity = msg.position, msg.velocity
+    def _on_measurement_cdr(self, data: bytes) -> None:
+        decoded = decode_joint_state(data)
+        if decoded is None:  # not little-endian CDR: rclpy's general path
+            msg = deserialize_message(data, JointState)
+            self._on_measurement(stamp_ns(msg.header.stamp), msg.position, msg.velocity)
+        else:
+            self._on_measurement(*decoded[:3])
+
+    def _on_measurement(self, t: int, position, velocity) -> None:
         if len(position) != 1 or len(velocity) > 1:
             self.measurement = (t, 0.0, 0.0, "wrong array length (position "
                                 f"{len(position)}, velocity {len(velocity)}; expected 1 "
@@ -206,23 +215,18 @@ class ControllerNode(Node):
             s = self.law.sliding_variable
             self._last_good_u = u
         self._set_fault(fault)
-        msg = self._command_msg
-        sec, nanosec = divmod(t_ns, 1_000_000_000)
-        stamp = msg.header.stamp
-        stamp.sec, stamp.nanosec = sec, nanosec
-        msg.effort[0] = u
-        self.command_pub.publish(msg)
+        command = self._command_bytes
+        command.set(command.effort_at, u)
+        command.publish(t_ns)
         xd = reference.position if reference is not None else math.nan
         xd_dot = reference.velocity if reference is not None else math.nan
         # (volatile: unmatched, DDS would drop it; the count is ~1 µs, a publish ~5-20)
         if self.state_pub is not None and self.state_pub.get_subscription_count():
-            state = self._state_msg
-            stamp = state.header.stamp
-            stamp.sec, stamp.nanosec = sec, nanosec
-            state.position[0] = to_m(xd)
-            state.velocity[0] = to_m(xd_dot)
-            state.effort[0] = to_m(s)
-            self.state_pub.publish(state)
+            state = self._state_bytes
+            state.set(state.position_at, to_m(xd))
+            state.set(state.velocity_at, to_m(xd_dot))
+            state.set(state.effort_at, to_m(s))
+            state.publish(t_ns)
         if self._log_path:
             self._samples.append((t_ns, t_ns / 1e9, x, v, u, xd, xd_dot, s, 1 if fault else 0,
                                   time.time_ns()))

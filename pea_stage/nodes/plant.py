@@ -49,6 +49,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -60,8 +61,9 @@ from ..backends.safety_config import SafetyConfig, State, effective_limits
 from ..core.errors import ParameterError
 from ..core.model import StageModel, TrigDisturbance
 from . import discovery
-from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, ParameterGuard, apply_rt_options,
-                     finite, rt_request, run_node, settle_sim_time, stamp_ns, to_m)
+from .common import (SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, JointStateBytes, ParameterGuard,
+                     apply_rt_options, decode_joint_state, finite, rt_request, run_node,
+                     settle_sim_time, stamp_ns, to_m)
 from .ownership import Ownership, publishers_of
 from .plant_drivers import driver_for
 from .rt_options import RtOutcome
@@ -153,9 +155,12 @@ class PlantNode(Node):
         # reused, updated in place (no per-sample setter checks); position only: an
         # empty velocity list (the contract of docs/ros_interface.md)
         self._velocity = bool(self.loop.info.measures_velocity)
-        self._state_msg = JointState(name=[self.joint], position=[0.0],
-                                     velocity=[0.0] if self._velocity else [], effort=[0.0])
-        self.create_subscription(JointState, "command", self._on_command, SAMPLE_QOS)
+        # serialized once, updated in place: no message object converted per sample
+        self._state_bytes = JointStateBytes(self.state_pub, JointState(
+            name=[self.joint], position=[0.0], velocity=[0.0] if self._velocity else [],
+            effort=[0.0]))
+        self.create_subscription(JointState, "command", self._on_command_cdr, SAMPLE_QOS,
+                                 raw=True)
         self.create_service(Trigger, "~/estop", self._on_estop)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.rejected = 0
@@ -295,27 +300,32 @@ class PlantNode(Node):
         return response
 
     # -- commands -------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
-        loop = self.loop
-        if len(msg.effort) != 1 or not finite(msg.effort[0]):
+    def _on_command_cdr(self, data: bytes) -> None:
+        decoded = decode_joint_state(data)
+        if decoded is None:  # not little-endian CDR: rclpy's general path
+            msg = deserialize_message(data, JointState)
+            self._on_command(stamp_ns(msg.header.stamp), msg.effort)
+        else:
+            self._on_command(decoded[0], decoded[3])
+
+    def _on_command(self, stamp: int, effort) -> None:
+        if len(effort) != 1 or not finite(effort[0]):
             self.rejected += 1
-            if len(msg.effort) == 1:  # counted (rejected) by the safety layer too
-                loop.safety.command(float(msg.effort[0]), self._now())
+            if len(effort) == 1:  # counted (rejected) by the safety layer too
+                self.loop.safety.command(float(effort[0]), self._now())
             self.get_logger().warning("ignoring a malformed command (need one finite effort, V)",
                                       throttle_duration_sec=1.0)
             return
-        self.driver.on_command(float(msg.effort[0]), stamp_ns(msg.header.stamp))
+        self.driver.on_command(float(effort[0]), stamp)
 
-    def publish_state(self, stamp, m, u: float) -> None:
-        """measured_state: measurement ``m`` stamped ``stamp``, the voltage ``u`` the
+    def publish_state(self, t_ns: int, m, u: float) -> None:
+        """measured_state: measurement ``m`` stamped ``t_ns``, the voltage ``u`` the
         stage held when it was read (V, as written to the backend)."""
-        msg = self._state_msg
-        msg.header.stamp = stamp
-        msg.position[0] = to_m(m.position)
-        if self._velocity:
-            msg.velocity[0] = to_m(m.velocity)
-        msg.effort[0] = u  # V, as written to the backend
-        self.state_pub.publish(msg)
+        state = self._state_bytes
+        state.set(state.position_at, to_m(m.position))
+        state.set(state.velocity_at, to_m(m.velocity))  # (none: a position-only backend)
+        state.set(state.effort_at, u)  # V, as written to the backend
+        state.publish(t_ns)
 
     def _watch_connection(self) -> None:
         publishers = self._check_ownership()

@@ -11,7 +11,7 @@ import time
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from .common import SAMPLE_QOS, ns_stamp, stamp_ns
+from .common import SAMPLE_QOS, ns_stamp
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 START_SETTLE_S = 0.5  # wall time between the subscribers showing up and the first sample
@@ -82,11 +82,10 @@ class LockstepDriver:
 
     def _publish_sample(self, clock: bool = False) -> None:
         # The state first: it is what the controller waits for.
-        stamp = ns_stamp(self.t_ns)
         if self._m is not None:
-            self._node.publish_state(stamp, self._m, self._m_u)
+            self._node.publish_state(self.t_ns, self._m, self._m_u)
         if clock or (self.t_ns - self._clock_start_ns) % self._clock_every_ns == 0:
-            self._publish_clock(stamp)
+            self._publish_clock(ns_stamp(self.t_ns))
 
     def _publish_clock(self, stamp) -> None:
         self._clock_pub.publish(ClockMsg(clock=stamp))
@@ -172,9 +171,9 @@ class RealtimeDriver:
         held = loop.u  # what the stage holds while tick() reads it (then writes)
         m = loop.tick(self._loop_t, elapsed)
         if m is not None:
-            stamp = node.get_clock().now().to_msg()
-            node.publish_state(stamp, m, held)
-            loop.note_published(stamp_ns(stamp))
+            t_ns = node.get_clock().now().nanoseconds
+            node.publish_state(t_ns, m, held)
+            loop.note_published(t_ns)
 
 
 def driver_for(timing: str):
