@@ -153,8 +153,9 @@ class JointStateBytes:
 
     def __init__(self, publisher, template) -> None:
         self._publisher = publisher
-        self._buf = bytearray(serialize_message(template))
-        op, np_, ov, nv, oe, ne = _joint_state_layout(bytes(self._buf))
+        data = serialize_message(template)  # (may end in unused bytes of its buffer)
+        op, np_, ov, nv, oe, ne = _joint_state_layout(data)
+        self._buf = bytearray(data[:oe + 8 * ne])  # the message's own size, as published
         self.position_at = op if np_ else None
         self.velocity_at = ov if nv else None
         self.effort_at = oe if ne else None
