@@ -97,3 +97,57 @@ def test_bad_or_missing_measurements_give_the_safe_output_and_recover(rig):
     assert "safe output" in text and "controlling" in text
     # the warnings are throttled: far fewer than the ~100 bad samples per phase
     assert text.count("safe output") <= 6
+
+
+def test_an_implausible_reference_is_dropped_and_the_controller_goes_on(rig):
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from pea_stage.nodes.common import LATCHED_QOS
+
+    listener, mode, commands, diagnostics, log = rig
+    assert listener.wait(lambda: len(commands) > 20, 15)
+    huge = JointTrajectory(joint_names=["stage_x"])
+    huge.header.stamp = listener.node.get_clock().now().to_msg()
+    huge.points = [JointTrajectoryPoint(positions=[1e300], velocities=[0.0],
+                                        accelerations=[0.0]),
+                   JointTrajectoryPoint(positions=[3e-6], velocities=[math.inf],
+                                        accelerations=[0.0])]
+    pub = listener.node.create_publisher(JointTrajectory, f"{NS}/reference", LATCHED_QOS)
+    pub.publish(huge)
+    time.sleep(1.0)
+    with listener.lock:
+        start = len(commands)
+    assert listener.wait(lambda: len(commands) > start + 20, 10)  # still controlling
+    values = [c.effort[0] for c in commands[start:]]
+    assert all(math.isfinite(u) and u != SAFE for u in values), values[:10]
+
+
+def test_a_law_that_raises_or_gives_nan_is_a_fault_and_restarts():
+    from types import SimpleNamespace
+
+    from pea_stage.nodes.controller import ControllerNode
+
+    class Law:
+        def __init__(self, result):
+            self.result, self.resets = result, 0
+
+        def update(self, x, v, reference):
+            if isinstance(self.result, Exception):
+                raise self.result
+            return self.result
+
+        def reset(self):
+            self.resets += 1
+
+    for result, text in ((OverflowError(34, "Numerical result out of range"),
+                          "the law failed: OverflowError"),
+                         (math.nan, "not finite"), (99.0, "")):
+        law = Law(result)
+        node = SimpleNamespace(law=law, fault="", controlling=True, hold=False,
+                               u_min=-5.0, u_max=20.0, _no_velocity=0.0,
+                               driver=SimpleNamespace(
+                                   update=lambda lw, x, v, r, t: lw.update(x, v, r)))
+        x, v, u, fault = ControllerNode._law_output(node, 0, (0, 1.0, 0.0, ""), None)
+        assert text in fault if text else fault == ""
+        assert law.resets == (1 if text else 0)
+        assert u == 20.0 if not text else (u != u)

@@ -47,9 +47,10 @@ def reliable_qos(depth: int, *, latched: bool = False) -> QoSProfile:
 # Per-sample topics: reliable (lockstep must not lose a sample), a few deep.
 SAMPLE_QOS = reliable_qos(10)
 # Publishers of per-sample topics keep more: a reliable writer drops, for a reader
-# that lags (a recorder a few ms behind), what falls out of its history; 1000 samples
-# is 0.1 s at 10 kHz, 1 s at 1 kHz.
-SAMPLE_PUBLISHER_QOS = reliable_qos(1000)
+# that lags (a recorder a few ms behind, or stopped for a while), what falls out of its
+# history; 10,000 samples is 1 s at 10 kHz, 10 s at 1 kHz (a 2 s SIGSTOP of the
+# recorder lost 1 s at depth 1000; the depth costs nothing until a reader lags).
+SAMPLE_PUBLISHER_QOS = reliable_qos(10_000)
 # Reference chunks and the end-of-experiment signal: late joiners get them.
 LATCHED_QOS = reliable_qos(20, latched=True)
 DONE_QOS = reliable_qos(1, latched=True)
@@ -94,6 +95,16 @@ def ns_stamp(ns: int) -> Time:
 
 def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+REFERENCE_LIMIT_M = 1.0  # |position| of a plausible reference (a stage moves µm to mm)
+
+
+def plausible_reference(position: float, velocity: float, acceleration: float) -> bool:
+    """A reference point a law can take: finite, |position| <= 1 m, and velocity and
+    acceleration finite (m, m/s, m/s²); anything else is dropped like a NaN."""
+    return abs(position) <= REFERENCE_LIMIT_M and math.isfinite(velocity) \
+        and math.isfinite(acceleration)
 
 
 _U32 = struct.Struct("<I")
@@ -316,6 +327,7 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            code = code or getattr(node, "exit_code", 0)  # e.g. a recorder whose disk filled
             node.destroy_node()
         rclpy.try_shutdown()
         for sig in (signal.SIGINT, signal.SIGTERM):  # stopping already: see above

@@ -44,8 +44,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, JointStateBytes,
-                     ParameterGuard, apply_rt_options, decode_joint_state, finite, rt_request,
-                     run_node, settle_sim_time, stamp_ns, to_m, to_um)
+                     ParameterGuard, apply_rt_options, decode_joint_state, finite,
+                     plausible_reference, rt_request, run_node, settle_sim_time, stamp_ns,
+                     to_m, to_um)
 from ..core.laws import build_law, elapsed_aware, needs_velocity, velocity_refusal
 from .controller_drivers import driver_for
 from .loop_timing import LoopTiming
@@ -170,7 +171,7 @@ class ControllerNode(Node):
         start, points = chunk
         add = self.references.add
         for offset, position, velocity, acceleration in points:
-            if math.isfinite(position):
+            if plausible_reference(position, velocity, acceleration):
                 add(start + offset, ReferenceSample(to_um(position), to_um(velocity),
                                                     to_um(acceleration)))
         self.driver.on_input()
@@ -178,10 +179,12 @@ class ControllerNode(Node):
     def _on_reference(self, msg: JointTrajectory) -> None:
         start = stamp_ns(msg.header.stamp)
         for point in msg.points:
-            if len(point.positions) < 1 or not finite(point.positions[0]):
+            if len(point.positions) < 1:
                 continue
             velocity = point.velocities[0] if point.velocities else 0.0
             acceleration = point.accelerations[0] if point.accelerations else 0.0
+            if not plausible_reference(point.positions[0], velocity, acceleration):
+                continue
             offset = point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
             self.references.add(start + offset, ReferenceSample(
                 to_um(point.positions[0]), to_um(velocity), to_um(acceleration)))
@@ -197,21 +200,15 @@ class ControllerNode(Node):
         or the safe output on ``fault``; published and logged."""
         if not fault and m[2] != m[2] and self._velocity_refusal:  # position only
             fault = self._velocity_refusal
+        s = math.nan
+        if not fault:
+            x, v, u, fault = self._law_output(t_ns, m, reference)
         if fault:
             u = self._last_good_u if self.hold and self._last_good_u is not None \
                 else self.safe_voltage
             u = min(max(u, self.u_min), self.u_max)
-            s = math.nan
             x, v = (m[1], m[2]) if m is not None else (math.nan, math.nan)
         else:
-            _, x, v, _ = m
-            if v != v:  # position only
-                v = self._no_velocity
-            if self.fault and (not self.controlling or not self.hold):
-                self.law.reset()  # (re)start the law from the measured state
-            self.controlling = True
-            u = self.driver.update(self.law, x, v, reference, t_ns)
-            u = min(max(u, self.u_min), self.u_max)
             s = self.law.sliding_variable
             self._last_good_u = u
         self._set_fault(fault)
@@ -230,6 +227,26 @@ class ControllerNode(Node):
         if self._log_path:
             self._samples.append((t_ns, t_ns / 1e9, x, v, u, xd, xd_dot, s, 1 if fault else 0,
                                   time.time_ns()))
+
+    def _law_output(self, t_ns: int, m, reference) -> tuple[float, float, float, str]:
+        """(x, v, u, fault): the law's voltage within [u_min, u_max], or a fault when
+        the law raises (an overflow on a huge reference) or gives a non-finite value;
+        the law then restarts from the next good sample."""
+        _, x, v, _ = m
+        if v != v:  # position only
+            v = self._no_velocity
+        if self.fault and (not self.controlling or not self.hold):
+            self.law.reset()  # (re)start the law from the measured state
+        self.controlling = True
+        try:
+            u = self.driver.update(self.law, x, v, reference, t_ns)
+        except (ArithmeticError, ValueError) as error:
+            self.law.reset()
+            return x, v, math.nan, f"the law failed: {type(error).__name__}: {error}"
+        if u - u != 0.0:  # NaN or inf
+            self.law.reset()
+            return x, v, u, f"the law's output is not finite ({u})"
+        return x, v, min(max(u, self.u_min), self.u_max), ""
 
     def _set_fault(self, fault: str) -> None:
         if fault and fault != self.fault:
