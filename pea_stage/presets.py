@@ -39,14 +39,19 @@ LAW_RATES_HZ = (10_000.0, 1_000.0)
 
 def _search_dirs() -> list[Path]:
     dirs = [Path(d) for d in os.environ.get(CONFIG_PATH_ENV, "").split(os.pathsep) if d]
-    dirs.append(Path(__file__).resolve().parents[1] / "config")  # a source checkout
-    dirs.append(Path(sys.prefix) / "share" / "pea_stage" / "config")
+    here = Path(__file__).resolve()
+    dirs.append(here.parents[1] / "config")  # a source checkout
+    # the share of the prefix this package is installed in (pip or colcon:
+    # PREFIX/lib/pythonX.Y/site-packages/pea_stage), before any other installation's
+    if len(here.parents) > 4:
+        dirs.append(here.parents[4] / "share" / "pea_stage" / "config")
     try:
         from ament_index_python.packages import get_package_share_directory
 
         dirs.append(Path(get_package_share_directory("pea_stage")) / "config")
     except Exception:  # noqa: BLE001 - no ament index, or the package is not in it
         pass
+    dirs.append(Path(sys.prefix) / "share" / "pea_stage" / "config")
     return dirs
 
 
