@@ -47,7 +47,10 @@ bench-fastloop: $(STAMP)
 reproduce: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh --full -o runs/reproduce_full
 
+# The sources byte-compiled first: the suite imports them in a few hundred subprocesses,
+# which would each compile them again where PYTHONDONTWRITEBYTECODE is set.
 test: $(STAMP)
+	$(BIN)/python -m compileall -q pea_stage
 	$(BIN)/python -m pytest -q test
 
 bench: $(STAMP)

@@ -1,7 +1,13 @@
-"""Fixtures shared by several test files.
+"""Fixtures shared by several test files, each made once per test session.
 
-``colcon_workspace``: the package built with colcon into a temporary workspace, once
-per test session (test_colcon_build.py, test_nodes_defaults.py).
+``colcon_workspace``: the package built with colcon into a temporary workspace
+(test_colcon_build.py, test_nodes_defaults.py).
+``simulate_check``: one ``simulate --check`` of the published tables, with progress
+lines on its piped stderr (test_reproduction.py, test_progress.py).
+``quick_reproduction``: one ``scripts/reproduce.sh --quick`` through the ROS graph
+(test_recorder_replay.py); ``quick_step_10``, its recorded 6 s, 10 µm thesis step, is
+also the lockstep step run of test_nodes_lockstep.py and the recorded step of
+test_recorder_replay.py.
 """
 
 import os
@@ -36,3 +42,37 @@ def colcon_workspace(tmp_path_factory) -> Path:
     assert result.returncode == 0, result.stdout + result.stderr
     return ws
 
+
+@pytest.fixture(scope="session")
+def simulate_check(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """The output directory and the completed ``python -m pea_stage.tools.simulate --check``
+    (progress on a pipe: a plain line every 0.5 s however fast the machine)."""
+    out = tmp_path_factory.mktemp("simulate")
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               PEA_STAGE_PROGRESS_INTERVAL="0.5")
+    env.pop("PEA_STAGE_PROGRESS", None)
+    completed = subprocess.run(
+        [sys.executable, "-m", "pea_stage.tools.simulate", "--check", "--out-dir", str(out)],
+        capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
+    return out, completed
+
+
+@pytest.fixture(scope="session")
+def quick_reproduction(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """The output directory and the completed ``scripts/reproduce.sh --quick``."""
+    from nodes_support import SCRIPT_HANG_S, node_env
+
+    out = tmp_path_factory.mktemp("quick") / "reproduce"
+    completed = subprocess.run([str(ROOT / "scripts" / "reproduce.sh"), "--quick", "-o", str(out)],
+                               capture_output=True, text=True, timeout=SCRIPT_HANG_S, cwd=ROOT,
+                               env=dict(node_env(), PYTHON=sys.executable))  # its runs time
+    # out by themselves when they stop making progress (run_experiment.sh -t)
+    return out, completed
+
+
+@pytest.fixture(scope="session")
+def quick_step_10(quick_reproduction) -> Path:
+    """The quick reproduction's 10 µm step: samples.csv, bag/ and logs (6 s, thesis)."""
+    out, completed = quick_reproduction
+    assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
+    return out / "step_10"

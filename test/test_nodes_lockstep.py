@@ -3,7 +3,7 @@
 The nodes run from the orchestration script (scripts/run_experiment.sh) with the
 thesis preset (10 kHz, sampled NTSMC); the controller's samples.csv is compared with
 pea_stage.core.simulate.simulate_sampled on the same plant, law and reference.
-Runs are shortened (5 s step, 2 s complex) to keep the suite quick.
+Runs are shortened (6 s step, 2 s complex) to keep the suite quick.
 """
 
 import math
@@ -19,7 +19,7 @@ from pea_stage.core.pid import Pid
 from pea_stage.core.reference import StepReference, published_complex
 from pea_stage.core.simulate import simulate_sampled
 
-STEP_DURATION = 5.0
+STEP_DURATION = 6.0  # the step run: reproduce.sh --quick's
 COMPLEX_DURATION = 2.0
 
 
@@ -31,8 +31,9 @@ def ros_run(tmp_path_factory, name, preset, *params, experiment=None):
 
 
 @pytest.fixture(scope="module")
-def step_run(tmp_path_factory):
-    return ros_run(tmp_path_factory, "step", "thesis", f"trajectory:step.duration:={STEP_DURATION}")
+def step_run(quick_step_10):
+    """The quick reproduction's 10 µm thesis step (conftest.py; recorded, as it runs)."""
+    return load_samples(quick_step_10 / "samples.csv")
 
 
 @pytest.fixture(scope="module")

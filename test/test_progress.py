@@ -200,11 +200,8 @@ def test_the_follower_stops_on_sigterm_with_its_last_state(tmp_path):
     assert rest and rest[-1].startswith("x: 5.00k/20.0k samples (25 %), t = 0.5/2 s")
 
 
-def test_simulate_shows_progress_lines_on_a_pipe(tmp_path):
-    completed = subprocess.run(
-        [sys.executable, "-m", "pea_stage.tools.simulate", "--out-dir", str(tmp_path)],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-        env=env(PEA_STAGE_PROGRESS_INTERVAL="0.5"))  # lines however fast the machine
+def test_simulate_shows_progress_lines_on_a_pipe(simulate_check):
+    _, completed = simulate_check  # PEA_STAGE_PROGRESS_INTERVAL=0.5: lines however fast
     assert completed.returncode == 0, completed.stderr
     assert "\r" not in completed.stderr
     lines = [line for line in completed.stderr.splitlines() if line.startswith("simulate: ")]

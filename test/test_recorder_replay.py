@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from nodes_support import (COMPLEX_INITIAL, PERIOD, ROOT, SCRIPT_HANG_S, load_samples, node_env,
-                           relative, run_experiment, start_node, stop, wait_for_line)
+from nodes_support import (COMPLEX_INITIAL, PERIOD, ROOT, load_samples, node_env, relative,
+                           run_experiment, start_node, stop, wait_for_line)
 from pea_stage.analysis.report import report, step_rows
 from pea_stage.analysis.run import RecordedRun
 from pea_stage.core.gains import THESIS
@@ -27,7 +27,7 @@ from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import load_run
 from pea_stage.recording.writer import TYPESTORE
 
-STEP_S = 5.0
+STEP_S = 6.0  # the step of reproduce.sh --quick
 COMPLEX_S = 1.5
 
 
@@ -37,12 +37,11 @@ def quiet_env() -> dict:
 
 
 @pytest.fixture(scope="module")
-def step_bag(tmp_path_factory):
-    out = tmp_path_factory.mktemp("step")
-    result = run_experiment(out, "thesis", f"trajectory:step.duration:={STEP_S}", bag=out / "bag")
-    assert result.returncode == 0, result.stdout + result.stderr
-    (out / "run_experiment.stderr").write_text(result.stderr)
-    return out
+def step_bag(quick_step_10, quick_reproduction):
+    """The quick reproduction's recorded 10 µm step (conftest.py), with the stderr of the
+    reproduction (each run's progress lines start with the run's name)."""
+    (quick_step_10 / "run_experiment.stderr").write_text(quick_reproduction[1].stderr)
+    return quick_step_10
 
 
 def test_recorded_step_reproduces_the_offline_metrics_from_the_bag_alone(step_bag):
@@ -230,13 +229,9 @@ def test_replayed_reference_drives_a_run_with_other_gains(tmp_path):
     assert difference["RMSE µm"] > 0
 
 
-def test_quick_reproduction_prints_the_tables_from_the_recordings(tmp_path):
+def test_quick_reproduction_prints_the_tables_from_the_recordings(quick_reproduction):
     """What CI runs of the reproduction command: 2 and 10 µm steps, 3 s of the complex."""
-    env = dict(node_env(), PYTHON=sys.executable)
-    completed = subprocess.run([str(ROOT / "scripts" / "reproduce.sh"), "--quick", "-o",
-                                str(tmp_path / "reproduce")], capture_output=True, text=True,
-                               timeout=SCRIPT_HANG_S, cwd=ROOT, env=env)  # its runs time
-    # out by themselves when they stop making progress (run_experiment.sh -t)
+    reproduce, completed = quick_reproduction  # the session's run (conftest.py)
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
     out = completed.stdout
     assert "Step experiment from the recorded runs" in out and "Complex signal" in out
@@ -245,7 +240,7 @@ def test_quick_reproduction_prints_the_tables_from_the_recordings(tmp_path):
     assert set(rows) == {"2", "10"}
     for amplitude, published_rise in (("2", 1.77), ("10", 2.5)):
         assert abs(float(rows[amplitude][2]) - published_rise) < 0.05
-    assert (tmp_path / "reproduce" / "plots" / "tracking.png").is_file()
+    assert (reproduce / "plots" / "tracking.png").is_file()
     assert "plots:" in out
 
 

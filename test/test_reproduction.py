@@ -1,8 +1,6 @@
 """The offline reproduction of the published tables (issue 2), through the CLI."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -10,12 +8,8 @@ from pea_stage.published import published_complex_metrics, published_steps
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    out = tmp_path_factory.mktemp("simulate")
-    completed = subprocess.run(
-        [sys.executable, "-m", "pea_stage.tools.simulate", "--check", "--out-dir", str(out)],
-        capture_output=True, text=True, timeout=600,
-    )
+def results(simulate_check):
+    out, completed = simulate_check  # the session's run (conftest.py)
     assert completed.returncode == 0, completed.stderr + completed.stdout
     document = json.loads((out / "results.json").read_text())
     document["stdout"] = completed.stdout
