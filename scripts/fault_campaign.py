@@ -251,7 +251,8 @@ class TmpfsRecorder:
                              f"{FLUSH_PERIOD_S:g} s)" if lost_ms is not None
                              else "unknown") + f"; {opens}",
                 "recovered": "recorder alive" if alive else f"recorder exited {process.poll()}",
-                "notes": (said[:160] or "no ENOSPC message in its log")
+                "notes": (said.split("]: ", 1)[-1].replace(str(self.mount), "<tmpfs>")[:160]
+                          or "no ENOSPC message in its log")
                          + ("" if self.full_at else "; the tmpfs never filled")}
 
     def close(self) -> None:

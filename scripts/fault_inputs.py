@@ -127,7 +127,13 @@ class ParameterClient:
         lister = n.create_client(ListParameters, f"/{NS}/{node}/list_parameters")
         for client in (self.set_client, self.get_client, lister):
             client.wait_for_service(timeout_sec=20)
-        listed = _call(lister, ListParameters.Request())
+        # a response can be lost when the call goes out before the service has matched
+        # the client's reader (rclpy logs "failed to send response"): ask again
+        listed = None
+        for _ in range(3):
+            listed = _call(lister, ListParameters.Request(), timeout=3.0)
+            if listed is not None and listed.result.names:
+                break
         self.names = sorted(listed.result.names) if listed else []
 
     def get(self, name: str):

@@ -25,6 +25,7 @@ for _path in (str(ROOT), str(ROOT / "test")):
         sys.path.insert(0, _path)
 
 import nodes_support  # noqa: E402  (claims a domain in 10..99 on import)
+from pea_stage.params import defaults  # noqa: E402
 from nodes_support import Listener, namespaced_params, start_node, stop, wait_for_line  # noqa: E402
 
 DOMAIN, _DOMAIN_LOCK = nodes_support._claim_domain(70, 79)
@@ -39,7 +40,7 @@ STEP_UM = 20.0
 SETTLE_TOLERANCE_V = 0.02
 START_TIMEOUT_S = 120.0
 RECOVER_TIMEOUT_S = 20.0
-FLUSH_PERIOD_S = 0.5  # the recorder's default flush period
+FLUSH_PERIOD_S = float(defaults("recorder")["flush_period"])  # the recorder's default
 FLOOD_TAG = "fault_campaign"  # header.frame_id of the campaign's own messages
 
 

@@ -49,7 +49,8 @@ def rig(tmp_path):
         what = mode["what"]
         if what == "silent":
             return
-        msg.position = {"good": [1e-6], "nan": [math.nan], "length": [1e-6, 2e-6]}[what]
+        msg.position = {"good": [1e-6], "nan": [math.nan], "length": [1e-6, 2e-6],
+                        "huge": [1e300]}[what]
         msg.velocity = [0.0] * len(msg.position)
         state_pub.publish(msg)
 
@@ -90,6 +91,8 @@ def test_bad_or_missing_measurements_give_the_safe_output_and_recover(rig):
     settle("nan", DiagnosticStatus.ERROR, "NaN", safe=True)
     settle("good", DiagnosticStatus.OK, "ok", safe=False)
     settle("length", DiagnosticStatus.ERROR, "wrong array length", safe=True)
+    settle("good", DiagnosticStatus.OK, "ok", safe=False)
+    settle("huge", DiagnosticStatus.ERROR, "implausible position", safe=True)
     settle("good", DiagnosticStatus.OK, "ok", safe=False)
     settle("silent", DiagnosticStatus.ERROR, "missing for more than 5 periods", safe=True)
     settle("good", DiagnosticStatus.OK, "ok", safe=False)

@@ -97,13 +97,14 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-REFERENCE_LIMIT_M = 1.0  # |position| of a plausible reference (a stage moves µm to mm)
+POSITION_LIMIT_M = 1.0  # |position| of a plausible reference or measurement (a stage
+# moves µm to mm; the safety layer's default position range, ±1e6 µm, is the same)
 
 
 def plausible_reference(position: float, velocity: float, acceleration: float) -> bool:
     """A reference point a law can take: finite, |position| <= 1 m, and velocity and
     acceleration finite (m, m/s, m/s²); anything else is dropped like a NaN."""
-    return abs(position) <= REFERENCE_LIMIT_M and math.isfinite(velocity) \
+    return abs(position) <= POSITION_LIMIT_M and math.isfinite(velocity) \
         and math.isfinite(acceleration)
 
 

@@ -13,10 +13,10 @@ the loop is exactly the offline ``simulate_sampled`` loop and costs one plant â†
 controller round trip per sample. timing = realtime: the timer is on the wall clock and each
 tick uses the latest measurement (zero-order hold) and the reference interpolated at
 now. A measurement that is missing (realtime: older than measurement_timeout_periods),
-non-finite or of the wrong length gives the safe output and a diagnostics ERROR:
-safe_output = hold keeps the last command computed from good data (the stage stays
-where it was; the law continues when good data returns), safe_output = fixed sends
-safe_voltage (the law restarts from the measured state when good data returns).
+non-finite, implausible (|x| > 1 m) or of the wrong length gives the safe output and a
+diagnostics ERROR: safe_output = hold keeps the last command computed from good data
+(the stage stays where it was; the law continues when good data returns), safe_output =
+fixed sends safe_voltage (the law restarts from the measured state when good data returns).
 A position-only measurement (no velocity) is accepted for the laws that estimate the
 velocity (robust_ntsmc, pid_ff, irc_pi, sign_smc: they get v = NaN; pid with pid.kd = 0
 gets v = 0, which it does not use); for a law that needs a measured velocity it is the
@@ -44,7 +44,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, JointStateBytes,
-                     ParameterGuard, apply_rt_options, decode_joint_state, finite,
+                     ParameterGuard, POSITION_LIMIT_M, apply_rt_options, decode_joint_state,
                      plausible_reference, rt_request, run_node, settle_sim_time, stamp_ns,
                      to_m, to_um)
 from ..core.laws import build_law, elapsed_aware, needs_velocity, velocity_refusal
@@ -56,6 +56,13 @@ from .reference_cdr import ChunkCodec
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 OK, ERROR = DiagnosticStatus.OK, DiagnosticStatus.ERROR
 LOG_COLUMNS = "stamp_ns,t,x,v,u,xd,xd_dot,s,fault,wall_ns"  # wall_ns: when it was computed
+
+
+def _bad_measurement(x: float, v: float = 0.0) -> str:
+    """Why a measured position (m) and velocity (m/s) are refused."""
+    if not (math.isfinite(x) and math.isfinite(v)):
+        return "NaN or inf in the measurement"
+    return f"implausible position in the measurement ({x:g} m; |x| <= {POSITION_LIMIT_M:g} m)"
 
 
 class ControllerNode(Node):
@@ -154,11 +161,11 @@ class ControllerNode(Node):
                                 f"{len(position)}, velocity {len(velocity)}; expected 1 "
                                 "and 1, or 1 and 0 from a position-only sensor)")
         elif not velocity:  # position only: v = NaN marks it (a measured NaN is refused)
-            self.measurement = (t, to_um(position[0]), math.nan,
-                                "" if math.isfinite(position[0]) else
-                                "NaN or inf in the measurement")
-        elif not finite(position[0], velocity[0]):
-            self.measurement = (t, 0.0, 0.0, "NaN or inf in the measurement")
+            x = position[0]
+            self.measurement = (t, to_um(x), math.nan,
+                                "" if abs(x) <= POSITION_LIMIT_M else _bad_measurement(x))
+        elif not (abs(position[0]) <= POSITION_LIMIT_M and math.isfinite(velocity[0])):
+            self.measurement = (t, 0.0, 0.0, _bad_measurement(position[0], velocity[0]))
         else:
             self.measurement = (t, to_um(position[0]), to_um(velocity[0]), "")
         self.driver.on_input()
