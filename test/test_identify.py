@@ -163,9 +163,10 @@ def test_pi_gcs_against_the_emulator_recovers_the_large_signal_model(tmp_path):
     assert result["hysteresis"]["A"] == pytest.approx(config.hysteresis.A, rel=0.15)
     assert result["creep"]["per_decade"] == pytest.approx(config.creep.per_decade, rel=0.2)
     assert 0.5 < result["noise_rms_nm"] < 2.0
+    # the 522 Hz mode is above the 1 kHz loop's Nyquist frequency: seen aliased only
     assert not result["linear_fit_ok"]
-    assert any("not identified" in text for text in result["warnings"])
-    assert "# WARNING: the linear model misses" in (tmp_path / "gcs" / "stage.yaml").read_text()
+    assert any("not identified" in text and "Nyquist" in text for text in result["warnings"])
+    assert "# WARNING: the first mode" in (tmp_path / "gcs" / "stage.yaml").read_text()
     # every voltage the emulator got was accepted and inside the safety limits
     low, high = result["safety_limits_v"]
     assert log and all(r.accepted and low <= r.value <= high for r in log)

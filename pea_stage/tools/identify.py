@@ -365,8 +365,17 @@ def _add_warnings(results: dict, stamps: np.ndarray, rate_hz: float) -> None:
             f"the loop ran at {achieved:.0f} Hz on average, not {rate_hz:g} Hz: the "
             "frequency-response fit (a0, a1, delay, second mode) assumes uniform sampling")
     residual = results["residuals"]["frf_relative_rms"]
-    results["linear_fit_ok"] = bool(residual < 0.2)
-    if not results["linear_fit_ok"]:
+    mode_hz = math.sqrt(max(results["a0"], 0.0)) / (2.0 * math.pi)
+    # above the loop's Nyquist frequency the mode is seen aliased only: through a 1 kHz
+    # GCS link the 522 Hz mode came back 0.1-12 % off in a0 and 3-22 % in a1, run to run
+    aliased = mode_hz >= 0.5 * rate_hz
+    results["linear_fit_ok"] = bool(residual < 0.2 and not aliased)
+    if aliased:
+        results["warnings"].append(
+            f"the first mode ({mode_hz:.0f} Hz) lies above the loop's Nyquist frequency "
+            f"({0.5 * rate_hz:g} Hz): a0, a1, the delay and the second mode are not "
+            "identified reliably (run at a rate above twice the mode)")
+    elif not results["linear_fit_ok"]:
         results["warnings"].append(
             f"the linear model misses the frequency response ({100 * residual:.0f} % RMS): "
             "a0, a1, the delay and the second mode are not identified (is the first mode "
