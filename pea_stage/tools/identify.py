@@ -440,19 +440,20 @@ def _option(text: str) -> tuple[str, object]:
 
 
 def _parser() -> argparse.ArgumentParser:
+    o = Options()  # the defaults, declared once there
     p = argparse.ArgumentParser(prog="identify", description=__doc__.split("\n\n")[0])
     p.add_argument("--stage", help="stage preset name or YAML path (sim: the stage simulated)")
     p.add_argument("--out-dir", type=Path, required=True)
     p.add_argument("--backend", default="sim", help="sim, pi_gcs, nidaqmx or an installed one")
     p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                    help="a backend option (e.g. host=127.0.0.1 port=50000 for pi_gcs)")
-    p.add_argument("--rate-hz", type=float, default=10_000.0, help="loop rate, Hz")
+    p.add_argument("--rate-hz", type=float, default=o.rate_hz, help="loop rate, Hz")
     p.add_argument("--bias-v", type=float, help="step and multisine bias (default 0.3 u_max)")
-    p.add_argument("--range-um", type=float, nargs=2, default=(0.0, 100.0),
+    p.add_argument("--range-um", type=float, nargs=2, default=o.range_um,
                    metavar=("LOW", "HIGH"), help="position range of the hysteresis loop")
-    p.add_argument("--creep-s", type=float, default=1.2, help="step held for creep, s (>= 1)")
-    p.add_argument("--slew-v-per-s", type=float, default=1.0e4, help="safety slew limit")
-    p.add_argument("--u-limits", type=float, nargs=2, default=(-5.0, 20.0),
+    p.add_argument("--creep-s", type=float, default=o.creep_s, help="step held for creep, s (>= 1)")
+    p.add_argument("--slew-v-per-s", type=float, default=o.slew_v_per_s, help="safety slew limit")
+    p.add_argument("--u-limits", type=float, nargs=2, default=o.u_limits,
                    metavar=("LOW", "HIGH"), help="safety voltage range (and the device's)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--force", action="store_true", help="overwrite a previous identification")
