@@ -3,23 +3,21 @@
 The nodes run from the orchestration script (scripts/run_experiment.sh) with the
 thesis preset (10 kHz, sampled NTSMC); the controller's samples.csv is compared with
 pea_stage.core.simulate.simulate_sampled on the same plant, law and reference.
-Runs are shortened (6 s step, 2 s complex) to keep the suite quick.
+Runs are shortened (2 s complex) to keep the suite quick; the 6 s step is the session's
+quick reproduction (test_nodes_lockstep_step.py).
 """
-
-import math
 
 import numpy as np
 import pytest
 
 from nodes_support import COMPLEX_INITIAL, PERIOD, load_samples, relative, run_experiment
 from pea_stage.core.gains import THESIS
-from pea_stage.core.metrics import step_metrics, tracking_metrics
+from pea_stage.core.metrics import tracking_metrics
 from pea_stage.core.ntsmc import SampledNtsmc
 from pea_stage.core.pid import Pid
 from pea_stage.core.reference import StepReference, published_complex
 from pea_stage.core.simulate import simulate_sampled
 
-STEP_DURATION = 6.0  # the step run: reproduce.sh --quick's
 COMPLEX_DURATION = 2.0
 
 
@@ -31,38 +29,10 @@ def ros_run(tmp_path_factory, name, preset, *params, experiment=None):
 
 
 @pytest.fixture(scope="module")
-def step_run(quick_step_10):
-    """The quick reproduction's 10 µm thesis step (conftest.py; recorded, as it runs)."""
-    return load_samples(quick_step_10 / "samples.csv")
-
-
-@pytest.fixture(scope="module")
 def complex_runs(tmp_path_factory):
     params = (f"trajectory:complex.duration:={COMPLEX_DURATION}", *COMPLEX_INITIAL)
     return [ros_run(tmp_path_factory, f"complex{i}", "thesis", *params, experiment="complex")
             for i in range(2)]
-
-
-def test_the_step_run_has_every_sample_on_the_clock_grid(step_run):
-    n = int(round(STEP_DURATION / PERIOD))
-    assert len(step_run["t"]) == n + 1
-    assert np.all(np.diff(step_run["stamp_ns"]) == 100_000)  # one 100 µs period each
-    assert step_run["stamp_ns"][0] == 1_000_000_000  # plant clock_start = 1 s
-    assert not step_run["fault"].any()
-
-
-def test_lockstep_step_metrics_equal_the_offline_simulator(step_run):
-    offline = simulate_sampled(SampledNtsmc(THESIS, period=PERIOD),
-                               StepReference(10.0, duration=STEP_DURATION), period=PERIOD)
-    t = (step_run["stamp_ns"] - step_run["stamp_ns"][0]) * 1e-9
-    ros = step_metrics(t, step_run["x"], initial=0.0, final=10.0)
-    ref = step_metrics(offline.t, offline.x, initial=0.0, final=10.0)
-    assert math.isfinite(ref.settling_time) and ref.rise_time == pytest.approx(2.5, abs=0.05)
-    for field in ("rise_time", "settling_time", "overshoot_pct"):
-        assert relative(getattr(ros, field), getattr(ref, field)) < 1e-6, field
-    # sample by sample: equal up to the m <-> µm conversion on the wire (1 pm)
-    assert np.max(np.abs(step_run["x"] - offline.x)) < 1e-6  # µm
-    assert np.max(np.abs(step_run["u"] - offline.u)) < 1e-6  # V
 
 
 def test_lockstep_complex_metrics_equal_the_offline_simulator(complex_runs):
