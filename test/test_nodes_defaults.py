@@ -1,7 +1,8 @@
 """The defaults form a working system: the three executables of a colcon build,
 started with no arguments at all and in any order, close the loop on the simulated stage
 and run the default experiment (the 10 µm step, lockstep, 10 kHz); SIGINT ends each
-with exit 0 within 2 s. An explicit configuration that contradicts itself is still
+with exit 0 within 2 s. One order runs the step until it has settled; the two others
+run its first second, which must be the first order's sample by sample. An explicit configuration that contradicts itself is still
 refused (exit 2, the message naming the parameter).
 
 What ``ros2 run pea_stage NAME`` starts is ``install/pea_stage/lib/pea_stage/NAME`` of
@@ -37,17 +38,22 @@ def start_bare(workspace: Path, name: str, log: Path, *ros_args: str) -> subproc
                                 stderr=subprocess.STDOUT)
 
 
-@pytest.mark.parametrize("order", [("plant", "controller", "trajectory"),
-                                   ("trajectory", "controller", "plant"),
-                                   ("controller", "plant", "trajectory")],
-                         ids=lambda order: "-".join(order))
-def test_three_bare_nodes_in_any_order_run_the_default_step(colcon_workspace, tmp_path, order):
+ORDERS = [("plant", "controller", "trajectory"), ("trajectory", "controller", "plant"),
+          ("controller", "plant", "trajectory")]
+SHORT_NS = 1_000_000_000  # the other orders run the step's first second (10,000 samples)
+PERIOD_NS = 100_000  # 10 kHz
+
+
+def run_bare_nodes(workspace: Path, logs: Path, order, until_ns: int) -> list[tuple[int, float]]:
+    """The three executables started bare in ``order`` (each up before the next), run
+    until a measurement stamped ``until_ns``, then stopped with SIGINT mid-experiment: each
+    must exit 0 within 2 s. The measurements (stamp ns, x µm) a listener received."""
     from sensor_msgs.msg import JointState
 
     from pea_stage.nodes.common import SAMPLE_QOS
 
     listener = Listener("defaults_listener")
-    measured: list[tuple[int, float]] = []  # (stamp ns, x µm)
+    measured: list[tuple[int, float]] = []
 
     def keep(msg):
         if len(msg.position) == 1:
@@ -58,20 +64,14 @@ def test_three_bare_nodes_in_any_order_run_the_default_step(colcon_workspace, tm
     processes: dict[str, tuple[subprocess.Popen, Path]] = {}
     try:
         for name in order:  # each one up before the next starts: the order is real
-            log = tmp_path / f"{name}.log"
-            processes[name] = (start_bare(colcon_workspace, name, log), log)
+            log = logs / f"{name}.log"
+            processes[name] = (start_bare(workspace, name, log), log)
             assert wait_for_line(log, "started", timeout=120), log.read_text()
-        settled_ns = EPOCH_NS + int(SETTLED_S * 1e9)
         # wait on the loop's progress (simulated time), never on its speed
-        reached = listener.wait(
-            lambda: bool(measured) and measured[-1][0] >= settled_ns + 500_000_000, timeout=900)
-        logs = "\n".join(f"--- {n}\n{log.read_text()}" for n, (_, log) in processes.items())
-        assert reached, f"last measurement {measured[-1:]} \n{logs}"
-        with listener.lock:
-            late = [x for stamp, x in measured if stamp >= settled_ns]
-            stamps = [stamp for stamp, _ in measured]
-        assert late and all(abs(x - TARGET_UM) <= BAND_UM for x in late), (min(late), max(late))
-        assert stamps == sorted(stamps)  # one loop, simulated time only moves forward
+        reached = listener.wait(lambda: bool(measured) and measured[-1][0] >= until_ns,
+                                timeout=900)
+        texts = "\n".join(f"--- {n}\n{log.read_text()}" for n, (_, log) in processes.items())
+        assert reached, f"last measurement {measured[-1:]} \n{texts}"
         for name, (process, log) in processes.items():
             assert process.poll() is None, f"{name} stopped early:\n{log.read_text()}"
         text = processes["controller"][1].read_text()
@@ -87,6 +87,40 @@ def test_three_bare_nodes_in_any_order_run_the_default_step(colcon_workspace, tm
         listener.close()
         for process, _ in processes.values():
             stop(process)
+    with listener.lock:
+        return list(measured)
+
+
+@pytest.fixture(scope="module")
+def first_order_run(colcon_workspace, tmp_path_factory) -> list[tuple[int, float]]:
+    """The default step run to 0.5 s past its settling, the nodes started in ORDERS[0]."""
+    settled_ns = EPOCH_NS + int(SETTLED_S * 1e9)
+    return run_bare_nodes(colcon_workspace, tmp_path_factory.mktemp("defaults"), ORDERS[0],
+                          settled_ns + 500_000_000)
+
+
+def test_three_bare_nodes_run_the_default_step(first_order_run):
+    settled_ns = EPOCH_NS + int(SETTLED_S * 1e9)
+    late = [x for stamp, x in first_order_run if stamp >= settled_ns]
+    assert late and all(abs(x - TARGET_UM) <= BAND_UM for x in late), (min(late), max(late))
+    stamps = [stamp for stamp, _ in first_order_run]
+    assert stamps == sorted(stamps)  # one loop, simulated time only moves forward
+
+
+@pytest.mark.parametrize("order", ORDERS[1:], ids=lambda order: "-".join(order))
+def test_in_any_other_order_the_bare_nodes_run_the_same_loop(first_order_run, colcon_workspace,
+                                                             tmp_path, order):
+    """Lockstep is deterministic: the step's first second, started in another order, is
+    the first order's, sample by sample."""
+    measured = run_bare_nodes(colcon_workspace, tmp_path, order, EPOCH_NS + SHORT_NS)
+    early = [(stamp, x) for stamp, x in measured if stamp <= EPOCH_NS + SHORT_NS]
+    assert [stamp for stamp, _ in early] == sorted(stamp for stamp, _ in early)
+    assert len(early) >= 0.9 * SHORT_NS / PERIOD_NS, len(early)  # the listener may drop a few
+    reference = dict(first_order_run)
+    common = [(x, reference[stamp]) for stamp, x in early if stamp in reference]
+    assert len(common) >= 0.8 * SHORT_NS / PERIOD_NS, len(common)
+    assert all(x == first for x, first in common)
+    assert max(x for x, _ in common) > 0.2 * TARGET_UM  # the step is under way
 
 
 @pytest.mark.parametrize("name, args, message", [
