@@ -136,9 +136,11 @@ if [[ -n $bag ]]; then
   [[ -e $bag ]] && { echo "$bag exists: refusing to overwrite a bag" >&2; exit 2; }
   extra[recorder]+=" -p output:=$(realpath -m "$bag")"
   # the first sample waits until the recorder is matched: on measured_state (plant) and
-  # on command and controller_state (controller)
-  extra[plant]+=" -p start_subscribers:=2"
-  extra[controller]+=" -p start_subscribers:=2"
+  # on command and controller_state (controller); a -s of its own (a further subscriber,
+  # such as the live view) wins
+  for node in plant controller; do
+    [[ ${extra[$node]} == *start_subscribers:=* ]] || extra[$node]+=" -p start_subscribers:=2"
+  done
   nodes=(recorder "${nodes[@]}")
 fi
 

@@ -79,7 +79,10 @@ def start_node(name: str, *ros_args: str, ignore_sigint: bool = False,
         if ignore_sigint:  # what a node started with & from a script inherits
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         if nice:
-            os.nice(nice)
+            try:
+                os.nice(nice)
+            except PermissionError:  # a raise needs root (CAP_SYS_NICE): left as it is
+                pass
     out = open(log, "w") if log else subprocess.PIPE  # noqa: SIM115
     return subprocess.Popen(
         [sys.executable, "-m", f"pea_stage.nodes.{name}", "--ros-args", *ros_args],

@@ -172,8 +172,10 @@ def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
         client = FoxgloveClient(f"ws://127.0.0.1:{port}")
         assert client.wait(lambda: "/live/error" in client.channels)
         client.subscribe(["/live/error", "/controller_state"])
+        # the first sample waits for the controller, the recorder and the live node on
+        # measured_state
         result = run_experiment(tmp_path / "run", "thesis", "trajectory:step.duration:=0.5",
-                                bag=tmp_path / "bag")
+                                "plant:start_subscribers:=3", bag=tmp_path / "bag")
         assert result.returncode == 0, result.stdout + result.stderr
         assert client.wait(lambda: len(client.messages.get("/live/error", [])) >= 400, 30)
         time.sleep(1.0)  # the last batches
@@ -190,8 +192,7 @@ def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
     assert len(stamps) >= 0.9 * (1 + (stamps[-1] - stamps[0]) // 1_000_000), len(stamps)
     states = measured_states(tmp_path / "bag")
     run = load_run(tmp_path / "bag")
-    # the live node counts among the subscribers the run's start waits for, so the
-    # recorder may join a few samples late: compare where both have the sample
+    # compare where both have the sample (the live node may lose one, see above)
     both = np.isin(stamps, states.stamp_ns)
     assert both.mean() > 0.9 and both[-1], both.mean()
     errors, stamps = [m for (_, m), b in zip(errors, both) if b], stamps[both]

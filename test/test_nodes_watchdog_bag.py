@@ -50,6 +50,10 @@ TOLERANCE_V = 0.02  # the commands of a settled loop change by far less
 SLACK_PERIODS = 2
 MARGIN_S = 5.0  # for a loaded machine: the plant's own stalls slow its loop time
 WAIT_S = 120.0
+# The real-time nodes ahead of the machine's other work, as a real loop is run (README):
+# the test is of the watchdog, not of a 1 kHz loop starved by the other test worker.
+# Without root the raise is refused and they run at nice 0.
+NICE = -10
 
 
 def level_of(status) -> int:
@@ -77,18 +81,20 @@ def test_a_killed_controller_leaves_a_bag_that_shows_the_ramp_to_the_safe_voltag
     diagnostics = listener.collect(DiagnosticArray, "/diagnostics")
     safety_name = f"/{NS}/plant: safety"
     nodes = {"recorder": start_node("recorder", "-r", f"__ns:=/{NS}", "-p", f"output:={bag}",
-                                    "-p", "stop_on_done:=false", log=logs["recorder"])}
+                                    "-p", "stop_on_done:=false", log=logs["recorder"],
+                                    nice=NICE)}
     codes = {}
     try:
         assert wait_for_line(logs["recorder"], "recording to", timeout=WAIT_S)
         nodes["plant"] = start_node(
             "plant", *common, "-p", f"safety.watchdog_periods:={WATCHDOG}",
             "-p", f"safety.slew_rate:={SLEW}", "-p", f"safe_voltage:={SAFE}",
-            "-p", "diagnostics_period:=0.1", log=logs["plant"])
-        nodes["controller"] = start_node("controller", *common, log=logs["controller"])
+            "-p", "diagnostics_period:=0.1", log=logs["plant"], nice=NICE)
+        nodes["controller"] = start_node("controller", *common, log=logs["controller"],
+                                         nice=NICE)
         nodes["trajectory"] = start_node(
             "trajectory", *common, "-p", f"step.amplitude_um:={STEP_UM}",
-            "-p", "step.duration:=120.0", log=logs["trajectory"])
+            "-p", "step.duration:=120.0", log=logs["trajectory"], nice=NICE)
 
         def settled():  # the last 200 measurements on the step, at a steady voltage
             last = states[-200:]
