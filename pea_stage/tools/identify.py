@@ -53,6 +53,7 @@ from ..stages import StageError, find_stage
 from . import identify_outputs as outputs
 
 BAG_NAME = "identify_bag"
+ALIAS_BAND = 0.8  # of the Nyquist frequency: a first mode fitted above it is not trusted
 SEGMENTS = ("rest", "step", "multisine", "ramp", "loop")
 
 
@@ -367,14 +368,17 @@ def _add_warnings(results: dict, stamps: np.ndarray, rate_hz: float) -> None:
     residual = results["residuals"]["frf_relative_rms"]
     mode_hz = math.sqrt(max(results["a0"], 0.0)) / (2.0 * math.pi)
     # above the loop's Nyquist frequency the mode is seen aliased only: through a 1 kHz
-    # GCS link the 522 Hz mode came back 0.1-12 % off in a0 and 3-22 % in a1, run to run
-    aliased = mode_hz >= 0.5 * rate_hz
+    # GCS link the 522 Hz mode came back 0.1-12 % off in a0 and 3-22 % in a1, run to run,
+    # and on a loaded machine at its 478 Hz image. A fitted mode in the top fifth of the
+    # band cannot be told from the image of one above it.
+    aliased = mode_hz >= ALIAS_BAND * 0.5 * rate_hz
     results["linear_fit_ok"] = bool(residual < 0.2 and not aliased)
     if aliased:
         results["warnings"].append(
-            f"the first mode ({mode_hz:.0f} Hz) lies above the loop's Nyquist frequency "
-            f"({0.5 * rate_hz:g} Hz): a0, a1, the delay and the second mode are not "
-            "identified reliably (run at a rate above twice the mode)")
+            f"the first mode ({mode_hz:.0f} Hz) lies at or above {ALIAS_BAND:.0%} of the "
+            f"loop's Nyquist frequency ({0.5 * rate_hz:g} Hz), where it cannot be told from "
+            "an aliased image: a0, a1, the delay and the second mode are not identified "
+            "reliably (run at a rate above 2.5 times the mode)")
     elif not results["linear_fit_ok"]:
         results["warnings"].append(
             f"the linear model misses the frequency response ({100 * residual:.0f} % RMS): "
