@@ -148,15 +148,19 @@ export RCUTILS_LOGGING_BUFFERED_STREAM=0 RCUTILS_COLORIZED_OUTPUT=0 PYTHONUNBUFF
 # In a log the progress starts at once (its lines show the wait for the nodes too); on a
 # terminal after the "connected:" line (a bar and this script's lines would share a line).
 [[ -t 2 ]] || start_progress "$source_node"
-stop_all() {  # SIGTERM, wait up to 5 s, then SIGKILL (a failure)
+# A node stops within 2 s of SIGTERM on its own (test_nodes_signals.py); the nodes of
+# a recorded run run at nice 10, and on a saturated machine their exit (DDS teardown, a
+# CPU-bound second) took over 5 s of wall time. A hung one is still killed, and fails the run.
+STOP_GRACE_S=30
+stop_all() {  # SIGTERM, wait up to STOP_GRACE_S, then SIGKILL (a failure)
   local node status=0 deadline
   stop_progress 0
   for node in "${nodes[@]}"; do kill -TERM "${pid[$node]}" 2>/dev/null; done
+  deadline=$((SECONDS + STOP_GRACE_S))
   for node in "${nodes[@]}"; do
-    deadline=$((SECONDS + 5))
     while kill -0 "${pid[$node]}" 2>/dev/null && ((SECONDS < deadline)); do sleep 0.05; done
     if kill -0 "${pid[$node]}" 2>/dev/null; then
-      echo "$node did not stop within 5 s of SIGTERM: killed" >&2
+      echo "$node did not stop within $STOP_GRACE_S s of SIGTERM: killed" >&2
       kill -KILL "${pid[$node]}" 2>/dev/null; wait "${pid[$node]}" 2>/dev/null; status=1
     else
       wait "${pid[$node]}"; local code=$?
