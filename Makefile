@@ -48,12 +48,10 @@ reproduce: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh --full -o runs/reproduce_full
 
 # The sources byte-compiled first: the suite imports them in a few hundred subprocesses,
-# which would each compile them again where PYTHONDONTWRITEBYTECODE is set. Two pytest-xdist
-# workers: most tests wait on node processes, sockets or the wall clock; the files that
-# share a session fixture run on one worker (test/conftest.py).
+# which would each compile them again where PYTHONDONTWRITEBYTECODE is set.
 test: $(STAMP) browser
 	$(BIN)/python -m compileall -q pea_stage
-	$(BIN)/python -m pytest -q -n 2 test
+	$(BIN)/python -m pytest -q test
 
 # Headless Chromium and its driver for test/test_html_report.py (Debian packages;
 # installed only when missing, so a machine that has them never calls apt-get).

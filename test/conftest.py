@@ -8,10 +8,6 @@ lines on its piped stderr (test_reproduction.py, test_progress.py).
 (test_recorder_replay.py); ``quick_step_10``, its recorded 6 s, 10 µm thesis step, is
 also the lockstep step run of test_nodes_lockstep_step.py and the recorded step of
 test_recorder_replay.py.
-
-The suite runs on two pytest-xdist workers (``make test``: ``-n 2``). The test files
-that share one of these fixtures run on one worker (``FIXTURE_FILES``), so each fixture
-is made once in a run, not once per worker.
 """
 
 import os
@@ -24,37 +20,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", "pea_stage", "config")
-# The session fixtures and the files whose tests use them: each group of files runs on
-# one xdist worker, so each fixture is made once in a run. (The scheduler sees node ids
-# only, not fixtures; the collection hook below checks that this table is complete.)
-FIXTURE_FILES = {
-    "colcon_workspace": ("test_colcon_build.py", "test_nodes_defaults.py"),
-    "simulate_check": ("test_progress.py", "test_reproduction.py"),
-    "quick_reproduction": ("test_nodes_lockstep_step.py", "test_recorder_replay.py"),
-    "quick_step_10": ("test_nodes_lockstep_step.py", "test_recorder_replay.py"),
-}
-FILE_GROUP = {file: files[0] for files in FIXTURE_FILES.values() for file in files}
-
-
-def pytest_collection_modifyitems(items):
-    for item in items:
-        for fixture in set(getattr(item, "fixturenames", ())) & FIXTURE_FILES.keys():
-            assert item.path.name in FIXTURE_FILES[fixture], (
-                f"{item.nodeid} uses the session fixture {fixture}: add its file to "
-                f"FIXTURE_FILES in test/conftest.py")
-
-
-@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist, when it is installed
-def pytest_xdist_make_scheduler(config, log):
-    """One work unit per test, except the files of one session fixture, which make one
-    unit together (the largest units are handed out first)."""
-    from xdist.scheduler import LoadScopeScheduling
-
-    class FixtureGroupScheduling(LoadScopeScheduling):
-        def _split_scope(self, nodeid: str) -> str:
-            return FILE_GROUP.get(Path(nodeid.split("::", 1)[0]).name, nodeid)
-
-    return FixtureGroupScheduling(config, log)
 
 
 @pytest.fixture(scope="session")
