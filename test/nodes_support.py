@@ -72,6 +72,11 @@ def node_env() -> dict:
     return env
 
 
+def quiet_env() -> dict:
+    """No progress display: stderr holds only what the tests check."""
+    return dict(node_env(), PEA_STAGE_PROGRESS="off")
+
+
 def start_node(name: str, *ros_args: str, ignore_sigint: bool = False,
                log: Path | None = None, nice: int = 0) -> subprocess.Popen:
     """Start ``pea_stage.nodes.<name>`` with ``--ros-args`` + ros_args."""

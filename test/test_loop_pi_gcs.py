@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from polling import wait_for
 
 from pea_stage.backends.gcs_emulator import GcsEmulator, voltage_violations
 from pea_stage.backends.loop import HardwareLoop, LoopConfig
@@ -79,16 +80,6 @@ class Rig:
         self.loop.stop(self.t)
 
 
-def settles(condition, timeout_s: float) -> bool:
-    """Whether ``condition()`` holds within ``timeout_s`` of wall time (polled each ms)."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(1e-3)
-    return True
-
-
 @pytest.mark.parametrize("fault, text", [
     (dict(drop=True), "connection"),
     (dict(delay_ms=300.0), "timeout"),
@@ -119,8 +110,8 @@ def test_the_loop_survives_reaches_safe_and_resumes(fault, text):
                 assert loop.safe_after_periods <= 3
                 # the device took it: the emulator's server thread applies the last
                 # command of the ramp when it reads it, a moment after the loop sent it
-                assert settles(lambda: emulator.controller.u_command == 0.0, 2.0), \
-                    emulator.controller.u_command
+                wait_for(lambda: emulator.controller.u_command == 0.0, timeout=2.0,
+                         what="the emulated controller at the safe voltage")
             rig.run_until(lambda: sum("next on_error" in t for _, t in rig.lines) >= 2,
                           "on_error retries while the fault lasts")
             emulator.clear_faults()

@@ -51,7 +51,7 @@ SLACK_PERIODS = 2
 MARGIN_S = 5.0  # for a loaded machine: the plant's own stalls slow its loop time
 WAIT_S = 120.0
 # The real-time nodes ahead of the machine's other work, as a real loop is run (README):
-# the test is of the watchdog, not of a 1 kHz loop starved by the other test worker.
+# the test is of the watchdog, not of a 1 kHz loop starved by whatever else runs.
 # Without root the raise is refused and they run at nice 0.
 NICE = -10
 

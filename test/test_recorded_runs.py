@@ -16,18 +16,13 @@ import numpy as np
 import pytest
 
 from nodes_support import (COMPLEX_INITIAL, PERIOD, ROOT, load_samples, node_env,
-                           run_experiment, start_node, stop, wait_for_line)
+                           quiet_env, run_experiment, start_node, stop, wait_for_line)
 from pea_stage.analysis.report import report
 from pea_stage.core.reference import published_complex
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import load_run
 
 COMPLEX_S = 1.5
-
-
-def quiet_env() -> dict:
-    """No progress display: stderr holds only what the tests check."""
-    return dict(node_env(), PEA_STAGE_PROGRESS="off")
 
 
 def _recorded_so_far(bag) -> int:

@@ -14,7 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from nodes_support import PERIOD, ROOT, load_samples, node_env, relative, start_node
+from nodes_support import (PERIOD, ROOT, load_samples, node_env, quiet_env, relative,
+                           start_node)
 from pea_stage.analysis.report import step_rows
 from pea_stage.analysis.run import RecordedRun
 from pea_stage.core.gains import THESIS
@@ -26,11 +27,6 @@ from pea_stage.recording.runs import load_run
 from pea_stage.recording.writer import TYPESTORE
 
 STEP_S = 6.0  # the step of reproduce.sh --quick
-
-
-def quiet_env() -> dict:
-    """No progress display: stderr holds only what the tests check."""
-    return dict(node_env(), PEA_STAGE_PROGRESS="off")
 
 
 @pytest.fixture(scope="module")
