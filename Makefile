@@ -54,10 +54,12 @@ test: $(STAMP) browser
 	$(BIN)/python -m pytest -q test
 
 # Headless Chromium and its driver for test/test_html_report.py (Debian packages;
-# installed only when missing, so a machine that has them never calls apt-get).
+# installed only when missing, so a machine that has them never calls apt-get; without
+# the recommended desktop packages, which headless Chromium does not use: 20 packages
+# instead of 108).
 browser:
 	@test -x /usr/bin/chromium -a -x /usr/bin/chromedriver || { \
-	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; }
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium chromium-driver; }
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_core.py

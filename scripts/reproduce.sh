@@ -6,7 +6,7 @@
 #
 #   (default)  the 10 µm step (12 s) and the complex signal (15.5 s): ≈ 4 min
 #   --full     all 14 published steps (12 s each) and the complex signal: ≈ 30 min
-#   --quick    the 10 µm step (6 s) and 3 s of the complex signal (CI)
+#   --quick    the 10 µm step (6 s) and 1.5 s of the complex signal (CI)
 #   -o         output directory (default runs/reproduce); one sub-directory per run
 #              with its bag, logs and samples.csv; plots of the complex run in plots/
 #   -b         directory of the executables (default: PATH, else $PYTHON -m …)
@@ -28,7 +28,7 @@ while (($#)); do
   shift
 done
 case $mode in
-  quick)   steps=(10); step_s=6; complex_s=3 ;;
+  quick)   steps=(10); step_s=6; complex_s=1.5 ;;
   default) steps=(10); step_s=12; complex_s=15.5 ;;
   full)    steps=(1 2 3 5 10 20 30 40 50 60 70 80 90 100); step_s=12; complex_s=15.5 ;;
 esac

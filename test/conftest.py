@@ -76,3 +76,12 @@ def quick_step_10(quick_reproduction) -> Path:
     out, completed = quick_reproduction
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
     return out / "step_10"
+
+
+@pytest.fixture(scope="session")
+def quick_complex(quick_reproduction) -> Path:
+    """The quick reproduction's complex signal: samples.csv, bag/ and logs (1.5 s, thesis,
+    from x(0) = 5 µm, x'(0) = -2 µm/s)."""
+    out, completed = quick_reproduction
+    assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
+    return out / "complex"

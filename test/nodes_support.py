@@ -72,6 +72,27 @@ def node_env() -> dict:
     return env
 
 
+SHORT_LEASE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="short_lease" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseDuration><sec>1</sec></leaseDuration>
+      <leaseAnnouncement><nanosec>250000000</nanosec></leaseAnnouncement>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+
+
+def short_lease_env(directory: Path) -> dict:
+    """node_env() for a process the test kills with SIGKILL: its Fast DDS participant
+    announces a 1 s lease (the default is 20 s), so the others drop it from the graph
+    within about a second instead of twenty (the profile is written to ``directory``)."""
+    profile = directory / "short_lease.xml"
+    profile.write_text(SHORT_LEASE_PROFILE)
+    return dict(node_env(), FASTDDS_DEFAULT_PROFILES_FILE=str(profile))
+
+
 def quiet_env() -> dict:
     """No progress display: stderr holds only what the tests check."""
     return dict(node_env(), PEA_STAGE_PROGRESS="off")

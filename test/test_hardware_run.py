@@ -77,11 +77,11 @@ def test_a_real_time_run_starts_only_once_the_recorder_has_the_loop(tmp_path):
     from nodes_support import run_experiment
 
     # the recorder told to leave measured_state out: the experiment never starts, and
-    # the script says what the recorder did not get (-t 20: seconds without progress,
+    # the script says what the recorder did not get (-t 12: seconds without progress,
     # the controller's start on a loaded machine included)
     result = run_experiment(tmp_path, "realtime_1khz", "trajectory:step.duration:=0.2",
                             "recorder:topics:=[command,reference,experiment_done]",
-                            bag=tmp_path / "bag", timeout=20)
+                            bag=tmp_path / "bag", timeout=12)
     assert result.returncode == 1, result.stdout + result.stderr
-    assert "the recorder received no measured_state in 20 s" in result.stderr, result.stderr
+    assert "the recorder received no measured_state in 12 s" in result.stderr, result.stderr
     assert not (tmp_path / "trajectory.log").exists()  # the experiment was not started

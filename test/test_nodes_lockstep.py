@@ -3,8 +3,8 @@
 The nodes run from the orchestration script (scripts/run_experiment.sh) with the
 thesis preset (10 kHz, sampled NTSMC); the controller's samples.csv is compared with
 pea_stage.core.simulate.simulate_sampled on the same plant, law and reference.
-Runs are shortened (2 s complex) to keep the suite quick; the 6 s step is the session's
-quick reproduction (test_nodes_lockstep_step.py).
+Runs are shortened (1.5 s complex) to keep the suite quick; the 6 s step and one of the
+two complex runs are the session's quick reproduction (test_nodes_lockstep_step.py).
 """
 
 import numpy as np
@@ -18,7 +18,7 @@ from pea_stage.core.pid import Pid
 from pea_stage.core.reference import StepReference, published_complex
 from pea_stage.core.simulate import simulate_sampled
 
-COMPLEX_DURATION = 2.0
+COMPLEX_DURATION = 1.5  # scripts/reproduce.sh --quick: its complex run
 
 
 def ros_run(tmp_path_factory, name, preset, *params, experiment=None):
@@ -29,10 +29,12 @@ def ros_run(tmp_path_factory, name, preset, *params, experiment=None):
 
 
 @pytest.fixture(scope="module")
-def complex_runs(tmp_path_factory):
+def complex_runs(tmp_path_factory, quick_complex):
+    """The quick reproduction's complex run (recorded, its nodes at nice 10), and the same
+    run again, not recorded."""
     params = (f"trajectory:complex.duration:={COMPLEX_DURATION}", *COMPLEX_INITIAL)
-    return [ros_run(tmp_path_factory, f"complex{i}", "thesis", *params, experiment="complex")
-            for i in range(2)]
+    return [load_samples(quick_complex / "samples.csv"),
+            ros_run(tmp_path_factory, "complex", "thesis", *params, experiment="complex")]
 
 
 def test_lockstep_complex_metrics_equal_the_offline_simulator(complex_runs):

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import pytest
 
-from nodes_support import Listener, ROOT, node_env, start_node, stop, wait_for_line
+from nodes_support import (Listener, ROOT, node_env, short_lease_env, start_node, stop,
+                           wait_for_line)
 
 WAIT_S = 30.0
 
@@ -363,7 +364,8 @@ def test_the_watchdog_ramps_to_safe_when_the_commands_stop(plugin, tmp_path):
             pub.publish(msg)
         node.create_timer(0.005, send)
         rclpy.spin(node)
-        """)], cwd=ROOT, env=node_env(), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        """)], cwd=ROOT, env=short_lease_env(tmp_path), stdout=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT)
     try:
         wait_until(lambda: writes(log) and writes(log)[-1][1] == 8.0, timeout=60,
                    what="8 V from the command source")
@@ -384,7 +386,7 @@ def test_the_watchdog_ramps_to_safe_when_the_commands_stop(plugin, tmp_path):
         assert level == 1 and int(values["watchdog"]) >= 1
         assert "since the last command" in message
         assert values["watchdog_periods"] == str(watchdog)
-        # a new controller once the killed one has left the graph (its lease expired;
+        # a new controller once the killed one has left the graph (its 1 s lease expired;
         # before that the plant would see two publishers), resumes from the present output
         wait_until(lambda: rig.safety()[2]["command_publishers"] == "",
                    what="the killed source gone from the graph")

@@ -1,5 +1,6 @@
 """Lockstep runs recorded beside the session's quick reproduction: a recorder killed
-with SIGKILL mid-run, and a run driven by the reference replayed from another's bag.
+with SIGKILL mid-run, and a run driven by the reference replayed from the quick
+reproduction's complex bag.
 
 Runs through scripts/run_experiment.sh and the nodes from the source tree; shortened
 runs keep the suite quick.
@@ -22,7 +23,7 @@ from pea_stage.core.reference import published_complex
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import load_run
 
-COMPLEX_S = 1.5
+COMPLEX_S = 1.5  # scripts/reproduce.sh --quick: its complex run
 
 
 def _recorded_so_far(bag) -> int:
@@ -85,11 +86,9 @@ def test_a_recorder_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
     assert "the file has no footer" in completed.stderr
 
 
-def test_replayed_reference_drives_a_run_with_other_gains(tmp_path):
-    first, second = tmp_path / "a", tmp_path / "b"
-    params = (f"trajectory:complex.duration:={COMPLEX_S}", *COMPLEX_INITIAL)
-    result = run_experiment(first, "thesis", *params, experiment="complex", bag=first / "bag")
-    assert result.returncode == 0, result.stdout + result.stderr
+def test_replayed_reference_drives_a_run_with_other_gains(quick_complex, tmp_path):
+    # the quick reproduction's complex run (thesis gains) replayed into finite_time's
+    first, second = quick_complex, tmp_path / "b"
     result = run_experiment(second, "finite_time", *COMPLEX_INITIAL, bag=second / "bag",
                             reference_bag=first / "bag")
     assert result.returncode == 0, result.stdout + result.stderr

@@ -141,7 +141,7 @@ def test_a_recorded_bag_cut_in_half_is_said_incomplete(step_bag, tmp_path):
 
 
 def test_quick_reproduction_prints_the_tables_from_the_recordings(quick_reproduction):
-    """What CI runs of the reproduction command: the 10 µm step, 3 s of the complex."""
+    """What CI runs of the reproduction command: the 10 µm step, 1.5 s of the complex."""
     reproduce, completed = quick_reproduction  # the session's run (conftest.py)
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
     out = completed.stdout
