@@ -189,7 +189,8 @@ def test_the_live_view_of_a_lockstep_run_pairs_state_and_law_by_stamp(tmp_path):
     # live node, which may lose a message on a loaded machine: a gap, never a shift
     steps = np.diff(stamps)
     assert np.all(steps % 1_000_000 == 0) and np.all(steps > 0), np.unique(steps)
-    assert len(stamps) >= 0.9 * (1 + (stamps[-1] - stamps[0]) // 1_000_000), len(stamps)
+    assert len(stamps) >= 0.9 * (1 + (stamps[-1] - stamps[0]) // 1_000_000), \
+        (len(stamps), (tmp_path / "live.log").read_text()[-600:])  # where they were lost
     states = measured_states(tmp_path / "bag")
     run = load_run(tmp_path / "bag")
     # compare where both have the sample (the live node may lose one, see above)
@@ -222,3 +223,34 @@ def test_a_lost_lockstep_message_leaves_a_gap_not_a_shift():
     assert list(columns["k"]) == [k for k in range(30) if k != 7]
     np.testing.assert_array_equal(columns["y_m"], columns["k"])
     assert pairer.drain() is None
+
+
+def test_a_law_sample_that_arrives_before_its_state_is_paired_all_the_same():
+    from pea_stage.live.lockstep import LockstepPairer
+
+    pairer = LockstepPairer()
+    period = 100_000  # 10 kHz
+    stamps = [1_000_000_000 + k * period for k in range(40)]
+    laws = [ns for k, ns in enumerate(stamps) if k != 12]  # the law of sample 12 lost
+    states = [ns for k, ns in enumerate(stamps) if k != 25]  # the state of 25 lost
+    # the state queue 5 samples behind the law queue, as a lagging executor takes them
+    events = [("law", ns) for ns in laws[:5]]
+    for i, ns in enumerate(states):
+        events.append(("state", ns))
+        if i + 5 < len(laws):
+            events.append(("law", laws[i + 5]))
+    paired = 0
+    for kind, ns in events:
+        k = (ns - stamps[0]) // period
+        if kind == "state":
+            paired += pairer.state(ns, float(k), 0.5)
+        else:
+            paired += pairer.law(ns, 2.0 * k, 0.0, 0.0)
+    columns = pairer.drain()
+    expected = [k for k in range(40) if k not in (12, 25)]
+    assert paired == pairer.paired == len(expected)
+    assert pairer.unpaired == 2  # the partners of the two lost messages
+    assert list(columns["k"]) == expected
+    np.testing.assert_array_equal(columns["y_m"], columns["k"])
+    np.testing.assert_array_equal(columns["xd_m"], 2.0 * columns["k"])
+

@@ -143,6 +143,9 @@ class LiveNode(Node):
             self._call = ("list", self._lister.call_async(ListParameters.Request()), None, now)
 
     def close(self) -> None:
+        self.get_logger().info(
+            f"stopping: {self.server.published} live samples sent; lockstep: "
+            f"{self._pairer.paired} samples paired, {self._pairer.unpaired} messages unpaired")
         self.server.close()
 
 
