@@ -74,8 +74,9 @@ try:
         while next_at <= now:  # every message due (catch up after a stall)
             stamp = time.time_ns()
             message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            publisher.publish(message)
+            # the stamp first: a message the recorder may have is never newer than it
             struct.pack_into("<q", newest, 0, stamp)
+            publisher.publish(message)
             next_at += period
         time.sleep(max(0.0, next_at - time.monotonic()))
 except (KeyboardInterrupt, ExternalShutdownException):
@@ -95,7 +96,8 @@ def ros_env() -> dict:
 
 
 class Publisher:
-    """The publisher process and the stamp (ns) of the newest message it published."""
+    """The publisher process and the stamp (ns) of the newest message it published or is
+    publishing (written before the publish call, so the recorder never has a newer one)."""
 
     def __init__(self, rate: float, env: dict, directory: Path) -> None:
         path = directory / "newest_published"
