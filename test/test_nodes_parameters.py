@@ -96,12 +96,20 @@ def test_live_changes_are_validated_and_a_refused_one_keeps_the_last_good_config
         assert set_client.wait_for_service(timeout_sec=20)
 
         def call(client, request):
-            future = client.call_async(request)
-            deadline = time.monotonic() + 10
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            assert future.done()
-            return future.result()
+            # sent again if no response comes within 2 s: Fast DDS drops a response when
+            # the server has not yet matched the client's response reader (it waits
+            # 100 ms; a loaded machine's discovery takes longer), and wait_for_service
+            # does not wait for that match. Each request here may be applied twice.
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                future = client.call_async(request)
+                resend = time.monotonic() + 2.0
+                while not future.done() and time.monotonic() < min(resend, deadline):
+                    time.sleep(0.01)
+                if future.done():
+                    return future.result()
+                client.remove_pending_request(future)
+            raise AssertionError(f"no response from {client.srv_name} in 20 s")
 
         def double(name, value):
             return Parameter(name=name, value=ParameterValue(
