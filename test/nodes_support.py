@@ -184,6 +184,7 @@ class Listener:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
+        self._clients: dict = {}  # service name → (client, has had a response)
         self._running = True
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -215,6 +216,38 @@ class Listener:
             time.sleep(0.02)
         with self.lock:
             return predicate()
+
+    def call(self, srv_type, service: str, request, *, idempotent: bool = True,
+             timeout: float = 20.0):
+        """The response of ``service`` to ``request``; AssertionError naming the service
+        when none comes within ``timeout`` s. One client per service, kept.
+
+        Fast DDS drops a response when the server has not yet matched the client's
+        response reader (it waits 100 ms; on a loaded machine discovery takes longer),
+        and wait_for_service does not wait for that match. So a new client's first
+        request is sent again after 2 s without a response when ``idempotent`` (a
+        request that may be applied twice); otherwise it goes once, 1 s after the
+        service is found. A client that had a response is matched: no resend."""
+        client, answered = self._clients.get(service, (None, False))
+        if client is None:
+            client = self.node.create_client(srv_type, service)
+        deadline = time.monotonic() + timeout
+        if not answered:
+            assert client.wait_for_service(timeout_sec=timeout), f"no service {service}"
+            if not idempotent:
+                time.sleep(1.0)
+        resend_s = 2.0 if idempotent and not answered else timeout
+        while time.monotonic() < deadline:
+            future = client.call_async(request)
+            resend = min(time.monotonic() + resend_s, deadline)
+            while not future.done() and time.monotonic() < resend:
+                time.sleep(0.01)
+            if future.done():
+                self._clients[service] = (client, True)
+                return future.result()
+            client.remove_pending_request(future)
+        self._clients[service] = (client, False)
+        raise AssertionError(f"no response from {service} in {timeout:g} s")
 
     def close(self) -> None:
         self._running = False

@@ -26,24 +26,15 @@ PARAMS_1KHZ = ROOT / "config" / "controller" / "robust_ntsmc_1khz.yaml"
 PARAMS_10KHZ = ROOT / "config" / "controller" / "robust_ntsmc_10khz.yaml"
 
 
-def _call(client, request, timeout=20.0):
-    future = client.call_async(request)
-    deadline = time.monotonic() + timeout
-    while not future.done() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert future.done(), "no answer from the parameter service"
-    return future.result()
-
-
 def _set_string(listener, name, value):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    client = listener.node.create_client(SetParameters, "/controller/set_parameters")
-    assert client.wait_for_service(timeout_sec=30)
     parameter = Parameter(name=name, value=ParameterValue(
         type=ParameterType.PARAMETER_STRING, string_value=value))
-    return _call(client, SetParameters.Request(parameters=[parameter])).results[0]
+    # a law set twice to the same name builds the same law: safe to send again
+    return listener.call(SetParameters, "/controller/set_parameters",
+                         SetParameters.Request(parameters=[parameter])).results[0]
 
 
 def _measurement_status(diagnostics):

@@ -85,13 +85,10 @@ class Watcher:
                                 {kv.key: kv.value for kv in status.values})
         return None
 
-    def call(self, service: str):
+    def call(self, service: str, *, idempotent: bool = False):
         from std_srvs.srv import Trigger
-        client = self.listener.node.create_client(Trigger, f"/plant/{service}")
-        assert client.wait_for_service(timeout_sec=WAIT_S), service
-        future = client.call_async(Trigger.Request())
-        wait_until(future.done, what=f"the {service} reply")
-        return future.result()
+        return self.listener.call(Trigger, f"/plant/{service}", Trigger.Request(),
+                                  idempotent=idempotent, timeout=WAIT_S)
 
     def close(self) -> None:
         self.listener.close()
@@ -131,7 +128,7 @@ def test_a_second_publisher_stops_the_stage_until_one_is_left_and_reset(tmp_path
         time.sleep(0.3)
         assert watcher.effort() == SAFE_V  # both still publish (5 and 8 V): refused
 
-        reply = watcher.call("reset")
+        reply = watcher.call("reset", idempotent=True)  # refused: changes nothing
         assert not reply.success
         assert "refused" in reply.message and \
             "/controller and /rogue publish on /command" in reply.message, reply.message

@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -91,25 +90,7 @@ def test_live_changes_are_validated_and_a_refused_one_keeps_the_last_good_config
     listener = Listener("param_client")
     try:
         assert wait_for_line(log, "started"), log.read_text()
-        set_client = listener.node.create_client(SetParameters, f"{NS}/controller/set_parameters")
-        get_client = listener.node.create_client(GetParameters, f"{NS}/controller/get_parameters")
-        assert set_client.wait_for_service(timeout_sec=20)
-
-        def call(client, request):
-            # sent again if no response comes within 2 s: Fast DDS drops a response when
-            # the server has not yet matched the client's response reader (it waits
-            # 100 ms; a loaded machine's discovery takes longer), and wait_for_service
-            # does not wait for that match. Each request here may be applied twice.
-            deadline = time.monotonic() + 20
-            while time.monotonic() < deadline:
-                future = client.call_async(request)
-                resend = time.monotonic() + 2.0
-                while not future.done() and time.monotonic() < min(resend, deadline):
-                    time.sleep(0.01)
-                if future.done():
-                    return future.result()
-                client.remove_pending_request(future)
-            raise AssertionError(f"no response from {client.srv_name} in 20 s")
+        # each request here may be applied twice (Listener.call sends it again)
 
         def double(name, value):
             return Parameter(name=name, value=ParameterValue(
@@ -120,7 +101,8 @@ def test_live_changes_are_validated_and_a_refused_one_keeps_the_last_good_config
                 type=ParameterType.PARAMETER_INTEGER, integer_value=value))
 
         def get(name):
-            value = call(get_client, GetParameters.Request(names=[name])).values[0]
+            value = listener.call(GetParameters, f"{NS}/controller/get_parameters",
+                                  GetParameters.Request(names=[name])).values[0]
             return value.double_value if value.type == ParameterType.PARAMETER_DOUBLE \
                 else value.integer_value
 
@@ -133,7 +115,8 @@ def test_live_changes_are_validated_and_a_refused_one_keeps_the_last_good_config
             (integer("u_max", 19), True, ""),                 # an integer for a double
         ]
         for parameter, ok, reason in cases:
-            result = call(set_client, SetParameters.Request(parameters=[parameter])).results[0]
+            result = listener.call(SetParameters, f"{NS}/controller/set_parameters",
+                                   SetParameters.Request(parameters=[parameter])).results[0]
             assert result.successful is ok, (parameter.name, result.reason)
             assert reason in result.reason
         assert get("ntsmc.alpha2") == pytest.approx(1.4)  # the last good value

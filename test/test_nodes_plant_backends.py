@@ -172,11 +172,9 @@ class Rig:
 
     def call(self, service: str):
         from std_srvs.srv import Trigger
-        client = self.listener.node.create_client(Trigger, f"{self.ns}/plant/{service}")
-        assert client.wait_for_service(timeout_sec=WAIT_S), service
-        future = client.call_async(Trigger.Request())
-        wait_until(future.done, what=f"the {service} reply")
-        return future.result()
+        # sent once: a second e-stop or reset would answer differently
+        return self.listener.call(Trigger, f"{self.ns}/plant/{service}", Trigger.Request(),
+                                  idempotent=False, timeout=WAIT_S)
 
     def safety(self, key: str | None = None):
         """The newest safety status of this plant: (level, message, {key: value})."""

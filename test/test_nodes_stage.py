@@ -39,24 +39,15 @@ def params_file(path, duration, **changes):
     return params
 
 
-def _client(listener):
-    from rcl_interfaces.srv import SetParameters
-
-    return listener.node.create_client(SetParameters, "/stage/set_parameters")
-
-
-def _set(client, name, value):
+def _set(listener, name, value, *, idempotent):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(
+    request = SetParameters.Request(parameters=[Parameter(
         name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                        double_value=value))]))
-    deadline = time.monotonic() + 20
-    while not future.done() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert future.done(), "no answer from the parameter service"
-    return future.result().results[0]
+                                        double_value=value))])
+    return listener.call(SetParameters, "/stage/set_parameters", request,
+                         idempotent=idempotent, timeout=60).results[0]
 
 
 def offline_twin(params, change_at, changes):
@@ -85,14 +76,15 @@ def test_a_recorded_run_with_a_live_gain_change(tmp_path):
                           log=tmp_path / "stage.log")
         from std_msgs.msg import Float64MultiArray
         listener.collect(Float64MultiArray, "/samples")
-        client = _client(listener)
-        assert client.wait_for_service(timeout_sec=60)
         assert wait_for_line(tmp_path / "stage.log", "connected:", 120), \
             (tmp_path / "stage.log").read_text()
         time.sleep(0.2)
-        refused = _set(client, "robust.exponent_n", 1.5)
+        # the refused set changes nothing and may go twice; once it has its response,
+        # the client is matched and the change (a second one would move the sample it
+        # takes effect from) goes once
+        refused = _set(listener, "robust.exponent_n", 1.5, idempotent=True)
         assert not refused.successful and "robust.exponent_n" in refused.reason
-        changed = _set(client, "robust.control_bandwidth_hz", 300.0)
+        changed = _set(listener, "robust.control_bandwidth_hz", 300.0, idempotent=False)
         assert changed.successful, changed.reason
         assert node.wait(120) == 0, (tmp_path / "stage.log").read_text()
         assert recorder.wait(60) == 0

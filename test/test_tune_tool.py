@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 import yaml
@@ -97,14 +96,9 @@ def test_the_controller_loads_the_tuned_file_as_it_is(tuned, tmp_path):
     listener = Listener("tune_param_client")
     try:
         assert wait_for_line(log, "started", timeout=60), log.read_text()
-        client = listener.node.create_client(GetParameters, f"{NS}/controller/get_parameters")
-        assert client.wait_for_service(timeout_sec=30)
         names = ["law", *(f"robust.{k}" for k in expected["robust"])]
-        future = client.call_async(GetParameters.Request(names=names))
-        deadline = time.monotonic() + 30
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        values = future.result().values
+        values = listener.call(GetParameters, f"{NS}/controller/get_parameters",
+                               GetParameters.Request(names=names), timeout=30).values
         assert values[0].string_value == "robust_ntsmc"
         for name, value in zip(names[1:], values[1:]):
             wanted = expected["robust"][name.split(".", 1)[1]]
