@@ -165,6 +165,10 @@ ROBUST: tuple[ParamSpec, ...] = tuple(_g("robust_ntsmc", *row[:-1], **row[-1]) f
      dict(kind=STRING, choices=DISCRETISATIONS)),
     ("delay_samples", "samples", "the known loop delay the observer predicts across (0: "
      "none; fractional allowed)", 0.0, 8.0, {}),
+    ("notch_hz", "Hz", "the measurement's notch on a second mode the sensor sees (0: none; "
+     "below 0.45 × rate_hz)", 0.0, 1e5, {}),
+    ("notch_damping", "-", "ζ of the notch's poles: its width (−3 dB over ≈ ±ζ·notch_hz)",
+     0.0, 10.0, dict(gt=True)),
 ))
 BASELINES: tuple[ParamSpec, ...] = (
     _g("pid_ff", "kp", "V/µm", "proportional gain", 0.0, 1e3),

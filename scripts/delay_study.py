@@ -12,7 +12,7 @@ controller's own builder, the robust law with ``robust.delay_samples`` set as li
 nowhere else). Printed: RMSE and max error in % of 38 µm p-p after t = 1 s, and "lost"
 when the run diverged or the max error exceeded the tracking criterion of
 pea_stage.core.tuning. Then the mismatch tables (true delay 2, assumed 1 … 3; assumed 3,
-true 0 … 6) and realistic_mode2 (whole delays).
+true 0 … 6) and realistic_mode2 (whole delays; with and without a notch on its mode).
 
 Usage: scripts/delay_study.py [--duration S] [--delays 0,0.5,1,1.5,2,2.5,3]
 """
@@ -87,10 +87,11 @@ def cell(row) -> str:
     return f"{rmse:.3f} / {worst:.2f}" + (" (lost)" if lost else "")
 
 
-def robust(delays_assumed, delays_true, duration, name="realistic"):
+def robust(delays_assumed, delays_true, duration, name="realistic", notch_hz=0.0):
     objects = [build_law(law_config("robust_ntsmc", RATE_HZ, None)
                          | {f"robust.{k}": v for k, v in STUDY_GAINS.items()}
-                         | {"robust.delay_samples": float(d)}) for d in delays_assumed]
+                         | {"robust.delay_samples": float(d), "robust.notch_hz": notch_hz})
+               for d in delays_assumed]
     return run(objects, delays_true, duration, name)
 
 
@@ -126,12 +127,15 @@ def main(argv=None) -> int:
     true = [0, 1, 2, 3, 4, 5, 6]
     table({"robust_ntsmc": robust([3] * len(true), true, args.duration)},
           [f"{d}" for d in true])
-    print("\nrealistic_mode2 (unmodelled 2 kHz mode), sensor delay:")
+    print("\nrealistic_mode2 (a 2 kHz mode in parallel), sensor delay:")
     whole = [d for d in delays if d.is_integer()]
+    mode_hz = load_stage("realistic_mode2").second_mode.frequency_hz
     table({"robust_ntsmc, delay_samples = true": robust(whole, whole, args.duration,
                                                         "realistic_mode2"),
            "robust_ntsmc, delay_samples = 0": robust([0] * len(whole), whole, args.duration,
-                                                     "realistic_mode2")},
+                                                     "realistic_mode2"),
+           "robust_ntsmc, delay_samples = true, notch on the mode": robust(
+               whole, whole, args.duration, "realistic_mode2", notch_hz=mode_hz)},
           [f"delay {d:g}" for d in whole])
     return 0
 

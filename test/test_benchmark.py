@@ -20,9 +20,9 @@ PERIOD = 1e-4
 
 def test_the_full_grid_has_every_law_stage_reference_and_rate_and_ntsmc_on_nominal_only():
     cases = bm.grid()
-    # nominal, realistic, its 8 corners and the 8 real-loop presets
-    assert len(bm.STAGES) == 18 and len(set(bm.STAGES)) == 18
-    assert len(cases) == 4 * 18 * 12 * 2 + 12 * 2
+    # nominal, realistic, its 8 corners and the 9 real-loop presets
+    assert len(bm.STAGES) == 19 and len(set(bm.STAGES)) == 19
+    assert len(cases) == 4 * 19 * 12 * 2 + 12 * 2
     assert len(set(cases)) == len(cases)
     published = [c for c in cases if c.law == "ntsmc"]
     assert {c.stage for c in published} == {"nominal"}

@@ -20,30 +20,35 @@ from pea_stage.tools import identify as tool
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = dict(creep_s=1.0, multisine_periods=4)
-PRESETS = [name for name in ("nominal", "realistic", "realistic_delay", "realistic_mode2")
-           if (ROOT / "config" / "stages" / f"{name}.yaml").is_file()]
+# one preset of each kind of part (scripts/identify_study.py runs every preset): none,
+# hysteresis and creep, whole and fractional delay, a second mode in parallel and in
+# series (the nearest), a drive too weak for the range
+PRESETS = ["nominal", "realistic", "realistic_delay", "realistic_delay_0p5", "realistic_mode2",
+           "realistic_mode2_series_1p5k", "realistic_drive_gain_minus30"]
 
 
 @lru_cache(maxsize=None)
-def characterized_loop_pct(stage: str) -> float:
-    """The loop width characterize measures (its --quick rate, 2 kHz), 0 without a loop."""
+def characterized_loop_pct(stage: str, range_um: tuple[float, float]) -> float:
+    """The loop width characterize measures over ``range_um`` (its --quick rate, 2 kHz), 0
+    without a loop."""
     config = load_stage(stage)
     if config.hysteresis is None:
         return 0.0
-    loop = calibrate_loop(config, (0.0, 100.0), voltage_limits=config.drive.amplifier_limits_v,
+    loop = calibrate_loop(config, range_um, voltage_limits=config.drive.amplifier_limits_v,
                           rate_hz=2000.0, cycles=3)
     return loop.width_pct
 
 
-def truth(stage: str) -> dict:
-    """The preset's plant: StageModel defaults scaled by its model error."""
+def truth(stage: str, range_um=(0.0, 100.0)) -> dict:
+    """The preset's plant: StageModel defaults scaled by its model error; the loop width
+    over ``range_um``."""
     config = load_stage(stage)
     plant = config.model_error.apply(StageModel())
     second = config.second_mode
     return {"a0": plant.a0, "a1": plant.a1, "b0": plant.b0,
             "delay_samples": float(config.sensor.delay_samples),
             "second_mode_hz": None if second is None else second.frequency_hz,
-            "loop_pct": characterized_loop_pct(stage)}
+            "loop_pct": characterized_loop_pct(stage, tuple(range_um))}
 
 
 @pytest.mark.parametrize("stage", PRESETS)
@@ -54,7 +59,12 @@ def test_identifies_the_preset_within_the_tolerances(stage, tmp_path):
         (out / tool.BAG_NAME / "metadata.yaml").write_text("stale")
     result = tool.identify(stage, out, opts=tool.Options(**QUICK), plots=stage == "realistic",
                            force=stage == "nominal")
-    true = truth(stage)
+    reached = tuple(result["loop_range_um"])
+    if stage == "realistic_drive_gain_minus30":  # 100 µm needs 26 V of this drive
+        assert 80.0 < reached[1] < 99.0 and any("reach only" in w for w in result["warnings"])
+    else:
+        assert reached == (0.0, 100.0)
+    true = truth(stage, reached)
     assert result["a0"] == pytest.approx(true["a0"], rel=0.02)
     assert result["a1"] == pytest.approx(true["a1"], rel=0.15)
     assert result["b0"] == pytest.approx(true["b0"], rel=0.06)
@@ -103,6 +113,12 @@ def _check_outputs(out: Path, result: dict, stage: str) -> None:
     shipped = controller_params.parameters("robust_ntsmc", 10000.0)
     assert checked["robust.b0_scale"] == shipped["robust.b0_scale"]
     assert checked["model.a0"] == result["a0"] and checked["model.b0"] == result["b0"]
+    # the observer predicts across the identified delay; a found second mode is notched
+    assert checked["robust.delay_samples"] == pytest.approx(result["delay_samples"], abs=0.005)
+    if result["second_mode_hz"] is None:
+        assert checked["robust.notch_hz"] == 0.0
+    else:
+        assert checked["robust.notch_hz"] == pytest.approx(result["second_mode_hz"], abs=0.05)
     # the bag holds the experiment, every sample once, within the safety limits
     samples = fast_samples(open_bag(out / tool.BAG_NAME))
     assert len(samples["k"]) == result["samples"]
@@ -158,15 +174,29 @@ def test_pi_gcs_against_the_emulator_recovers_the_large_signal_model(tmp_path):
     config = load_stage("realistic")
     gain = StageModel().static_gain
     assert result["static_gain_chord_um_per_v"] == pytest.approx(gain, rel=0.03)
-    assert result["hysteresis_loop_pct"] == pytest.approx(characterized_loop_pct("realistic"),
+    assert result["hysteresis_loop_pct"] == pytest.approx(characterized_loop_pct("realistic", (0.0, 100.0)),
                                                           abs=1.5)
     assert result["hysteresis"]["A"] == pytest.approx(config.hysteresis.A, rel=0.15)
     assert result["creep"]["per_decade"] == pytest.approx(config.creep.per_decade, rel=0.2)
     assert 0.5 < result["noise_rms_nm"] < 2.0
     # the 522 Hz mode is above the 1 kHz loop's Nyquist frequency: seen aliased only
     assert not result["linear_fit_ok"]
-    assert any("not identified" in text and "Nyquist" in text for text in result["warnings"])
+    assert any("not identified" in text and "Nyquist" in text for text in result["warnings"]), \
+        (result["warnings"], result["a0"], result["second_mode"], result["residuals"])
     assert "# WARNING: the first mode" in (tmp_path / "gcs" / "stage.yaml").read_text()
     # every voltage the emulator got was accepted and inside the safety limits
     low, high = result["safety_limits_v"]
     assert log and all(r.accepted and low <= r.value <= high for r in log)
+
+
+@pytest.mark.parametrize("mode_hz", [478.0, 350.0])
+def test_a_mode_above_nyquist_is_said_whether_the_fit_lands_on_its_image_or_misses(mode_hz):
+    """At a 1 kHz loop the 522 Hz mode comes back at its image (in the top fifth of the
+    band) or not at all (a fit that misses): either way the warning names Nyquist."""
+    a0 = (2 * math.pi * mode_hz) ** 2
+    results = {"residuals": {"frf_relative_rms": 0.41}, "a0": a0,
+               "excitation": {"multisine_hz": [20.0, 450.0]}}
+    tool._add_warnings(results, np.arange(1001) / 1000.0, 1000.0)
+    assert not results["linear_fit_ok"]
+    assert any("not identified" in text and "Nyquist" in text for text in results["warnings"]), \
+        results["warnings"]

@@ -78,8 +78,10 @@ def test_the_robust_law_of_the_node_equals_the_core_law_it_names():
 @pytest.mark.parametrize("changes, name, text", [
     ({"law": "robust_ntsmc", "robust.discretisation": "quasi_static"},
      "robust.observer_bandwidth_hz", "<= 29.0 Hz with the quasi-static"),
-    ({"law": "robust_ntsmc", "rate_hz": 1000.0}, "robust.observer_bandwidth_hz",
-     "below the Nyquist frequency 500 Hz"),
+    ({"law": "robust_ntsmc", "rate_hz": 1000.0, "robust.observer_bandwidth_hz": 600.0},
+     "robust.observer_bandwidth_hz", "below the Nyquist frequency 500 Hz"),
+    ({"law": "robust_ntsmc", "robust.notch_hz": 4600.0}, "robust.notch_hz",
+     "< 4500 Hz at 10000 Hz"),
     ({"law": "robust_ntsmc", "robust.exponent_n": 1.2}, "robust.exponent_n", "0 < N <= 1"),
     ({"law": "robust_ntsmc", "robust.extended_states": 3}, "robust.extended_states", "1 or 2"),
     ({"law": "pid_ff", "rate_hz": 1000.0}, "pid_ff.derivative_cutoff_hz",

@@ -84,7 +84,8 @@ def _step_run(law: str, delay: float):
     return run.diverged, float(np.sqrt(np.mean(error**2)))
 
 
-@pytest.mark.parametrize("law, low, high", [("robust_ntsmc", 1.2, 1.45), ("pid_ff", 1.5, 2.1)])
+# the robust design is tuned with a bound of 3 samples (scripts/tune_baselines.py)
+@pytest.mark.parametrize("law, low, high", [("robust_ntsmc", 3.0, 3.3), ("pid_ff", 1.5, 2.1)])
 def test_delay_margin_against_simulation_on_both_sides(law, low, high):
     rows = margins_report.law_margins(law_spec(law, 10_000.0),
                                       {"realistic": load_stage("realistic")})

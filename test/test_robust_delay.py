@@ -84,14 +84,16 @@ def complex_rmse(laws, delays, rate_hz, duration, start):
     return out
 
 
-def test_two_samples_of_sensor_delay_are_compensated_at_10khz():
+def test_a_delay_beyond_the_margin_is_compensated_at_10khz():
+    """The shipped design's delay margin is 3.05 samples: 4 (and 3.5) samples of sensor
+    delay lose it uncompensated, and the predictor keeps it on track."""
     compensated, mismatched, uncompensated, fraction, fraction_off, none = complex_rmse(
-        [shipped(1e4, 2.0), shipped(1e4, 2.5), shipped(1e4), shipped(1e4, 1.5), shipped(1e4),
-         shipped(1e4)], [2, 2, 2, 1.5, 1.5, 0], 1e4, 1.5, 0.5)
+        [shipped(1e4, 4.0), shipped(1e4, 4.5), shipped(1e4), shipped(1e4, 3.5), shipped(1e4),
+         shipped(1e4)], [4, 4, 4, 3.5, 3.5, 0], 1e4, 1.5, 0.5)
     assert compensated < 0.05 and compensated < 2.0 * none, (compensated, none)
     assert mismatched < 0.05  # half a sample assumed too many
-    assert uncompensated > 20.0 * compensated  # lost (diverged) on this stage
-    assert fraction < 0.05 and fraction_off > 20.0 * fraction  # 1.5 samples (Thiran sensor)
+    assert uncompensated > 20.0 * compensated, (uncompensated, compensated)  # lost
+    assert fraction < 0.05 and fraction_off > 20.0 * fraction, (fraction, fraction_off)
 
 
 def test_the_quasi_static_law_compares_the_measurement_with_the_delayed_command():

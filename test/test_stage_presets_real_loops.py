@@ -22,7 +22,8 @@ from pea_stage.stages import load_stage
 
 PERIOD = 1e-4
 NEW = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_delay_3",
-       "realistic_mode2_series", "realistic_mode2_series_2p5k", "realistic_payload",
+       "realistic_mode2_series_1p5k", "realistic_mode2_series", "realistic_mode2_series_2p5k",
+       "realistic_payload",
        "realistic_drive_gain_minus30", "realistic_noise_4nm")
 
 
@@ -33,6 +34,8 @@ def test_the_presets_carry_what_they_name():
     assert load_stage("realistic_delay_3").sensor.delay_samples == 3
     series = load_stage("realistic_mode2_series").second_mode
     assert (series.topology, series.frequency_hz, series.damping) == ("series", 1800.0, 0.01)
+    near = load_stage("realistic_mode2_series_1p5k").second_mode
+    assert (near.topology, near.frequency_hz, near.damping) == ("series", 1500.0, 0.014)
     assert load_stage("realistic_mode2").second_mode.topology == "parallel"
     payload = load_stage("realistic_payload").model_error
     assert (payload.a0, payload.a1, payload.b0) == (0.75, 1.0, 0.75)
@@ -88,8 +91,9 @@ def test_fractional_delay_is_the_all_pass_of_the_undelayed_measurement():
     assert np.max(np.abs(measured[1.5])) > 1.0  # the drive moved the stage
 
 
-def test_series_mode_keeps_the_static_gain_and_peaks_where_it_should():
-    config = StageConfig(second_mode=SecondMode(frequency_hz=1800.0, damping=0.01,
+@pytest.mark.parametrize("mode_hz, zeta, under_db", [(1800.0, 0.01, 12.6), (1500.0, 0.014, 12.3)])
+def test_series_mode_keeps_the_static_gain_and_peaks_where_it_should(mode_hz, zeta, under_db):
+    config = StageConfig(second_mode=SecondMode(frequency_hz=mode_hz, damping=zeta,
                                                 topology="series"))
     stage = config.build(period=PERIOD, disturbance=None)
     stage.reset(0.0, 0.0)
@@ -100,12 +104,12 @@ def test_series_mode_keeps_the_static_gain_and_peaks_where_it_should():
     hz = omega / (2 * math.pi * PERIOD)
     gain = np.abs(plant_response(config, StageModel(), PERIOD, omega))
     first, second = gain[hz < 1000].max(), gain[hz > 1000].max()
-    # 12.6 dB in continuous time (the preset's comment); the ZOH's sinc(ωT/2) takes
+    # under_db in continuous time (the presets' comments); the ZOH's sinc(ωT/2) takes
     # 0.47 dB more at 1.8 kHz than at 522 Hz
     sinc = lambda f: math.sin(math.pi * f * PERIOD) / (math.pi * f * PERIOD)  # noqa: E731
-    zoh_db = 20 * math.log10(sinc(522.0) / sinc(1800.0))
-    assert 20 * math.log10(first / second) == pytest.approx(12.6 + zoh_db, abs=0.15)
-    assert abs(hz[hz > 1000][np.argmax(gain[hz > 1000])] - 1800.0) < 10.0
+    zoh_db = 20 * math.log10(sinc(522.0) / sinc(mode_hz))
+    assert 20 * math.log10(first / second) == pytest.approx(under_db + zoh_db, abs=0.15)
+    assert abs(hz[hz > 1000][np.argmax(gain[hz > 1000])] - mode_hz) < 10.0
     # the parallel mode of realistic_mode2 keeps its modal-sum response
     parallel = np.abs(plant_response(load_stage("realistic_mode2"), StageModel(), PERIOD, omega))
     assert parallel[hz > 1000].max() < second

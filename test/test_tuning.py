@@ -237,3 +237,34 @@ def test_tune_on_closed_loops_is_reproducible():
     assert len(first.evaluations) == 6
     assert first.best == second.best and first.value == second.value
     assert first.value <= first.evaluations[0].value
+
+
+def test_a_delay_margin_bound_adds_the_shortfall_and_records_the_margin():
+    from pea_stage.core.laws import build_law
+    from pea_stage.core.margins import margins
+    from pea_stage.core.tuning import MARGIN_WEIGHT
+    from pea_stage.stages import load_stage
+    from pea_stage.tools.simulate import law_config
+
+    config = law_config("robust_ntsmc", 10_000.0, None)
+
+    def factory(params, period):
+        return build_law(config | {f"robust.{k}": v for k, v in params.items()})
+
+    stage = load_stage("realistic")
+    margin = margins(factory({}, 1e-4), stage, StageModel(), period=1e-4).delay_margin_samples
+    assert 1.0 < margin < 10.0
+    objective = dict(factory=factory, stages=(stage,), reference=published_complex(0.3),
+                     period=1e-4, x0=5.0, v0=-2.0)
+    free = TrackingObjective(**objective)({})
+    assert free.delay_margin_samples is None
+    met = TrackingObjective(**objective, delay_margin_bound_samples=margin - 0.5)({})
+    assert met.value == pytest.approx(free.value)
+    assert met.delay_margin_samples == pytest.approx(margin)
+    short = TrackingObjective(**objective, delay_margin_bound_samples=margin + 0.5)({})
+    assert short.value == pytest.approx(free.value + MARGIN_WEIGHT * 0.5)
+    # a faster observer lowers the margin, and the shortfall is charged for it
+    fast = TrackingObjective(**objective, delay_margin_bound_samples=margin)(
+        {"observer_bandwidth_hz": 700.0})
+    assert fast.delay_margin_samples < margin - 1.0
+    assert fast.value > free.value + MARGIN_WEIGHT * 1.0

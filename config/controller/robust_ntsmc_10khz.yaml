@@ -12,16 +12,18 @@
     u_max: 20.0
     slew_rate: 10000.0
     robust:
-      control_bandwidth_hz: 400.271
-      damping: 1.46568
-      exponent_n: 0.981934
-      error_scale_um: 0.631485
-      observer_bandwidth_hz: 697.807
+      control_bandwidth_hz: 318.832
+      damping: 1.81456
+      exponent_n: 0.982608
+      error_scale_um: 0.0885128
+      observer_bandwidth_hz: 398.993
       extended_states: 2
       k1: 1000.0
       k2: 1000.0
       rho3: 8.0
       eta2: 0.2
-      b0_scale: 1.23713
+      b0_scale: 0.873365
       discretisation: dynamic
       delay_samples: 0.0
+      notch_hz: 0.0
+      notch_damping: 0.3

@@ -24,3 +24,5 @@
       b0_scale: 0.920906
       discretisation: quasi_static
       delay_samples: 0.0
+      notch_hz: 0.0
+      notch_damping: 0.3

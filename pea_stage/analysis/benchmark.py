@@ -57,7 +57,7 @@ from ..core.model import StageModel
 from ..core.ntsmc import SampledNtsmc
 from ..core.reference import Reference, SineSumReference, StepReference, TriangleReference, \
     published_complex
-from ..core.robust_ntsmc import RobustDesign, RobustNtsmc
+from ..core.robust_ntsmc import NOTCH_NYQUIST_FRACTION, RobustDesign, RobustNtsmc
 from ..core.tuning import CHATTER_CUTOFF_HZ, STABLE_MAX_ERROR_PCT, chattering_index
 
 ROBUST_LAW = "robust_ntsmc"
@@ -74,8 +74,8 @@ CORNERS = ("realistic_a0_plus10", "realistic_a0_minus10",
 # fractional loop delay, a second mode in series seen by the sensor, a payload, a
 # weaker drive, more noise. Run and reported; the corners' targets do not apply.
 REAL_LOOP_STAGES = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_delay_3",
-                    "realistic_mode2_series", "realistic_mode2_series_2p5k",
-                    "realistic_payload", "realistic_drive_gain_minus30",
+                    "realistic_mode2_series_1p5k", "realistic_mode2_series",
+                    "realistic_mode2_series_2p5k", "realistic_payload", "realistic_drive_gain_minus30",
                     "realistic_noise_4nm")
 STAGES = ("nominal", "realistic", *CORNERS, *REAL_LOOP_STAGES)
 STEP_AMPLITUDES_UM = (1.0, 10.0, 100.0)
@@ -339,6 +339,26 @@ class CaseResult:
     trace: dict | None = field(default=None)
 
 
+def known_parts(spec: LawSpec, stage_config) -> LawSpec:
+    """The robust law as ``identify`` configures it for the stage: its observer predicts
+    across the stage's sensor delay and a notch sits on its second mode (below
+    NOTCH_NYQUIST_FRACTION × the rate, dynamic discretisation); a field the spec
+    already sets is kept. Any other law, or a stage with neither part: ``spec``."""
+    if spec.law != ROBUST_LAW:
+        return spec
+    gains = dict(spec.gains)
+    changes = {}
+    delay = float(stage_config.sensor.delay_samples)
+    if delay and not gains.get("delay_samples"):
+        changes["delay_samples"] = delay
+    mode = stage_config.second_mode
+    if mode is not None and not gains.get("notch_hz") \
+            and gains.get("discretisation", "dynamic") == "dynamic" \
+            and mode.frequency_hz < NOTCH_NYQUIST_FRACTION * float(spec.rate_hz):
+        changes["notch_hz"] = float(mode.frequency_hz)
+    return robust_variant(spec, **changes) if changes else spec
+
+
 def run_reference(law_spec: LawSpec, stage_config, spec: ReferenceSpec, *, stage: str = "",
                   seed: int | None = None, keep_trace: bool = False,
                   model: StageModel = StageModel()) -> CaseResult:
@@ -350,7 +370,7 @@ def run_reference(law_spec: LawSpec, stage_config, spec: ReferenceSpec, *, stage
     if seed is not None:
         stage_config = stage_config.with_parts(sensor=replace(stage_config.sensor, seed=int(seed)))
     plant = stage_config.build(model, period=period)
-    controller, state_feedback = build_law(law_spec, model)
+    controller, state_feedback = build_law(known_parts(law_spec, stage_config), model)
     start = time.perf_counter()
     run = simulate_position_feedback(controller, spec.reference, plant, period=period,
                                      duration=spec.duration_s, x0=spec.x0, v0=spec.v0,
@@ -481,6 +501,6 @@ __all__ = [
     "LawSpec", "REAL_LOOP_STAGES", "QUICK_REFERENCES", "QUICK_RATES_HZ", "QUICK_STAGES", "RATES_HZ", "REFERENCES",
     "REFERENCE_LAW", "ROBUST_LAW", "ROW_KEYS", "ReferenceSpec", "STAGES", "Settings",
     "TrueVelocity", "build_law", "case_metrics", "case_samples", "compare", "decay_times",
-    "grid", "index", "reference_spec", "robust_variant", "run_case", "run_reference",
+    "grid", "index", "known_parts", "reference_spec", "robust_variant", "run_case", "run_reference",
     "zero_crossings", "CHATTER_CUTOFF_HZ",
 ]

@@ -32,7 +32,10 @@ def definitions(header: dict) -> str:
         f"feedback (true x, x') on `nominal` only, as the reference row. Every stage includes "
         f"the published disturbance p(x, x'). The controllers are configured with the "
         f"realistic drive's limits ({CONTROLLER_LIMITS_V[0]:g} … {CONTROLLER_LIMITS_V[1]:g} V, "
-        f"{CONTROLLER_SLEW_V_PER_S:g} V/s) on every stage; the published law has no clamp.",
+        f"{CONTROLLER_SLEW_V_PER_S:g} V/s) on every stage; the published law has no clamp. "
+        f"`robust_ntsmc` is configured for each stage as `identify` configures it: its "
+        f"observer predicts across the stage's sensor delay (`robust.delay_samples`) and a "
+        f"notch sits on its second mode (`robust.notch_hz`); the baselines have neither.",
         f"- **References.** `complex`: the published signal, {fmt(settings.get('complex_duration_s'))} s "
         f"from x(0) = 5 µm, x'(0) = −2 µm/s, errors from t = {COMPLEX_WINDOW_S:g} s. "
         f"`step_<A>um`: from rest at 0, {fmt(settings.get('step_duration_s'))} s; settling to ±2 % "

@@ -12,7 +12,7 @@ from typing import Mapping
 
 from ..core import margins as mg
 from ..core.model import StageModel
-from .benchmark import REFERENCE_LAW, LawSpec, build_law
+from .benchmark import REFERENCE_LAW, LawSpec, build_law, known_parts
 
 MARGIN_KEYS = ("gain_margin_db", "phase_margin_deg", "delay_margin_samples", "crossover_hz",
                "phase_crossover_hz", "gain_reduction_margin_db", "stable",
@@ -45,8 +45,13 @@ def law_margins(spec: LawSpec, configs: Mapping, model: StageModel = StageModel(
             found = mg.unavailable(f"no linearisation: {error}")
     rows = []
     for stage, config in configs.items():
-        margins = found if found is not None else mg.margins(
-            law, config, model, period=period, name=spec.law, controller=controller)
+        staged = known_parts(spec, config)  # the robust law as identify configures it there
+        if found is None and staged != spec:
+            margins = mg.margins(build_law(staged, model)[0], config, model, period=period,
+                                 name=spec.law)
+        else:
+            margins = found if found is not None else mg.margins(
+                law, config, model, period=period, name=spec.law, controller=controller)
         if margins.stable is False and margins.reason is None:
             margins = margins._replace(reason="the linearised closed loop is unstable")
         values = margins.as_dict()

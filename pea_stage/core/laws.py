@@ -73,7 +73,7 @@ def _prefixed(error: ParameterError, prefix: str) -> ParameterError:
 
 
 # names the core gives to what is a prefixed gain parameter of the node
-_CORE_NAMES = {"bandwidth_hz": "observer_bandwidth_hz"}
+_CORE_NAMES = {"bandwidth_hz": "observer_bandwidth_hz", "notch_hz": "notch_hz"}
 
 
 def _renamed(error: ParameterError, prefix: str) -> ParameterError:

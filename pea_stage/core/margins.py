@@ -137,11 +137,16 @@ def identify_controller(law, model: StageModel = StageModel(), *, period: float,
                         amplitude: float = IMPULSE_UM,
                         duration_s: float = RESPONSE_S) -> Controller:
     """C(z) of ``law`` (see the module text). Raises ParameterError if the loop on the
-    nominal linear stage does not decay within ``duration_s``."""
+    nominal linear stage does not decay within ``duration_s``. A law that predicts
+    across a known loop delay (``design.delay_samples``) closes it on the nominal stage
+    with that sensor delay: the one it is designed for (C = U/Y whatever the plant)."""
     samples = int(round(duration_s / period))
     if samples > GRID:
         raise ParameterError("duration_s", duration_s, f"at most {GRID} samples")
-    nominal = linear_stage(StageConfig(), model, period)
+    design = getattr(law, "design", None)
+    known = float(getattr(design, "delay_samples", 0.0) or 0.0)
+    known = int(known) if known.is_integer() else known
+    nominal = linear_stage(StageConfig(sensor=Sensor(delay_samples=known)), model, period)
     y, u = (r[WARM_UP:] for r in closed_loop_records(law, nominal, _impulse(samples, amplitude)))
     for name, record in (("y", y), ("u", u)):
         peak = np.max(np.abs(record)) if np.all(np.isfinite(record)) else math.nan

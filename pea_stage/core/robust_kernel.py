@@ -22,21 +22,46 @@ ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "
 b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period, the
 discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T and the known
 loop delay d (samples, 0: none). After them, PREDICTOR_ROWS rows of the delay's
-predictor (:func:`predictor_rows`): Γa (4), φ(δ) (4 × 4), Γ(δ) (4)."""
+predictor (:func:`predictor_rows`): Γa (4), φ(δ) (4 × 4), Γ(δ) (4); then NOTCH_ROWS rows
+of the measurement's notch (:func:`notch_rows`): b0, b1, b2, a1, a2 (all 0: none)."""
 MAX_DELAY_SAMPLES = 8.0
 """The largest known loop delay the law compensates (the input ring holds 9 samples)."""
 RING = 9
 ROBUST_STATE_ROWS = ("u_held", "u_r", "s", "e2", "feedback", "acceleration", "last",
-                     "saturated") + tuple(f"past_{j + 1}" for j in range(RING))
+                     "saturated") + tuple(f"past_{j + 1}" for j in range(RING)) + \
+    ("notch_in_1", "notch_in_2", "notch_out_1", "notch_out_2")
 """The state rows: the observer's held input, u_r, the sliding variable, e2, the
 feedback and xd'' of the last sample, the last output (V), saturated (1/0); the ring of
-the last RING outputs (past_1 = u_{k−1} …; quasi-static, with a delay: of x_c)."""
+the last RING outputs (past_1 = u_{k−1} …; quasi-static, with a delay: of x_c); the
+notch's last two inputs and outputs (µm)."""
 (C1, C2, ALPHA1, ALPHA2, K1, K2, BETA1, BETA2, ETA2, REACHING, B0, A0, A1, U_MIN, U_MAX,
  MAX_STEP, QUASI_STATIC, DISTURBANCE_GAIN, DELAY) = range(len(ROBUST_FIELDS))
 GAMMA_A = len(ROBUST_FIELDS)
 PHI_D, GAMMA_D = GAMMA_A + 4, GAMMA_A + 20
 PREDICTOR_ROWS = 24
+NOTCH = GAMMA_A + PREDICTOR_ROWS
+NOTCH_ROWS = 5
 U_HELD, U_R, S_ROBUST, E2, FEEDBACK, ACCELERATION, LAST, SATURATED, PAST = range(9)
+NOTCH_STATE = PAST + RING
+
+
+@kernel
+def notch_step(i, y, first, P, S):
+    """The measurement through the notch (the biquad of :func:`notch_rows`, direct form
+    I; its state starts at rest at the first y): the filtered y (µm). No notch: y."""
+    b0 = P[NOTCH, i]
+    if b0 == 0.0:
+        return y
+    if first:
+        for j in range(4):
+            S[NOTCH_STATE + j, i] = y
+    x1, x2 = S[NOTCH_STATE, i], S[NOTCH_STATE + 1, i]
+    y1, y2 = S[NOTCH_STATE + 2, i], S[NOTCH_STATE + 3, i]
+    out = b0 * y + P[NOTCH + 1, i] * x1 + P[NOTCH + 2, i] * x2 \
+        - P[NOTCH + 3, i] * y1 - P[NOTCH + 4, i] * y2
+    S[NOTCH_STATE, i], S[NOTCH_STATE + 1, i] = y, x1
+    S[NOTCH_STATE + 2, i], S[NOTCH_STATE + 3, i] = out, y1
+    return out
 
 
 @kernel
@@ -134,6 +159,7 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     observer, zero-padded for one extended state; S: the state (rows
     ROBUST_STATE_ROWS); z (4, N): x̂, x̂', f̂, f̂' (quasi-static: x_c, v_c, a_c, f̂);
     ``first``: no sample since reset."""
+    y = notch_step(i, y, first, P, S)
     if P[QUASI_STATIC, i] != 0.0:
         return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
     if P[DELAY, i] == 0.0:
@@ -297,7 +323,7 @@ def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S,
     return u
 
 
-P_ROWS, S_ROWS = len(ROBUST_FIELDS) + PREDICTOR_ROWS, len(ROBUST_STATE_ROWS)
+P_ROWS, S_ROWS = len(ROBUST_FIELDS) + PREDICTOR_ROWS + NOTCH_ROWS, len(ROBUST_STATE_ROWS)
 PARAMETER_SIZE = P_ROWS + 16 + 4 + 4  # P (with the predictor), φ (4 × 4), Γ, L
 STATE_SIZE = S_ROWS + 4 + 1  # the state rows, z (4), the sample count
 
@@ -328,6 +354,27 @@ def predictor_rows(law) -> np.ndarray:
     return out
 
 
+def notch_rows(law) -> np.ndarray:
+    """The NOTCH_ROWS rows of a RobustNtsmc's measurement notch (zeros: none): b0, b1,
+    b2, a1, a2 of the bilinear map, prewarped at f_n, of
+
+        N(s) = (s² + ω_n²) / (s² + 2ζ ω_n s + ω_n²),   ω_n = 2π·notch_hz, ζ = notch_damping
+
+    (unit gain at 0 Hz and far above f_n, a zero on the unit circle at f_n, −3 dB at
+    f_n·(√(1 + ζ²) ± ζ))."""
+    out = np.zeros(NOTCH_ROWS)
+    frequency = float(law.design.notch_hz)
+    if frequency == 0.0:
+        return out
+    w = 2.0 * math.pi * frequency
+    k = w / math.tan(0.5 * w * law.period)
+    zeta = float(law.design.notch_damping)
+    a0 = k * k + 2.0 * zeta * w * k + w * w
+    out[:] = ((k * k + w * w) / a0, 2.0 * (w * w - k * k) / a0, (k * k + w * w) / a0,
+              2.0 * (w * w - k * k) / a0, (k * k - 2.0 * zeta * w * k + w * w) / a0)
+    return out
+
+
 def parameter_column(law) -> np.ndarray:
     """The kernel's parameters of a RobustNtsmc as one flat array (PARAMETER_SIZE: P
     with the predictor's rows, then φ, Γ, L zero-padded to 4 states); :func:`columns`
@@ -339,7 +386,8 @@ def parameter_column(law) -> np.ndarray:
               float(law.design.delay_samples))
     out = np.zeros(PARAMETER_SIZE)
     out[:GAMMA_A] = values
-    out[GAMMA_A:P_ROWS] = predictor_rows(law)
+    out[GAMMA_A:NOTCH] = predictor_rows(law)
+    out[NOTCH:P_ROWS] = notch_rows(law)
     phi, gamma, gain = _observer(out)
     order = law.observer.order
     phi[:order, :order, 0] = law.observer.phi
@@ -377,6 +425,7 @@ robust_step = compiled(_step) if numba is not None else _step
 flat arrays of :func:`parameter_column` and a zeroed STATE_SIZE state (updated in place;
 its last word counts the samples since reset)."""
 
-__all__ = ["MAX_DELAY_SAMPLES", "observer_step", "PARAMETER_SIZE", "predictor_rows", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
+__all__ = ["MAX_DELAY_SAMPLES", "notch_rows", "notch_step", "observer_step", "PARAMETER_SIZE",
+           "predictor_rows", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
            "columns", "implicit_feedback", "implicit_reaching_step", "parameter_column",
            "robust_step", "robust_update"]

@@ -64,6 +64,7 @@ from . import robust_kernel as kernel
 
 
 DISCRETISATIONS = ("dynamic", "quasi_static")
+NOTCH_NYQUIST_FRACTION = 0.45  # the notch's frequency, as a fraction of the rate: below
 QUASI_STATIC_BANDWIDTH_LIMIT_HZ = 29.0  # 2ζ·fn (SPEC section 5): integral action is unstable above
 
 
@@ -90,6 +91,10 @@ class RobustDesign:
         QUASI_STATIC_BANDWIDTH_LIMIT_HZ; the reaching law is then inert, see
         :class:`RobustNtsmc`).
     delay_samples: the known loop delay the observer predicts across (docs/robust_ntsmc.md §9).
+    notch_hz: the measurement's notch, placed on a second mode the sensor sees (its
+        frequency from identify; 0: none; below 0.45 × the rate, docs/robust_ntsmc.md §10).
+    notch_damping: ζ of the notch's poles, its width: −3 dB from f_n·(√(1 + ζ²) − ζ) to
+        f_n·(√(1 + ζ²) + ζ); its phase lag below f_n is ≈ 2ζ·f/f_n rad.
     """
 
     control_bandwidth_hz: float = 250.0
@@ -105,13 +110,15 @@ class RobustDesign:
     b0_scale: float = 1.4
     discretisation: str = "dynamic"
     delay_samples: float = 0.0
+    notch_hz: float = 0.0
+    notch_damping: float = 0.3
 
     def __post_init__(self) -> None:
         if self.discretisation not in DISCRETISATIONS:
             raise ParameterError("discretisation", self.discretisation,
                                  f"one of {', '.join(DISCRETISATIONS)}")
         for name in ("control_bandwidth_hz", "damping", "error_scale_um",
-                     "observer_bandwidth_hz", "b0_scale"):
+                     "observer_bandwidth_hz", "b0_scale", "notch_damping"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not (math.isfinite(value) and value > 0.0):
@@ -130,7 +137,7 @@ class RobustDesign:
             raise ParameterError("extended_states", self.extended_states, "1 or 2")
         if not (isinstance(self.rho3, (int, float)) and self.rho3 > 1.0):
             raise ParameterError("rho3", self.rho3, "> 1")
-        for name in ("k1", "k2", "eta2", "delay_samples"):
+        for name in ("k1", "k2", "eta2", "delay_samples", "notch_hz"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not (math.isfinite(value) and value >= 0.0):
@@ -234,6 +241,10 @@ class RobustNtsmc:
         if not (isinstance(slew_rate, (int, float)) and slew_rate > 0.0):
             raise ParameterError("slew_rate", slew_rate, "a rate > 0 V/s (inf: none)")
         self.max_step = float(slew_rate) * self.period  # V per period
+        if design.notch_hz >= (highest := NOTCH_NYQUIST_FRACTION / self.period):
+            raise ParameterError("notch_hz", design.notch_hz,
+                                 f"< {highest:g} Hz at {1.0 / self.period:g} Hz (0.45 × the "
+                                 "rate: the bilinear map warps a notch nearer Nyquist)")
         self.quasi_static = design.discretisation == "quasi_static"
         # k1 = k2 = η2 = 0 switches the reaching law off (u_r stays at its value)
         self._reaching = design.k1 > 0.0 or design.k2 > 0.0 or design.eta2 > 0.0

@@ -46,6 +46,7 @@ import numpy as np
 
 from .closed_loop import simulate_position_feedback
 from .errors import ParameterError
+from .margins import margins
 from .metrics import step_metrics
 from .model import StageModel
 from .reference import Reference, StepReference
@@ -59,6 +60,7 @@ CHATTER_FREE_RATIO = 2.0  # total variation of u up to this multiple of the feed
 CHATTER_WEIGHT = 0.01  # % of p-p per unit of tv_ratio above CHATTER_FREE_RATIO
 CORNER_WEIGHT = 10.0  # per % of p-p a corner's RMSE exceeds its bound (bounded objective)
 STEP_WEIGHT = 0.1  # % of p-p per bound a step's overshoot or settling time exceeds its bound
+MARGIN_WEIGHT = 1.0  # % of p-p per sample the delay margin falls short of its bound
 STEP_LIMIT = 10.0  # a step run stops as lost when |x| exceeds this multiple of the step
 # a run stops (lost, unstable) when the true position leaves ±(max |xd| + this × p-p):
 # beyond max |xd| + STABLE_MAX_ERROR_PCT % of p-p it is unstable by definition anyway
@@ -208,6 +210,7 @@ class Evaluation:
     value: float
     cases: tuple[TrackingCase, ...]
     steps: tuple[StepCase, ...] = ()
+    delay_margin_samples: float | None = None
 
 
 @dataclass(frozen=True)
@@ -227,7 +230,11 @@ class TrackingObjective:
     ``step_settling_bound_s``, each step also adds ``STEP_WEIGHT`` times the relative
     amount by which its overshoot (% of the step) and its ±2 % settling time exceed
     those bounds (a step that does not settle within the run counts as settling at
-    its end): a graded penalty that makes the step specification part of the cost. A candidate unstable on any
+    its end): a graded penalty that makes the step specification part of the cost.
+    ``delay_margin_bound_samples``: the delay margin of the linearised loop on the
+    primary stage (:func:`~pea_stage.core.margins.margins`, samples) must reach it;
+    each sample short adds ``MARGIN_WEIGHT`` (a candidate whose linearised loop is not
+    stable there, or has no margin, counts as 0 samples). A candidate unstable on any
     run costs UNSTABLE_COST + UNSTABLE_SPAN × the fraction of runs not passed, and
     the runs after it are skipped; the order is: the primary stage, the steps, the
     other stages.
@@ -248,6 +255,14 @@ class TrackingObjective:
     step_duration: float = 1.0
     step_overshoot_bound_pct: float | None = None
     step_settling_bound_s: float | None = None
+    delay_margin_bound_samples: float | None = None
+
+    def delay_margin(self, law) -> float:
+        """The delay margin (samples) of ``law`` on the primary stage; 0 when its
+        linearised loop is not stable or has none."""
+        found = margins(law, self.stages[0], self.model, period=self.period)
+        margin = found.delay_margin_samples
+        return float(margin) if found.stable and margin is not None else 0.0
 
     def step_penalty(self, steps) -> float:
         """STEP_WEIGHT × Σ over the steps of the relative excesses over the bounds."""
@@ -313,7 +328,12 @@ class TrackingObjective:
             cases.append(self._tracking(law, config))
             if not cases[-1].stable:
                 return self._unstable(params, cases, steps)
-        return Evaluation(params, self.value(cases, steps), tuple(cases), tuple(steps))
+        value, margin = self.value(cases, steps), None
+        if self.delay_margin_bound_samples is not None:
+            margin = self.delay_margin(law)
+            value = min(STABLE_COST_CAP, value + MARGIN_WEIGHT
+                        * max(0.0, self.delay_margin_bound_samples - margin))
+        return Evaluation(params, value, tuple(cases), tuple(steps), margin)
 
 
 def tune(factory: LawFactory, space: Sequence[Parameter], stages, reference: Reference, *,
@@ -322,13 +342,14 @@ def tune(factory: LawFactory, space: Sequence[Parameter], stages, reference: Ref
          duration: float | None = None, model: StageModel = StageModel(),
          corner_bound_pct: float | None = None, step_stages=(), step_um: float = 10.0,
          step_duration: float = 1.0, step_overshoot_bound_pct: float | None = None,
-         step_settling_bound_s: float | None = None, workers: int = 1,
+         step_settling_bound_s: float | None = None,
+         delay_margin_bound_samples: float | None = None, workers: int = 1,
          progress=None) -> SearchResult:
     """The whole procedure: :class:`TrackingObjective` minimised by :func:`search`."""
     objective = TrackingObjective(factory, tuple(stages), reference, period, x0, v0, t_start,
                                   duration, model, corner_bound_pct, tuple(step_stages),
                                   step_um, step_duration, step_overshoot_bound_pct,
-                                  step_settling_bound_s)
+                                  step_settling_bound_s, delay_margin_bound_samples)
     return search(objective, space, budget=budget, seed=seed, initial=initial,
                   workers=workers, progress=progress)
 
@@ -339,6 +360,7 @@ __all__ = [
     "CHATTER_WEIGHT",
     "CORNER_WEIGHT",
     "Chattering",
+    "MARGIN_WEIGHT",
     "Evaluation",
     "Parameter",
     "STABLE_MAX_ERROR_PCT",

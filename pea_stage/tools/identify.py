@@ -178,6 +178,9 @@ def _half_cosine(start: float, end: float, samples: int) -> np.ndarray:
     return start + (end - start) * shape
 
 
+REACHED_INSET = 0.01  # a loop the limits cut short spans its reach less this × it, each end
+
+
 def _triangle(low: float, high: float, per_cycle: int) -> np.ndarray:
     phase = np.arange(per_cycle) / per_cycle
     return low + (high - low) * (1.0 - np.abs(1.0 - 2.0 * phase))
@@ -215,8 +218,16 @@ def run_experiment(runner: Runner, opts: Options) -> dict:
             slope = (y.max() - y.min()) / (high - low)
             low, high = low + (low_um - y.min()) / slope, high + (high_um - y.max()) / slope
     runner.play(np.array([low]), 4)  # close the last cycle
+    range_um, note = tuple(opts.range_um), None
+    if low <= limits.u_min or high >= limits.u_max:  # the drive's limits do not reach the range: the loop spans what they do
+        inset = REACHED_INSET * (y.max() - y.min())
+        range_um = (float(max(low_um, y.min() + inset)), float(min(high_um, y.max() - inset)))
+        note = (f"the drive's limits [{limits.u_min:g}, {limits.u_max:g}] V reach only "
+                f"{y.min():.1f}-{y.max():.1f} µm, not {low_um:g}-{high_um:g} µm: the loop "
+                f"width and the chord gain are over {range_um[0]:.1f}-{range_um[1]:.1f} µm "
+                "(--range-um chooses the range)")
     return {"bias_v": float(bias), "excitation": excitation, "loop_v": (float(low), float(high)),
-            "per_cycle": per_cycle, "rate_hz": rate, "range_um": tuple(opts.range_um),
+            "per_cycle": per_cycle, "rate_hz": rate, "range_um": range_um, "range_note": note,
             "loop_hz": opts.loop_hz, "limits_v": (limits.u_min, limits.u_max)}
 
 
@@ -383,7 +394,9 @@ def _add_warnings(results: dict, stamps: np.ndarray, rate_hz: float) -> None:
         results["warnings"].append(
             f"the linear model misses the frequency response ({100 * residual:.0f} % RMS): "
             "a0, a1, the delay and the second mode are not identified (is the first mode "
-            f"above the excited band, ≤ {results['excitation']['multisine_hz'][1]:.0f} Hz?)")
+            f"above the excited band, ≤ {results['excitation']['multisine_hz'][1]:.0f} Hz, "
+            f"or above the loop's Nyquist frequency, {0.5 * rate_hz:g} Hz? Then run at a "
+            "rate above 2.5 times the mode)")
 
 
 def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
@@ -427,6 +440,9 @@ def identify(stage: str | None, out_dir: Path, *, backend: str = "sim",
                     "experiment_s": float(len(arrays["u"]) / opts.rate_hz),
                     "experiment_wall_s": experiment_s})
     _add_warnings(results, arrays["t"], opts.rate_hz)
+    if meta.get("range_note"):
+        results["warnings"].append(meta["range_note"])
+    results["loop_range_um"] = list(meta["range_um"])
     outputs.write_all(out_dir, results, curves, plots=plots)
     return results
 

@@ -14,6 +14,8 @@ import yaml
 from ..analysis.identification_nonlinear import creep_shape
 from ..analysis.plots import pyplot
 from ..core.model import StageModel
+from ..core.robust_kernel import MAX_DELAY_SAMPLES
+from ..core.robust_ntsmc import NOTCH_NYQUIST_FRACTION
 from ..params import check_all
 from ..recording.writer import TYPESTORE, BagWriter
 from . import controller_params
@@ -65,7 +67,7 @@ def stage_document(results: dict) -> dict:
         {"per_decade": round(creep, 6), "tau_min_s": 0.03, "tau_max_s": 3000.0,
          "modes_per_decade": 1},
         "second_mode": None if second is None else
-        {k: round(float(v), 6) for k, v in second.items()},
+        {k: v if isinstance(v, str) else round(float(v), 6) for k, v in second.items()},
         "sensor": sensor,
         "drive": drive,
         "model_error": {"a0": round(results["a0"] / nominal.a0, 6),
@@ -76,7 +78,10 @@ def stage_document(results: dict) -> dict:
 
 def controller_document(results: dict) -> dict:
     """robust_ntsmc's shipped gains for the rate (config/controller's, where the rate has
-    them) with the identified model and the experiment's drive limits."""
+    them) with the identified model, the experiment's drive limits, the identified loop
+    delay for the observer to predict across, and a notch on the second mode when one
+    was found below NOTCH_NYQUIST_FRACTION × the rate (the dynamic discretisation:
+    a quasi-static law's rate is below the first mode, let alone a second)."""
     rate = float(results["rate_hz"])
     low, high = results["safety_limits_v"]
     flat = {"law": "robust_ntsmc", "rate_hz": rate}
@@ -85,7 +90,13 @@ def controller_document(results: dict) -> dict:
     flat.update({"u_min": float(low), "u_max": float(high),
                  "slew_rate": float(results["slew_rate_v_per_s"]),
                  "model.a0": float(results["a0"]), "model.a1": float(results["a1"]),
-                 "model.b0": float(results["b0"])})
+                 "model.b0": float(results["b0"]),
+                 "robust.delay_samples": round(min(max(float(results["delay_samples"]), 0.0),
+                                                   MAX_DELAY_SAMPLES), 2)})
+    second = results["second_mode_hz"]
+    if second is not None and second < NOTCH_NYQUIST_FRACTION * rate \
+            and flat.get("robust.discretisation", "dynamic") == "dynamic":
+        flat["robust.notch_hz"] = round(float(second), 1)
     section: dict = {}
     for name, value in check_all("controller", flat).items():
         head, _, tail = name.partition(".")
@@ -135,9 +146,9 @@ def write_plots(out_dir: Path, results: dict, curves: dict) -> dict[str, Path]:
     fr, fit = curves["fr"], curves["fit"]
     fig, (mag, phase) = plt.subplots(2, 1, figsize=(7, 6), dpi=100, sharex=True)
     mag.loglog(fr.frequencies, np.abs(fr.H), ".", ms=3, label="measured")
-    mag.loglog(fr.frequencies, np.abs(fit.model_H), "-", lw=1, label="fit")
+    mag.loglog(fit.model_hz, np.abs(fit.model_H), "-", lw=1, label="fit")
     phase.semilogx(fr.frequencies, np.degrees(np.unwrap(np.angle(fr.H))), ".", ms=3)
-    phase.semilogx(fr.frequencies, np.degrees(np.unwrap(np.angle(fit.model_H))), "-", lw=1)
+    phase.semilogx(fit.model_hz, np.degrees(np.unwrap(np.angle(fit.model_H))), "-", lw=1)
     mag.set_ylabel("|H| (µm/V)")
     phase.set_ylabel("phase (°)")
     phase.set_xlabel("frequency (Hz)")
@@ -182,8 +193,10 @@ def summary(results: dict, out_dir: Path) -> str:
         f"{results['static_gain_chord_um_per_v']:.4f} µm/V × a0); small-signal b0 "
         f"{results['b0_small_signal']:.5g}",
         f"  delay {results['delay_samples']:.3f} samples; second mode "
-        + (f"{second['frequency_hz']:.1f} Hz (ζ {second['damping']:.4f}, "
-           f"{100 * second['gain_fraction']:.2f} % of the gain)" if second else "none"),
+        + ((f"{second['frequency_hz']:.1f} Hz (ζ {second['damping']:.4f}, "
+            + (f"in parallel, {100 * second['gain_fraction']:.2f} % of the gain)"
+               if second["topology"] == "parallel" else "in series: the sensor sees it)"))
+           if second else "none"),
         f"  hysteresis loop {results['hysteresis_loop_pct']:.2f} % of the range; Bouc–Wen "
         + (f"A {hysteresis['A']:.3f}, β = γ {hysteresis['beta']:.4f} /V, d {hysteresis['d']:.3f}"
            if hysteresis else "not fitted (no loop)"),

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..position_pid import PositionPid
-from ..robust_kernel import ROBUST_FIELDS, ROBUST_STATE_ROWS, predictor_rows
+from ..robust_kernel import ROBUST_FIELDS, ROBUST_STATE_ROWS, notch_rows, predictor_rows
 from ..robust_ntsmc import RobustNtsmc
 from ..jit import kernel
 
@@ -247,11 +247,14 @@ class BatchRobust:
             _column(laws, lambda law: law.disturbance_gain),
             _column(laws, lambda law: law.design.delay_samples), phi, gamma, gain,
             float(laws[0].period))
-        self.delayed = bool(np.any(self.arrays.delay_samples != 0.0))
+        # a delay or a notch: the per-run kernel only (the array kernel has neither)
+        self.delayed = bool(np.any(self.arrays.delay_samples != 0.0)) or \
+            any(law.design.notch_hz != 0.0 for law in laws)
         self.period = self.arrays.period
         self.table = np.concatenate([
             np.array([np.asarray(getattr(self.arrays, f), dtype=float) for f in ROBUST_FIELDS]),
-            np.array([predictor_rows(law) for law in laws]).T])
+            np.array([predictor_rows(law) for law in laws]).T,
+            np.array([notch_rows(law) for law in laws]).T])
 
     def reset(self) -> None:
         table = np.zeros((len(ROBUST_STATE_ROWS), self.n))
