@@ -57,7 +57,7 @@ from ..core.model import StageModel
 from ..core.ntsmc import SampledNtsmc
 from ..core.reference import Reference, SineSumReference, StepReference, TriangleReference, \
     published_complex
-from ..core.robust_ntsmc import NOTCH_NYQUIST_FRACTION, RobustDesign, RobustNtsmc
+from ..core.robust_ntsmc import RobustDesign, RobustNtsmc, notch_for
 from ..core.tuning import CHATTER_CUTOFF_HZ, STABLE_MAX_ERROR_PCT, chattering_index
 
 ROBUST_LAW = "robust_ntsmc"
@@ -352,10 +352,10 @@ def known_parts(spec: LawSpec, stage_config) -> LawSpec:
     if delay and not gains.get("delay_samples"):
         changes["delay_samples"] = delay
     mode = stage_config.second_mode
-    if mode is not None and not gains.get("notch_hz") \
-            and gains.get("discretisation", "dynamic") == "dynamic" \
-            and mode.frequency_hz < NOTCH_NYQUIST_FRACTION * float(spec.rate_hz):
-        changes["notch_hz"] = float(mode.frequency_hz)
+    notch = notch_for(None if mode is None else mode.frequency_hz, float(spec.rate_hz),
+                      gains.get("discretisation", "dynamic"))
+    if notch and not gains.get("notch_hz"):
+        changes["notch_hz"] = notch
     return robust_variant(spec, **changes) if changes else spec
 
 

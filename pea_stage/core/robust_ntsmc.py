@@ -68,6 +68,16 @@ NOTCH_NYQUIST_FRACTION = 0.45  # the notch's frequency, as a fraction of the rat
 QUASI_STATIC_BANDWIDTH_LIMIT_HZ = 29.0  # 2ζ·fn (SPEC section 5): integral action is unstable above
 
 
+
+def notch_for(mode_hz: float | None, rate_hz: float, discretisation: str = "dynamic") -> float:
+    """Where the measurement's notch goes for a second mode at ``mode_hz`` (None: none):
+    on the mode, when the dynamic discretisation runs it below NOTCH_NYQUIST_FRACTION ×
+    the rate; else 0 (no notch: a quasi-static law's rate is below the first mode)."""
+    if mode_hz is None or discretisation != "dynamic" \
+            or not mode_hz < NOTCH_NYQUIST_FRACTION * rate_hz:
+        return 0.0
+    return float(mode_hz)
+
 @dataclass(frozen=True)
 class RobustDesign:
     """The design parameters from which the robust law's gains follow.

@@ -15,7 +15,7 @@ from ..analysis.identification_nonlinear import creep_shape
 from ..analysis.plots import pyplot
 from ..core.model import StageModel
 from ..core.robust_kernel import MAX_DELAY_SAMPLES
-from ..core.robust_ntsmc import NOTCH_NYQUIST_FRACTION
+from ..core.robust_ntsmc import notch_for
 from ..params import check_all
 from ..recording.writer import TYPESTORE, BagWriter
 from . import controller_params
@@ -93,10 +93,10 @@ def controller_document(results: dict) -> dict:
                  "model.b0": float(results["b0"]),
                  "robust.delay_samples": round(min(max(float(results["delay_samples"]), 0.0),
                                                    MAX_DELAY_SAMPLES), 2)})
-    second = results["second_mode_hz"]
-    if second is not None and second < NOTCH_NYQUIST_FRACTION * rate \
-            and flat.get("robust.discretisation", "dynamic") == "dynamic":
-        flat["robust.notch_hz"] = round(float(second), 1)
+    notch = notch_for(results["second_mode_hz"], rate,
+                      flat.get("robust.discretisation", "dynamic"))
+    if notch:
+        flat["robust.notch_hz"] = round(notch, 1)
     section: dict = {}
     for name, value in check_all("controller", flat).items():
         head, _, tail = name.partition(".")
