@@ -51,7 +51,7 @@ reproduce: $(STAMP)
 # which would each compile them again where PYTHONDONTWRITEBYTECODE is set.
 test: $(STAMP) browser
 	$(BIN)/python -m compileall -q pea_stage
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q --durations=25 test
 
 # Headless Chromium and its driver for test/test_html_report.py (Debian packages;
 # installed only when missing, so a machine that has them never calls apt-get; without

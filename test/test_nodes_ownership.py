@@ -10,6 +10,13 @@ taken just before it created the second publisher, plus the plant's
 starved test process can only make that sum larger (its clock is read before the
 publisher exists), never hide a slow plant. Everything else waits on conditions
 with generous time-outs.
+
+The second publisher is created in a DDS participant that the plant's participant
+has already discovered (the rogue's node sees the plant's endpoints, which the plant
+sends only to participants it knows). Before that, no command of the rogue can reach
+the plant: its graph and its subscription's matching come from the same discovery.
+A new participant's discovery is DDS's time, not the plant's reaction: in one CI
+run it took 3.2 s (a missed initial announcement, then Fast DDS's 3 s period).
 """
 
 from __future__ import annotations
@@ -44,13 +51,28 @@ def wait_until(condition, timeout=WAIT_S, what="a condition"):
 class Commander:
     """An rclpy node of its own (name ``name``) publishing a voltage on /command."""
 
-    def __init__(self, name: str, voltage: float, period_s: float = 0.005) -> None:
+    def __init__(self, name: str, voltage: float, period_s: float = 0.005, *,
+                 publish: bool = True) -> None:
         from sensor_msgs.msg import JointState
         self.JointState = JointState
         self.listener = Listener(name)
         self.voltage = voltage
-        self.pub = self.listener.node.create_publisher(JointState, "/command", 10)
-        self.listener.node.create_timer(period_s, self._send)
+        self.period_s = period_s
+        self.pub = None
+        if publish:
+            self.publish()
+
+    def knows_the_plant(self) -> bool:
+        """This participant sees the plant's endpoints: the plant's participant has
+        discovered this one (it sends its endpoints only to participants it knows)."""
+        node = self.listener.node
+        return (node.count_publishers("/measured_state") > 0
+                and node.count_subscribers("/command") > 0)
+
+    def publish(self) -> None:
+        """Create the publisher on /command and start sending."""
+        self.pub = self.listener.node.create_publisher(self.JointState, "/command", 10)
+        self.listener.node.create_timer(self.period_s, self._send)
 
     def _send(self) -> None:
         msg = self.JointState(name=["stage_x"], effort=[float(self.voltage)])
@@ -110,8 +132,11 @@ def test_a_second_publisher_stops_the_stage_until_one_is_left_and_reset(tmp_path
             and s, what="the controller in /diagnostics")
         assert values["command_contested"] == "false" and level == 0, message
 
+        rogue = Commander("rogue", 8.0, publish=False)
+        wait_until(rogue.knows_the_plant, what="the plant's and the rogue's participants "
+                   "discovering each other")
         t0 = time.time()  # before the second publisher exists (see the module's text)
-        rogue = Commander("rogue", 8.0)
+        rogue.publish()
         level, message, values = wait_until(
             lambda: (s := watcher.safety()) and s[2]["command_contested"] == "true"
             and "/controller and /rogue publish on /command" in s[1] and s,
