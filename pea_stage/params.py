@@ -118,7 +118,8 @@ PLANT: tuple[ParamSpec, ...] = (
               read_only=True),
     _d("resend_period", 0.2, "s (wall)", "lockstep: re-publish /clock and the state when "
        "no command arrived for this long, then at doubling intervals up to 2 s (late "
-       "joiners, lost messages; a finished run goes quiet)", 0.001, 60.0),
+       "joiners, lost messages: the controller answers a re-sent state it has computed "
+       "with its command again; a finished run goes quiet)", 0.001, 60.0),
     *PLANT_BACKEND,
     *RT_OPTIONS,
 )

@@ -89,6 +89,7 @@ class ControllerNode(Node):
         self.measurement = None  # (stamp_ns, x µm, v µm/s, fault or "")
         self.fault = "no measurement yet"
         self.controlling = False  # from the first sample computed from good data on
+        self.resent_commands = 0  # lockstep: commands sent again for a re-sent measurement
         self._samples: list[tuple] = []
         self._logged = -1  # samples in the log file written last
         self._log_path = c["sample_log"]
@@ -168,7 +169,7 @@ class ControllerNode(Node):
             self.measurement = (t, 0.0, 0.0, _bad_measurement(position[0], velocity[0]))
         else:
             self.measurement = (t, to_um(position[0]), to_um(velocity[0]), "")
-        self.driver.on_input()
+        self.driver.on_input(measurement=True)
 
     def _on_reference_cdr(self, data: bytes) -> None:
         chunk = self._codec.decode(data) if self._codec is not None else None
@@ -234,6 +235,16 @@ class ControllerNode(Node):
         if self._log_path:
             self._samples.append((t_ns, t_ns / 1e9, x, v, u, xd, xd_dot, s, 1 if fault else 0,
                                   time.time_ns()))
+
+    def resend_command(self, t_ns: int) -> None:
+        """Lockstep: the plant sent the measurement of sample ``t_ns`` again, which was
+        computed already: the same command again (the law is not stepped twice)."""
+        self.resent_commands += 1
+        self._command_bytes.publish(t_ns)
+        self.get_logger().warning(
+            f"the plant re-sent its measurement for t = {t_ns / 1e9:.6f} s: the command "
+            f"for it sent again ({self.resent_commands} so far; the first was lost or late)",
+            throttle_duration_sec=1.0)
 
     def _law_output(self, t_ns: int, m, reference) -> tuple[float, float, float, str]:
         """(x, v, u, fault): the law's voltage within [u_min, u_max], or a fault when

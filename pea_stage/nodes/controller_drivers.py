@@ -25,16 +25,22 @@ class LockstepDriver:
         self._last_ns = -1  # the stamp of the last sample computed
         self._wall_start = time.monotonic()
 
-    def on_input(self) -> None:
-        """A measurement or reference points arrived: compute sample t_k = the
-        measurement's stamp once its reference point is there.
+    def on_input(self, measurement: bool = False) -> None:
+        """A measurement (``measurement``) or reference points arrived: compute sample
+        t_k = the measurement's stamp once its reference point is there.
 
         The plant sends t_{k+1} only after the command for t_k, so the newest
-        measurement is the pending sample; a re-sent one (same stamp) is not computed
-        twice."""
+        measurement is the pending sample. A re-sent one (the plant had no command
+        for it within its resend_period) is not computed twice: the command already
+        computed for it goes again, since the first can be lost (volatile, published
+        before the plant's subscription had matched it, the loop would wait forever)."""
         node = self._node
         m = node.measurement
-        if m is None or m[0] <= self._last_ns:
+        if m is None or m[0] < self._last_ns:
+            return
+        if m[0] == self._last_ns:
+            if measurement:
+                node.resend_command(m[0])
             return
         due, last = m[0], self._last_ns
         if last < 0 and not self._subscribers_ready():
@@ -94,7 +100,7 @@ class RealtimeDriver:
         timer = node.create_timer(node.period_ns / 1e9, self._on_timer)
         timer.timer_period_ns = node.period_ns  # exactly the period, no rounding
 
-    def on_input(self) -> None:
+    def on_input(self, measurement: bool = False) -> None:  # noqa: ARG002
         """Inputs are only stored: the timer computes."""
 
     def _on_timer(self) -> None:
