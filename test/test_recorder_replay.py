@@ -23,7 +23,7 @@ from pea_stage.core.ntsmc import SampledNtsmc
 from pea_stage.core.reference import StepReference
 from pea_stage.core.simulate import simulate_sampled
 from pea_stage.recording.reader import open_bag
-from pea_stage.recording.runs import load_run
+from pea_stage.recording.runs import commands, load_run
 from pea_stage.recording.writer import TYPESTORE
 
 STEP_S = 6.0  # the step of reproduce.sh --quick
@@ -62,7 +62,11 @@ def test_the_bag_records_what_ran(step_bag):
     assert json.loads(trajectory["experiment"]) == "step"
     assert "parameters:/plant" in bag.custom_data
     samples = load_samples(step_bag / "samples.csv")
-    assert bag.message_count("/command") == samples["t"].size
+    # one command per sample; a lockstep command sent again for a re-sent state (a
+    # stalled plant) repeats an earlier stamp, which the readers drop
+    stamps, _ = commands(bag)
+    assert stamps.size == samples["t"].size
+    assert samples["t"].size <= bag.message_count("/command") <= samples["t"].size + 10
 
 
 def test_the_recorded_bag_opens_with_rosbags_anyreader(step_bag):
@@ -73,7 +77,8 @@ def test_the_recorded_bag_opens_with_rosbags_anyreader(step_bag):
         commands = [c for c in reader.connections if c.topic == "/command"]
         first = next(reader.messages(connections=commands))
         message = reader.deserialize(first[2], first[0].msgtype)
-    assert counts["/command"] == int(round(STEP_S / PERIOD)) + 1
+    assert counts["/command"] == open_bag(step_bag / "bag").message_count("/command")
+    assert counts["/command"] >= int(round(STEP_S / PERIOD)) + 1  # (+ any re-sent)
     assert {"/measured_state", "/controller_state", "/reference", "/experiment_done"} <= set(counts)
     assert message.header.stamp.sec == 1 and len(message.effort) == 1
 
