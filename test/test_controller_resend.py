@@ -11,18 +11,10 @@ from __future__ import annotations
 import time
 
 from nodes_support import Listener, start_node, stop, wait_for_line
-from pea_stage.nodes.common import LATCHED_QOS, SAMPLE_PUBLISHER_QOS
+from pea_stage.nodes.common import LATCHED_QOS, SAMPLE_PUBLISHER_QOS, ns_stamp, stamp_ns
 
 T0_NS = 1_000_000_000  # the default clock_start
 PERIOD_NS = 100_000    # the controller's default 10 kHz
-
-
-def stamp(msg, t_ns: int) -> None:
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-
-
-def stamp_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def test_a_re_sent_state_gets_the_same_command_again_and_the_loop_goes_on(tmp_path):
@@ -42,16 +34,16 @@ def test_a_re_sent_state_gets_the_same_command_again_and_the_loop_goes_on(tmp_pa
             JointTrajectoryPoint(positions=[2e-6], velocities=[0.0], accelerations=[0.0],
                                  time_from_start=Duration(nanosec=k * PERIOD_NS))
             for k in range(count)])
-        stamp(chunk, T0_NS + first * PERIOD_NS)
+        chunk.header.stamp = ns_stamp(T0_NS + first * PERIOD_NS)
         return chunk
 
     def send_state(t_ns: int, x_m: float = 0.0) -> None:
         msg = JointState(name=["stage_x"], position=[x_m], velocity=[0.0], effort=[0.0])
-        stamp(msg, t_ns)
+        msg.header.stamp = ns_stamp(t_ns)
         state_pub.publish(msg)
 
     def stamps():  # (also inside plant.wait, which holds the lock: a copy, unlocked)
-        return [stamp_of(c) for c in list(commands)]
+        return [stamp_ns(c.header.stamp) for c in list(commands)]
 
     node = start_node("controller", log=log)
     try:
@@ -74,7 +66,7 @@ def test_a_re_sent_state_gets_the_same_command_again_and_the_loop_goes_on(tmp_pa
         assert plant.wait(lambda: len(commands) > sent, 20), stamps()
         with plant.lock:
             again = commands[sent]
-        assert stamp_of(again) == T0_NS and again.effort[0] == first_u
+        assert stamp_ns(again.header.stamp) == T0_NS and again.effort[0] == first_u
 
         sent = len(stamps())
         reference_pub.publish(reference_chunk(10, 10))  # a reference alone: no command

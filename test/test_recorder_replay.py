@@ -74,8 +74,8 @@ def test_the_recorded_bag_opens_with_rosbags_anyreader(step_bag):
 
     with AnyReader([step_bag / "bag"], default_typestore=TYPESTORE) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        commands = [c for c in reader.connections if c.topic == "/command"]
-        first = next(reader.messages(connections=commands))
+        command = [c for c in reader.connections if c.topic == "/command"]
+        first = next(reader.messages(connections=command))
         message = reader.deserialize(first[2], first[0].msgtype)
     assert counts["/command"] == open_bag(step_bag / "bag").message_count("/command")
     assert counts["/command"] >= int(round(STEP_S / PERIOD)) + 1  # (+ any re-sent)
