@@ -74,3 +74,68 @@ def test_a_signal_while_a_finished_node_closes_does_not_kill_it():
     result = subprocess.run([sys.executable, "-c", SIGNAL_DURING_TEARDOWN], cwd=ROOT,
                             env=node_env(), capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, (result.returncode, result.stderr)
+
+
+TEARDOWN_ORDER = """
+import sys
+from rclpy.node import Node
+from pea_stage.nodes.common import run_node
+
+class Closes(Node):
+    def __init__(self):
+        super().__init__("closes")
+        self.create_timer(0.001, lambda: None)
+        self.ticks = 0
+        self.create_timer(0.001, self._tick)
+
+    def _tick(self):
+        self.ticks += 1
+        self.finished = self.ticks >= 5
+
+    def close(self):  # the executor has let go of this node's entities already
+        print("held by the executor at close:", len(self.executor.get_nodes()))
+
+sys.exit(run_node(Closes, ["closes"]))
+"""
+
+HANGING_TEARDOWN = """
+import sys, time
+from rclpy.node import Node
+from pea_stage.nodes.common import run_node
+
+class HangsInTeardown(Node):
+    def __init__(self):
+        super().__init__("hangs_in_teardown")
+        self.finished = True
+
+    def destroy_node(self):
+        time.sleep(120)  # a teardown that never ends
+
+sys.exit(run_node(HangsInTeardown, ["hangs"], exit_bound_s=1.0))
+"""
+
+
+def _python(source: str, timeout: float):
+    import subprocess
+    import sys
+
+    from nodes_support import ROOT, node_env
+
+    return subprocess.run([sys.executable, "-c", source], cwd=ROOT, env=node_env(),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_the_executor_lets_go_of_the_node_before_it_closes():
+    result = _python(TEARDOWN_ORDER, timeout=60)
+    assert result.returncode == 0, (result.returncode, result.stderr)
+    assert "held by the executor at close: 0" in result.stdout, result.stdout
+
+
+def test_a_teardown_that_hangs_prints_where_and_exits_1_within_the_bound():
+    start = time.monotonic()
+    result = _python(HANGING_TEARDOWN, timeout=60)
+    elapsed = time.monotonic() - start
+    assert result.returncode == 1, (result.returncode, result.stderr)
+    assert "Timeout (0:00:01)!" in result.stderr, result.stderr
+    assert "in destroy_node" in result.stderr, result.stderr  # the stack names the hang
+    assert elapsed < 30, f"{elapsed:.1f} s: the watchdog did not end the process"

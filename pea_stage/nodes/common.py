@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
 import signal
@@ -284,7 +285,11 @@ def _executor(default: str = "events"):
     return EventsExecutor()
 
 
-def run_node(factory: Callable[[], object], args=None, *, executor: str = "events") -> int:
+EXIT_BOUND_S = 20.0  # s from the node's close() to the end of the process (run_experiment.sh waits 30)
+
+
+def run_node(factory: Callable[[], object], args=None, *, executor: str = "events",
+             exit_bound_s: float | None = EXIT_BOUND_S) -> int:
     """Create the node, spin until SIGINT/SIGTERM, shutdown or ``node.finished``, clean
     up; return the code.
 
@@ -296,6 +301,17 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
     die of it with 143 (seen in fresh-clone runs). SIG_IGN, not a Python handler,
     because the interpreter resets Python handlers to the default action when it
     finalizes, which is where the exit spends its time (DDS teardown).
+
+    Teardown runs in a fixed order: the executor lets go of the node's timers and
+    subscriptions (``shutdown``), the node closes its own work (``close``: a recorder's
+    bag, a plant's safe voltage), then the node and the context are destroyed. Left to
+    the garbage collector, the executor (which the node references back) was destroyed
+    during the interpreter's finalization, after the entities it still held. From the
+    end of ``close`` on, a watchdog that needs no Python (``faulthandler``) bounds the
+    rest of the exit to ``exit_bound_s``: a teardown that hangs prints every thread's
+    stack to stderr (the node's log) and exits 1, before a script's SIGKILL would
+    leave nothing to read. It stays armed when this returns, for the interpreter's
+    finalization: call it as ``raise SystemExit(run_node(...))`` (``None``: no bound).
     """
     stopping = []
 
@@ -306,7 +322,7 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
                signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, request_stop)
-    node = None
+    node = spinner = None
     code = 0
     try:
         node = factory()
@@ -324,11 +340,17 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if spinner is not None:
+            spinner.shutdown()
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
             code = code or getattr(node, "exit_code", 0)  # e.g. a recorder whose disk filled
+        if exit_bound_s is not None:
+            sys.stdout.flush()
+            faulthandler.dump_traceback_later(exit_bound_s, exit=True, file=sys.__stderr__)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
         for sig in (signal.SIGINT, signal.SIGTERM):  # stopping already: see above
