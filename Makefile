@@ -48,10 +48,11 @@ reproduce: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" scripts/reproduce.sh --full -o runs/reproduce_full
 
 # The sources byte-compiled first: the suite imports them in a few hundred subprocesses,
-# which would each compile them again where PYTHONDONTWRITEBYTECODE is set.
+# which would each compile them again where PYTHONDONTWRITEBYTECODE is set. Two pytest
+# processes side by side: the wall-clock tests, and the others (scripts/run_tests.sh).
 test: $(STAMP) browser
 	$(BIN)/python -m compileall -q pea_stage
-	$(BIN)/python -m pytest -q --durations=25 test
+	PYTHON=$(BIN)/python scripts/run_tests.sh
 
 # Headless Chromium and its driver for test/test_html_report.py (Debian packages;
 # installed only when missing, so a machine that has them never calls apt-get; without

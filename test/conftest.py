@@ -8,6 +8,14 @@ lines on its piped stderr (test_reproduction.py, test_progress.py).
 (test_recorder_replay.py); ``quick_step_10``, its recorded 6 s, 10 µm thesis step, is
 also the lockstep step run of test_nodes_lockstep_step.py and the recorded step of
 test_recorder_replay.py.
+
+The marker ``wall_clock``: wall time matters to the test (a bound on it, a real-time
+loop, a provoked stall, a kill, or several busy processes of its own). `make test`
+(scripts/run_tests.sh) runs the marked tests one after the other in one pytest process
+and every other test in a second one beside it, so a wall-clock test never shares the
+machine with another: beside it runs one test that keeps about one core busy, the
+condition the suite is soaked in beside a CPU hog. A plain ``pytest test`` runs them all
+one after the other.
 """
 
 import os
@@ -20,6 +28,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", "pea_stage", "config")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "wall_clock: wall time matters to the test; it never "
+                                       "runs beside another such test (scripts/run_tests.sh)")
 
 
 @pytest.fixture(scope="session")

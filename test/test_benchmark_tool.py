@@ -13,6 +13,8 @@ from pea_stage.analysis import benchmark as bm
 from pea_stage.tools import benchmark as tool
 from pea_stage.tools import law_presets
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 TINY = ["--laws", "robust_ntsmc", "pid_ff", "--stages", "realistic", "--references", "complex",
         "step_10um", "--rates", "1000", "--complex-duration", "1.5", "--step-duration", "0.3"]
 

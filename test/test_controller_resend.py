@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from nodes_support import Listener, start_node, stop, wait_for_line
 from pea_stage.nodes.common import LATCHED_QOS, SAMPLE_PUBLISHER_QOS, ns_stamp, stamp_ns
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 T0_NS = 1_000_000_000  # the default clock_start
 PERIOD_NS = 100_000    # the controller's default 10 kHz

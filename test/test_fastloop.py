@@ -23,6 +23,8 @@ from pea_stage.core.reference import published_complex
 from pea_stage.core.robust_ntsmc import RobustDesign, RobustNtsmc
 from pea_stage.stages import load_stage
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 PERIOD = 1e-4
 LIMITS = dict(u_min=-4.0, u_max=20.0)
 SLEW = 1e4  # V/s

@@ -23,6 +23,8 @@ from pea_stage.backends.fastloop import (C_SAFE_STATUS, F_FAULT, F_K, F_LATE, F_
                                          FAULT_DAQ, FastLoop, SafetyLimits)
 from pea_stage.core.position_pid import PositionPid
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT / "test" / "fake_daqmx" / "fake_daqmx.c"
 PERIOD = 1e-4

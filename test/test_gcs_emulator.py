@@ -22,6 +22,8 @@ from pea_stage.backends.gcs_protocol import VoltageRecord
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -16,6 +16,8 @@ import pytest
 from nodes_support import ROOT, script_module
 from pea_stage.recording.reader import open_bag
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 RATE_HZ = 500.0
 
 

@@ -155,6 +155,7 @@ def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
         tool.identify("nominal", tmp_path / "c", opts=tool.Options(bias_v=30.0))
 
 
+@pytest.mark.wall_clock
 def test_pi_gcs_against_the_emulator_recovers_the_large_signal_model(tmp_path):
     """Through pi_gcs (the GCS emulator on loopback, realistic stage at 10 kHz) with
     the link's 1 kHz loop: the chord gain, the loop, Bouc–Wen and creep come back; the

@@ -27,6 +27,8 @@ from pea_stage.params import defaults
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.samples import fast_samples
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 

@@ -18,6 +18,8 @@ from pea_stage.backends.safety_config import SafetyConfig, State
 from pea_stage.backends.sim import SimBackend
 from pea_stage.core.errors import ParameterError
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 RATE = 1000.0
 PERIOD = 1.0 / RATE
 

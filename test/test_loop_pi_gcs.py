@@ -24,6 +24,8 @@ from pea_stage.backends.loop import HardwareLoop, LoopConfig
 from pea_stage.backends.pi_gcs import DeviceFault, PiGcsBackend, PiGcsOptions
 from pea_stage.backends.safety_config import SafetyConfig, State
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 RATE = 500.0
 PERIOD = 1.0 / RATE
 U_CMD = 8.0

@@ -24,6 +24,8 @@ from pea_stage.tools import benchmark as tool
 from pea_stage.tools import benchmark_monte_carlo as mc_tool
 from pea_stage.tools import law_presets
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = bm.Settings(complex_duration_s=1.2, step_duration_s=0.1)
 SHORT_ARGS = ["--complex-duration", "1.2", "--step-duration", "0.1"]

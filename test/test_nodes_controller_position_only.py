@@ -19,6 +19,8 @@ import yaml
 
 from nodes_support import ROOT, Listener, start_node, stop, wait_for_line
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 SAFE = 1.5  # V
 STATIC_GAIN = 58.76e6 / 1.076e7  # b0/a0, µm/V: the fake plant of the real-time test
 TARGET_UM = 2.0

@@ -20,6 +20,8 @@ import pytest
 
 from nodes_support import Listener, stop, wait_for_line
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 TARGET_UM = 10.0  # the default experiment: step.amplitude_um
 BAND_UM = 0.02 * TARGET_UM  # ±2 %
 SETTLED_S = 4.5  # the step settles (±2 %) at 3.91 s of experiment time

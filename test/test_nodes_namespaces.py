@@ -9,12 +9,15 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from nodes_support import ROOT, load_samples, node_env
 from pea_stage.core.gains import THESIS
 from pea_stage.core.ntsmc import SampledNtsmc
 from pea_stage.core.reference import StepReference
 from pea_stage.core.simulate import simulate_sampled
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 DURATION = 0.3
 

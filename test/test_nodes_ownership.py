@@ -25,8 +25,12 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from nodes_support import ROOT, Listener, node_env, start_node, stop, wait_for_line
 from pea_stage.nodes import discovery
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 WAIT_S = 30.0
 BOUND_S = 2.0

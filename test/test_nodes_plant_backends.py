@@ -25,6 +25,8 @@ import pytest
 from nodes_support import (Listener, ROOT, node_env, short_lease_env, start_node, stop,
                            wait_for_line)
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 WAIT_S = 30.0
 
 PLUGIN = '''

@@ -7,8 +7,12 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from nodes_support import ROOT, node_env, stop, wait_for_line
 from test_nodes_plant_backends import REALTIME, WAIT_S, Rig, plant, wait_until
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 
 def test_each_rt_option_is_applied_or_refused_and_reported(tmp_path):

@@ -53,6 +53,8 @@ import pytest
 from nodes_support import (Listener, load_samples, namespaced_params, start_node,
                            stop, wait_for_line)
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 NS = "stall_stage"
 AMPLITUDE_UM, FREQUENCY_HZ, DURATION_S = 8.0, 0.2, 15.0
 U_MIN, U_MAX = -5.0, 20.0

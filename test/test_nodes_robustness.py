@@ -11,6 +11,8 @@ import pytest
 
 from nodes_support import Listener, start_node, stop, wait_for_line
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 NS = "/robust_stage"
 SAFE = 1.5  # V
 

@@ -11,6 +11,8 @@ import pytest
 
 from nodes_support import start_node, wait_for_line
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 NODES = {
     "plant": ("-p", "timing:=realtime", "-p", "rate_hz:=200.0"),
     "controller": ("-p", "timing:=realtime", "-p", "rate_hz:=200.0", "-p", "law:=pid"),

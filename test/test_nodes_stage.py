@@ -13,6 +13,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import yaml
 
 from nodes_support import ROOT, Listener, script_module, start_node, stop, wait_for_line
@@ -25,6 +26,8 @@ from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import load_run
 from pea_stage.recording.samples import fast_samples
 from pea_stage.stages import load_stage
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 DURATION = 3.0
 

@@ -23,9 +23,12 @@ import re
 import time
 
 import numpy as np
+import pytest
 
 from nodes_support import (Listener, load_samples, namespaced_params, start_node, stop,
                            wait_for_line)
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 NS = "late_plant"
 # the lead between the connection and t = 0 must cover DDS discovery between the late

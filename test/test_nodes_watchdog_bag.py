@@ -33,10 +33,13 @@ import signal
 import time
 
 import numpy as np
+import pytest
 
 from nodes_support import Listener, namespaced_params, start_node, stop, wait_for_line
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import commands, load_run, measured_states
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 NS = "wd_bag"
 RATE_HZ = 1000.0

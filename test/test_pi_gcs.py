@@ -19,6 +19,8 @@ from pea_stage.backends.pi_gcs import (ConnectionFault, DeviceFault, PiGcsBacken
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 GAIN = StageModel().static_gain
 # quick recovery for the tests: 3 tries, 0 / 10 / 20 ms apart
 FAST = dict(reconnect_tries=3, reconnect_backoff_s=0.01, reconnect_backoff_max_s=0.02)

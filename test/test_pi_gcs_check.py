@@ -8,6 +8,8 @@ from pea_stage.backends.gcs_emulator import GcsEmulator
 from pea_stage.core.model import StageModel
 from pea_stage.tools.pi_gcs_check import main
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 
 @pytest.fixture
 def emulator():

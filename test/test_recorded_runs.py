@@ -37,6 +37,7 @@ def _recorded_so_far(bag) -> int:
         return 0
 
 
+@pytest.mark.wall_clock
 def test_a_recorder_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
     bag = tmp_path / "killed"
     log = {name: tmp_path / f"{name}.log" for name in ("recorder", "plant", "controller", "trajectory")}

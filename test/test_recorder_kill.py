@@ -12,8 +12,12 @@ behind the stream by more than that (measured beside a CPU hog at nice 0: up to
 """
 
 
+import pytest
+
 import nodes_support  # noqa: F401 - this process's own ROS domain, localhost discovery
 from nodes_support import script_module
+
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 LOST_AT_MOST_S = 0.15
 

@@ -15,6 +15,8 @@ import pytest
 from pea_stage.core.errors import ParameterError
 from pea_stage.nodes.rt_options import apply_options, check_options
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = """

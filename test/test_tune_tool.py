@@ -13,6 +13,8 @@ import yaml
 from nodes_support import ROOT, Listener, node_env, start_node, stop, wait_for_line
 from pea_stage.params import check_all
 
+pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+
 NS = "/tune_stage"
 
 
