@@ -67,14 +67,18 @@ sys.exit(code)
 """
 
 
-def test_a_signal_while_a_finished_node_closes_does_not_kill_it():
+def _python(source: str, timeout: float):
     import subprocess
     import sys
 
     from nodes_support import ROOT, node_env
 
-    result = subprocess.run([sys.executable, "-c", SIGNAL_DURING_TEARDOWN], cwd=ROOT,
-                            env=node_env(), capture_output=True, text=True, timeout=60)
+    return subprocess.run([sys.executable, "-c", source], cwd=ROOT, env=node_env(),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_signal_while_a_finished_node_closes_does_not_kill_it():
+    result = _python(SIGNAL_DURING_TEARDOWN, timeout=60)
     assert result.returncode == 0, (result.returncode, result.stderr)
 
 
@@ -86,7 +90,6 @@ from pea_stage.nodes.common import run_node
 class Closes(Node):
     def __init__(self):
         super().__init__("closes")
-        self.create_timer(0.001, lambda: None)
         self.ticks = 0
         self.create_timer(0.001, self._tick)
 
@@ -115,16 +118,6 @@ class HangsInTeardown(Node):
 
 sys.exit(run_node(HangsInTeardown, ["hangs"], exit_bound_s=1.0))
 """
-
-
-def _python(source: str, timeout: float):
-    import subprocess
-    import sys
-
-    from nodes_support import ROOT, node_env
-
-    return subprocess.run([sys.executable, "-c", source], cwd=ROOT, env=node_env(),
-                          capture_output=True, text=True, timeout=timeout)
 
 
 def test_the_executor_lets_go_of_the_node_before_it_closes():
