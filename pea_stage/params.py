@@ -149,7 +149,8 @@ ROBUST: tuple[ParamSpec, ...] = tuple(_g("robust_ntsmc", *row[:-1], **row[-1]) f
     ("error_scale_um", "µm", "the error at which the power-law gains equal the linear ones "
      "(ω_c², 2ζω_c)", 0.0, 1e4, dict(gt=True)),
     ("observer_bandwidth_hz", "Hz", "ω_o/2π of the extended state observer, all poles at "
-     "exp(−ω_o T) (quasi_static: the static disturbance observer, <= 29 Hz)", 0.0, 1e5,
+     "exp(−ω_o T) (quasi_static: the static disturbance observer, <= 29 Hz, or 0.1 × "
+     "rate_hz with nyquist_zero)", 0.0, 1e5,
      dict(gt=True)),
     ("extended_states", "-", "extended states of the observer: 1 (f) or 2 (f and f')", 1, 2,
      dict(kind=INTEGER)),
@@ -170,6 +171,9 @@ ROBUST: tuple[ParamSpec, ...] = tuple(_g("robust_ntsmc", *row[:-1], **row[-1]) f
      "below 0.45 × rate_hz)", 0.0, 1e5, {}),
     ("notch_damping", "-", "ζ of the notch's poles: its width (−3 dB over ≈ ±ζ·notch_hz)",
      0.0, 10.0, dict(gt=True)),
+    ("nyquist_zero", "-", "the measurement averaged over two samples: a zero at Nyquist for "
+     "a first mode near it (quasi_static at 1 kHz; not with a notch)", None, None,
+     dict(kind=BOOL)),
 ))
 BASELINES: tuple[ParamSpec, ...] = (
     _g("pid_ff", "kp", "V/µm", "proportional gain", 0.0, 1e3),

@@ -17,7 +17,8 @@ of RobustDesign). For each law and rate:
    penalty + 0.1 × the relative excess of the 10 µm step's overshoot over 2 % and of
    its ±2 % settling time over 20 ms on each stage (the step specification;
    ``--tracking-only`` leaves it out) + for robust_ntsmc 1 × each sample its delay
-   margin on `realistic` falls short of 3 (DELAY_MARGIN_BOUND_SAMPLES); unstable on
+   margin on `realistic` falls short of 3 at 10 kHz, 6 at 1 kHz
+   (DELAY_MARGIN_BOUND_SAMPLES); unstable on
    any of them, or on the 10 µm step, = 1000 + 100 × the fraction of runs not passed;
    the hand design (initial()) is the first candidate;
 2. the tuned gains go to the law's params file config/controller/<law>_<rate>.yaml
@@ -81,8 +82,11 @@ CORNER_BOUND_PCT = 0.4  # target: complex-signal RMSE <= 0.4 % of p-p on every c
 STEP_OVERSHOOT_BOUND_PCT = 2.0  # target: steps settle within ±2 % in <= 20 ms with
 STEP_SETTLING_BOUND_S = 0.02  # <= 2 % overshoot
 # the robust NTSMC's linearised loop on `realistic` must tolerate this much more delay
-# (samples): a real loop's sensor, computation and DAC put it one to three samples behind
-DELAY_MARGIN_BOUND_SAMPLES = {"robust_ntsmc": 3.0}
+# (samples): a real loop's sensor, computation and DAC put it one to three samples behind.
+# At 1 kHz 6: across the 3 samples of realistic_delay_3, which the law predicts across,
+# it keeps 3.35 more (the quasi-static observer is an integral loop whose margin the
+# prediction does not raise; tuned for 3 on `realistic` it kept none there)
+DELAY_MARGIN_BOUND_SAMPLES = {("robust_ntsmc", 10000.0): 3.0, ("robust_ntsmc", 1000.0): 6.0}
 REPORT_STAGES = ("nominal", "realistic", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10", "realistic_b0_plus10",
                  "realistic_b0_minus10", "realistic_delay", "realistic_mode2")
@@ -160,7 +164,7 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
         "step_overshoot_pct": {s: round(c.overshoot_pct, 4)
                                for s, c in zip(STEP_STAGES, best.steps)},
         "step_settling_s": {s: round(c.settling_s, 6) for s, c in zip(STEP_STAGES, best.steps)},
-        "delay_margin_bound_samples": DELAY_MARGIN_BOUND_SAMPLES.get(law),
+        "delay_margin_bound_samples": DELAY_MARGIN_BOUND_SAMPLES.get((law, float(rate_hz))),
         "delay_margin_samples": None if best.delay_margin_samples is None
         else round(best.delay_margin_samples, 4),
         "budget": result.budget,
@@ -304,7 +308,7 @@ def tune_all(args) -> dict:
                           model=MODEL, corner_bound_pct=CORNER_BOUND_PCT,
                           step_stages=step_stages, step_um=STEP_UM,
                           step_duration=STEP_DURATION, workers=args.workers,
-                          delay_margin_bound_samples=DELAY_MARGIN_BOUND_SAMPLES.get(law),
+                          delay_margin_bound_samples=DELAY_MARGIN_BOUND_SAMPLES.get((law, rate)),
                           **step_bounds)
             seconds = time.perf_counter() - start
             unstable = sum(e.value >= UNSTABLE_COST for e in result.evaluations)

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 
 import pytest
 
 from pea_stage.analysis import benchmark as bm
 from pea_stage.analysis import gain_search as gs
 from pea_stage.core.errors import ParameterError
+from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustNtsmc
 from pea_stage.core.tuning import (CHATTER_FREE_RATIO, CHATTER_WEIGHT, STEP_WEIGHT,
                                    UNSTABLE_COST, UNSTABLE_SPAN, Parameter)
 from pea_stage.stages import load_stage
@@ -31,7 +33,13 @@ def test_every_law_of_the_batch_loop_has_a_space_within_nyquist():
             for p in space:
                 if p.name.endswith("_hz") and p.name != "control_bandwidth_hz":
                     assert p.high <= 0.4 * rate
-    assert gs.search_space("robust_ntsmc", 1000.0)[4].high == 29.0
+    # 1 kHz: up to the quasi-static design's bound with the Nyquist zero, and no further
+    highest = gs.search_space("robust_ntsmc", 1000.0)[4]
+    assert highest.name == "observer_bandwidth_hz" and highest.high == 100.0
+    design = replace(ROBUST_1KHZ, observer_bandwidth_hz=highest.high)
+    RobustNtsmc(design, period=1e-3)
+    with pytest.raises(ParameterError, match=r"observer_bandwidth_hz.*0\.1 × the rate"):
+        RobustNtsmc(replace(design, observer_bandwidth_hz=1.01 * highest.high), period=1e-3)
     with pytest.raises(ParameterError, match="one of pid_ff"):
         gs.search_space("ntsmc", 10_000.0)
 

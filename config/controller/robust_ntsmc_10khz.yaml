@@ -27,3 +27,4 @@
       delay_samples: 0.0
       notch_hz: 0.0
       notch_damping: 0.3
+      nyquist_zero: false

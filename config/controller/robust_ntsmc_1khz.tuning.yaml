@@ -5,45 +5,47 @@
 law: robust_ntsmc
 rate_hz: 1000.0
 tuning:
-  objective: 0.949833
+  objective: 0.078951
   stable_on_every_run: true
   per_stage_rmse_pct:
-    realistic: 0.130867
-    realistic_delay: 0.215915
-    realistic_mode2: 0.134003
-    realistic_b0_plus10: 0.189639
-    realistic_b0_minus10: 0.446031
-    realistic_a0_plus10: 0.376038
-    realistic_a0_minus10: 0.243176
-    realistic_a1_plus10: 0.130799
-    realistic_a1_minus10: 0.130772
-  worst_rmse_pct: 0.446031
+    realistic: 0.063546
+    realistic_delay: 0.225134
+    realistic_mode2: 0.06489
+    realistic_b0_plus10: 0.114187
+    realistic_b0_minus10: 0.361832
+    realistic_a0_plus10: 0.28648
+    realistic_a0_minus10: 0.121304
+    realistic_a1_plus10: 0.063605
+    realistic_a1_minus10: 0.063466
+  worst_rmse_pct: 0.361832
   corner_bound_pct: 0.4
   step_overshoot_bound_pct: 2.0
   step_settling_bound_s: 0.02
   step_overshoot_pct:
-    realistic: 0.1599
-    realistic_delay: 4.3426
-    realistic_mode2: 0.1953
-    realistic_b0_plus10: 3.6007
-    realistic_b0_minus10: 0.1048
-    realistic_a0_plus10: 0.1057
-    realistic_a0_minus10: 4.4613
-    realistic_a1_plus10: 0.1337
-    realistic_a1_minus10: 0.2056
+    realistic: 0.0598
+    realistic_delay: 1.9125
+    realistic_mode2: 0.0661
+    realistic_b0_plus10: 0.0801
+    realistic_b0_minus10: 0.059
+    realistic_a0_plus10: 0.0581
+    realistic_a0_minus10: 0.0785
+    realistic_a1_plus10: 0.0707
+    realistic_a1_minus10: 0.0798
   step_settling_s:
-    realistic: 0.009599
-    realistic_delay: 0.018824
-    realistic_mode2: 0.009871
-    realistic_b0_plus10: 0.016261
-    realistic_b0_minus10: 0.024231
-    realistic_a0_plus10: 0.023383
-    realistic_a0_minus10: 0.02007
-    realistic_a1_plus10: 0.009615
-    realistic_a1_minus10: 0.009617
+    realistic: 0.018894
+    realistic_delay: 0.00853
+    realistic_mode2: 0.016852
+    realistic_b0_plus10: 0.016067
+    realistic_b0_minus10: 0.021684
+    realistic_a0_plus10: 0.021396
+    realistic_a0_minus10: 0.015078
+    realistic_a1_plus10: 0.019009
+    realistic_a1_minus10: 0.018786
+  delay_margin_bound_samples: 6.0
+  delay_margin_samples: 6.3476
   budget: 160
   seed: 7
-  best_index: 156
+  best_index: 132
   stages:
   - realistic
   - realistic_delay

@@ -11,18 +11,19 @@
     u_max: 20.0
     slew_rate: 10000.0
     robust:
-      control_bandwidth_hz: 122.291
-      damping: 0.91056
-      exponent_n: 0.605821
-      error_scale_um: 0.939047
-      observer_bandwidth_hz: 15.3055
+      control_bandwidth_hz: 98.6655
+      damping: 1.10004
+      exponent_n: 0.673976
+      error_scale_um: 0.818958
+      observer_bandwidth_hz: 32.3213
       extended_states: 2
       k1: 0.0
       k2: 0.0
       rho3: 8.0
       eta2: 0.2
-      b0_scale: 0.920906
+      b0_scale: 0.891771
       discretisation: quasi_static
       delay_samples: 0.0
       notch_hz: 0.0
       notch_damping: 0.3
+      nyquist_zero: true

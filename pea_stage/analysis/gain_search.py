@@ -41,6 +41,7 @@ import numpy as np
 
 from ..core.errors import ParameterError
 from ..core.model import StageModel
+from ..core.robust_ntsmc import QUASI_STATIC_ZERO_LIMIT_FRACTION
 from ..core.stage import StageConfig
 from ..core.tuning import (CHATTER_FREE_RATIO, CHATTER_WEIGHT, STEP_WEIGHT, UNSTABLE_COST,
                            UNSTABLE_SPAN, Parameter, chattering_index)
@@ -92,12 +93,14 @@ def search_space(law: str, rate_hz: float) -> tuple[Parameter, ...]:
             Parameter("error_scale_um", 0.01, 10.0),          # µm
             Parameter("observer_bandwidth_hz", 100.0, 0.3 * fs),
             Parameter("b0_scale", 0.7, 2.5),                  # assumed b0 / nominal b0
-        ) if fs >= 5000.0 else (  # quasi-static (1 kHz): the observer stays <= 29 Hz
+        ) if fs >= 5000.0 else (  # quasi-static (1 kHz) with the Nyquist zero of its
+            # preset: the observer up to the design's bound, 0.1·fs (without the zero it
+            # must stay <= 29 Hz)
             Parameter("control_bandwidth_hz", 5.0, 200.0),
             Parameter("damping", 0.5, 5.0),
             Parameter("exponent_n", 0.5, 1.0, log=False),
             Parameter("error_scale_um", 0.01, 10.0),
-            Parameter("observer_bandwidth_hz", 1.0, 29.0),
+            Parameter("observer_bandwidth_hz", 1.0, QUASI_STATIC_ZERO_LIMIT_FRACTION * fs),
             Parameter("b0_scale", 0.7, 1.5),
         )),
     }

@@ -21,9 +21,9 @@ ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "
 """The parameter rows: the NTSMC gains, the reaching switch, the assumed input gain
 b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period, the
 discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T and the known
-loop delay d (samples, 0: none). After them, PREDICTOR_ROWS rows of the delay's
+loop delay d (samples, 0: none; with the Nyquist zero its half sample added). After them, PREDICTOR_ROWS rows of the delay's
 predictor (:func:`predictor_rows`): Γa (4), φ(δ) (4 × 4), Γ(δ) (4); then NOTCH_ROWS rows
-of the measurement's notch (:func:`notch_rows`): b0, b1, b2, a1, a2 (all 0: none)."""
+of the measurement's filter (:func:`notch_rows`): b0, b1, b2, a1, a2 (all 0: none)."""
 MAX_DELAY_SAMPLES = 8.0
 """The largest known loop delay the law compensates (the input ring holds 9 samples)."""
 RING = 9
@@ -333,7 +333,7 @@ def predictor_rows(law) -> np.ndarray:
     its delay d (zeros unless δ > 0): Γa = φ(1 − δ)Γ(δ), φ(δ), Γ(δ) of the ESO's model
     (zero-padded to 4 states; φ(τ), Γ(τ): its ZOH step over τ periods)."""
     out = np.zeros(PREDICTOR_ROWS)
-    delay = float(law.design.delay_samples)
+    delay = float(law.design.compensated_delay_samples)
     fraction = delay - math.floor(delay)
     if fraction == 0.0 or law.quasi_static:
         return out
@@ -361,8 +361,12 @@ def notch_rows(law) -> np.ndarray:
         N(s) = (s² + ω_n²) / (s² + 2ζ ω_n s + ω_n²),   ω_n = 2π·notch_hz, ζ = notch_damping
 
     (unit gain at 0 Hz and far above f_n, a zero on the unit circle at f_n, −3 dB at
-    f_n·(√(1 + ζ²) ± ζ))."""
+    f_n·(√(1 + ζ²) ± ζ)); with the design's nyquist_zero instead the two-sample average
+    b0 = b1 = 1/2."""
     out = np.zeros(NOTCH_ROWS)
+    if law.design.nyquist_zero:  # (y_k + y_{k-1})/2: RobustDesign.nyquist_zero
+        out[:2] = 0.5
+        return out
     frequency = float(law.design.notch_hz)
     if frequency == 0.0:
         return out
@@ -383,7 +387,7 @@ def parameter_column(law) -> np.ndarray:
     values = (g.c1, g.c2, g.alpha1, g.alpha2, g.k1, g.k2, g.beta1, g.beta2, g.eta2,
               1.0 if law.reaching else 0.0, law.b0, law.model.a0, law.model.a1, law.u_min,
               law.u_max, law.max_step, 1.0 if law.quasi_static else 0.0, law.disturbance_gain,
-              float(law.design.delay_samples))
+              float(law.design.compensated_delay_samples))
     out = np.zeros(PARAMETER_SIZE)
     out[:GAMMA_A] = values
     out[GAMMA_A:NOTCH] = predictor_rows(law)

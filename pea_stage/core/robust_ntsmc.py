@@ -66,6 +66,9 @@ from . import robust_kernel as kernel
 DISCRETISATIONS = ("dynamic", "quasi_static")
 NOTCH_NYQUIST_FRACTION = 0.45  # the notch's frequency, as a fraction of the rate: below
 QUASI_STATIC_BANDWIDTH_LIMIT_HZ = 29.0  # 2ζ·fn (SPEC section 5): integral action is unstable above
+# with the Nyquist zero the resonance no longer bounds it; at 1 kHz the tuned design is
+# stable up to 60 Hz on every preset (3 samples of delay included), not at 80 Hz with 3
+QUASI_STATIC_ZERO_LIMIT_FRACTION = 0.1
 
 
 
@@ -105,6 +108,11 @@ class RobustDesign:
         frequency from identify; 0: none; below 0.45 × the rate, docs/robust_ntsmc.md §10).
     notch_damping: ζ of the notch's poles, its width: −3 dB from f_n·(√(1 + ζ²) − ζ) to
         f_n·(√(1 + ζ²) + ζ); its phase lag below f_n is ≈ 2ζ·f/f_n rad.
+    nyquist_zero: the measurement averaged over the last two samples, (y_k + y_{k−1})/2:
+        a zero at Nyquist, for a first mode at or near it (1 kHz: the 522 Hz mode, 495 Hz
+        with a0 − 10 %), which the loop then no longer answers; gain cos(πf/fs), exactly
+        half a sample of delay, which the law predicts across with the loop's
+        (:attr:`compensated_delay_samples`); no notch with it (docs/robust_ntsmc.md §3).
     """
 
     control_bandwidth_hz: float = 250.0
@@ -122,6 +130,7 @@ class RobustDesign:
     delay_samples: float = 0.0
     notch_hz: float = 0.0
     notch_damping: float = 0.3
+    nyquist_zero: bool = False
 
     def __post_init__(self) -> None:
         if self.discretisation not in DISCRETISATIONS:
@@ -137,12 +146,14 @@ class RobustDesign:
             raise ParameterError("exponent_n", self.exponent_n,
                                  "0 < N <= 1 (N < 1: finite time; N > 1 is unstable for "
                                  "errors of a few µm at these gains)")
-        if self.discretisation == "quasi_static" and \
+        if not isinstance(self.nyquist_zero, bool):
+            raise ParameterError("nyquist_zero", self.nyquist_zero, "true or false")
+        if self.discretisation == "quasi_static" and not self.nyquist_zero and \
                 self.observer_bandwidth_hz > QUASI_STATIC_BANDWIDTH_LIMIT_HZ:
             raise ParameterError("observer_bandwidth_hz", self.observer_bandwidth_hz,
                                  f"<= {QUASI_STATIC_BANDWIDTH_LIMIT_HZ} Hz with the quasi-static "
-                                 "discretisation (integral action on this stage is stable only "
-                                 "up to 2ζ·fn ≈ 29 Hz)")
+                                 "discretisation without nyquist_zero (integral action on this "
+                                 "stage is stable only up to 2ζ·fn ≈ 29 Hz)")
         if self.extended_states not in (1, 2) or isinstance(self.extended_states, bool):
             raise ParameterError("extended_states", self.extended_states, "1 or 2")
         if not (isinstance(self.rho3, (int, float)) and self.rho3 > 1.0):
@@ -152,8 +163,19 @@ class RobustDesign:
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not (math.isfinite(value) and value >= 0.0):
                 raise ParameterError(name, value, "a finite number >= 0")
-        if self.delay_samples > (most := kernel.MAX_DELAY_SAMPLES):  # the input ring's
-            raise ParameterError("delay_samples", self.delay_samples, f"<= {most:g} samples")
+        if self.nyquist_zero and self.notch_hz > 0.0:
+            raise ParameterError("nyquist_zero", True, "false with notch_hz > 0 (the "
+                                 "measurement has one filter: a notch or the Nyquist zero)")
+        if self.compensated_delay_samples > (most := kernel.MAX_DELAY_SAMPLES):  # the ring's
+            raise ParameterError("delay_samples", self.delay_samples,
+                                 f"<= {most - (self.compensated_delay_samples - self.delay_samples):g}"
+                                 " samples")
+
+    @property
+    def compensated_delay_samples(self) -> float:
+        """The delay the law predicts across (samples): the loop's, plus the Nyquist
+        zero's half sample."""
+        return self.delay_samples + (0.5 if self.nyquist_zero else 0.0)
 
     @property
     def omega_c(self) -> float:
@@ -251,6 +273,12 @@ class RobustNtsmc:
         if not (isinstance(slew_rate, (int, float)) and slew_rate > 0.0):
             raise ParameterError("slew_rate", slew_rate, "a rate > 0 V/s (inf: none)")
         self.max_step = float(slew_rate) * self.period  # V per period
+        if design.discretisation == "quasi_static" and design.nyquist_zero and \
+                design.observer_bandwidth_hz > QUASI_STATIC_ZERO_LIMIT_FRACTION / self.period:
+            raise ParameterError("observer_bandwidth_hz", design.observer_bandwidth_hz,
+                                 f"<= {QUASI_STATIC_ZERO_LIMIT_FRACTION:g} × the rate "
+                                 f"({QUASI_STATIC_ZERO_LIMIT_FRACTION / self.period:g} Hz) with "
+                                 "the quasi-static discretisation and nyquist_zero")
         if design.notch_hz >= (highest := NOTCH_NYQUIST_FRACTION / self.period):
             raise ParameterError("notch_hz", design.notch_hz,
                                  f"< {highest:g} Hz at {1.0 / self.period:g} Hz (0.45 × the "
@@ -512,9 +540,9 @@ config/controller/robust_ntsmc_10khz.yaml's."""
 
 ROBUST_1KHZ = RobustDesign(discretisation="quasi_static", control_bandwidth_hz=50.0,
                            damping=1.0, observer_bandwidth_hz=8.0, k1=0.0, k2=0.0,
-                           b0_scale=1.0)
-"""The hand design at 1 kHz, where the 522 Hz mode is above Nyquist (tuned:
-config/controller/robust_ntsmc_1khz.yaml)."""
+                           b0_scale=1.0, nyquist_zero=True)
+"""The hand design at 1 kHz, where the 522 Hz mode is at Nyquist, with the Nyquist zero
+on the measurement (tuned: config/controller/robust_ntsmc_1khz.yaml)."""
 
 __all__ = ["ROBUST_10KHZ", "ROBUST_1KHZ", "RobustDesign", "RobustNtsmc", "TruePlant",
            "closed_loop_matrix", "implicit_feedback", "implicit_reaching_step",

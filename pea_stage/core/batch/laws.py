@@ -245,11 +245,11 @@ class BatchRobust:
             _column(laws, lambda law: law.u_max), _column(laws, lambda law: law.max_step),
             _column(laws, lambda law: law.quasi_static),
             _column(laws, lambda law: law.disturbance_gain),
-            _column(laws, lambda law: law.design.delay_samples), phi, gamma, gain,
+            _column(laws, lambda law: law.design.compensated_delay_samples), phi, gamma, gain,
             float(laws[0].period))
-        # a delay or a notch: the per-run kernel only (the array kernel has neither)
+        # a delay or a filter: the per-run kernel only (the array kernel has neither)
         self.delayed = bool(np.any(self.arrays.delay_samples != 0.0)) or \
-            any(law.design.notch_hz != 0.0 for law in laws)
+            any(law.design.notch_hz != 0.0 or law.design.nyquist_zero for law in laws)
         self.period = self.arrays.period
         self.table = np.concatenate([
             np.array([np.asarray(getattr(self.arrays, f), dtype=float) for f in ROBUST_FIELDS]),
