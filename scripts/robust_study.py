@@ -47,9 +47,9 @@ from pea_stage.core.metrics import step_metrics
 from pea_stage.core.model import NO_DISTURBANCE, StageModel
 from pea_stage.core.pid import Pid, PidGains
 from pea_stage.core.reference import TriangleReference, StepReference, published_complex
-from pea_stage.core.robust_ntsmc import (ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign, RobustNtsmc,
-                                         TruePlant, closed_loop_matrix, least_damping,
-                                         spectral_radius)
+from pea_stage.core.robust_linear import (TruePlant, closed_loop_matrix, least_damping,
+                                          spectral_radius)
+from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign, RobustNtsmc
 from pea_stage.core.stage import RealisticStage
 from pea_stage.stages import load_stage
 

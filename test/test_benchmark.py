@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pea_stage.analysis import benchmark as bm
+from pea_stage.analysis.benchmark_compare import compare
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ
 from pea_stage.presets import preset_gains
@@ -251,7 +252,7 @@ def test_compare_counts_wins_losses_and_unstable_cases():
             _row("robust_ntsmc", "b", "complex", 0.3), _row("pid_ff", "b", "complex", 0.1),
             _row("robust_ntsmc", "c", "complex", 0.3), _row("pid_ff", "c", "complex", 9, False),
             _row("robust_ntsmc", "d", "complex", 9, False), _row("pid_ff", "d", "complex", 9, False)]
-    result = bm.compare(rows, "pid_ff", 10_000.0, "rmse_pct", ("complex",))
+    result = compare(rows, "pid_ff", 10_000.0, "rmse_pct", ("complex",))
     assert (result.wins, result.losses, result.ties) == (2, 1, 1)
     assert result.median_ratio == pytest.approx(np.median([0.5, 3.0]))
     assert result.lost == [("b", "complex", 0.3, 0.1)]

@@ -14,8 +14,8 @@ from pea_stage.core.laws import build_law
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import published_complex
 from pea_stage.core.robust_kernel import MAX_DELAY_SAMPLES, predictor_rows
-from pea_stage.core.robust_ntsmc import (ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign, RobustNtsmc,
-                                         closed_loop_matrix)
+from pea_stage.core.robust_linear import closed_loop_matrix
+from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign, RobustNtsmc
 from pea_stage.params import defaults
 from pea_stage.stages import load_stage
 from pea_stage.tools.simulate import law_config

@@ -17,17 +17,15 @@ from pea_stage.core.model import NO_DISTURBANCE, SimulatedStage, StageModel
 from pea_stage.core.pid import Pid, PidGains
 from pea_stage.core.reference import ReferenceSample, StepReference, TriangleReference, \
     published_complex
+from pea_stage.core.robust_linear import TruePlant, closed_loop_matrix, least_damping, \
+    spectral_radius
 from pea_stage.core.robust_ntsmc import (
     QUASI_STATIC_BANDWIDTH_LIMIT_HZ,
     ROBUST_1KHZ,
     ROBUST_10KHZ,
     RobustDesign,
     RobustNtsmc,
-    TruePlant,
-    closed_loop_matrix,
     implicit_reaching_step,
-    least_damping,
-    spectral_radius,
 )
 from pea_stage.core.stage import RealisticStage
 from pea_stage.stages import load_stage

@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from .benchmark import (BASELINES, CONTROLLER_LIMITS_V, CORNERS, DECAY_LEVELS, FAMILIES,
-                        PEAK_TO_PEAK_UM, REFERENCE_LAW, ROBUST_LAW, compare, index,
-                        zero_crossings)
+                        PEAK_TO_PEAK_UM, REFERENCE_LAW, ROBUST_LAW, zero_crossings)
+from .benchmark_compare import compare, index
 from .tables import Table
 
 TRACKING_FAMILIES = ("complex", "sine", "triangle")
