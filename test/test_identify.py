@@ -182,9 +182,11 @@ def test_pi_gcs_against_the_emulator_recovers_the_large_signal_model(tmp_path):
     assert 0.5 < result["noise_rms_nm"] < 2.0
     # the 522 Hz mode is above the 1 kHz loop's Nyquist frequency: seen aliased only
     assert not result["linear_fit_ok"]
-    assert any("not identified" in text and "Nyquist" in text for text in result["warnings"]), \
-        (result["warnings"], result["a0"], result["second_mode"], result["residuals"])
-    assert "# WARNING: the first mode" in (tmp_path / "gcs" / "stage.yaml").read_text()
+    # (fitted in the top of the band, or missed: on a loaded machine the fit can land
+    # elsewhere, and the other warning says it)
+    said = [text for text in result["warnings"] if "not identified" in text and "Nyquist" in text]
+    assert said, (result["warnings"], result["a0"], result["second_mode"], result["residuals"])
+    assert f"# WARNING: {said[0]}\n" in (tmp_path / "gcs" / "stage.yaml").read_text()
     # every voltage the emulator got was accepted and inside the safety limits
     low, high = result["safety_limits_v"]
     assert log and all(r.accepted and low <= r.value <= high for r in log)

@@ -101,3 +101,34 @@ def test_the_check_sees_relative_imports():
     assert "tools" not in imported_subpackages(sample)
     assert imported_subpackages(PACKAGE / "tools" / "metrics.py") >= {"analysis", "recording",
                                                                        "progress"}
+
+
+@pytest.mark.parametrize("node", ["plant", "controller", "trajectory", "recorder", "replay",
+                                  "live"])
+def test_a_node_that_compiles_nothing_at_start_does_not_import_numba(node):
+    """numba is imported when a driver is first compiled (pea_stage.core.jit), not by
+    the nodes' imports: it took ≈ 0.25 s of each node's ≈ 0.8 s start."""
+    import subprocess
+    import sys
+
+    probe = f"import sys, pea_stage.nodes.{node}; print('numba' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120, cwd=PACKAGE.parent)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
+
+
+def test_the_robust_law_compiles_its_step_when_it_is_made_not_at_its_first_sample():
+    import subprocess
+    import sys
+
+    probe = ("import sys\n"
+             "from pea_stage.core.robust_ntsmc import RobustNtsmc\n"
+             "from pea_stage.core.robust_kernel import robust_step\n"
+             "print('numba' in sys.modules, len(robust_step.signatures))\n"
+             "law = RobustNtsmc(period=1e-4)\n"
+             "print('numba' in sys.modules, len(robust_step.signatures))\n")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=300, cwd=PACKAGE.parent)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["False", "0", "True", "1"]

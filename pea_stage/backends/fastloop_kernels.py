@@ -12,8 +12,10 @@ import math
 from ..core.batch import scalar
 from ..core.batch.baselines import irc_update_run, sign_update_run
 from ..core.batch.loop import LAW_KINDS
-from ..core.jit import numba
+from ..core.jit import HAVE_NUMBA, numba_module
 from . import daqmx_c, rt_clock
+
+numba = numba_module() if HAVE_NUMBA else None  # after the imports: their kernels registered
 
 FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault",
           "xd_dot")

@@ -20,6 +20,18 @@ class ParameterError(CoreError, ValueError):
         self.allowed = allowed
         super().__init__(f"{name} = {value!r} is invalid: allowed {allowed}")
 
+    def __reduce__(self):
+        """Pickled whole (its message and fields), whatever a subclass's ``__init__``
+        takes: a refusal raised in a worker process arrives with its text."""
+        return _restore, (type(self), self.args, self.__dict__)
+
+
+def _restore(cls, args: tuple, state: dict) -> Exception:
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
 
 class ShapeError(CoreError, ValueError):
     """An array argument does not have the expected shape or content."""

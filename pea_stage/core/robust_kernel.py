@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .estimators import discretise_zoh
-from .jit import compiled, kernel, numba
+from .jit import HAVE_NUMBA, compiled, kernel
 
 ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2",
                  "reaching", "b0", "a0", "a1", "u_min", "u_max", "max_step", "quasi_static",
@@ -424,12 +424,19 @@ def _step(y, position, velocity, acceleration, t, parameters, state):
     return u
 
 
-robust_step = compiled(_step) if numba is not None else _step
+robust_step = compiled(_step) if HAVE_NUMBA else _step
 """One sample of a single run: (y, xd, xd', xd'', T, parameters, state) -> u (V), on the
 flat arrays of :func:`parameter_column` and a zeroed STATE_SIZE state (updated in place;
 its last word counts the samples since reset)."""
 
+
+def prepare(parameters: np.ndarray, period: float) -> None:
+    """Compile :func:`robust_step` (or load it from numba's cache) now, not at a law's
+    first sample: one step on a scratch state (a real-time loop's first sample is not
+    late by the import and the load, ≈ 0.3–0.5 s)."""
+    robust_step(0.0, 0.0, 0.0, 0.0, period, parameters, np.zeros(STATE_SIZE))
+
 __all__ = ["MAX_DELAY_SAMPLES", "notch_rows", "notch_step", "observer_step", "PARAMETER_SIZE",
-           "predictor_rows", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
+           "predictor_rows", "prepare", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE", "S_ROBUST",
            "columns", "implicit_feedback", "implicit_reaching_step", "parameter_column",
            "robust_step", "robust_update"]

@@ -291,6 +291,7 @@ class RobustNtsmc:
             a0=model.a0, a1=model.a1, extended_states=design.extended_states)
         self.disturbance_gain = 2.0 * math.pi * design.observer_bandwidth_hz * self.period
         self._parameters = kernel.parameter_column(self)
+        kernel.prepare(self._parameters, self.period)
         self.reset()
 
     @property
