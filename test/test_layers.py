@@ -3,6 +3,8 @@ up them. The recording (bag I/O) needs only the core: it builds the core's
 RecordedRun and leaves the analysis to read it."""
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -108,9 +110,6 @@ def test_the_check_sees_relative_imports():
 def test_a_node_that_compiles_nothing_at_start_does_not_import_numba(node):
     """numba is imported when a driver is first compiled (pea_stage.core.jit), not by
     the nodes' imports: it took ≈ 0.25 s of each node's ≈ 0.8 s start."""
-    import subprocess
-    import sys
-
     probe = f"import sys, pea_stage.nodes.{node}; print('numba' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=120, cwd=PACKAGE.parent)
@@ -119,9 +118,6 @@ def test_a_node_that_compiles_nothing_at_start_does_not_import_numba(node):
 
 
 def test_the_robust_law_compiles_its_step_when_it_is_made_not_at_its_first_sample():
-    import subprocess
-    import sys
-
     probe = ("import sys\n"
              "from pea_stage.core.robust_ntsmc import RobustNtsmc\n"
              "from pea_stage.core.robust_kernel import robust_step\n"

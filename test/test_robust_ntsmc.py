@@ -61,6 +61,8 @@ def _linear_design(**over):
     (_linear_design(extended_states=1, observer_bandwidth_hz=800.0), T10),
     (_linear_design(discretisation="quasi_static", control_bandwidth_hz=40.0,
                     observer_bandwidth_hz=8.0, b0_scale=1.0), T1),
+    (_linear_design(discretisation="quasi_static", control_bandwidth_hz=40.0,
+                    observer_bandwidth_hz=30.0, b0_scale=1.0, nyquist_zero=True), T1),
 ])
 def test_closed_loop_matrix_reproduces_the_law_step_by_step(design, period):
     true_model = scaled(a0=1.1, a1=0.8, b0=0.85)
@@ -72,7 +74,7 @@ def test_closed_loop_matrix_reproduces_the_law_step_by_step(design, period):
     for _ in range(300):
         u = law.update(stage.x, math.nan, ZERO)
         if law.quasi_static:
-            controller = [*law._command, law.disturbance, u]
+            controller = [*law._command, law.disturbance, u, stage.x]  # y_k last
         else:
             e2, feedback, _ = law._previous
             controller = [*law.estimate[:law.observer.order], u, law.u_r, e2, feedback]
@@ -155,18 +157,21 @@ def test_at_1khz_the_dynamic_law_diverges_and_the_quasi_static_one_does_not():
     dynamic = RobustNtsmc(RobustDesign(control_bandwidth_hz=20.0, observer_bandwidth_hz=60.0),
                           period=T1)
     assert spectral_radius(closed_loop_matrix(dynamic, TruePlant(), reaching_gain=0.1)) > 1.05
-    law = RobustNtsmc(ROBUST_1KHZ, period=T1)
+    law = RobustNtsmc(ROBUST_1KHZ, period=T1)  # with its Nyquist zero
+    raw = RobustNtsmc(dataclasses.replace(ROBUST_1KHZ, nyquist_zero=False), period=T1)
     for gain in (0.5, 0.77, 1.0, 1.57):  # the realistic stage's range, and below
         for plant in (TruePlant(input_gain=gain), TruePlant(input_gain=gain, delay_samples=1),
                       TruePlant(input_gain=gain, second_mode_hz=2000.0),
                       TruePlant(input_gain=gain, model=scaled(a0=0.9)),
                       TruePlant(input_gain=gain, model=scaled(a0=1.1))):
-            assert stable(law, plant)
-    # the static observer's margin: with a0 −10 % (the softest corner) up to a gain
-    # of 1.8; nominal a0 up to 3.65
-    assert stable(law, TruePlant(input_gain=1.8, model=scaled(a0=0.9)))
-    assert not stable(law, TruePlant(input_gain=1.85, model=scaled(a0=0.9)))
-    assert stable(law, TruePlant(input_gain=3.65))
+            assert stable(law, plant) and stable(raw, plant)
+    # the static observer's margin on the raw measurement: with a0 −10 % (the softest
+    # corner) up to a gain of 1.8; nominal a0 up to 3.65; with the zero beyond 5 on both
+    assert stable(raw, TruePlant(input_gain=1.8, model=scaled(a0=0.9)))
+    assert not stable(raw, TruePlant(input_gain=1.85, model=scaled(a0=0.9)))
+    assert stable(raw, TruePlant(input_gain=3.65))
+    assert stable(law, TruePlant(input_gain=5.0, model=scaled(a0=0.9)))
+    assert stable(law, TruePlant(input_gain=5.0))
 
 
 # -- the implicit reaching step -------------------------------------------------------
@@ -384,3 +389,10 @@ def test_at_1khz_the_law_stays_stable(stage_name):
     assert not run.diverged
     rmse, peak = tracking_pct(run, 1.0)
     assert peak < 5.0 and rmse < 2.0  # stable, no limit cycle (measured 0.35–1.3 % RMSE)
+
+
+def test_the_linearisation_refuses_a_filter_it_does_not_model():
+    with pytest.raises(ParameterError, match="notch_hz = 300.0 is invalid: allowed 0 for the"):
+        closed_loop_matrix(RobustNtsmc(RobustDesign(notch_hz=300.0), period=T10))
+    with pytest.raises(ParameterError, match="nyquist_zero = True is invalid.*dynamic"):
+        closed_loop_matrix(RobustNtsmc(RobustDesign(nyquist_zero=True), period=T10))

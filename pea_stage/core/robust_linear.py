@@ -79,6 +79,11 @@ def closed_loop_matrix(law: RobustNtsmc, plant: TruePlant = TruePlant(), *,
         raise ParameterError("reaching_gain", reaching_gain, "κ in [0, 1]")
     if law.design.delay_samples:  # the predictor is not in this linearisation
         raise ParameterError("delay_samples", law.design.delay_samples, "0 for the analysis")
+    if law.design.notch_hz:  # nor is the notch (pea_stage.core.margins identifies it)
+        raise ParameterError("notch_hz", law.design.notch_hz, "0 for the analysis")
+    if law.design.nyquist_zero and not law.quasi_static:  # its half sample: the predictor
+        raise ParameterError("nyquist_zero", True, "false for the analysis of the dynamic "
+                             "discretisation")
     if law.quasi_static:
         return _quasi_static_matrix(law, plant, c1_scale, c2_scale)
     design = law.design
@@ -141,15 +146,17 @@ def _implicit_denominator(k1: float, k2: float, period: float) -> float:
 def _quasi_static_matrix(law: RobustNtsmc, plant: TruePlant, c1_scale: float,
                          c2_scale: float) -> np.ndarray:
     """closed_loop_matrix for the quasi-static discretisation. State: plant,
-    x_c, v_c, a_c, f̂, u_{k−1} (u_r is inert and left out)."""
+    x_c, v_c, a_c, f̂, u_{k−1}, y_k (u_r is inert and left out). With the Nyquist zero
+    f̂ integrates the averaged deviation (y_{k+1} + y_k)/2 − (x_c,k+1 + x_c,k)/2: the
+    measurement averaged, the command delayed by the same half sample."""
     design, period, model = law.design, law.period, law.model
     wc = design.omega_c
     k1 = wc * wc * c1_scale
     k2 = 2.0 * design.damping * wc * c2_scale
     pp, gp, cp = _plant_matrices(plant, period)
     npl = pp.shape[0]
-    ix, iv, ia, i_f, iu = range(npl, npl + 5)
-    size = npl + 5
+    ix, iv, ia, i_f, iu, iy = range(npl, npl + 6)
+    size = npl + 6
     eye = np.eye(size)
     M = np.zeros((size, size))
     M[:npl, :npl] = pp
@@ -159,12 +166,15 @@ def _quasi_static_matrix(law: RobustNtsmc, plant: TruePlant, c1_scale: float,
     Y = np.zeros(size)
     Y[:npl] = cp @ pp
     Y[iu] = cp @ gp
-    F = eye[i_f] + law.disturbance_gain * model.a0 * (Y - XC)
+    deviation = Y - XC
+    if design.nyquist_zero:
+        deviation = 0.5 * (deviation + eye[iy] - eye[ix])
+    F = eye[i_f] + law.disturbance_gain * model.a0 * deviation
     A = -(k1 * XC + (k2 + k1 * period) * VC) / _implicit_denominator(k1, k2, period)
     half = 0.5 * period
     XM = XC + half * VC + 0.25 * half * period * A
     VM = VC + half * A
-    M[ix], M[iv], M[ia], M[i_f] = XC, VC, A, F
+    M[ix], M[iv], M[ia], M[i_f], M[iy] = XC, VC, A, F, Y
     M[iu] = (model.a0 * XM + model.a1 * VM + A - F) / law.b0
     return M
 
