@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The test suite as two pytest processes side by side (`make test` runs this):
 #
-#   scripts/run_tests.sh [PYTEST_ARGS...]
+#   scripts/run_tests.sh [PYTEST_ARGS...]   (e.g. -k lockstep, or test/test_stage.py)
 #
 #   wall clock  the tests marked wall_clock (a bound on wall time, a real-time loop, a
 #               provoked stall, a kill, several busy processes of their own), one after
@@ -29,9 +29,14 @@ start() {  # NAME MARK_EXPRESSION PYTEST_ARGS...: one pytest process, its lines 
   local name=$1 marks=$2
   shift 2
   "$python" -m pytest -q -p no:cacheprovider --basetemp "$base/${name// /_}" -m "$marks" \
-    --durations=15 "$@" test > >(sed -u "s/^/[$name] /") 2>&1 &
+    --durations=15 "$@" "${targets[@]}" > >(sed -u "s/^/[$name] /") 2>&1 &
   pids+=($!)
 }
+
+targets=(test)  # the whole suite, unless the arguments name test files or folders
+for arg in "$@"; do
+  [[ $arg != -* && -e ${arg%%::*} ]] && targets=()
+done
 
 start "wall clock" "wall_clock" "$@"
 start "other" "not wall_clock" "$@"
