@@ -14,6 +14,8 @@ per part of :class:`~pea_stage.core.stage.StageConfig`::
                                # delay_samples may be fractional (e.g. 1.5)
     drive: {dac_bits: 16, dac_range_v: [-5, 20], amplifier_limits_v: [-4, 20]}
     model_error: {a0: 1.1}
+    travel_um: [-11, 70]       # optional: the closed-loop travel (not simulated; a
+                               #   benchmark places its references inside it)
 
 A part that is absent is off (sensor, drive and model_error: ideal). With ``base``
 the sections are merged key by key over the base's, so a corner preset names only
@@ -41,7 +43,7 @@ PART_TYPES = {
     "drive": Drive,
     "model_error": ModelError,
 }
-TOP_KEYS = ("base", "description", *PART_TYPES)
+TOP_KEYS = ("base", "description", *PART_TYPES, "travel_um")
 
 
 class StageError(ValueError):
@@ -104,6 +106,8 @@ def _merged_sections(path: Path, seen: tuple[Path, ...] = ()) -> dict:
             raise StageError(f"{path}: base: expected a preset name or path, found {base!r}")
         sections = _merged_sections(find_stage(base, relative_to=path.parent),
                                     (*seen, resolved))
+    if "travel_um" in document:
+        sections["travel_um"] = document["travel_um"]
     for part, cls in PART_TYPES.items():
         if part not in document:
             continue
@@ -140,7 +144,13 @@ def load_stage(name_or_path: str | Path) -> StageConfig:
             name = error.name if "." in error.name else f"{part}.{error.name}"
             raise StageError(f"{path}: {name}: expected {error.allowed}, "
                              f"found {error.value!r}") from None
-    return StageConfig(**parts)
+    travel = sections.get("travel_um")
+    try:
+        return StageConfig(**parts, travel_um=tuple(travel) if isinstance(travel, list)
+                           else travel)
+    except ParameterError as error:
+        raise StageError(f"{path}: travel_um: expected {error.allowed}, "
+                         f"found {travel!r}") from None
 
 
 def stage_description(name_or_path: str | Path) -> str:

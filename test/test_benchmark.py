@@ -191,6 +191,28 @@ def test_a_row_has_the_keys_and_types():
             assert row["family"] == "step" and row["peak_to_peak_um"] == 10.0
 
 
+def test_a_reference_is_moved_into_the_stated_travel_by_the_least_offset():
+    complex_ = bm.reference_spec("complex", SHORT)  # -19 ... 19 µm, from x0 = 5 µm
+    assert bm.within_travel(complex_, None) is complex_
+    assert bm.within_travel(complex_, (-20.0, 100.0)) is complex_  # it fits
+    up = bm.within_travel(complex_, (-11.0, 70.0))
+    assert up.offset_um == pytest.approx(8.0, abs=0.01) and up.x0 == complex_.x0 + up.offset_um
+    for t in (0.0, 0.3, 1.7):
+        moved, given = up.reference.sample(t), complex_.reference.sample(t)
+        assert moved.position == given.position + up.offset_um
+        assert moved[1:] == given[1:]
+    down = bm.within_travel(bm.reference_spec("triangle_10hz"), (-40.0, 10.0))
+    assert down.offset_um == pytest.approx(-9.0) and down.x0 == -28.0
+    assert bm.within_travel(bm.reference_spec("step_100um"), (-11.0, 70.0)).offset_um is None
+    weak = load_stage("realistic_drive_gain_minus30")  # the shipped preset with a travel
+    row = bm.run_case(bm.Case("robust_ntsmc", "weak", "complex", 1000.0), weak,
+                      _robust(1000.0), SHORT).row
+    assert row["reference_offset_um"] == up.offset_um and row["u_min_v"] > -4.0
+    assert bm.run_case(bm.Case("robust_ntsmc", "realistic", "complex", 1000.0),
+                       load_stage("realistic"), _robust(1000.0), SHORT
+                       ).row["reference_offset_um"] == 0.0
+
+
 def test_the_law_spec_must_match_the_case():
     with pytest.raises(ParameterError, match="the case's law and rate"):
         bm.run_case(bm.Case("robust_ntsmc", "realistic", "complex", 10_000.0),
@@ -256,3 +278,16 @@ def test_compare_counts_wins_losses_and_unstable_cases():
     assert (result.wins, result.losses, result.ties) == (2, 1, 1)
     assert result.median_ratio == pytest.approx(np.median([0.5, 3.0]))
     assert result.lost == [("b", "complex", 0.3, 0.1)]
+
+
+def test_the_report_names_the_references_moved_into_a_travel():
+    from pea_stage.analysis.benchmark_report import moved_references
+
+    rows = [dict(stage="weak", reference="complex", reference_offset_um=8.0),
+            dict(stage="weak", reference="complex", reference_offset_um=8.0),  # 2nd rate
+            dict(stage="weak", reference="step_100um", reference_offset_um=None),
+            dict(stage="realistic", reference="complex", reference_offset_um=0.0),
+            dict(stage="old", reference="complex")]  # a results file from before the key
+    assert moved_references(rows) == \
+        "- `weak`: complex +8.00 µm, step_100um longer than the travel\n"
+    assert moved_references(rows[3:]) == ""

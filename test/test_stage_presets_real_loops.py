@@ -39,7 +39,9 @@ def test_the_presets_carry_what_they_name():
     assert load_stage("realistic_mode2").second_mode.topology == "parallel"
     payload = load_stage("realistic_payload").model_error
     assert (payload.a0, payload.a1, payload.b0) == (0.75, 1.0, 0.75)
-    assert load_stage("realistic_drive_gain_minus30").model_error.b0 == 0.70
+    weak = load_stage("realistic_drive_gain_minus30")
+    assert weak.model_error.b0 == 0.70 and weak.travel_um == (-11.0, 70.0)
+    assert realistic.travel_um is None
     assert load_stage("realistic_noise_4nm").sensor.noise_rms_nm == 4.0
     for name in NEW:  # everything else is the realistic stage's
         config = load_stage(name)

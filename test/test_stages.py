@@ -61,6 +61,11 @@ def test_a_path_and_a_base_by_name(tmp_path):
     child = tmp_path / "child.yaml"
     child.write_text("base: mine.yaml\nmodel_error: {b0: 1.2}\n")  # relative to the file
     assert load_stage(str(child)) == config.with_parts(model_error=ModelError(b0=1.2))
+    assert config.travel_um is None
+    (tmp_path / "short.yaml").write_text("base: child.yaml\ntravel_um: [-5, 60]  # µm\n")
+    (tmp_path / "grandchild.yaml").write_text("base: short.yaml\n")
+    assert load_stage(tmp_path / "short.yaml").travel_um == (-5, 60)
+    assert load_stage(tmp_path / "grandchild.yaml").travel_um == (-5, 60)  # inherited
     empty = tmp_path / "empty.yaml"
     empty.write_text("# nothing: every part off\n")
     assert load_stage(empty) == StageConfig()
@@ -91,6 +96,10 @@ def test_a_path_and_a_base_by_name(tmp_path):
     ("sensor: {noise_rms_nm: [1\n", r"cannot read stage preset .*bad.yaml"),
     ("base: no_such_stage\n", r"unknown stage 'no_such_stage': expected a YAML path or one of"),
     ("base: 3\n", r"bad.yaml: base: expected a preset name or path, found 3"),
+    ("travel_um: [70, -11]\n",
+     r"bad.yaml: travel_um: expected \[low, high\] µm, finite, low < high, found \[70, -11\]"),
+    ("travel_um: 70\n", r"bad.yaml: travel_um: expected \[low, high\] µm.*found 70"),
+    ("travel_um: [0, .inf]\n", r"bad.yaml: travel_um: expected \[low, high\] µm, finite"),
 ])
 def test_loader_errors_name_the_file_the_key_expected_and_found(tmp_path, text, pattern):
     path = tmp_path / "bad.yaml"

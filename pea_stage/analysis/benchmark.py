@@ -22,6 +22,10 @@ References (``REFERENCES``; every one from the stage at rest unless said):
   −19 µm rising. Both from x(0) = −19 µm, errors from ``PERIODIC_WINDOW_S`` = 0.5 s,
   duration 0.5 s + max(1.5 s, 2 periods).
 
+On a stage that states its closed-loop travel (``travel_um`` of its preset) a reference
+that leaves it is moved inside it by the least offset (:func:`within_travel`); the row
+says by how much (``reference_offset_um``).
+
 Per case (the keys of a results row, :data:`ROW_KEYS`): ``rmse_pct``, ``max_pct``
 (true position x − xd over the evaluation window, % of the reference's p-p),
 ``settling_s``, ``overshoot_pct`` (steps; None otherwise), ``settled``, the control
@@ -55,8 +59,8 @@ from ..core.gains import NtsmcGains
 from ..core.metrics import step_metrics
 from ..core.model import StageModel
 from ..core.ntsmc import SampledNtsmc
-from ..core.reference import Reference, SineSumReference, StepReference, TriangleReference, \
-    published_complex
+from ..core.reference import Reference, ShiftedReference, SineSumReference, StepReference, \
+    TriangleReference, published_complex
 from ..core.robust_ntsmc import RobustDesign, RobustNtsmc, notch_for
 from ..core.tuning import CHATTER_CUTOFF_HZ, STABLE_MAX_ERROR_PCT, chattering_index
 
@@ -107,7 +111,7 @@ CONTROLLER_SLEW_V_PER_S = 10_000.0  # the realistic drive's slew rate
 ROW_KEYS = ("law", "stage", "reference", "family", "rate_hz", "rmse_pct", "max_pct",
             "settling_s", "overshoot_pct", "settled", "tv_u_per_s", "hf_fraction", "u_rms_v",
             "u_min_v", "u_max_v", "at_limit_pct", "stable", "diverged", "window_start_s",
-            "duration_s", "peak_to_peak_um", "samples", "seconds")
+            "duration_s", "peak_to_peak_um", "reference_offset_um", "samples", "seconds")
 
 
 @dataclass(frozen=True)
@@ -145,6 +149,8 @@ class ReferenceSpec:
     peak_to_peak_um: float = PEAK_TO_PEAK_UM
     amplitude_um: float | None = None
     frequency_hz: float | None = None
+    offset_um: float | None = 0.0  # moved by this into the stage's travel (None: longer
+    # than the travel, run as it is; within_travel)
 
     @property
     def divergence_limit_um(self) -> float:
@@ -152,6 +158,24 @@ class ReferenceSpec:
             return STEP_DIVERGENCE * abs(self.amplitude_um)
         peak = max(abs(self.reference.sample(0.0).position), 19.0, self.peak_to_peak_um / 2)
         return peak + TRACKING_DIVERGENCE_PP * self.peak_to_peak_um + abs(self.x0)
+
+
+def within_travel(spec: ReferenceSpec, travel_um: tuple[float, float] | None) -> ReferenceSpec:
+    """``spec`` moved by the least offset that keeps its reference (sampled every 0.1 ms)
+    and its initial position inside ``travel_um`` (low, high µm; None: ``spec``). A
+    reference longer than the travel runs as it is, with ``offset_um`` None."""
+    if travel_um is None:
+        return spec
+    t = np.arange(int(spec.duration_s * 1e4) + 1) * 1e-4
+    xd = [spec.reference.sample(tk).position for tk in t]
+    low, high = min(*xd, spec.x0), max(*xd, spec.x0)
+    if high - low > travel_um[1] - travel_um[0]:
+        return replace(spec, offset_um=None)
+    offset = max(travel_um[0] - low, 0.0) + min(travel_um[1] - high, 0.0)
+    if offset == 0.0:
+        return spec
+    return replace(spec, reference=ShiftedReference(spec.reference, offset),
+                   x0=spec.x0 + offset, offset_um=offset)
 
 
 _STEP = re.compile(r"^step_(?P<a>[0-9]+(?:\.[0-9]+)?)um$")
@@ -367,6 +391,7 @@ def run_reference(law_spec: LawSpec, stage_config, spec: ReferenceSpec, *, stage
     part of the stage, as in the published model) on ``spec``."""
     rate = float(law_spec.rate_hz)
     period = 1.0 / rate
+    spec = within_travel(spec, stage_config.travel_um)
     if seed is not None:
         stage_config = stage_config.with_parts(sensor=replace(stage_config.sensor, seed=int(seed)))
     plant = stage_config.build(model, period=period)
@@ -382,7 +407,7 @@ def run_reference(law_spec: LawSpec, stage_config, spec: ReferenceSpec, *, stage
     row = dict(law=law_spec.law, stage=stage, reference=spec.name, family=spec.family,
                rate_hz=rate, **metrics, window_start_s=spec.window_start_s,
                duration_s=spec.duration_s, peak_to_peak_um=spec.peak_to_peak_um,
-               samples=int(run.t.size), seconds=seconds)
+               reference_offset_um=spec.offset_um, samples=int(run.t.size), seconds=seconds)
     row = {key: row[key] for key in ROW_KEYS}
     trace = None
     if keep_trace:
@@ -448,5 +473,5 @@ __all__ = [
     "REFERENCE_LAW", "ROBUST_LAW", "ROW_KEYS", "ReferenceSpec", "STAGES", "Settings",
     "TrueVelocity", "build_law", "case_metrics", "case_samples", "decay_times",
     "grid", "known_parts", "reference_spec", "robust_variant", "run_case", "run_reference",
-    "zero_crossings", "CHATTER_CUTOFF_HZ",
+    "within_travel", "zero_crossings", "CHATTER_CUTOFF_HZ",
 ]

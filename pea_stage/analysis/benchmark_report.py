@@ -44,7 +44,10 @@ def definitions(header: dict) -> str:
         f"the record, in % of A. "
         f"`sine_<f>hz` = −19 cos(2πft) µm and `triangle_<f>hz` between −19 and 19 µm (38 µm p-p) "
         f"from x(0) = −19 µm at rest, errors from t = {PERIODIC_WINDOW_S:g} s, duration "
-        f"{PERIODIC_WINDOW_S:g} s + max({PERIODIC_MIN_SPAN_S:g} s, 2 periods).",
+        f"{PERIODIC_WINDOW_S:g} s + max({PERIODIC_MIN_SPAN_S:g} s, 2 periods). On a stage whose "
+        f"preset states its closed-loop travel (`travel_um`) a reference that leaves it is moved "
+        f"inside it by the least offset, the same for every law (`reference_offset_um` in the "
+        f"rows; a reference longer than the travel runs as it is).",
         f"- **Figures.** RMSE and max of the true error x − xd over the window in % of the p-p "
         f"(38 µm, or A for steps); control effort u RMS (V) over the window; chattering: total "
         f"variation of u per second (V/s) and the fraction of the energy of u − mean(u) above "
@@ -55,6 +58,19 @@ def definitions(header: dict) -> str:
         f"{STABLE_MAX_PCT:g} % of the p-p. **unstable** / **lost** (stopped) in the tables.",
         "- **Laws.** " + "; ".join(f"`{k}`: {v}" for k, v in header.get("law_sources", {}).items()),
     ]) + "\n"
+
+
+def moved_references(rows) -> str:
+    """One line per stage whose references were moved into its travel, or ""."""
+    moved: dict = {}
+    for row in rows:
+        offset = row.get("reference_offset_um", 0.0)
+        if offset != 0.0:
+            moved.setdefault(row["stage"], set()).add(
+                (row["reference"], "longer than the travel" if offset is None
+                 else f"{offset:+.2f} µm"))
+    return "".join(f"- `{stage}`: " + ", ".join(f"{ref} {how}" for ref, how in sorted(found))
+                   + "\n" for stage, found in sorted(moved.items()))
 
 
 def markdown_report(rows, header: dict, *, decay_runs=(), robust_trace=None, loop=None,
@@ -70,6 +86,7 @@ def markdown_report(rows, header: dict, *, decay_runs=(), robust_trace=None, loo
         + ". Every number below is computed from `results.json` in this directory.\n",
         "## Definitions\n",
         definitions(header),
+        moved_references(rows),
         "## Headline\n",
         headline(rows),
         "## Where the robust NTSMC wins and where it loses\n",

@@ -227,6 +227,8 @@ def chunk_tasks(plants: Sequence[Plant], laws: Sequence[bm.LawSpec],
 def run_chunk(task: ChunkTask) -> list[dict]:
     """The rows (:data:`ROW_KEYS`) of one chunk, plant by plant."""
     spec = bm.reference_spec(task.reference, task.settings)
+    if task.plants:  # one reference for the chunk: the plants share their base's travel
+        spec = bm.within_travel(spec, task.plants[0][1].travel_um)
     rate = float(task.law.rate_hz)
     period = 1.0 / rate
     model = StageModel()
@@ -243,7 +245,7 @@ def run_chunk(task: ChunkTask) -> list[dict]:
         row = dict(plant=index, law=task.law.law, reference=spec.name, family=spec.family,
                    rate_hz=rate, **metrics, window_start_s=spec.window_start_s,
                    duration_s=spec.duration_s, peak_to_peak_um=spec.peak_to_peak_um,
-                   samples=int(run.t.size))
+                   reference_offset_um=spec.offset_um, samples=int(run.t.size))
         rows.append({key: row[key] for key in ROW_KEYS})
     return rows
 

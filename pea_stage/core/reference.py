@@ -155,6 +155,25 @@ class TriangleReference:
         return ReferenceSample(self.high - 2.0 * span * (phase - 0.5), -slope, 0.0)
 
 
+@dataclass(frozen=True)
+class ShiftedReference:
+    """``reference`` moved by ``offset`` µm: the same motion elsewhere in the travel."""
+
+    reference: Reference
+    offset: float
+
+    def __post_init__(self) -> None:
+        _finite("offset", self.offset)
+
+    @property
+    def duration(self) -> float:
+        return self.reference.duration
+
+    def sample(self, t: float) -> ReferenceSample:
+        position, velocity, acceleration = self.reference.sample(t)
+        return ReferenceSample(position + self.offset, velocity, acceleration)
+
+
 PUBLISHED_STEPS_UM: tuple[float, ...] = (1, 2, 3, 5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
 
 
@@ -168,6 +187,7 @@ __all__ = [
     "PUBLISHED_STEPS_UM",
     "Reference",
     "ReferenceSample",
+    "ShiftedReference",
     "SineSumReference",
     "StepReference",
     "StepSeriesReference",

@@ -59,8 +59,20 @@ class StageConfig:
     sensor: Sensor = field(default_factory=Sensor)
     drive: Drive = field(default_factory=Drive)
     model_error: ModelError = field(default_factory=ModelError)
+    travel_um: tuple[float, float] | None = None
+    """The closed-loop travel (low, high µm) the stage's data sheet states, or None. It is
+    not simulated: a benchmark places its references inside it."""
 
     PARTS = ("hysteresis", "creep", "second_mode", "sensor", "drive", "model_error")
+
+    def __post_init__(self) -> None:
+        travel = self.travel_um
+        if travel is None:
+            return
+        if not (isinstance(travel, tuple) and len(travel) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                        and math.isfinite(v) for v in travel) and travel[0] < travel[1]):
+            raise ParameterError("travel_um", travel, "[low, high] µm, finite, low < high")
 
     def with_parts(self, **parts) -> "StageConfig":
         return replace(self, **parts)
