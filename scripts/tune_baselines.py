@@ -77,7 +77,25 @@ G = MODEL.static_gain
 TUNING_STAGES = ("realistic", "realistic_delay", "realistic_mode2", "realistic_b0_plus10",
                  "realistic_b0_minus10", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10")
-STEP_STAGES = TUNING_STAGES  # the 10 µm step must stay stable on each (a constraint)
+STEP_STAGES = TUNING_STAGES  # the 10 µm step's specification is met on each (a constraint)
+# the baselines' tracking also on what real loops have (a real loop's delay, a series mode
+# the sensor sees, a payload, more noise; steps on STEP_STAGES only, which keeps the
+# weights of tracking and steps in the objective); robust_ntsmc is not re-searched on them: the
+# benchmark runs it with its known parts (the delay predicted, a notch on the mode),
+# which one law object for every stage cannot give it, and at the shipped designs
+# every one of them is under CORNER_BOUND_PCT (docs/baselines.md). Left out: the
+# weak-drive preset, whose travel the published signal leaves (its RMSE is the
+# saturation's, 2.4-2.7 % for every law).
+REAL_LOOP_STAGES = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_delay_3",
+                    "realistic_mode2_series_1p5k", "realistic_mode2_series",
+                    "realistic_mode2_series_2p5k", "realistic_payload", "realistic_noise_4nm")
+
+
+def tuning_stages(law: str) -> tuple[str, ...]:
+    """The stages ``law``'s tracking is tuned on (the primary first)."""
+    return TUNING_STAGES if law == "robust_ntsmc" else (*TUNING_STAGES, *REAL_LOOP_STAGES)
+
+
 CORNER_BOUND_PCT = 0.4  # target: complex-signal RMSE <= 0.4 % of p-p on every corner
 STEP_OVERSHOOT_BOUND_PCT = 2.0  # target: steps settle within ±2 % in <= 20 ms with
 STEP_SETTLING_BOUND_S = 0.02  # <= 2 % overshoot
@@ -156,7 +174,7 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
         "objective": round(float(result.value), 6),
         "stable_on_every_run": bool(result.value < UNSTABLE_COST),
         "per_stage_rmse_pct": {s: round(c.rmse_pct, 6)
-                               for s, c in zip(TUNING_STAGES, best.cases)},
+                               for s, c in zip(tuning_stages(law), best.cases)},
         "worst_rmse_pct": round(max(c.rmse_pct for c in best.cases), 6),
         "corner_bound_pct": CORNER_BOUND_PCT,
         "step_overshoot_bound_pct": STEP_OVERSHOOT_BOUND_PCT if step_spec else None,
@@ -170,7 +188,7 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
         "budget": result.budget,
         "seed": result.seed,
         "best_index": result.best_index,
-        "stages": list(TUNING_STAGES),
+        "stages": list(tuning_stages(law)),
         "reference": f"published complex signal from x(0) = {X0} um, x'(0) = {V0} um/s",
         "window_s": [T_START, TUNE_DURATION],
     }
@@ -292,8 +310,6 @@ def tune_all(args) -> dict:
         step_settling_bound_s=STEP_SETTLING_BOUND_S)
     tuning_log = {}
     reference = published_complex(TUNE_DURATION)
-    stages = tuple(load_stage(s) for s in TUNING_STAGES)
-    step_stages = tuple(load_stage(s) for s in STEP_STAGES)
 
     def shown(value):
         return f"{value:.4f}" + (" (unstable)" if value >= UNSTABLE_COST else " %")
@@ -301,6 +317,8 @@ def tune_all(args) -> dict:
     for rate in args.rates:
         space = spaces(rate)
         for law in args.laws:
+            stages = tuple(load_stage(s) for s in tuning_stages(law))
+            step_stages = tuple(load_stage(s) for s in STEP_STAGES)
             start = time.perf_counter()
             result = tune(functools.partial(factory, law), space[law], stages, reference,
                           period=1.0 / rate, budget=args.budget, seed=args.seed,
@@ -392,7 +410,8 @@ def main(argv=None) -> int:
                   f"{summary['feedback_bandwidth_b0_minus10_hz']:.1f} | "
                   f"{summary['sensitivity_at_4_5_hz']:.4f} | {corners} |")
     print(f"\nObjective: RMSE % on {TUNING_STAGES[0]} + {CORNER_WEIGHT:g} × Σ max(0, RMSE % − "
-          f"{CORNER_BOUND_PCT}) over {', '.join(TUNING_STAGES[1:])} + {CHATTER_WEIGHT} × "
+          f"{CORNER_BOUND_PCT}) over {', '.join(TUNING_STAGES[1:])} (and for the baselines "
+          f"{', '.join(REAL_LOOP_STAGES)}) + {CHATTER_WEIGHT} × "
           f"max(0, TV ratio − {CHATTER_FREE_RATIO:g})"
           + ("" if args.tracking_only else
              f" + {STEP_WEIGHT:g} × Σ over the {STEP_UM:g} µm steps of the relative excess "

@@ -105,16 +105,21 @@ def test_the_check_sees_relative_imports():
                                                                        "progress"}
 
 
+def _printed(probe: str) -> list[str]:
+    """What ``probe`` prints, run in a fresh interpreter (nothing imported yet)."""
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=300, cwd=PACKAGE.parent)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.split()
+
+
 @pytest.mark.parametrize("node", ["plant", "controller", "trajectory", "recorder", "replay",
                                   "live"])
 def test_a_node_that_compiles_nothing_at_start_does_not_import_numba(node):
     """numba is imported when a driver is first compiled (pea_stage.core.jit), not by
     the nodes' imports: it took ≈ 0.25 s of each node's ≈ 0.8 s start."""
-    probe = f"import sys, pea_stage.nodes.{node}; print('numba' in sys.modules)"
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          timeout=120, cwd=PACKAGE.parent)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "False"
+    assert _printed(f"import sys, pea_stage.nodes.{node}; print('numba' in sys.modules)") \
+        == ["False"]
 
 
 def test_the_robust_law_compiles_its_step_when_it_is_made_not_at_its_first_sample():
@@ -124,10 +129,7 @@ def test_the_robust_law_compiles_its_step_when_it_is_made_not_at_its_first_sampl
              "print('numba' in sys.modules, len(robust_step.signatures))\n"
              "law = RobustNtsmc(period=1e-4)\n"
              "print('numba' in sys.modules, len(robust_step.signatures))\n")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          timeout=300, cwd=PACKAGE.parent)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["False", "0", "True", "1"]
+    assert _printed(probe) == ["False", "0", "True", "1"]
 
 
 def test_a_realtime_controller_loads_the_compiled_step_before_its_first_tick():
@@ -144,7 +146,4 @@ def test_a_realtime_controller_loads_the_compiled_step_before_its_first_tick():
              "print(len(robust_step.signatures))\n"
              "RealtimeDriver(node)\n"
              "print(len(robust_step.signatures))\n")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          timeout=300, cwd=PACKAGE.parent)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["0", "1"]
+    assert _printed(probe) == ["0", "1"]
