@@ -78,10 +78,11 @@ TUNING_STAGES = ("realistic", "realistic_delay", "realistic_mode2", "realistic_b
                  "realistic_b0_minus10", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10")
 STEP_STAGES = TUNING_STAGES  # the 10 µm step's specification is met on each (a constraint)
-# the baselines' tracking also on what real loops have (a real loop's delay, a series mode
-# the sensor sees, a payload, more noise; steps on STEP_STAGES only, which keeps the
-# weights of tracking and steps in the objective); robust_ntsmc is not re-searched on them: the
-# benchmark runs it with its known parts (the delay predicted, a notch on the mode),
+# pid_ff's and irc_pi's tracking also on what real loops have (a real loop's delay, a
+# series mode the sensor sees, a payload, more noise; steps on STEP_STAGES only, which
+# keeps the weights of tracking and steps in the objective); robust_ntsmc is not
+# re-searched on them: the benchmark runs it with its known parts (the delay predicted, a
+# notch on the mode),
 # which one law object for every stage cannot give it, and at the shipped designs
 # every one of them is under CORNER_BOUND_PCT (docs/baselines.md). Left out: the
 # weak-drive preset, whose travel the published signal leaves (its RMSE is the
@@ -92,8 +93,11 @@ REAL_LOOP_STAGES = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_del
 
 
 def tuning_stages(law: str) -> tuple[str, ...]:
-    """The stages ``law``'s tracking is tuned on (the primary first)."""
-    return TUNING_STAGES if law == "robust_ntsmc" else (*TUNING_STAGES, *REAL_LOOP_STAGES)
+    """The stages ``law``'s tracking is tuned on (the primary first): the real-loop
+    presets too for the two baselines the robust NTSMC is compared with (the sign SMC
+    is the chattering reference, tuned on tracking alone: docs/baselines.md)."""
+    return (*TUNING_STAGES, *REAL_LOOP_STAGES) if law in ("pid_ff", "irc_pi") \
+        else TUNING_STAGES
 
 
 CORNER_BOUND_PCT = 0.4  # target: complex-signal RMSE <= 0.4 % of p-p on every corner

@@ -1,6 +1,7 @@
 """The params files of config/controller, the one file of each law's gains at each
 rate (pea_stage.tools.controller_params writes and checks them)."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -25,7 +26,7 @@ def test_the_check_names_a_bad_file_and_a_missing_record(tmp_path, capsys):
     for path in CONTROLLER.glob("*.yaml"):
         (tmp_path / path.name).write_text(path.read_text())
     bad = tmp_path / "sign_smc_10khz.yaml"
-    bad.write_text(bad.read_text().replace("lam: 6260.29", "lam: -1.0"))
+    bad.write_text(re.sub(r"(?m)^( +lam:) .*$", r"\1 -1.0", bad.read_text()))
     (tmp_path / tuning_name("irc_pi", 1000.0)).unlink()
     assert main(["--dir", str(tmp_path)]) == 1
     err = capsys.readouterr().err

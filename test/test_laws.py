@@ -55,10 +55,8 @@ def test_the_law_gets_the_limits_and_slew_of_the_node_parameters():
     smc = build_law(config(law="sign_smc", slew_rate=1e4))
     assert smc.max_step == pytest.approx(1.0)
     # the same law as the core's own builder with the same gains
-    reference = make_baseline("sign_smc", {"lam": 6260.29, "k_switch": 0.656046,
-                                           "observer_bandwidth_hz": 248.688},
-                              period=1e-4, model=StageModel(), u_min=-5.0, u_max=20.0,
-                              slew_rate=1e4)
+    reference = make_baseline("sign_smc", law_gains("sign_smc", 10_000.0)[0], period=1e-4,
+                              model=StageModel(), u_min=-5.0, u_max=20.0, slew_rate=1e4)
     ys = [0.1 * math.sin(k / 7.0) for k in range(200)]
     assert [smc.update(y, math.nan, REFERENCE) for y in ys] == \
         [reference.update(y, math.nan, REFERENCE) for y in ys]
@@ -84,7 +82,8 @@ def test_the_robust_law_of_the_node_equals_the_core_law_it_names():
      "< 4500 Hz at 10000 Hz"),
     ({"law": "robust_ntsmc", "robust.exponent_n": 1.2}, "robust.exponent_n", "0 < N <= 1"),
     ({"law": "robust_ntsmc", "robust.extended_states": 3}, "robust.extended_states", "1 or 2"),
-    ({"law": "pid_ff", "rate_hz": 1000.0}, "pid_ff.derivative_cutoff_hz",
+    ({"law": "pid_ff", "rate_hz": 1000.0, "pid_ff.derivative_cutoff_hz": 1459.0},
+     "pid_ff.derivative_cutoff_hz",
      "below the Nyquist frequency 500 Hz"),
     ({"law": "pid_ff", "pid_ff.ki": -1.0}, "pid_ff.ki", ">= 0"),
     ({"law": "irc_pi", "irc_pi.feedthrough": 5.0}, "irc_pi.feedthrough",

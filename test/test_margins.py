@@ -19,6 +19,17 @@ from pea_stage.stages import load_stage
 from pea_stage.tools.law_presets import law_spec
 
 PERIOD = 1e-4
+# a PID that damps the mode with its filtered derivative (pid_ff tuned on the nine
+# first stages): a delay margin of 1.79 samples, so 3 samples of delay are outside it.
+# The shipped pid_ff, tuned on the real-loop presets too, is an integral loop with a
+# far larger one; these tests check the margins, not a shipped design.
+DAMPING_PID = bm.LawSpec("pid_ff", 10_000.0, {"kp": 0.00138042, "ki": 52.0871,
+                                             "kd": 6.34323e-05,
+                                             "derivative_cutoff_hz": 3070.93}, "test")
+
+
+def _spec(law: str) -> bm.LawSpec:
+    return DAMPING_PID if law == "pid_ff" else law_spec(law, 10_000.0)
 
 
 def test_loop_margins_of_a_loop_known_in_closed_form():
@@ -43,7 +54,7 @@ def test_loop_margins_of_a_loop_known_in_closed_form():
 
 @pytest.mark.parametrize("law", ["pid_ff", "irc_pi"])
 def test_identified_controller_equals_the_linear_laws_matrices(law):
-    controller, _ = bm.build_law(law_spec(law, 10_000.0))
+    controller, _ = bm.build_law(_spec(law))
     identified = mg.identify_controller(controller, period=PERIOD)
     a, b, c, d = compensator_matrices(controller)
     omega = mg.frequency_grid()
@@ -76,7 +87,7 @@ def test_sign_smc_and_the_published_law_have_no_margins():
 
 
 def _step_run(law: str, delay: float):
-    controller, _ = bm.build_law(law_spec(law, 10_000.0))
+    controller, _ = bm.build_law(_spec(law))
     stage = mg.with_delay(load_stage("realistic"), delay).build(period=PERIOD)
     run = simulate_position_feedback(controller, StepReference(1.0, duration=0.2), stage,
                                      period=PERIOD, limit_um=1e3)
@@ -87,7 +98,7 @@ def _step_run(law: str, delay: float):
 # the robust design is tuned with a bound of 3 samples (scripts/tune_baselines.py)
 @pytest.mark.parametrize("law, low, high", [("robust_ntsmc", 3.0, 3.3), ("pid_ff", 1.5, 2.1)])
 def test_delay_margin_against_simulation_on_both_sides(law, low, high):
-    rows = margins_report.law_margins(law_spec(law, 10_000.0),
+    rows = margins_report.law_margins(_spec(law),
                                       {"realistic": load_stage("realistic")})
     margin = rows[0]["delay_margin_samples"]
     assert rows[0]["stable"] and low < margin < high
@@ -101,7 +112,7 @@ def test_delay_margin_against_simulation_on_both_sides(law, low, high):
 
 def test_margins_section_renders():
     rows = margins_report.margin_rows(
-        {(law, 10_000.0): law_spec(law, 10_000.0) for law in ("pid_ff", "sign_smc")},
+        {(law, 10_000.0): _spec(law) for law in ("pid_ff", "sign_smc")},
         {name: load_stage(name) for name in ("realistic", "realistic_delay_3")})
     text = margins_report.margins_section(rows)
     assert "## Stability margins" in text and "| realistic | 14.2 / 56° / 1.79 | n/a |" in text

@@ -28,13 +28,16 @@ PARAMS_1KHZ = ROOT / "config" / "controller" / "robust_ntsmc_1khz.yaml"
 PARAMS_10KHZ = ROOT / "config" / "controller" / "robust_ntsmc_10khz.yaml"
 
 
-def _set_string(listener, name, value):
+def _set(listener, name, value):
+    """Set a string or double parameter of the controller; its result."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
     parameter = Parameter(name=name, value=ParameterValue(
-        type=ParameterType.PARAMETER_STRING, string_value=value))
-    # a law set twice to the same name builds the same law: safe to send again
+        type=ParameterType.PARAMETER_STRING, string_value=value)
+        if isinstance(value, str) else ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+    # a value set twice builds the same law: safe to send again
     return listener.call(SetParameters, "/controller/set_parameters",
                          SetParameters.Request(parameters=[parameter])).results[0]
 
@@ -126,16 +129,18 @@ def test_a_velocity_law_is_refused_on_position_only_and_switching_law_restores_t
     assert text.count("needs a measured velocity") == 1, text
     assert node.poll() is None
 
-    # a live change that fails validation keeps the last good law (pid_ff's filter
-    # cut-off of 1459 Hz is above the 500 Hz Nyquist frequency of the 1 kHz loop)
-    result = _set_string(listener, "law", "pid_ff")
+    # a live change that fails validation keeps the last good law (a pid_ff filter
+    # cut-off of 1459 Hz is above the 500 Hz Nyquist frequency of the 1 kHz loop; ntsmc
+    # does not use it, so setting it first is accepted)
+    assert _set(listener, "pid_ff.derivative_cutoff_hz", 1459.0).successful
+    result = _set(listener, "law", "pid_ff")
     assert not result.successful and "pid_ff.derivative_cutoff_hz" in result.reason
     start = commands_from_now()
     in_a_row(start, lambda u: u == SAFE)
     assert _measurement_status(diagnostics).level == DiagnosticStatus.ERROR
 
     # the robust law estimates what it needs: the loop closes on the static stage
-    result = _set_string(listener, "law", "robust_ntsmc")
+    result = _set(listener, "law", "robust_ntsmc")
     assert result.successful, result.reason
     status_is(DiagnosticStatus.OK, "ok")
     start = commands_from_now()

@@ -1,7 +1,7 @@
 # Tuning record of irc_pi_10khz.yaml (beside it): irc_pi at 10000 Hz, tuned by
 # scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found the gains (160 evaluations, 779 s).
+# search that found the gains (160 evaluations, 684 s).
 law: irc_pi
 rate_hz: 10000.0
 tuning:
@@ -17,6 +17,14 @@ tuning:
     realistic_a0_minus10: 0.10111
     realistic_a1_plus10: 0.198539
     realistic_a1_minus10: 0.198499
+    realistic_delay_0p5: 0.191002
+    realistic_delay_1p5: 0.176679
+    realistic_delay_3: 0.157381
+    realistic_mode2_series_1p5k: 0.198556
+    realistic_mode2_series: 0.198532
+    realistic_mode2_series_2p5k: 0.198542
+    realistic_payload: 0.198585
+    realistic_noise_4nm: 0.198556
   worst_rmse_pct: 0.503093
   corner_bound_pct: 0.4
   step_overshoot_bound_pct: 2.0
@@ -41,6 +49,8 @@ tuning:
     realistic_a0_minus10: 0.012426
     realistic_a1_plus10: 0.005907
     realistic_a1_minus10: 0.005922
+  delay_margin_bound_samples: null
+  delay_margin_samples: null
   budget: 160
   seed: 7
   best_index: 137
@@ -54,6 +64,14 @@ tuning:
   - realistic_a0_minus10
   - realistic_a1_plus10
   - realistic_a1_minus10
+  - realistic_delay_0p5
+  - realistic_delay_1p5
+  - realistic_delay_3
+  - realistic_mode2_series_1p5k
+  - realistic_mode2_series
+  - realistic_mode2_series_2p5k
+  - realistic_payload
+  - realistic_noise_4nm
   reference: published complex signal from x(0) = 5.0 um, x'(0) = -2.0 um/s
   window_s:
   - 0.2

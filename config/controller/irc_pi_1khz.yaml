@@ -11,7 +11,7 @@
     u_max: 20.0
     slew_rate: 10000.0
     irc_pi:
-      irc_gain: 3.01251
-      feedthrough: 40.4899
-      kp: 2.69195
-      ki: 210.087
+      irc_gain: 5.36897
+      feedthrough: 28.3074
+      kp: 2.37562
+      ki: 185.478

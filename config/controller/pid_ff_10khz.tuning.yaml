@@ -1,49 +1,59 @@
 # Tuning record of pid_ff_10khz.yaml (beside it): pid_ff at 10000 Hz, tuned by
 # scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found the gains (160 evaluations, 885 s).
+# search that found the gains (160 evaluations, 718 s).
 law: pid_ff
 rate_hz: 10000.0
 tuning:
-  objective: 4.953843
+  objective: 38.905111
   stable_on_every_run: true
   per_stage_rmse_pct:
-    realistic: 0.08591
-    realistic_delay: 0.071408
-    realistic_mode2: 0.087407
-    realistic_b0_plus10: 0.048589
-    realistic_b0_minus10: 0.263173
-    realistic_a0_plus10: 0.203723
-    realistic_a0_minus10: 0.048124
-    realistic_a1_plus10: 0.085847
-    realistic_a1_minus10: 0.085944
-  worst_rmse_pct: 0.263173
+    realistic: 0.2477
+    realistic_delay: 0.232191
+    realistic_mode2: 0.247658
+    realistic_b0_plus10: 0.122644
+    realistic_b0_minus10: 0.577257
+    realistic_a0_plus10: 0.516692
+    realistic_a0_minus10: 0.121173
+    realistic_a1_plus10: 0.247691
+    realistic_a1_minus10: 0.247675
+    realistic_delay_0p5: 0.239861
+    realistic_delay_1p5: 0.224688
+    realistic_delay_3: 0.203235
+    realistic_mode2_series_1p5k: 0.247699
+    realistic_mode2_series: 0.247694
+    realistic_mode2_series_2p5k: 0.24773
+    realistic_payload: 0.247719
+    realistic_noise_4nm: 0.247692
+  worst_rmse_pct: 0.577257
   corner_bound_pct: 0.4
   step_overshoot_bound_pct: 2.0
   step_settling_bound_s: 0.02
   step_overshoot_pct:
-    realistic: 11.0248
-    realistic_delay: 19.9071
-    realistic_mode2: 17.348
-    realistic_b0_plus10: 16.3836
-    realistic_b0_minus10: 5.0324
-    realistic_a0_plus10: 3.0226
-    realistic_a0_minus10: 20.5907
-    realistic_a1_plus10: 10.7824
-    realistic_a1_minus10: 11.2671
+    realistic: 75.3524
+    realistic_delay: 77.2442
+    realistic_mode2: 69.9031
+    realistic_b0_plus10: 92.3
+    realistic_b0_minus10: 58.3515
+    realistic_a0_plus10: 60.7765
+    realistic_a0_minus10: 95.3922
+    realistic_a1_plus10: 74.6525
+    realistic_a1_minus10: 76.0669
   step_settling_s:
-    realistic: 0.005984
-    realistic_delay: 0.010215
-    realistic_mode2: 0.0187
-    realistic_b0_plus10: 0.008721
-    realistic_b0_minus10: 0.003203
-    realistic_a0_plus10: 0.002182
-    realistic_a0_minus10: 0.008887
-    realistic_a1_plus10: 0.005973
-    realistic_a1_minus10: 0.005993
+    realistic: 0.077312
+    realistic_delay: 0.083432
+    realistic_mode2: 0.073516
+    realistic_b0_plus10: 0.084937
+    realistic_b0_minus10: 0.069782
+    realistic_a0_plus10: 0.070197
+    realistic_a0_minus10: 0.085465
+    realistic_a1_plus10: 0.065915
+    realistic_a1_minus10: 0.092635
+  delay_margin_bound_samples: null
+  delay_margin_samples: null
   budget: 160
   seed: 7
-  best_index: 158
+  best_index: 156
   stages:
   - realistic
   - realistic_delay
@@ -54,6 +64,14 @@ tuning:
   - realistic_a0_minus10
   - realistic_a1_plus10
   - realistic_a1_minus10
+  - realistic_delay_0p5
+  - realistic_delay_1p5
+  - realistic_delay_3
+  - realistic_mode2_series_1p5k
+  - realistic_mode2_series
+  - realistic_mode2_series_2p5k
+  - realistic_payload
+  - realistic_noise_4nm
   reference: published complex signal from x(0) = 5.0 um, x'(0) = -2.0 um/s
   window_s:
   - 0.2

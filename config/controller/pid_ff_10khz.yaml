@@ -12,7 +12,7 @@
     u_max: 20.0
     slew_rate: 10000.0
     pid_ff:
-      kp: 0.00138042
-      ki: 52.0871
-      kd: 6.34323e-05
-      derivative_cutoff_hz: 3070.93
+      kp: 0.00100755
+      ki: 17.2231
+      kd: 1.26975e-06
+      derivative_cutoff_hz: 173.674
