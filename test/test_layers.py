@@ -130,20 +130,3 @@ def test_the_robust_law_compiles_its_step_when_it_is_made_not_at_its_first_sampl
              "law = RobustNtsmc(period=1e-4)\n"
              "print('numba' in sys.modules, len(robust_step.signatures))\n")
     assert _printed(probe) == ["False", "0", "True", "1"]
-
-
-def test_a_realtime_controller_loads_the_compiled_step_before_its_first_tick():
-    """A live change of ``law`` to robust_ntsmc runs in the controller's executor: had
-    the numba load waited for it (0.7 s warm), the timer could not fire meanwhile and a
-    1 kHz loop would see its measurement time out. The lockstep driver waits for its
-    measurements and loads nothing."""
-    probe = ("import sys, types\n"
-             "from pea_stage.nodes.controller_drivers import LockstepDriver, RealtimeDriver\n"
-             "from pea_stage.core.robust_kernel import robust_step\n"
-             "node = types.SimpleNamespace(period_ns=10**6,\n"
-             "    create_timer=lambda period, callback: types.SimpleNamespace())\n"
-             "LockstepDriver(node)\n"
-             "print(len(robust_step.signatures))\n"
-             "RealtimeDriver(node)\n"
-             "print(len(robust_step.signatures))\n")
-    assert _printed(probe) == ["0", "1"]

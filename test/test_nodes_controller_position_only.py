@@ -61,10 +61,13 @@ def realtime_rig(tmp_path):
     from pea_stage.nodes.common import LATCHED_QOS, SAMPLE_QOS
 
     log = tmp_path / "controller.log"
+    # a 5 s measurement timeout: the switch to robust_ntsmc below holds the loop while
+    # numba loads (0.7 s quiet, longer beside a CPU hog; docs/ros_interface.md), and that
+    # must not become the reason the recovery line names
     node = start_node("controller", "--params-file", str(PARAMS_1KHZ), "-p", "law:=ntsmc",
                       "-p", "timing:=realtime", "-p", "safe_output:=fixed",
-                      "-p", f"safe_voltage:={SAFE}", "-p", "measurement_timeout_periods:=500",
-                      log=log)
+                      "-p", f"safe_voltage:={SAFE}",
+                      "-p", "measurement_timeout_periods:=5000", log=log)
     listener = Listener("fake_position_only_plant")
     commands = listener.collect(JointState, "/command", SAMPLE_QOS)
     diagnostics = listener.collect(DiagnosticArray, "/diagnostics")

@@ -104,15 +104,6 @@ def velocity_refusal(law: str) -> str:
             f"only (a position-only plant): use law {fix}")
 
 
-def load_compiled_steps() -> None:
-    """Compile the robust law's step now, or load it from numba's cache: the only law a
-    node runs through a compiled step. A real-time loop calls this before its first
-    tick, so that a live change of ``law`` to robust_ntsmc costs the law's
-    construction (≈ 1 ms), not this load (0.7 s with the cache warm, seconds when
-    cold), during which the loop's timer cannot fire and the measurement times out."""
-    RobustNtsmc(period=1e-4)
-
-
 def _slew(config: dict) -> float:
     rate = config.get("slew_rate", 0.0)
     return math.inf if rate == 0.0 else rate

@@ -10,8 +10,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from ..core.laws import load_compiled_steps
-
 OK, WARN = DiagnosticStatus.OK, DiagnosticStatus.WARN
 
 
@@ -91,14 +89,12 @@ class LockstepDriver:
 class RealtimeDriver:
     """A timer on the wall clock at rate_hz; each tick uses the latest measurement
     (zero-order hold) and the reference interpolated at now. A measurement older than
-    measurement_timeout_periods is a fault. The compiled law step is loaded before the
-    first tick (:func:`~pea_stage.core.laws.load_compiled_steps`)."""
+    measurement_timeout_periods is a fault."""
 
     USE_SIM_TIME = False  # the wall clock
 
     def __init__(self, node) -> None:
         self._node = node
-        load_compiled_steps()  # a live change to robust_ntsmc does not stall the loop
         self._law = None  # the law _last_ns belongs to (a new law starts afresh)
         self._last_ns: int | None = None  # the time of its last update
         timer = node.create_timer(node.period_ns / 1e9, self._on_timer)
