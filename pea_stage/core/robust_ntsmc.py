@@ -66,9 +66,9 @@ from . import robust_kernel as kernel
 DISCRETISATIONS = ("dynamic", "quasi_static")
 NOTCH_NYQUIST_FRACTION = 0.45  # the notch's frequency, as a fraction of the rate: below
 QUASI_STATIC_BANDWIDTH_LIMIT_HZ = 29.0  # 2ζ·fn (SPEC section 5): integral action is unstable above
-# with the Nyquist zero the resonance no longer bounds the observer; the integral loop's
-# delay does: at 1 kHz observers up to 60 Hz held the corners and 3 samples of delay,
-# 80 Hz lost the loop with 3 samples (the shipped design runs at 32 Hz)
+# with the Nyquist zero the observer is bounded by the integral loop's delay, not by the
+# resonance: at 1 kHz observers up to 60 Hz hold the corners and 3 samples of delay,
+# 80 Hz loses the loop with 3 samples (the shipped design runs at 32 Hz)
 QUASI_STATIC_ZERO_LIMIT_FRACTION = 0.1
 
 
