@@ -125,6 +125,17 @@ def namespaced_params(path: Path, ns: str, preset: str = "realtime_1khz") -> Pat
     return path
 
 
+def gain_line(text: str, name: str) -> str:
+    """The line of a params file's ``text`` that sets the gain ``name`` (e.g. "ki")."""
+    return re.search(rf"^ +{name}: .*$", text, re.MULTILINE).group(0)
+
+
+def set_gain(text: str, name: str, value: str) -> str:
+    """``text`` with the gain ``name`` set to ``value``, whatever the committed value."""
+    line = gain_line(text, name)
+    return text.replace(line, line.split(":")[0] + f": {value}")
+
+
 def wait_for_line(path: Path, text: str, timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -1,12 +1,12 @@
 """The params files of config/controller, the one file of each law's gains at each
 rate (pea_stage.tools.controller_params writes and checks them)."""
 
-import re
 from pathlib import Path
 
 import pytest
 import yaml
 
+from nodes_support import set_gain
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ
 from pea_stage.presets import law_gains, read_law_gains
@@ -26,7 +26,7 @@ def test_the_check_names_a_bad_file_and_a_missing_record(tmp_path, capsys):
     for path in CONTROLLER.glob("*.yaml"):
         (tmp_path / path.name).write_text(path.read_text())
     bad = tmp_path / "sign_smc_10khz.yaml"
-    bad.write_text(re.sub(r"(?m)^( +lam:) .*$", r"\1 -1.0", bad.read_text()))
+    bad.write_text(set_gain(bad.read_text(), "lam", "-1.0"))
     (tmp_path / tuning_name("irc_pi", 1000.0)).unlink()
     assert main(["--dir", str(tmp_path)]) == 1
     err = capsys.readouterr().err

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from nodes_support import gain_line, set_gain
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.laws import build_law
 from pea_stage.core.laws import LAW_NAMES as CONTROLLER_LAWS
@@ -174,20 +175,11 @@ def test_the_law_defaults_are_the_gains_of_the_10khz_params_file(law, prefix):
     assert declared == gains and len(declared) >= 3
 
 
-def _gain_line(text: str, name: str) -> str:
-    """The line of the params file ``text`` that sets the gain ``name``."""
-    return re.search(rf"^ +{name}: .*$", text, re.MULTILINE).group(0)
-
-
-def _set_gain(text: str, name: str, value: str) -> str:
-    return text.replace(_gain_line(text, name), f"      {name}: {value}")
-
-
 def test_a_changed_law_file_changes_the_default(tmp_path):
     path = _law_file_copy(tmp_path, "pid_ff")
     committed = law_gains("pid_ff", 10_000.0)[0]["ki"]
     assert committed != 61.5
-    path.write_text(_set_gain(path.read_text(), "ki", "61.5"))
+    path.write_text(set_gain(path.read_text(), "ki", "61.5"))
     changed = _default_with(tmp_path, "pid_ff.ki")
     assert changed.returncode == 0, changed.stderr
     assert float(changed.stdout) == 61.5
@@ -197,9 +189,9 @@ def test_a_changed_law_file_changes_the_default(tmp_path):
 @pytest.mark.parametrize("edit, message", [
     (lambda text: text.replace("ros__parameters:", "ros__parameters: ["),
      "cannot read preset .*pid_ff_10khz.yaml"),
-    (lambda text: text.replace(_gain_line(text, "kd") + "\n", ""),
+    (lambda text: text.replace(gain_line(text, "kd") + "\n", ""),
      "pid_ff_10khz.yaml: no pid_ff.kd, the default of that parameter"),
-    (lambda text: _set_gain(text, "ki", "-3.0"),
+    (lambda text: set_gain(text, "ki", "-3.0"),
      "pid_ff_10khz.yaml: pid_ff.ki = -3.0"),
     (lambda text: text.replace("rate_hz: 10000.0", "rate_hz: 1000.0"),
      "pid_ff_10khz.yaml: expected law pid_ff at 10000 Hz, found law 'pid_ff' at 1000.0 Hz"),

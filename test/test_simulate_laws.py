@@ -4,13 +4,13 @@ them, and the refusals (expected vs found)."""
 import dataclasses
 import json
 import math
-import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from nodes_support import set_gain
 from pea_stage.core.closed_loop import MeasuredStage, simulate_position_feedback
 from pea_stage.core.model import SimulatedStage, StageModel
 from pea_stage.core.reference import StepReference
@@ -100,6 +100,6 @@ def test_a_params_file_of_another_law_or_rate_is_refused(tmp_path, capsys):
     assert simulate.main(["--law", "sign_smc", "--rate-hz", "1000", "--params",
                           str(path)]) == 2
     assert "rate_hz = 10000.0, expected 1000.0 (--rate-hz)" in capsys.readouterr().err
-    path.write_text(re.sub(r"(?m)^( +lam:) .*$", r"\1 -1.0", source.read_text()))
+    path.write_text(set_gain(source.read_text(), "lam", "-1.0"))
     assert simulate.main(["--law", "sign_smc", "--params", str(path)]) == 2
     assert "sign_smc.lam = -1.0 is invalid" in capsys.readouterr().err
