@@ -64,7 +64,8 @@ from . import robust_kernel as kernel
 
 
 DISCRETISATIONS = ("dynamic", "quasi_static")
-NOTCH_NYQUIST_FRACTION = 0.45  # the notch's frequency, as a fraction of the rate: below
+NOTCH_NYQUIST_FRACTION = 0.45  # a notch sits below this fraction of the rate (the
+# bilinear map warps a notch nearer Nyquist)
 QUASI_STATIC_BANDWIDTH_LIMIT_HZ = 29.0  # 2ζ·fn (SPEC section 5): integral action is unstable above
 # with the Nyquist zero the observer is bounded by the integral loop's delay, not by the
 # resonance: at 1 kHz observers up to 60 Hz hold the corners and 3 samples of delay,
