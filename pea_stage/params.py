@@ -174,6 +174,8 @@ ROBUST: tuple[ParamSpec, ...] = tuple(_g("robust_ntsmc", *row[:-1], **row[-1]) f
     ("nyquist_zero", "-", "the measurement averaged over two samples: a zero at Nyquist for "
      "a first mode near it (quasi_static at 1 kHz; not with a notch)", None, None,
      dict(kind=BOOL)),
+    ("gain_adaptation_s", "s", "time constant of the input-gain adaptation: the assumed "
+     "gain follows the stage's while the input moves (0: off; dynamic only)", 0.0, 1e4, {}),
 ))
 BASELINES: tuple[ParamSpec, ...] = (
     _g("pid_ff", "kp", "V/µm", "proportional gain", 0.0, 1e3),

@@ -62,9 +62,10 @@ def stages(count: int):
 
 
 def laws(kind: str, count: int):
-    if kind == "robust_ntsmc":
-        return [RobustNtsmc(replace(ROBUST_10KHZ, control_bandwidth_hz=240.0 + 20.0 * i / count)
-                            if count > 1 else ROBUST_10KHZ, period=PERIOD, u_min=-4.0,
+    if kind == "robust_ntsmc":  # without the gain adaptation, which the array kernels lack
+        design = replace(ROBUST_10KHZ, gain_adaptation_s=0.0)
+        return [RobustNtsmc(replace(design, control_bandwidth_hz=240.0 + 20.0 * i / count)
+                            if count > 1 else design, period=PERIOD, u_min=-4.0,
                             u_max=20.0, slew_rate=SLEW) for i in range(count)]
     gains, _ = law_gains("pid_ff", 10_000.0)
     return [make_baseline("pid_ff", {**gains, "ki": gains["ki"] * (0.9 + 0.2 * i / count)},

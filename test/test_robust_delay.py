@@ -161,7 +161,7 @@ def test_the_prediction_is_the_state_now_on_the_observers_own_model(delay):
     P, phi, gamma, gain, S, z = rk.columns(law_._parameters, np.zeros(rk.STATE_SIZE))
     for k in range(len(u)):
         now, y = states[lag + sub * k], states[sub * k][0]  # x(t_k), x(t_k − dT)
-        w = rk._predicted_estimate(0, y, k == 0, P, phi, gamma, gain, S, z)
+        w = rk._predicted_estimate(0, y, k == 0, P, phi, gamma, gain, S, z, 1.0)
         rk._remember(0, u[k], S)
         assert w[0] == pytest.approx(now[0], rel=1e-9, abs=1e-9)
         assert w[1] == pytest.approx(now[1], rel=1e-9, abs=1e-6)

@@ -122,9 +122,9 @@ def test_a_notch_on_the_nearest_series_mode_keeps_the_shipped_law_on_track():
 
 
 def test_a_notched_law_runs_on_the_per_run_kernel_only():
-    law = shipped(notch_hz=1800.0)
+    law = shipped(notch_hz=1800.0, gain_adaptation_s=0.0)  # the notch alone
     stage = load_stage("realistic").build(StageModel(), period=1 / RATE_HZ)
-    with pytest.raises(ParameterError, match="backend.*or a notch"):
+    with pytest.raises(ParameterError, match="backend.*, a notch or"):
         simulate_batch([law], published_complex(0.01), [stage], period=1 / RATE_HZ,
                        backend="numpy")
     single = simulate_position_feedback(shipped(notch_hz=1800.0), published_complex(0.05),

@@ -143,9 +143,11 @@ def test_batch_stage_equals_single_stages_on_the_new_parts():
     assert worst <= 1e-9
 
 
-def _law(kind: str):
-    if kind == "robust_ntsmc":
-        return RobustNtsmc(ROBUST_10KHZ, period=PERIOD, u_min=-4.0, u_max=20.0, slew_rate=1e4)
+def _law(kind: str, backend: str = "numba"):
+    if kind == "robust_ntsmc":  # the array kernels (numpy) have no gain adaptation
+        design = ROBUST_10KHZ if backend == "numba" else replace(ROBUST_10KHZ,
+                                                                 gain_adaptation_s=0.0)
+        return RobustNtsmc(design, period=PERIOD, u_min=-4.0, u_max=20.0, slew_rate=1e4)
     return make_baseline(kind, {}, period=PERIOD, u_max=20.0, slew_rate=1e4)
 
 
@@ -155,10 +157,11 @@ def test_batch_loop_equals_single_runs_on_the_new_presets(backend, kind):
     names = ("realistic_delay_1p5", "realistic_mode2_series_2p5k", "realistic_payload",
              "realistic_delay_0p5")
     reference = StepReference(5.0, t_step=0.002, duration=0.03)
-    batch = simulate_batch([_law(kind) for _ in names], reference, _single_stages(names),
-                           period=PERIOD, backend=backend)
+    batch = simulate_batch([_law(kind, backend) for _ in names], reference,
+                           _single_stages(names), period=PERIOD, backend=backend)
     for i, stage in enumerate(_single_stages(names)):
-        single = simulate_position_feedback(_law(kind), reference, stage, period=PERIOD)
+        single = simulate_position_feedback(_law(kind, backend), reference, stage,
+                                            period=PERIOD)
         run = batch.run(i)
         assert not single.diverged and np.ptp(single.x) > 1.0  # the step moved the stage
         for field in ("x", "y", "u"):

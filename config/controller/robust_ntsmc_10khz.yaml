@@ -28,3 +28,4 @@
       notch_hz: 0.0
       notch_damping: 0.3
       nyquist_zero: false
+      gain_adaptation_s: 0.25

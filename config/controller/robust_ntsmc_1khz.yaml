@@ -27,3 +27,4 @@
       notch_hz: 0.0
       notch_damping: 0.3
       nyquist_zero: true
+      gain_adaptation_s: 0.0

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 from .errors import BackendFault, BackendUnavailable
 from .nidaqmx_backend import LATE_ERRORS
+from ..core.jit import key_numba_cache
 
 LIBRARY_ENV = "PEA_STAGE_DAQMX_LIBRARY"
 DEFAULT_LIBRARY = "libnidaqmx.so"
@@ -231,6 +232,7 @@ class HwTimedChain:
 
 
 # -- the calls from compiled code --------------------------------------------------------
+key_numba_cache()  # before numba's import (pea_stage.core.jit)
 try:
     from llvmlite import ir
     from numba.core import cgutils, types

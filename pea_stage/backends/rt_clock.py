@@ -20,9 +20,12 @@ import ctypes
 import ctypes.util
 import time
 
+from ..core.jit import key_numba_cache
+
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
 
+key_numba_cache()  # before numba's import (pea_stage.core.jit)
 try:
     from llvmlite import ir
     from numba.core import cgutils, types

@@ -14,12 +14,47 @@ when called from Python, compiled when called from a compiled driver);
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import os
+import sys
+from pathlib import Path
 
 BACKENDS = ("numpy", "numba", "numba-arrays")
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 """numba is optional; it is imported only when a driver is first compiled (its import
 takes ≈ 0.25 s, a third of a node's start, and most processes never compile)."""
+COMPILED_SOURCES = ("core", "backends")
+"""The folders of pea_stage whose functions numba compiles (kernels, drivers, the fast
+loop)."""
+
+
+def keyed_cache_dir() -> Path:
+    """Where numba caches compiled code: a folder named by a hash of every source in
+    COMPILED_SOURCES. numba checks a cache against the file of the function it compiles
+    only, so a driver whose file did not change would load machine code built from the
+    kernels before they changed (a law that is not the source's); a change of any
+    source here starts an empty folder instead. In the package's __pycache__ where it
+    can be written, else in the user's cache ($XDG_CACHE_HOME or ~/.cache)/pea_stage."""
+    package = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for folder in COMPILED_SOURCES:
+        for path in sorted((package / folder).rglob("*.py")):
+            digest.update(path.relative_to(package).as_posix().encode() + b"\0")
+            digest.update(path.read_bytes())
+    name = f"numba-{digest.hexdigest()[:16]}"
+    if os.access(package, os.W_OK):
+        return package / "__pycache__" / name
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pea_stage" / name
+
+
+def key_numba_cache() -> None:
+    """Set NUMBA_CACHE_DIR to :func:`keyed_cache_dir` before numba is imported (numba
+    reads it then), unless it is set (the user's choice stands) or numba is imported."""
+    if "numba" not in sys.modules and "NUMBA_CACHE_DIR" not in os.environ:
+        os.environ["NUMBA_CACHE_DIR"] = str(keyed_cache_dir())
+
+
 _KERNELS: list = []
 _registered = 0
 _COMPILED: dict = {}
@@ -36,6 +71,7 @@ def kernel(function):
 def numba_module():
     """numba, imported now, with every kernel defined so far registered."""
     global _registered
+    key_numba_cache()
     import numba
     from numba.extending import register_jitable
 
@@ -78,5 +114,5 @@ def compiled(function):
     return _COMPILED[function]
 
 
-__all__ = ["BACKENDS", "HAVE_NUMBA", "available_backends", "compiled", "kernel",
-           "numba_module"]
+__all__ = ["BACKENDS", "COMPILED_SOURCES", "HAVE_NUMBA", "available_backends", "compiled",
+           "keyed_cache_dir", "key_numba_cache", "kernel", "numba_module"]

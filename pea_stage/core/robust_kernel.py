@@ -13,15 +13,20 @@ import math
 import numpy as np
 
 from .estimators import discretise_zoh
+from .gain_adaptation import GAIN_STATE_ROWS, THETA, adaptation_rows, adapt_input_gain
 from .jit import HAVE_NUMBA, compiled, kernel
 
 ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2",
                  "reaching", "b0", "a0", "a1", "u_min", "u_max", "max_step", "quasi_static",
-                 "disturbance_gain", "delay_samples")
+                 "disturbance_gain", "delay_samples", "adaptation_rate", "adaptation_band",
+                 "adaptation_high_pass", "adaptation_floor")
 """The parameter rows: the NTSMC gains, the reaching switch, the assumed input gain
 b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period, the
-discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T and the known
-loop delay d (samples, 0: none; with the Nyquist zero its half sample added). After
+discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T, the known
+loop delay d (samples, 0: none; with the Nyquist zero its half sample added) and the
+input-gain adaptation (:func:`~pea_stage.core.gain_adaptation.adapt_input_gain`: its rate T/τ, 0: off; its band's
+low-pass 1 − exp(−2π f_b T) and high-pass T/τ_hp; its floor (b0·b0_scale·u_floor)²,
+(µm/s²)²). After
 them, PREDICTOR_ROWS rows of the delay's predictor (:func:`predictor_rows`): Γa (4),
 φ(δ) (4 × 4), Γ(δ) (4); then NOTCH_ROWS rows of the measurement's filter (:func:`notch_rows`): b0, b1, b2, a1, a2 (all 0: none)."""
 MAX_DELAY_SAMPLES = 8.0
@@ -29,13 +34,15 @@ MAX_DELAY_SAMPLES = 8.0
 RING = 9
 ROBUST_STATE_ROWS = ("u_held", "u_r", "s", "e2", "feedback", "acceleration", "last",
                      "saturated") + tuple(f"past_{j + 1}" for j in range(RING)) + \
-    ("notch_in_1", "notch_in_2", "notch_out_1", "notch_out_2")
+    ("notch_in_1", "notch_in_2", "notch_out_1", "notch_out_2") + GAIN_STATE_ROWS
 """The state rows: the observer's held input, u_r, the sliding variable, e2, the
 feedback and xd'' of the last sample, the last output (V), saturated (1/0); the ring of
 the last RING outputs (past_1 = u_{k−1} …; quasi-static, with a delay: of x_c); the
-notch's last two inputs and outputs (µm)."""
+notch's last two inputs and outputs (µm); the input-gain adaptation's θ̂ (the input
+gain is b0·b0_scale·(1 + θ̂)) and its filters (pea_stage.core.gain_adaptation)."""
 (C1, C2, ALPHA1, ALPHA2, K1, K2, BETA1, BETA2, ETA2, REACHING, B0, A0, A1, U_MIN, U_MAX,
- MAX_STEP, QUASI_STATIC, DISTURBANCE_GAIN, DELAY) = range(len(ROBUST_FIELDS))
+ MAX_STEP, QUASI_STATIC, DISTURBANCE_GAIN, DELAY, ADAPTATION_RATE, ADAPTATION_BAND,
+ ADAPTATION_HIGH_PASS, ADAPTATION_FLOOR) = range(len(ROBUST_FIELDS))
 GAMMA_A = len(ROBUST_FIELDS)
 PHI_D, GAMMA_D = GAMMA_A + 4, GAMMA_A + 20
 PREDICTOR_ROWS = 24
@@ -43,6 +50,8 @@ NOTCH = GAMMA_A + PREDICTOR_ROWS
 NOTCH_ROWS = 5
 U_HELD, U_R, S_ROBUST, E2, FEEDBACK, ACCELERATION, LAST, SATURATED, PAST = range(9)
 NOTCH_STATE = PAST + RING
+GAIN_STATE = NOTCH_STATE + 4
+GAIN_ERROR = GAIN_STATE + THETA
 
 
 @kernel
@@ -162,11 +171,12 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     y = notch_step(i, y, first, P, S)
     if P[QUASI_STATIC, i] != 0.0:
         return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
+    scale = 1.0 + S[GAIN_ERROR, i]  # the adapted input gain over b0·b0_scale (1: none)
     if P[DELAY, i] == 0.0:
-        observer_step(i, y, S[U_HELD, i], first, phi, gamma, gain, z)
+        observer_step(i, y, scale * S[U_HELD, i], first, phi, gamma, gain, z)
         xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
     else:
-        xh, vh, fh, dfh = _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z)
+        xh, vh, fh, dfh = _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z, scale)
     e1 = xh - position
     e2 = vh - velocity
     feedback = -implicit_feedback(e1, e2, t, P[C1, i], P[ALPHA1, i], P[C2, i], P[ALPHA2, i])
@@ -184,11 +194,21 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     S[E2, i], S[FEEDBACK, i], S[ACCELERATION, i] = e2, feedback, acceleration
     half = 0.5 * t
     commanded = reference_acceleration - feedback + u_r
-    u = (commanded + P[A0, i] * (xh + half * vh) + P[A1, i] * vh - (fh + half * dfh)) / P[B0, i]
+    u = (commanded + P[A0, i] * (xh + half * vh) + P[A1, i] * vh - (fh + half * dfh)) \
+        / (scale * P[B0, i])
     u = _limit(i, u, P, S)
     if S[SATURATED, i] == 0.0:
         S[U_R, i] = u_r
     S[U_HELD, i] = u
+    if P[ADAPTATION_RATE, i] != 0.0:
+        m = int(P[DELAY, i])  # the input over the observer's last period
+        held = S[PAST + m, i]
+        if P[DELAY, i] > m:
+            held += (P[DELAY, i] - m) * (S[PAST + m + 1, i] - held)
+        z[2, i] -= adapt_input_gain(
+            i, first, S[SATURATED, i] != 0.0, P[ADAPTATION_RATE, i], P[ADAPTATION_BAND, i],
+            P[ADAPTATION_HIGH_PASS, i], P[ADAPTATION_FLOOR, i], P[B0, i] * held, z[2, i],
+            P[A0, i] * position + P[A1, i] * velocity + acceleration, S, GAIN_STATE)
     _remember(i, u, S)  # kept at every delay: a live change of it finds the past inputs
     return u
 
@@ -202,8 +222,9 @@ def _remember(i, value, S):
 
 
 @kernel
-def _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z):
-    """The ESO across a known loop delay d = m + δ (0 <= δ < 1): y_k = x(t_k − dT).
+def _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z, scale):
+    """The ESO across a known loop delay d = m + δ (0 <= δ < 1): y_k = x(t_k − dT);
+    ``scale``: the adapted input gain's factor, applied to every stored input.
 
     z is the ESO's estimate at t_k − dT, corrected with y_k; over its last period the
     input was u_{k−m−2} for δT, then u_{k−m−1}: Γ = Γa + Γb, Γa = φ(1−δ)Γ(δ). It is then
@@ -215,8 +236,8 @@ def _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z):
     if first:
         z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
     else:
-        u_b = S[PAST + m, i]
-        u_a = S[PAST + m + 1, i] if fraction > 0.0 else 0.0
+        u_b = scale * S[PAST + m, i]
+        u_a = scale * S[PAST + m + 1, i] if fraction > 0.0 else 0.0
         z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
         p0 = _input_row(0, i, u_a, u_b, P, gamma) + _phi_row(phi, 0, i, z0, z1, z2, z3)
         p1 = _input_row(1, i, u_a, u_b, P, gamma) + _phi_row(phi, 1, i, z0, z1, z2, z3)
@@ -227,14 +248,14 @@ def _predicted_estimate(i, y, first, P, phi, gamma, gain, S, z):
         z[2, i], z[3, i] = p2 + gain[2, i] * innovation, p3 + gain[3, i] * innovation
     w0, w1, w2, w3 = z[0, i], z[1, i], z[2, i], z[3, i]
     if fraction > 0.0:
-        u = S[PAST + m, i]
+        u = scale * S[PAST + m, i]
         w0, w1, w2, w3 = (
             _stored_row(P, PHI_D, i, w0, w1, w2, w3) + P[GAMMA_D, i] * u,
             _stored_row(P, PHI_D + 4, i, w0, w1, w2, w3) + P[GAMMA_D + 1, i] * u,
             _stored_row(P, PHI_D + 8, i, w0, w1, w2, w3) + P[GAMMA_D + 2, i] * u,
             _stored_row(P, PHI_D + 12, i, w0, w1, w2, w3) + P[GAMMA_D + 3, i] * u)
     for j in range(m - 1, -1, -1):
-        u = S[PAST + j, i]
+        u = scale * S[PAST + j, i]
         w0, w1, w2, w3 = (_phi_row(phi, 0, i, w0, w1, w2, w3) + gamma[0, i] * u,
                           _phi_row(phi, 1, i, w0, w1, w2, w3) + gamma[1, i] * u,
                           _phi_row(phi, 2, i, w0, w1, w2, w3) + gamma[2, i] * u,
@@ -387,7 +408,7 @@ def parameter_column(law) -> np.ndarray:
     values = (g.c1, g.c2, g.alpha1, g.alpha2, g.k1, g.k2, g.beta1, g.beta2, g.eta2,
               1.0 if law.reaching else 0.0, law.b0, law.model.a0, law.model.a1, law.u_min,
               law.u_max, law.max_step, 1.0 if law.quasi_static else 0.0, law.disturbance_gain,
-              float(law.design.compensated_delay_samples))
+              float(law.design.compensated_delay_samples), *adaptation_rows(law))
     out = np.zeros(PARAMETER_SIZE)
     out[:GAMMA_A] = values
     out[GAMMA_A:NOTCH] = predictor_rows(law)

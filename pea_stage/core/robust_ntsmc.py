@@ -97,7 +97,8 @@ class RobustDesign:
     observer_bandwidth_hz: ω_o/2π, all observer poles at exp(−ω_o T).
     extended_states: 1 (f) or 2 (f and f': a ramp of f without lag).
     k1, k2, rho3, eta2: the reaching law (β1 = 1 − 1/ρ3, β2 = 1 + 1/ρ3).
-    b0_scale: the input gain the law assumes, as a factor of the nominal b0.
+    b0_scale: the input gain the law assumes, as a factor of the nominal b0 (with
+        gain_adaptation_s > 0: the gain it starts from).
     discretisation: "dynamic" (the fast loop, for ≈ 10 kHz: acceleration command,
         spring cancelled through the observer) or "quasi_static" (for a rate below
         twice the resonance, e.g. 1 kHz: an NTSMC command trajectory, the static
@@ -115,6 +116,10 @@ class RobustDesign:
         with a0 − 10 %), which the loop then no longer answers; gain cos(πf/fs), exactly
         half a sample of delay, which the law predicts across with the loop's
         (:attr:`compensated_delay_samples`); no notch with it (docs/robust_ntsmc.md §3).
+    gain_adaptation_s: τ (s) of the input-gain adaptation (0: off; dynamic only): the
+        assumed gain b0·b0_scale·(1 + θ̂) follows the stage's, θ̂ fitted in ≈ τ to the
+        observer's disturbance against the input while the input moves
+        (:func:`pea_stage.core.gain_adaptation.adapt_input_gain`, docs/robust_ntsmc.md §11).
     """
 
     control_bandwidth_hz: float = 250.0
@@ -133,6 +138,7 @@ class RobustDesign:
     notch_hz: float = 0.0
     notch_damping: float = 0.3
     nyquist_zero: bool = False
+    gain_adaptation_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.discretisation not in DISCRETISATIONS:
@@ -160,11 +166,15 @@ class RobustDesign:
             raise ParameterError("extended_states", self.extended_states, "1 or 2")
         if not (isinstance(self.rho3, (int, float)) and self.rho3 > 1.0):
             raise ParameterError("rho3", self.rho3, "> 1")
-        for name in ("k1", "k2", "eta2", "delay_samples", "notch_hz"):
+        for name in ("k1", "k2", "eta2", "delay_samples", "notch_hz", "gain_adaptation_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not (math.isfinite(value) and value >= 0.0):
                 raise ParameterError(name, value, "a finite number >= 0")
+        if self.gain_adaptation_s > 0.0 and self.discretisation != "dynamic":
+            raise ParameterError("gain_adaptation_s", self.gain_adaptation_s,
+                                 "0 with discretisation quasi_static (the input-gain "
+                                 "adaptation is the dynamic discretisation's)")
         if self.nyquist_zero and self.notch_hz > 0.0:
             raise ParameterError("nyquist_zero", True, "false with notch_hz > 0 (the "
                                  "measurement has one filter: a notch or the Nyquist zero)")
@@ -316,6 +326,12 @@ class RobustNtsmc:
         return tuple(float(v) for v in self._z[:3, 0])
 
     @property
+    def input_gain(self) -> float:
+        """The input gain the law assumes now, µm/(V·s²): b0·b0_scale, times 1 + θ̂ with
+        the adaptation on."""
+        return self.b0 * (1.0 + float(self._state[kernel.GAIN_ERROR, 0]))
+
+    @property
     def disturbance(self) -> float:
         """f̂ of the quasi-static observer, µm/s²."""
         return float(self._z[3, 0]) if self.quasi_static else 0.0
@@ -365,7 +381,7 @@ class RobustNtsmc:
                                   self._flat_state)
 
 
-ROBUST_10KHZ = RobustDesign()
+ROBUST_10KHZ = RobustDesign(gain_adaptation_s=0.25)
 """The hand design at 10 kHz (its reasons: docs/robust_ntsmc.md); the tuned gains are
 config/controller/robust_ntsmc_10khz.yaml's."""
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..position_pid import PositionPid
+from ..gain_adaptation import adaptation_rows
 from ..robust_kernel import ROBUST_FIELDS, ROBUST_STATE_ROWS, notch_rows, predictor_rows
 from ..robust_ntsmc import RobustNtsmc
 from ..jit import kernel
@@ -78,6 +79,10 @@ class RobustArrays(NamedTuple):
     quasi_static: np.ndarray      # 1: the quasi-static discretisation (per-run kernel only)
     disturbance_gain: np.ndarray  # its observer's ω_o·T
     delay_samples: np.ndarray     # the known loop delay (per-run kernel only)
+    adaptation_rate: np.ndarray   # the input-gain adaptation: T/τ (per-run kernel only),
+    adaptation_band: np.ndarray   # its band's low-pass and high-pass, its floor
+    adaptation_high_pass: np.ndarray
+    adaptation_floor: np.ndarray
     phi: np.ndarray       # (4, 4, N) observer, zero-padded for one extended state
     gamma: np.ndarray     # (4, N)
     gain: np.ndarray      # (4, N)
@@ -245,10 +250,13 @@ class BatchRobust:
             _column(laws, lambda law: law.u_max), _column(laws, lambda law: law.max_step),
             _column(laws, lambda law: law.quasi_static),
             _column(laws, lambda law: law.disturbance_gain),
-            _column(laws, lambda law: law.design.compensated_delay_samples), phi, gamma, gain,
-            float(laws[0].period))
-        # a delay or a filter: the per-run kernel only (the array kernel has neither)
+            _column(laws, lambda law: law.design.compensated_delay_samples),
+            *(np.array(column) for column in zip(*(adaptation_rows(law) for law in laws))),
+            phi, gamma, gain, float(laws[0].period))
+        # a delay, a filter or the gain adaptation: the per-run kernel only (the array
+        # kernel has none of them)
         self.delayed = bool(np.any(self.arrays.delay_samples != 0.0)) or \
+            bool(np.any(self.arrays.adaptation_rate != 0.0)) or \
             any(law.design.notch_hz != 0.0 or law.design.nyquist_zero for law in laws)
         self.period = self.arrays.period
         self.table = np.concatenate([

@@ -183,8 +183,8 @@ def _driver_for(backend: str, batch, stage: BatchStage, period: float):
     if backend != "numba" and (getattr(batch, "quasi_static", False)
                                or getattr(batch, "delayed", False)):
         raise ParameterError("backend", backend, "numba: the quasi-static robust law and a "
-                             "robust law with delay_samples or a notch have the per-run "
-                             "kernel only")
+                             "robust law with delay_samples, a notch or gain_adaptation_s "
+                             "have the per-run kernel only")
     if backend == "numpy":
         return _ARRAY_DRIVERS[batch.kind]
     if backend == "numba-arrays":

@@ -1,0 +1,117 @@
+"""The robust NTSMC's input-gain adaptation (RobustDesign.gain_adaptation_s)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pea_stage.analysis.benchmark import reference_spec, within_travel
+from pea_stage.core.batch import simulate_batch
+from pea_stage.core.closed_loop import simulate_position_feedback
+from pea_stage.core.errors import ParameterError
+from pea_stage.core.laws import build_law
+from pea_stage.core.model import StageModel
+from pea_stage.core.reference import StepReference, published_complex
+from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustDesign
+from pea_stage.stages import load_stage
+from pea_stage.tools.simulate import law_config
+
+RATE_HZ = 1e4
+T = 1.0 / RATE_HZ
+WEAK = "realistic_drive_gain_minus30"  # the plant's b0 × 0.70
+
+
+def shipped(**changes):
+    """The shipped 10 kHz design (its controller params file) with ``changes``."""
+    return build_law(law_config("robust_ntsmc", RATE_HZ, None)
+                     | {f"robust.{k}": v for k, v in changes.items()})
+
+
+def triangle(law, stage_name: str):
+    """(RMSE % of p-p in the benchmark's window, the law) of the 10 Hz triangle, moved into
+    the stage's travel as the benchmark moves it."""
+    config = load_stage(stage_name)
+    spec = within_travel(reference_spec("triangle_10hz"), config.travel_um)
+    run = simulate_position_feedback(law, spec.reference, config.build(StageModel(), period=T),
+                                     period=T, duration=spec.duration_s, x0=spec.x0)
+    error = (run.x - run.xd)[run.t >= spec.window_start_s]
+    return 100.0 * float(np.sqrt(np.mean(error ** 2))) / spec.peak_to_peak_um, law
+
+
+def test_the_adapted_gain_follows_the_stages_drive_gain():
+    """On the stage with a 30 % weaker drive the gain the law assumes ends 0.70 × what it
+    ends at on `realistic`, where it stays near the design's b0·b0_scale."""
+    _, on_realistic = triangle(shipped(), "realistic")
+    _, on_weak = triangle(shipped(), WEAK)
+    start = on_realistic.b0  # b0·b0_scale, the same for both
+    assert on_realistic.input_gain == pytest.approx(start, rel=0.15)
+    assert on_weak.input_gain / on_realistic.input_gain == pytest.approx(0.70, rel=0.05)
+
+
+def test_the_adaptation_holds_the_triangle_on_the_weak_drive():
+    adapted, _ = triangle(shipped(), WEAK)
+    fixed, law = triangle(shipped(gain_adaptation_s=0.0), WEAK)
+    assert law.input_gain == law.b0  # off: the gain stays b0·b0_scale
+    assert adapted <= 0.3 < fixed, (adapted, fixed)  # docs/robust_ntsmc.md §11
+    assert adapted < 0.6 * fixed
+
+
+def watched(law):
+    """``law`` with its updates recorded: (saturated, the input gain before, after)."""
+    steps = []
+    update = law.update
+
+    def recorded(x, v, reference):
+        before = law.input_gain
+        u = update(x, v, reference)
+        steps.append((law.saturated, before, law.input_gain))
+        return u
+
+    law.update = recorded
+    return law, steps
+
+
+def stage_inputs(steps):
+    return np.array([after for _, _, after in steps])
+
+
+def test_the_gain_does_not_move_while_the_reference_rests():
+    """Noise, creep and the approach from 0 V move the input; the reference does not, and
+    the fit's instrument is the reference."""
+    law, steps = watched(shipped())
+    stage = load_stage("realistic_noise_4nm").build(StageModel(), period=T)
+    simulate_position_feedback(law, StepReference(0.0, initial=10.0, duration=1.3), stage,
+                               period=T, x0=10.0)
+    assert len(steps) == 13001 and np.ptp(stage_inputs(steps)) == 0.0
+
+
+def test_the_gain_holds_while_the_output_is_limited():
+    law, steps = watched(build_law(law_config("robust_ntsmc", RATE_HZ, None) | {"u_max": 3.0}))
+    triangle(law, "realistic")  # it needs ≈ 6 V at each top
+    saturated = [after - before for limited, before, after in steps if limited]
+    free = [after - before for limited, before, after in steps if not limited]
+    assert len(saturated) > 1000 and len(free) > 1000
+    assert all(change == 0.0 for change in saturated)
+    assert any(change != 0.0 for change in free)
+
+
+def test_the_per_run_batch_kernel_adapts_as_the_single_run_law_does():
+    config = load_stage(WEAK)
+    reference = published_complex(0.2)
+    single = simulate_position_feedback(shipped(), reference,
+                                        config.build(StageModel(), period=T), period=T)
+    batch = simulate_batch([shipped()], reference, [config.build(StageModel(), period=T)],
+                           period=T, backend="numba")
+    np.testing.assert_array_equal(batch.u[0], single.u)
+    with pytest.raises(ParameterError, match="backend.*gain_adaptation_s"):
+        simulate_batch([shipped()], reference, [config.build(StageModel(), period=T)],
+                       period=T, backend="numpy")
+
+
+def test_a_bad_adaptation_time_is_refused():
+    with pytest.raises(ParameterError, match="gain_adaptation_s = -1.*>= 0"):
+        RobustDesign(gain_adaptation_s=-1.0)
+    with pytest.raises(ParameterError, match="gain_adaptation_s.*quasi_static"):
+        dataclasses.replace(ROBUST_1KHZ, gain_adaptation_s=0.5)
+    with pytest.raises(ParameterError, match="gain_adaptation_s"):
+        shipped(gain_adaptation_s=float("nan"))
