@@ -85,6 +85,23 @@ def test_the_gain_does_not_move_while_the_reference_rests():
     assert len(steps) == 13001 and np.ptp(stage_inputs(steps)) == 0.0
 
 
+def test_on_the_published_model_the_gain_goes_to_b0_after_a_warm_up():
+    """`nominal` is the model itself (b = b0, no hysteresis): the law starts from
+    b0·b0_scale and ends near b0; for the first 0.3 s (the filters' warm-up) it does not
+    move, which keeps a 1 Hz sine from its low point stable (it was lost without)."""
+    law, steps = watched(shipped())
+    config = load_stage("nominal")
+    spec = reference_spec("sine_1hz")
+    run = simulate_position_feedback(law, spec.reference, config.build(StageModel(), period=T),
+                                     period=T, duration=spec.duration_s, x0=spec.x0)
+    assert not run.diverged
+    gains = stage_inputs(steps)
+    assert np.ptp(gains[:3000]) == 0.0 and gains[0] == law.b0
+    assert law.input_gain == pytest.approx(StageModel().b0, rel=0.03)
+    error = (run.x - run.xd)[run.t >= spec.window_start_s]
+    assert 100.0 * np.sqrt(np.mean(error ** 2)) / spec.peak_to_peak_um < 0.01
+
+
 def test_the_gain_holds_while_the_output_is_limited():
     law, steps = watched(build_law(law_config("robust_ntsmc", RATE_HZ, None) | {"u_max": 3.0}))
     triangle(law, "realistic")  # it needs ≈ 6 V at each top

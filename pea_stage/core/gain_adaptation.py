@@ -25,11 +25,25 @@ drift, seconds) and the start (the filters start at the first sample, u at 0 V) 
 GAIN_ADAPTATION_FLOOR_V = 0.01
 """The reference motion (as the model's input, V) under which the fit slows down."""
 
+GAIN_ADAPTATION_WARM_UP = 3.0
+"""The fit starts GAIN_ADAPTATION_WARM_UP × the high-pass's time after a reset (0.3 s):
+the filters start at the first sample, the input from 0 V, the observer from f̂ = 0,
+and until the high-pass has forgotten that start, its decay correlates with any
+reference motion (measured: a 1 Hz sine from its low point drove θ̂ to −0.59 in
+0.125 s, and the loop at that gain was unstable)."""
+GAIN_ADAPTATION_CLIP = 1.0
+"""The fit's error g̃ − θ̂ r̃ is clipped to ± this × the band's RMS instrument
+(√(ε + q̃² + Q)): an error larger than the whole model input the reference asks
+for is a transient (a kick, a limit, a start), not a gain; it moves θ̂ by at most
+T/τ per sample."""
+
 GAIN_STATE_ROWS = ("gain_error", "band_input", "slow_input", "band_disturbance",
-                   "slow_disturbance", "band_reference", "slow_reference", "reference_power")
-"""θ̂, then the band's low-passed and slow parts of r, g and q, and the mean power of q̃."""
+                   "slow_disturbance", "band_reference", "slow_reference", "reference_power",
+                   "warm_up")
+"""θ̂, then the band's low-passed and slow parts of r, g and q, the mean power of q̃,
+and the samples left before the fit starts."""
 (THETA, BAND_INPUT, SLOW_INPUT, BAND_DISTURBANCE, SLOW_DISTURBANCE, BAND_REFERENCE,
- SLOW_REFERENCE, REFERENCE_POWER) = range(len(GAIN_STATE_ROWS))
+ SLOW_REFERENCE, REFERENCE_POWER, WARM_UP) = range(len(GAIN_STATE_ROWS))
 
 
 def adaptation_rows(law) -> tuple[float, float, float, float]:
@@ -63,7 +77,9 @@ def adapt_input_gain(i, first, saturated, rate, band, high_pass, floor, r, f_hat
     below ω_o that lag does not bias the fit) and a high-pass at τ_hp (the slow part
     of d). θ̂ += (T/τ)·q̃(g̃ − θ̂ r̃)/(ε + q̃² + Q), Q the mean of q̃² over τ: it converges
     in ≈ τ while the reference moves, does not move while it rests, and stops while the
-    output is limited (f̂ then holds what the limit took). θ̂ stays in GAIN_ERROR_RANGE.
+    output is limited (f̂ then holds what the limit took) and for a warm-up after a reset
+    (GAIN_ADAPTATION_WARM_UP); the error is clipped (GAIN_ADAPTATION_CLIP). θ̂ stays in
+    GAIN_ERROR_RANGE.
     """
     theta = S[base + THETA, i]
     g = f_hat + theta * r
@@ -71,15 +87,22 @@ def adapt_input_gain(i, first, saturated, rate, band, high_pass, floor, r, f_hat
         S[base + BAND_INPUT, i], S[base + SLOW_INPUT, i] = r, r
         S[base + BAND_DISTURBANCE, i], S[base + SLOW_DISTURBANCE, i] = g, g
         S[base + BAND_REFERENCE, i], S[base + SLOW_REFERENCE, i] = q, q
+        S[base + WARM_UP, i] = math.ceil(GAIN_ADAPTATION_WARM_UP / high_pass)
         return 0.0
     r_band = _band(i, r, band, high_pass, S, base + BAND_INPUT, base + SLOW_INPUT)
     g_band = _band(i, g, band, high_pass, S, base + BAND_DISTURBANCE, base + SLOW_DISTURBANCE)
     q_band = _band(i, q, band, high_pass, S, base + BAND_REFERENCE, base + SLOW_REFERENCE)
-    if saturated:
-        return 0.0
     power = base + REFERENCE_POWER
     S[power, i] += rate * (q_band * q_band - S[power, i])
-    step = rate * q_band * (g_band - theta * r_band) / (floor + q_band * q_band + S[power, i])
+    if S[base + WARM_UP, i] > 0.0:
+        S[base + WARM_UP, i] -= 1.0
+        return 0.0
+    if saturated:
+        return 0.0
+    scale = floor + q_band * q_band + S[power, i]
+    limit = GAIN_ADAPTATION_CLIP * math.sqrt(scale)
+    error = min(max(g_band - theta * r_band, -limit), limit)
+    step = rate * q_band * error / scale
     new = min(max(theta + step, GAIN_ERROR_RANGE[0]), GAIN_ERROR_RANGE[1])
     S[base + THETA, i] = new
     return (new - theta) * r
@@ -94,5 +117,5 @@ def _band(i, value, band, high_pass, S, low_row, slow_row):
     return S[low_row, i] - S[slow_row, i]
 
 
-__all__ = ["GAIN_ADAPTATION_BAND_HZ", "GAIN_ADAPTATION_FLOOR_V", "GAIN_ADAPTATION_HIGH_PASS_S",
-           "GAIN_ERROR_RANGE", "GAIN_STATE_ROWS", "adapt_input_gain", "adaptation_rows"]
+__all__ = ["GAIN_ADAPTATION_BAND_HZ", "GAIN_ADAPTATION_CLIP", "GAIN_ADAPTATION_FLOOR_V",
+           "GAIN_ADAPTATION_HIGH_PASS_S", "GAIN_ADAPTATION_WARM_UP", "GAIN_ERROR_RANGE", "GAIN_STATE_ROWS", "adapt_input_gain", "adaptation_rows"]
