@@ -16,6 +16,7 @@ from pea_stage.backends.fastloop import (C_ACTIVE, C_REF_VALID, F_FAULT, F_K, F_
                                          FAULT_ESTOP, FAULT_REFERENCE, FastLoop, SafetyLimits,
                                          bare_lateness_us)
 from pea_stage.core.batch.loop import batch_laws, simulate_batch
+from pea_stage.core.closed_loop import simulate_position_feedback
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
 from pea_stage.core.position_pid import PositionPid
@@ -60,6 +61,21 @@ def test_the_loop_gives_the_offline_samples_whatever_the_pacing(make_law, paced)
     np.testing.assert_array_equal(records[:, F_Y], offline.y[0])
     np.testing.assert_array_equal(records[:, F_X], offline.x[0])
     assert not np.any(records[:, F_FAULT])
+
+
+def test_the_loop_reports_the_adapted_gain_the_single_run_law_ends_at():
+    reference = published_complex(0.5)  # the fit starts after 0.3 s
+    loop = FastLoop(robust(gain_adaptation_s=0.25), stage(), reference, limits=limits(),
+                    x0=5.0, v0=-2.0, paced=False)
+    loop.start().join(timeout=60)
+    assert loop.done and loop.error is None
+    single = robust(gain_adaptation_s=0.25)
+    simulate_position_feedback(single, reference, stage(), period=PERIOD, x0=5.0, v0=-2.0)
+    factor = loop.law_status["input_gain_factor"]
+    assert factor != 1.0
+    assert factor == pytest.approx(single.input_gain / single.b0, rel=1e-12)
+    pid = FastLoop(PositionPid(period=PERIOD, **LIMITS), stage(), reference, limits=limits())
+    assert pid.law_status == {}
 
 
 def test_a_live_gain_change_takes_effect_whole_at_the_sample_it_states():

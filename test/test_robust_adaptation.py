@@ -9,7 +9,7 @@ from pea_stage.analysis.benchmark import reference_spec, within_travel
 from pea_stage.core.batch import simulate_batch
 from pea_stage.core.closed_loop import simulate_position_feedback
 from pea_stage.core.errors import ParameterError
-from pea_stage.core.laws import build_law
+from pea_stage.core.laws import build_law, law_status
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import StepReference, published_complex
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustDesign
@@ -46,6 +46,16 @@ def test_the_adapted_gain_follows_the_stages_drive_gain():
     start = on_realistic.b0  # b0·b0_scale, the same for both
     assert on_realistic.input_gain == pytest.approx(start, rel=0.15)
     assert on_weak.input_gain / on_realistic.input_gain == pytest.approx(0.70, rel=0.05)
+
+
+def test_the_law_reports_its_adapted_gain():
+    """What the controller puts into /diagnostics (law.input_gain, law.input_gain_factor)."""
+    _, law = triangle(shipped(), WEAK)
+    status = law_status(law)
+    assert status["input_gain"] == law.input_gain
+    assert status["input_gain_factor"] == pytest.approx(law.input_gain / law.b0)
+    assert status["input_gain_factor"] < 0.8  # it moved: 1 at the start
+    assert law_status(build_law(law_config("pid_ff", RATE_HZ, None))) == {}
 
 
 def test_the_adaptation_holds_the_triangle_on_the_weak_drive():

@@ -68,6 +68,7 @@ import numpy as np
 from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
 from ..core.batch.stage import BatchStage
 from ..core.errors import ParameterError
+from ..core.robust_kernel import GAIN_ERROR
 from . import daqmx_c
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
     C_ACTIVE, C_APPLIED_AT, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP, C_LATE,
@@ -286,6 +287,14 @@ class FastLoop:
     def error_at(self) -> int:
         """The sample at which a DAQmx error ended the run (-1: none)."""
         return int(self.ctrl[C_ERROR_AT]) if self.ctrl[C_ERROR] != 0 else -1
+
+    @property
+    def law_status(self) -> dict[str, float]:
+        """The robust law's (dynamic) input gain over b0·b0_scale, as the law object's
+        law_status reports it (1 until its adaptation moves it); {} for the others."""
+        if self.kind != "robust_ntsmc" or self.batch.quasi_static:
+            return {}
+        return {"input_gain_factor": 1.0 + float(self._state[0][GAIN_ERROR, 0])}
 
     @property
     def applied_at(self) -> int:

@@ -13,8 +13,12 @@ import math
 
 from .jit import kernel
 
-GAIN_ERROR_RANGE = (-0.6, 1.0)
-"""The bounds of θ̂: the adapted input gain stays within 0.4 … 2 × b0·b0_scale."""
+GAIN_ERROR_RANGE = (-0.4, 1.0)
+"""The bounds of θ̂: the adapted input gain stays within 0.6 … 2 × b0·b0_scale. Below is
+the direction in which the loop loses margin: with the shipped gains on `realistic`
+(whose gain is b0) the assumed gain at 0.8, 0.7, 0.6 × b0·b0_scale leaves 2.61, 2.33
+samples of delay margin and an unstable linear loop (3.05 at 1); a drive 30 % under
+the model's needs θ̂ ≈ −0.28."""
 GAIN_ADAPTATION_BAND_HZ = 30.0
 """The fit's low-pass: more than a decade under the observer (400 Hz shipped), whose lag
 would bias the fit at the corners of a triangle."""

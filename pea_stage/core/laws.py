@@ -109,6 +109,16 @@ def _slew(config: dict) -> float:
     return math.inf if rate == 0.0 else rate
 
 
+def law_status(law) -> dict[str, float]:
+    """What a law reports of its running state (the controller's /diagnostics): the
+    robust NTSMC (dynamic) its assumed input gain, µm/(V·s²), and that gain over
+    b0·b0_scale (1 until its input-gain adaptation moves it, docs/robust_ntsmc.md §11);
+    the other laws nothing."""
+    if isinstance(law, RobustNtsmc) and not law.quasi_static:
+        return {"input_gain": law.input_gain, "input_gain_factor": law.input_gain / law.b0}
+    return {}
+
+
 def build_law(config: dict):
     """The law object for ``config['law']`` at period 1/rate_hz (µm, V inside)."""
     if not config["u_min"] < config["u_max"]:

@@ -47,7 +47,7 @@ from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, Jo
                      ParameterGuard, POSITION_LIMIT_M, apply_rt_options, decode_joint_state,
                      plausible_reference, rt_request, run_node, settle_sim_time, stamp_ns,
                      to_m, to_um)
-from ..core.laws import build_law, elapsed_aware, needs_velocity, velocity_refusal
+from ..core.laws import build_law, elapsed_aware, law_status, needs_velocity, velocity_refusal
 from .controller_drivers import driver_for
 from .loop_timing import LoopTiming
 from .reference_buffer import ReferenceBuffer
@@ -298,7 +298,9 @@ class ControllerNode(Node):
             values=[KeyValue(key=k, value=f"{v:.6g}") for k, v in stats.items()]
             + [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else
                                                      "refused: ") + o.detail)
-               for o in self.rt_outcomes])
+               for o in self.rt_outcomes]
+            + [KeyValue(key=f"law.{k}", value=f"{v:.6g}")
+               for k, v in law_status(self.law).items()])
         array = DiagnosticArray(status=[measurement, loop])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)

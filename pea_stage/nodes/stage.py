@@ -202,7 +202,8 @@ class StageNode(Node):
         values = {"samples_total": float(self.loop.written),
                   "late_samples_total": float(self.loop.late_samples),
                   "lost_total": float(self.loop.lost),
-                  "target_rate_hz": float(self.loop.rate_hz)}
+                  "target_rate_hz": float(self.loop.rate_hz),
+                  **{f"law.{k}": v for k, v in self.loop.law_status.items()}}
         level, message = OK, f"fast loop {self._guard.config['law']} at {self.loop.rate_hz:g} Hz"
         if window is not None and window.shape[0] > 1:
             woke = window[:, F_T] + window[:, F_LATE] * 1e-6
