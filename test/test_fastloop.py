@@ -74,6 +74,8 @@ def test_the_loop_reports_the_adapted_gain_the_single_run_law_ends_at():
     factor = loop.law_status["input_gain_factor"]
     assert factor != 1.0
     assert factor == pytest.approx(single.input_gain / single.b0, rel=1e-12)
+    loop.set_law(robust(gain_adaptation_s=0.0))  # off: the law's gain is b0·b0_scale again
+    assert loop.law_status == {"input_gain_factor": 1.0}
     pid = FastLoop(PositionPid(period=PERIOD, **LIMITS), stage(), reference, limits=limits())
     assert pid.law_status == {}
 

@@ -12,6 +12,7 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.laws import build_law, law_status
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import StepReference, published_complex
+from pea_stage.core.robust_kernel import ADAPTATION_RATE, GAIN_ERROR, robust_step
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustDesign
 from pea_stage.stages import load_stage
 from pea_stage.tools.simulate import law_config
@@ -56,6 +57,20 @@ def test_the_law_reports_its_adapted_gain():
     assert status["input_gain_factor"] == pytest.approx(law.input_gain / law.b0)
     assert status["input_gain_factor"] < 0.8  # it moved: 1 at the start
     assert law_status(build_law(law_config("pid_ff", RATE_HZ, None))) == {}
+
+
+def test_turned_off_live_the_law_assumes_b0_b0_scale_again():
+    """The fast loop keeps a law's state across a live change: with the rate 0 the
+    kernel ignores the θ̂ it carries."""
+    _, law = triangle(shipped(), WEAK)
+    parameters = law._parameters.copy()
+    parameters[ADAPTATION_RATE] = 0.0
+    carried = law._flat_state.copy()
+    cleared = carried.copy()
+    cleared[GAIN_ERROR] = 0.0
+    assert carried[GAIN_ERROR] < -0.2
+    assert robust_step(20.0, 20.5, 0.0, 0.0, T, parameters, carried) == \
+        robust_step(20.0, 20.5, 0.0, 0.0, T, parameters, cleared)
 
 
 def test_the_adaptation_holds_the_triangle_on_the_weak_drive():

@@ -24,10 +24,8 @@ ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "
 b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period, the
 discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T, the known
 loop delay d (samples, 0: none; with the Nyquist zero its half sample added) and the
-input-gain adaptation (:func:`~pea_stage.core.gain_adaptation.adapt_input_gain`: its rate T/τ, 0: off; its band's
-low-pass 1 − exp(−2π f_b T) and high-pass T/τ_hp; its floor (b0·b0_scale·u_floor)²,
-(µm/s²)²). After
-them, PREDICTOR_ROWS rows of the delay's predictor (:func:`predictor_rows`): Γa (4),
+input-gain adaptation (:func:`~pea_stage.core.gain_adaptation.adaptation_rows`: its rate
+T/τ, 0: off; its band's low-pass and high-pass; its floor). After them, PREDICTOR_ROWS rows of the delay's predictor (:func:`predictor_rows`): Γa (4),
 φ(δ) (4 × 4), Γ(δ) (4); then NOTCH_ROWS rows of the measurement's filter (:func:`notch_rows`): b0, b1, b2, a1, a2 (all 0: none)."""
 MAX_DELAY_SAMPLES = 8.0
 """The largest known loop delay the law compensates (the input ring holds 9 samples)."""
@@ -171,7 +169,9 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     y = notch_step(i, y, first, P, S)
     if P[QUASI_STATIC, i] != 0.0:
         return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
-    scale = 1.0 + S[GAIN_ERROR, i]  # the adapted input gain over b0·b0_scale (1: none)
+    # the adapted input gain over b0·b0_scale (1 with the adaptation off, also when a live
+    # change turned it off: the law's gain is then b0·b0_scale again)
+    scale = 1.0 + S[GAIN_ERROR, i] if P[ADAPTATION_RATE, i] != 0.0 else 1.0
     if P[DELAY, i] == 0.0:
         observer_step(i, y, scale * S[U_HELD, i], first, phi, gamma, gain, z)
         xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
