@@ -68,7 +68,7 @@ import numpy as np
 from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
 from ..core.batch.stage import BatchStage
 from ..core.errors import ParameterError
-from ..core.robust_kernel import ADAPTATION_RATE, GAIN_ERROR
+from ..core.robust_kernel import gain_factor
 from . import daqmx_c
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
     C_ACTIVE, C_APPLIED_AT, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP, C_LATE,
@@ -294,9 +294,8 @@ class FastLoop:
         law_status reports it (1 until its adaptation moves it); {} for the others."""
         if self.kind != "robust_ntsmc" or self.batch.quasi_static:
             return {}
-        slot = int(self.ctrl[C_ACTIVE])  # the tables in use
-        on = self._tables[0][slot][ADAPTATION_RATE] != 0.0
-        return {"input_gain_factor": 1.0 + float(self._state[0][GAIN_ERROR, 0]) if on else 1.0}
+        table = self._tables[0][int(self.ctrl[C_ACTIVE])]  # the parameters in use
+        return {"input_gain_factor": float(gain_factor(0, table.reshape(-1, 1), self._state[0]))}
 
     @property
     def applied_at(self) -> int:

@@ -169,9 +169,7 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     y = notch_step(i, y, first, P, S)
     if P[QUASI_STATIC, i] != 0.0:
         return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
-    # the adapted input gain over b0·b0_scale (1 with the adaptation off, also when a live
-    # change turned it off: the law's gain is then b0·b0_scale again)
-    scale = 1.0 + S[GAIN_ERROR, i] if P[ADAPTATION_RATE, i] != 0.0 else 1.0
+    scale = gain_factor(i, P, S)
     if P[DELAY, i] == 0.0:
         observer_step(i, y, scale * S[U_HELD, i], first, phi, gamma, gain, z)
         xh, vh, fh, dfh = z[0, i], z[1, i], z[2, i], z[3, i]
@@ -211,6 +209,14 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
             P[A0, i] * position + P[A1, i] * velocity + acceleration, S, GAIN_STATE)
     _remember(i, u, S)  # kept at every delay: a live change of it finds the past inputs
     return u
+
+
+@kernel
+def gain_factor(i, P, S):
+    """The input gain run i assumes now over b0·b0_scale: 1 + θ̂ with the adaptation on;
+    1 with it off, also when a live change turned it off (the fast loop keeps a law's
+    state across one): the gain is then b0·b0_scale again."""
+    return 1.0 + S[GAIN_ERROR, i] if P[ADAPTATION_RATE, i] != 0.0 else 1.0
 
 
 @kernel
@@ -457,7 +463,7 @@ def prepare(parameters: np.ndarray, period: float) -> None:
     late by the import and the load, ≈ 0.3–0.5 s)."""
     robust_step(0.0, 0.0, 0.0, 0.0, period, parameters, np.zeros(STATE_SIZE))
 
-__all__ = ["MAX_DELAY_SAMPLES", "notch_rows", "notch_step", "observer_step", "PARAMETER_SIZE",
+__all__ = ["MAX_DELAY_SAMPLES", "gain_factor", "notch_rows", "notch_step", "observer_step", "PARAMETER_SIZE",
            "predictor_rows", "prepare", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE",
            "S_ROBUST", "columns", "implicit_feedback", "implicit_reaching_step",
            "parameter_column", "robust_step", "robust_update"]

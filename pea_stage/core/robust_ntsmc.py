@@ -329,9 +329,8 @@ class RobustNtsmc:
     def input_gain(self) -> float:
         """The input gain the law assumes now, µm/(V·s²): b0·b0_scale, times 1 + θ̂ with
         the adaptation on."""
-        if self.design.gain_adaptation_s == 0.0:
-            return self.b0
-        return self.b0 * (1.0 + float(self._state[kernel.GAIN_ERROR, 0]))
+        P = self._parameters[:kernel.P_ROWS].reshape(-1, 1)
+        return self.b0 * float(kernel.gain_factor(0, P, self._state))
 
     @property
     def disturbance(self) -> float:
