@@ -82,10 +82,9 @@ STEP_STAGES = TUNING_STAGES  # the 10 µm step's specification is met on each (a
 # series mode the sensor sees, a payload, more noise; steps on STEP_STAGES only, which
 # keeps the weights of tracking and steps in the objective); robust_ntsmc is not
 # re-searched on them: the benchmark runs it with its known parts (the delay predicted, a
-# notch on the mode),
-# which one law object for every stage cannot give it, and at the shipped designs
-# every one of them is under CORNER_BOUND_PCT (docs/baselines.md). Left out: the
-# weak-drive preset, whose travel the published signal leaves (its RMSE is the
+# notch on the mode), which one law object for every stage cannot give it, and at the
+# shipped designs every one of them is under CORNER_BOUND_PCT (docs/baselines.md). Left
+# out: the weak-drive preset, whose travel the published signal leaves (its RMSE is the
 # saturation's, 2.4-2.7 % for every law).
 REAL_LOOP_STAGES = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_delay_3",
                     "realistic_mode2_series_1p5k", "realistic_mode2_series",
