@@ -39,19 +39,26 @@ def triangle(law, stage_name: str):
     return 100.0 * float(np.sqrt(np.mean(error ** 2))) / spec.peak_to_peak_um, law
 
 
-def test_the_adapted_gain_follows_the_stages_drive_gain():
+@pytest.fixture(scope="module")
+def weak_triangle():
+    """(RMSE %, the law after it) of the shipped law's 10 Hz triangle on the weak drive,
+    run once for the tests that read it (none changes the law)."""
+    return triangle(shipped(), WEAK)
+
+
+def test_the_adapted_gain_follows_the_stages_drive_gain(weak_triangle):
     """On the stage with a 30 % weaker drive the gain the law assumes ends 0.70 × what it
     ends at on `realistic`, where it stays near the design's b0·b0_scale."""
     _, on_realistic = triangle(shipped(), "realistic")
-    _, on_weak = triangle(shipped(), WEAK)
+    _, on_weak = weak_triangle
     start = on_realistic.b0  # b0·b0_scale, the same for both
     assert on_realistic.input_gain == pytest.approx(start, rel=0.15)
     assert on_weak.input_gain / on_realistic.input_gain == pytest.approx(0.70, rel=0.05)
 
 
-def test_the_law_reports_its_adapted_gain():
+def test_the_law_reports_its_adapted_gain(weak_triangle):
     """What the controller puts into /diagnostics (law.input_gain, law.input_gain_factor)."""
-    _, law = triangle(shipped(), WEAK)
+    _, law = weak_triangle
     status = law_status(law)
     assert status["input_gain"] == law.input_gain
     assert status["input_gain_factor"] == pytest.approx(law.input_gain / law.b0)
@@ -59,10 +66,10 @@ def test_the_law_reports_its_adapted_gain():
     assert law_status(build_law(law_config("pid_ff", RATE_HZ, None))) == {}
 
 
-def test_turned_off_live_the_law_assumes_b0_b0_scale_again():
+def test_turned_off_live_the_law_assumes_b0_b0_scale_again(weak_triangle):
     """The fast loop keeps a law's state across a live change: with the rate 0 the
     kernel ignores the θ̂ it carries."""
-    _, law = triangle(shipped(), WEAK)
+    _, law = weak_triangle
     parameters = law._parameters.copy()
     parameters[ADAPTATION_RATE] = 0.0
     carried = law._flat_state.copy()
@@ -73,8 +80,8 @@ def test_turned_off_live_the_law_assumes_b0_b0_scale_again():
         robust_step(20.0, 20.5, 0.0, 0.0, T, parameters, cleared)
 
 
-def test_the_adaptation_holds_the_triangle_on_the_weak_drive():
-    adapted, _ = triangle(shipped(), WEAK)
+def test_the_adaptation_holds_the_triangle_on_the_weak_drive(weak_triangle):
+    adapted, _ = weak_triangle
     fixed, law = triangle(shipped(gain_adaptation_s=0.0), WEAK)
     assert law.input_gain == law.b0  # off: the gain stays b0·b0_scale
     assert adapted <= 0.3 < fixed, (adapted, fixed)  # docs/robust_ntsmc.md §11
