@@ -122,4 +122,5 @@ def _band(i, value, band, high_pass, S, low_row, slow_row):
 
 
 __all__ = ["GAIN_ADAPTATION_BAND_HZ", "GAIN_ADAPTATION_CLIP", "GAIN_ADAPTATION_FLOOR_V",
-           "GAIN_ADAPTATION_HIGH_PASS_S", "GAIN_ADAPTATION_WARM_UP", "GAIN_ERROR_RANGE", "GAIN_STATE_ROWS", "adapt_input_gain", "adaptation_rows"]
+           "GAIN_ADAPTATION_HIGH_PASS_S", "GAIN_ADAPTATION_WARM_UP", "GAIN_ERROR_RANGE",
+           "GAIN_STATE_ROWS", "adapt_input_gain", "adaptation_rows"]

@@ -25,8 +25,10 @@ b0·b0_scale, the law's model a0, a1, the output limits (V), the slew per period
 discretisation (1: quasi-static), the quasi-static observer's gain ω_o·T, the known
 loop delay d (samples, 0: none; with the Nyquist zero its half sample added) and the
 input-gain adaptation (:func:`~pea_stage.core.gain_adaptation.adaptation_rows`: its rate
-T/τ, 0: off; its band's low-pass and high-pass; its floor). After them, PREDICTOR_ROWS rows of the delay's predictor (:func:`predictor_rows`): Γa (4),
-φ(δ) (4 × 4), Γ(δ) (4); then NOTCH_ROWS rows of the measurement's filter (:func:`notch_rows`): b0, b1, b2, a1, a2 (all 0: none)."""
+T/τ, 0: off; its band's low-pass and high-pass; its floor). After them, PREDICTOR_ROWS
+rows of the delay's predictor (:func:`predictor_rows`): Γa (4), φ(δ) (4 × 4), Γ(δ) (4);
+then NOTCH_ROWS rows of the measurement's filter (:func:`notch_rows`): b0, b1, b2, a1, a2
+(all 0: none)."""
 MAX_DELAY_SAMPLES = 8.0
 """The largest known loop delay the law compensates (the input ring holds 9 samples)."""
 RING = 9
@@ -463,7 +465,7 @@ def prepare(parameters: np.ndarray, period: float) -> None:
     late by the import and the load, ≈ 0.3–0.5 s)."""
     robust_step(0.0, 0.0, 0.0, 0.0, period, parameters, np.zeros(STATE_SIZE))
 
-__all__ = ["MAX_DELAY_SAMPLES", "gain_factor", "notch_rows", "notch_step", "observer_step", "PARAMETER_SIZE",
-           "predictor_rows", "prepare", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE",
+__all__ = ["MAX_DELAY_SAMPLES", "gain_factor", "notch_rows", "notch_step", "observer_step",
+           "PARAMETER_SIZE", "predictor_rows", "prepare", "ROBUST_FIELDS", "ROBUST_STATE_ROWS", "STATE_SIZE",
            "S_ROBUST", "columns", "implicit_feedback", "implicit_reaching_step",
            "parameter_column", "robust_step", "robust_update"]
