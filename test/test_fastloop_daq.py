@@ -1,6 +1,6 @@
 """The fast loop on an NI-DAQmx device, against a fake DAQmx C library that this test
-builds with the machine's C compiler (test/fake_daqmx/fake_daqmx.c; skipped, saying so,
-only when no C compiler is found): a late sample is counted and the loop goes on; an
+builds with the machine's C compiler (test/fake_daqmx, through test/fake_daq.py; no
+compiler is a failure): a late sample is counted and the loop goes on; an
 error from a call ends the run with the output at the safe voltage and the driver's
 text recorded; a process killed with SIGKILL while the hardware watchdog is armed
 leaves the AO at the watchdog's expiration state. No NI hardware or driver is used."""
@@ -8,7 +8,6 @@ leaves the AO at the watchdog's expiration state. No NI hardware or driver is us
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -23,10 +22,12 @@ from pea_stage.backends.fastloop import (C_SAFE_STATUS, F_FAULT, F_K, F_LATE, F_
                                          FAULT_DAQ, FastLoop, SafetyLimits)
 from pea_stage.core.position_pid import PositionPid
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fake_daq import build_library  # noqa: E402
+
 pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCE = ROOT / "test" / "fake_daqmx" / "fake_daqmx.c"
 PERIOD = 1e-4
 SAFE = 1.5
 LIMITS = SafetyLimits(u_min=-4.0, u_max=20.0, slew_rate=1e4, safe_voltage=SAFE)
@@ -64,15 +65,8 @@ class FakeState:
 
 
 @pytest.fixture(scope="module")
-def fake_library(tmp_path_factory) -> Path:
-    compiler = next((c for c in (os.environ.get("CC"), "cc", "gcc", "clang")
-                     if c and shutil.which(c)), None)
-    if compiler is None:
-        pytest.skip("no C compiler (cc, gcc or clang) found to build the fake DAQmx library")
-    library = tmp_path_factory.mktemp("fake_daqmx") / "libfake_daqmx.so"
-    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(library), str(SOURCE)],
-                   check=True, capture_output=True, timeout=120)
-    return library
+def fake_library() -> Path:
+    return build_library()  # no C compiler: FakeDaqBuildError, a failure (not a skip)
 
 
 @pytest.fixture

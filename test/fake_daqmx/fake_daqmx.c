@@ -1,22 +1,28 @@
 /* A fake NI-DAQmx C library for the tests: the NI-DAQmx C signatures pea_stage's
- * compiled loop calls, backed by a memory-mapped state file instead of a device.
+ * compiled loop and nidaqmx-python call, backed by a memory-mapped state file instead
+ * of a device, with a simulated stage between the AO and the AI (fake_stage.c).
+ * THIS IS NOT NI'S DRIVER AND TALKS TO NO HARDWARE.
  *
- * Built by the test with `cc -shared -fPIC`. The state file (environment variable
- * FAKE_DAQMX_STATE, created if missing) is the whole interface for the test: it sets
- * the sample clock's period, the injected late samples and errors, the AI value, and
- * reads the AO writes and the watchdog's state, from its own process or after the
- * loop's process died. Layout: struct fake_state below (int64 words, then float64
- * words, then a ring of the last AO writes).
+ * Built by the tests (test/fake_daq.py: `cc -shared -fPIC` of the .c files here). The
+ * state file (environment variable FAKE_DAQMX_STATE, created if missing) is the whole
+ * interface for the test: it sets the sample clock's period, the injected late samples
+ * and errors, the AI source (a constant, an echo of the AO, or the stage) and the
+ * stage's parameters, and reads the AO writes, the stage's true position and the
+ * watchdog's state, from its own process or after the loop's process died. Layout:
+ * struct fake_state (fake_daqmx.h).
  *
  * Emulated: tasks as handles; a sample clock counter that DAQmxWaitForNextSampleClock
  * advances (free run when period_ns = 0, else an absolute CLOCK_MONOTONIC sleep to the
- * next tick; a tick missed by the caller sets isLate); injected late samples (isLate,
- * or the status -209802); an injected error code from one call, once, at a chosen sample; AI a
- * fixed value or an echo of the last AO; the hardware watchdog as a forked process
- * that writes the AO expiration state into the file when the timer is not reset in
- * time (whether the loop's process stalled or died). Not emulated: channels, ranges,
- * terminals, clock routing, buffers, the real driver's error texts except a few,
- * the errors a task returns after its watchdog expired.
+ * next tick; a tick missed by the caller sets isLate); a read with no Wait before it
+ * waits for the next clock itself (hardware-timed single point); per clock the stage
+ * advances one sample with the AO held; injected late samples (isLate, or the status
+ * -209802); an injected error code from one call, once, at a chosen sample; a removed
+ * device (every call fails with a chosen code from a chosen clock on); the hardware
+ * watchdog as a forked process that writes the AO expiration state into the file when
+ * the timer is not reset in time (whether the loop's process stalled, died, or lost
+ * the device). Not emulated: channel names, terminals, clock routing, buffered
+ * (finite/continuous) acquisition, the AO range check of a write, the real driver's
+ * error texts except a few, the errors a task returns after its watchdog expired.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -33,51 +39,15 @@
 #include <time.h>
 #include <unistd.h>
 
-typedef int32_t int32;
-typedef uint32_t uInt32;
-typedef uint64_t uInt64;
-typedef double float64;
-typedef uInt32 bool32;
-typedef void *TaskHandle;
+#include "fake_daqmx.h"
 
-#define AO_RING 4096
-#define MAX_TASKS 64
-
-enum { CALL_NONE, CALL_WAIT, CALL_READ, CALL_WRITE, CALL_WATCHDOG };
-enum { KIND_FREE, KIND_AI, KIND_AO, KIND_WATCHDOG };
-
-struct fake_state {
-    int64_t magic;         /* 0 */
-    int64_t period_ns;     /* 1: sample clock period; 0: free run */
-    int64_t sample;        /* 2: sample clocks waited for (the last one's index + 1) */
-    int64_t late_at;       /* 3: the wait for clock index late_at sets isLate (-1: none) */
-    int64_t late_code_at;  /* 4: the wait for this clock returns -209802 (-1: none) */
-    int64_t error_at;      /* 5: the sample at which error_call fails (-1: none) */
-    int64_t error_call;    /* 6: CALL_* */
-    int64_t error_code;    /* 7 */
-    int64_t ao_writes;     /* 8 */
-    int64_t ai_echo;       /* 9: 1: AI = echo_gain * AO + echo_offset; 0: ai_value */
-    int64_t wd_armed;      /* 10 */
-    int64_t wd_expired;    /* 11 */
-    int64_t wd_resets;     /* 12 */
-    int64_t wd_pid;        /* 13: the watchdog process */
-    int64_t late_seen;     /* 14: waits that reported a late sample */
-    int64_t spare_i;       /* 15 */
-    double ao_value;       /* 16: the output now (the last write, or the expiration state) */
-    double ai_value;       /* 17 */
-    double echo_gain;      /* 18 */
-    double echo_offset;    /* 19 */
-    double wd_expir_state; /* 20 */
-    double wd_timeout_s;   /* 21 */
-    double spare_f[10];    /* 22..31 */
-    double ao_ring[AO_RING];
-};
-
-static struct fake_state *state;
+struct fake_state *state;
 static char attached[4096];
 static int kinds[MAX_TASKS + 1];
 static int64_t next_tick_ns;
 static char last_error[512];
+static int first_clock; /* the next clock is the AI task's first: nothing to advance */
+static int waited;      /* a Wait took this sample's clock: the read does not wait again */
 
 static int64_t now_ns(void) {
     struct timespec ts;
@@ -114,8 +84,16 @@ static int attach(void) {
     return 0;
 }
 
-static const char *code_text(int32 code) {
+const char *fake_code_text(int32 code) {
     switch (code) {
+    case -201003:
+        return "Device cannot be accessed.\nPossible causes:\nDevice is no longer present in "
+               "the system.\nDevice is not powered.\nDevice is powered, but was temporarily "
+               "without power.\nDevice and/or chassis driver support may have been removed.";
+    case -88705: return "The specified device is not present or is not active in the system.";
+    case -200220: return "Device identifier is invalid.";
+    case -200197: return "Requested value is not a supported value for this property.";
+    case -200077: return "Requested value is not a supported value for this property.";
     case -200284: return "Some or all of the samples requested have not yet been acquired.";
     case -209802:
         return "DAQmx Wait for Next Sample Clock detected one or more missed sample clocks.";
@@ -125,9 +103,9 @@ static const char *code_text(int32 code) {
     }
 }
 
-static int32 fail(int32 code, const char *call) {
+int32 fake_fail(int32 code, const char *call) {
     snprintf(last_error, sizeof(last_error), "%s\nStatus Code: %d (fake DAQmx: %s, sample %lld)",
-             code_text(code), (int)code, call, state ? (long long)state->sample - 1 : -1LL);
+             fake_code_text(code), (int)code, call, state ? (long long)state->sample - 1 : -1LL);
     return code;
 }
 
@@ -135,7 +113,15 @@ static int32 injected(int call, const char *name) {
     if (state->error_call != call || state->error_at < 0 || state->sample - 1 < state->error_at)
         return 0;
     state->error_at = -1; /* once */
-    return fail((int32)state->error_code, name);
+    return fake_fail((int32)state->error_code, name);
+}
+
+/* a removed device: every call fails from the clock SI_REMOVED_AT on */
+static int32 removed(const char *name) {
+    if (state == NULL || state->stage_i[SI_REMOVED_CODE] == 0
+        || state->sample - 1 < state->stage_i[SI_REMOVED_AT])
+        return 0;
+    return fake_fail((int32)state->stage_i[SI_REMOVED_CODE], name);
 }
 
 static int kind_of(TaskHandle task) {
@@ -143,8 +129,10 @@ static int kind_of(TaskHandle task) {
     return (index > 0 && index <= MAX_TASKS) ? kinds[index] : KIND_FREE;
 }
 
+int fake_kind_of(TaskHandle task) { return kind_of(task); }
+
 static int32 new_task(TaskHandle *task, int kind) {
-    if (attach() != 0) return fail(-200088, "no FAKE_DAQMX_STATE file");
+    if (attach() != 0) return fake_fail(-200088, "no FAKE_DAQMX_STATE file");
     for (intptr_t i = 1; i <= MAX_TASKS; i++) {
         if (kinds[i] == KIND_FREE) {
             kinds[i] = kind;
@@ -152,7 +140,7 @@ static int32 new_task(TaskHandle *task, int kind) {
             return 0;
         }
     }
-    return fail(-200088, "DAQmxCreateTask: no free task");
+    return fake_fail(-200088, "DAQmxCreateTask: no free task");
 }
 
 int32 DAQmxCreateTask(const char taskName[], TaskHandle *taskHandle) {
@@ -164,29 +152,37 @@ int32 DAQmxCreateAIVoltageChan(TaskHandle taskHandle, const char physicalChannel
                                const char nameToAssignToChannel[], int32 terminalConfig,
                                float64 minVal, float64 maxVal, int32 units,
                                const char customScaleName[]) {
-    (void)physicalChannel; (void)nameToAssignToChannel; (void)terminalConfig; (void)minVal;
-    (void)maxVal; (void)units; (void)customScaleName;
-    if (kind_of(taskHandle) == KIND_FREE) return fail(-200088, "DAQmxCreateAIVoltageChan");
+    (void)physicalChannel; (void)nameToAssignToChannel; (void)terminalConfig; (void)units;
+    (void)customScaleName;
+    if (kind_of(taskHandle) == KIND_FREE) return fake_fail(-200088, "DAQmxCreateAIVoltageChan");
+    int32 status = removed("DAQmxCreateAIVoltageChan");
+    if (status) return status;
     kinds[(intptr_t)taskHandle] = KIND_AI;
+    state->stage_f[SF_AI_LO] = minVal, state->stage_f[SF_AI_HI] = maxVal;
     return 0;
 }
 
 int32 DAQmxCreateAOVoltageChan(TaskHandle taskHandle, const char physicalChannel[],
                                const char nameToAssignToChannel[], float64 minVal,
                                float64 maxVal, int32 units, const char customScaleName[]) {
-    (void)physicalChannel; (void)nameToAssignToChannel; (void)minVal; (void)maxVal;
-    (void)units; (void)customScaleName;
-    if (kind_of(taskHandle) == KIND_FREE) return fail(-200088, "DAQmxCreateAOVoltageChan");
+    (void)physicalChannel; (void)nameToAssignToChannel; (void)units; (void)customScaleName;
+    if (kind_of(taskHandle) == KIND_FREE) return fake_fail(-200088, "DAQmxCreateAOVoltageChan");
+    int32 status = removed("DAQmxCreateAOVoltageChan");
+    if (status) return status;
     kinds[(intptr_t)taskHandle] = KIND_AO;
+    state->stage_f[SF_AO_LO] = minVal, state->stage_f[SF_AO_HI] = maxVal;
     return 0;
 }
 
 int32 DAQmxCfgSampClkTiming(TaskHandle taskHandle, const char source[], float64 rate,
                             int32 activeEdge, int32 sampleMode, uInt64 sampsPerChan) {
     (void)source; (void)activeEdge; (void)sampsPerChan;
-    if (kind_of(taskHandle) == KIND_FREE) return fail(-200088, "DAQmxCfgSampClkTiming");
-    if (sampleMode != 12522) return fail(-200077, "DAQmxCfgSampClkTiming: only HWTimedSinglePoint");
-    (void)rate; /* the period is the state file's: the test sets it */
+    if (kind_of(taskHandle) == KIND_FREE) return fake_fail(-200088, "DAQmxCfgSampClkTiming");
+    if (sampleMode != 12522)
+        return fake_fail(-200077, "DAQmxCfgSampClkTiming: only HWTimedSinglePoint");
+    /* the pacing is the state file's period_ns (the test sets it); the stage's dt is
+       1 / the AI task's rate unless the state file says otherwise */
+    if (kind_of(taskHandle) == KIND_AI) state->stage_f[SF_RATE_HZ] = rate;
     return 0;
 }
 
@@ -224,16 +220,18 @@ int32 DAQmxCfgWatchdogAOExpirStates(TaskHandle taskHandle, const char channelNam
                                     const float64 expirStateArray[],
                                     const int32 outputTypeArray[], uInt32 arraySize) {
     (void)channelNames;
-    if (kind_of(taskHandle) != KIND_WATCHDOG) return fail(-200088, "DAQmxCfgWatchdogAOExpirStates");
+    if (kind_of(taskHandle) != KIND_WATCHDOG)
+        return fake_fail(-200088, "DAQmxCfgWatchdogAOExpirStates");
     if (arraySize < 1 || outputTypeArray[0] != 10322)
-        return fail(-200077, "DAQmxCfgWatchdogAOExpirStates: one voltage state");
+        return fake_fail(-200077, "DAQmxCfgWatchdogAOExpirStates: one voltage state");
     state->wd_expir_state = expirStateArray[0];
     return 0;
 }
 
 int32 DAQmxControlWatchdogTask(TaskHandle taskHandle, int32 action) {
-    if (kind_of(taskHandle) != KIND_WATCHDOG) return fail(-200088, "DAQmxControlWatchdogTask");
+    if (kind_of(taskHandle) != KIND_WATCHDOG) return fake_fail(-200088, "DAQmxControlWatchdogTask");
     int32 status = injected(CALL_WATCHDOG, "DAQmxControlWatchdogTask");
+    if (!status) status = removed("DAQmxControlWatchdogTask");
     if (status) return status;
     if (action == 0) __atomic_add_fetch(&state->wd_resets, 1, __ATOMIC_SEQ_CST);
     else if (action == 1) state->wd_expired = 0;
@@ -249,15 +247,21 @@ static void stop_watchdog(void) {
 
 int32 DAQmxStartTask(TaskHandle taskHandle) {
     int kind = kind_of(taskHandle);
-    if (kind == KIND_FREE) return fail(-200088, "DAQmxStartTask");
-    if (kind == KIND_AI) next_tick_ns = now_ns() + state->period_ns;
+    if (kind == KIND_FREE) return fake_fail(-200088, "DAQmxStartTask");
+    int32 status = removed("DAQmxStartTask");
+    if (status) return status;
+    if (kind == KIND_AI) {
+        next_tick_ns = now_ns() + state->period_ns;
+        first_clock = 1, waited = 0;
+        if (state->ai_echo == AI_STAGE) stage_start(state->stage_f[SF_RATE_HZ]);
+    }
     if (kind == KIND_WATCHDOG && !state->wd_armed) {
         state->wd_expired = 0;
         state->wd_armed = 1;
         pid_t pid = fork();
         if (pid < 0) {
             state->wd_armed = 0;
-            return fail(-200088, "DAQmxStartTask: fork of the watchdog failed");
+            return fake_fail(-200088, "DAQmxStartTask: fork of the watchdog failed");
         }
         if (pid == 0) watchdog_process();
         state->wd_pid = pid;
@@ -267,14 +271,18 @@ int32 DAQmxStartTask(TaskHandle taskHandle) {
 
 int32 DAQmxStopTask(TaskHandle taskHandle) {
     int kind = kind_of(taskHandle);
-    if (kind == KIND_FREE) return fail(-200088, "DAQmxStopTask");
+    if (kind == KIND_FREE) return fake_fail(-200088, "DAQmxStopTask");
+    int32 status = removed("DAQmxStopTask");
+    if (status) return status;
     if (kind == KIND_WATCHDOG) stop_watchdog();
     return 0;
 }
 
 int32 DAQmxClearTask(TaskHandle taskHandle) {
     int kind = kind_of(taskHandle);
-    if (kind == KIND_FREE) return fail(-200088, "DAQmxClearTask");
+    if (kind == KIND_FREE) return fake_fail(-200088, "DAQmxClearTask");
+    int32 status = removed("DAQmxClearTask");
+    if (status) return status;
     if (kind == KIND_WATCHDOG) stop_watchdog();
     kinds[(intptr_t)taskHandle] = KIND_FREE;
     return 0;
@@ -287,52 +295,88 @@ int32 DAQmxGetExtendedErrorInfo(char errorString[], uInt32 bufferSize) {
 }
 
 /* -- the hot calls ------------------------------------------------------------------- */
-int32 DAQmxWaitForNextSampleClock(TaskHandle taskHandle, float64 timeout, bool32 *isLate) {
-    (void)timeout;
-    if (kind_of(taskHandle) != KIND_AI) return fail(-200088, "DAQmxWaitForNextSampleClock");
-    int64_t k = state->sample; /* this clock's index */
-    bool32 late = 0;
+/* The next sample clock: paced on CLOCK_MONOTONIC (period_ns > 0) or at once (free
+   run); the stage advances one sample per clock edge passed with the AO held (a caller
+   that missed ticks finds the stage that many samples on). Sets *late. */
+static void next_clock(bool32 *late) {
+    int64_t ticks = 1;
+    *late = 0;
     if (state->period_ns > 0) {
         int64_t t = now_ns();
         if (t > next_tick_ns + state->period_ns) { /* the caller missed a tick: skip to now */
-            late = 1;
-            next_tick_ns += ((t - next_tick_ns) / state->period_ns) * state->period_ns;
+            *late = 1;
+            int64_t missed = (t - next_tick_ns) / state->period_ns;
+            next_tick_ns += missed * state->period_ns;
+            ticks += missed;
         } else if (t < next_tick_ns) {
             struct timespec ts = {next_tick_ns / 1000000000, next_tick_ns % 1000000000};
             while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {}
         }
         next_tick_ns += state->period_ns;
     }
-    state->sample = k + 1;
+    if (first_clock) { /* clock 0: the stage as it started */
+        ticks--;
+        first_clock = 0;
+    }
+    if (state->ai_echo == AI_STAGE) {
+        for (int64_t i = 0; i < ticks; i++) stage_advance();
+        state->x_ring[state->sample % X_RING] = state->stage_f[SF_X];
+    }
+    state->sample++;
+}
+
+int32 DAQmxWaitForNextSampleClock(TaskHandle taskHandle, float64 timeout, bool32 *isLate) {
+    (void)timeout;
+    if (kind_of(taskHandle) != KIND_AI) return fake_fail(-200088, "DAQmxWaitForNextSampleClock");
+    int64_t k = state->sample; /* this clock's index */
+    bool32 late;
+    next_clock(&late);
+    waited = 1;
     int32 status = injected(CALL_WAIT, "DAQmxWaitForNextSampleClock");
+    if (!status) status = removed("DAQmxWaitForNextSampleClock");
     if (status) return status;
     if (k == state->late_at) late = 1;
     if (isLate != NULL) *isLate = late;
     if (k == state->late_code_at) {
         if (isLate != NULL) *isLate = 1;
         state->late_seen++;
-        return fail(-209802, "DAQmxWaitForNextSampleClock");
+        return fake_fail(-209802, "DAQmxWaitForNextSampleClock");
     }
     state->late_seen += late;
     return 0;
 }
 
+/* The AI sample of this clock. A read not preceded by a Wait for this sample waits for
+   the next clock itself (hardware-timed single point: nidaqmx's read_one_sample). */
 int32 DAQmxReadAnalogScalarF64(TaskHandle taskHandle, float64 timeout, float64 *value,
                                bool32 *reserved) {
     (void)timeout; (void)reserved;
-    if (kind_of(taskHandle) != KIND_AI) return fail(-200088, "DAQmxReadAnalogScalarF64");
+    if (kind_of(taskHandle) != KIND_AI) return fake_fail(-200088, "DAQmxReadAnalogScalarF64");
+    if (!waited) {
+        bool32 late;
+        next_clock(&late);
+        state->stage_i[SI_IMPLIED_WAITS]++;
+        state->late_seen += late;
+    }
+    waited = 0;
     int32 status = injected(CALL_READ, "DAQmxReadAnalogScalarF64");
+    if (!status) status = removed("DAQmxReadAnalogScalarF64");
     if (status) return status;
-    *value = state->ai_echo ? state->echo_gain * state->ao_value + state->echo_offset
-                            : state->ai_value;
+    state->stage_i[SI_READS]++;
+    switch (state->ai_echo) {
+    case AI_ECHO: *value = state->echo_gain * state->ao_value + state->echo_offset; break;
+    case AI_STAGE: *value = stage_ai_volts(); break;
+    default: *value = state->ai_value;
+    }
     return 0;
 }
 
 int32 DAQmxWriteAnalogScalarF64(TaskHandle taskHandle, bool32 autoStart, float64 timeout,
                                 float64 value, bool32 *reserved) {
     (void)autoStart; (void)timeout; (void)reserved;
-    if (kind_of(taskHandle) != KIND_AO) return fail(-200088, "DAQmxWriteAnalogScalarF64");
+    if (kind_of(taskHandle) != KIND_AO) return fake_fail(-200088, "DAQmxWriteAnalogScalarF64");
     int32 status = injected(CALL_WRITE, "DAQmxWriteAnalogScalarF64");
+    if (!status) status = removed("DAQmxWriteAnalogScalarF64");
     if (status) return status;
     if (state->wd_expired) return 0; /* the device holds the expiration state */
     state->ao_value = value;
