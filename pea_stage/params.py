@@ -352,6 +352,7 @@ _LIVE_LAW_PREFIXES = tuple(f"{prefix}." for prefix in LAW_PREFIXES.values())
 # The in-process fast loop (nodes/stage.py): the controller's position-only laws and
 # limits, the trajectory's experiments and the plant's initial state, declared there
 # once and taken here by name; only the gains change live (at a sample boundary).
+_STAGE_RT_DEFAULTS = {"rt.sched_fifo_priority": 50, "rt.lock_memory": True}  # as ros2_control
 STAGE: tuple[ParamSpec, ...] = (
     ParamSpec("law", STRING, "robust_ntsmc", "-", "the position-only law the fast loop "
               "runs (compiled): robust_ntsmc (dynamic discretisation), pid_ff, irc_pi, "
@@ -360,13 +361,44 @@ STAGE: tuple[ParamSpec, ...] = (
               or spec.name == "robust.discretisation")
       for spec in _named(CONTROLLER, lambda n: n in (
           "rate_hz", "u_min", "u_max", "slew_rate", "safe_voltage", "diagnostics_period",
-          "joint_name") or n.startswith(_LIVE_LAW_PREFIXES + ("model.", "rt.")))),
+          "joint_name") or n.startswith(_LIVE_LAW_PREFIXES + ("model.", "rt.")))
+      if not spec.name.startswith("rt.")),
+    *(replace(spec, default=_STAGE_RT_DEFAULTS.get(spec.name, spec.default),
+              description=spec.description + (
+                  " (the stage node asks for it by default: set 0 / false to run without)"
+                  if spec.name in _STAGE_RT_DEFAULTS else ""))
+      for spec in RT_OPTIONS),
+    _s("backend", "sim", "the device the compiled loop reads and writes: sim (the "
+       "simulated stage of `stage`) or nidaqmx (an NI-DAQmx analog chain, hardware-timed "
+       "single point, options nidaqmx.*); any other backend (pi_gcs, an entry point) has "
+       "no compiled read/write and is refused, naming the plant node as its path"),
+    *_named(PLANT, lambda n: n.startswith("nidaqmx.")),
+    _d("nidaqmx.watchdog_s", 0.02, "s", "the DAQ's hardware watchdog: the AO goes to "
+       "safe_voltage when the loop has not reset it for this long (a stalled or killed "
+       "process); 0: not armed", 0.0, 10.0, ro=True),
+    _s("reference_source", "topic", "topic: references streamed on `reference` "
+       "(trajectory_msgs/JointTrajectory chunks, from the trajectory node or any "
+       "application), the position held between trajectories; parameters: the "
+       "experiment of the experiment.* parameters from sample 0", ("topic", "parameters")),
+    ParamSpec("exit_after_experiment", BOOL, False, "-", "exit 0 once one experiment is "
+              "done (reference_source parameters: its last sample; topic: the first "
+              "trajectory's experiment_done); false: run until SIGINT/SIGTERM or ~/stop",
+              read_only=True),
+    _d("reference_grace_s", 0.1, "s", "an open trajectory without a point for longer "
+       "than this is dry: the last point held, each sample flagged ref = 2 and counted "
+       "(shorter gaps are held unflagged: the end of a trajectory before its "
+       "experiment_done arrives)", 0.0, 60.0, gt=True, ro=True),
+    _d("reference_timeout_s", 1.0, "s", "a dry trajectory is abandoned after this long "
+       "without a point: the position stays held, the rest of it is ignored", 0.0, 3600.0,
+       gt=True, ro=True),
     *_named(TRAJECTORY, lambda n: n == "experiment" or n.startswith(_EXPERIMENT_PREFIXES)),
     *_named(PLANT, lambda n: n in ("initial_position_um", "initial_velocity_um_s")),
-    _s("stage", "realistic", "the simulated stage: a preset of config/stages (name) or a "
-       "stage YAML path"),
-    _d("spin_us", 50.0, "µs", "the loop sleeps (absolute, CLOCK_MONOTONIC) to this long "
-       "before each deadline, then spins to it", 0.0, 1e6, ro=True),
+    _s("stage", "realistic", "backend sim: the simulated stage, a preset of config/stages "
+       "(name) or a stage YAML path"),
+    _d("spin_us", -1.0, "µs", "the loop sleeps (absolute, CLOCK_MONOTONIC) to this long "
+       "before each deadline, then spins to it (< 0: chosen from the period, "
+       "pea_stage.backends.rt_clock.spin_ns_for); backend sim only (a DAQ paces the loop "
+       "on its sample clock)", -1.0, 1e6, ro=True),
     _d("late_threshold_us", 10.0, "µs", "a sample woken later than this after its "
        "deadline counts as late", 0.0, 1e6, ro=True),
     ParamSpec("samples_per_message", INTEGER, 100, "-", "records per message on samples "
@@ -375,9 +407,9 @@ STAGE: tuple[ParamSpec, ...] = (
     ParamSpec("state_decimation", INTEGER, 10, "-", "measured_state carries every n-th "
               "sample (10 at 10 kHz: 1 kHz for live viewers; samples carries all)", 1,
               100000, read_only=True),
-    ParamSpec("start_subscribers", INTEGER, 0, "-", "start the experiment only once "
-              "samples has this many matched subscribers (and 0.5 s more), so that a "
-              "recorder misses nothing", 0, 100, read_only=True),
+    ParamSpec("start_subscribers", INTEGER, 0, "-", "start the loop only once samples "
+              "has this many matched subscribers (and 0.5 s more), so that a recorder "
+              "misses nothing", 0, 100, read_only=True),
 )
 
 NODES: dict[str, tuple[ParamSpec, ...]] = {

@@ -6,9 +6,9 @@ One invocation:
    same rate and with the same real-time options, in this process: the machine's
    limit for these deadlines;
 2. the fast loop: the `stage` node (simulated `realistic` stage, the shipped robust
-   law of config/controller/robust_ntsmc_10khz.yaml, the complex signal from
-   x(0) = 5 µm, x'(0) = −2 µm/s) with a recorder node taking its `samples` topic
-   into a bag;
+   law of the rate, config/controller/robust_ntsmc_<10khz|20khz|1khz>.yaml, the 10 kHz
+   one at a rate without a file; the complex signal from x(0) = 5 µm, x'(0) = −2 µm/s)
+   with a recorder node taking its `samples` topic into a bag;
 3. the same law, stage and seed offline (the batch loop, no clock).
 
 It prints the figures and the checks of the fast-loop issue, and writes them to
@@ -24,7 +24,9 @@ RMSE is the true position's error over t ≥ 0.5 s in % of the 38 µm p-p.
 --hog runs a busy Python loop beside it (`python3 -c 'while True: pass'`). --live
 runs the fast loop once more with the `live` node (Foxglove server) and a client
 subscribed to all its channels, and prints the lateness p99 both ways.
-Figures depend on the machine and its load: compare the runs of one invocation.
+Both loops pace with the spin the period gives (rt_clock.spin_ns_for: 50 µs at 10 kHz,
+35 µs at 20 kHz; --spin-us sets another). Figures depend on the machine and its load:
+compare the runs of one invocation.
 """
 
 from __future__ import annotations
@@ -48,18 +50,24 @@ sys.path.insert(0, str(ROOT))
 
 from pea_stage.analysis.benchmark import PEAK_TO_PEAK_UM, PERIODIC_WINDOW_S  # noqa: E402
 from pea_stage.backends.fastloop import bare_lateness_us  # noqa: E402
+from pea_stage.backends.rt_clock import spin_ns_for  # noqa: E402
 from pea_stage.core.batch.loop import simulate_batch  # noqa: E402
 from pea_stage.core.model import StageModel  # noqa: E402
 from pea_stage.core.laws import build_law  # noqa: E402
 from pea_stage.nodes.rt_options import apply_options, tight_timer_slack  # noqa: E402
 from pea_stage.nodes.trajectory import build_reference  # noqa: E402
 from pea_stage.params import defaults  # noqa: E402
+from pea_stage.presets import PresetError, find_law_file  # noqa: E402
 from pea_stage.recording.reader import open_bag  # noqa: E402
 from pea_stage.recording.samples import fast_samples  # noqa: E402
 from pea_stage.stages import load_stage  # noqa: E402
 
-LAW_FILE = ROOT / "config" / "controller" / "robust_ntsmc_10khz.yaml"
+LAW = "robust_ntsmc"
+FALLBACK_RATE_HZ = 10_000.0  # the law file of a rate that has none
 X0, V0 = 5.0, -2.0  # µm, µm/s: the published complex experiment's initial state
+# the complex-signal RMSE a rate's own law file must reach, offline and in the loop (% of
+# p-p): 20 kHz, the E-727's servo rate (GitHub issue 30)
+RMSE_TARGET_PCT = {20_000.0: 0.002}
 
 
 def _flat(tree: dict, prefix: str = "") -> dict:
@@ -72,14 +80,33 @@ def _flat(tree: dict, prefix: str = "") -> dict:
     return out
 
 
-def stage_parameters(duration: float, rate_hz: float, priority: int) -> dict:
-    """The stage node's parameters: the shipped law's file, the complex signal."""
-    law = yaml.safe_load(LAW_FILE.read_text())["/**/controller"]["ros__parameters"]
+def law_file(rate_hz: float) -> Path:
+    """The shipped robust law's params file at ``rate_hz`` (pea_stage.presets), or the
+    10 kHz one at a rate without a file."""
+    try:
+        return find_law_file(LAW, rate_hz)
+    except PresetError:
+        return find_law_file(LAW, FALLBACK_RATE_HZ)
+
+
+def spin_us_for(rate_hz: float) -> float:
+    """The spin before each deadline the period gives (rt_clock.spin_ns_for), µs."""
+    return spin_ns_for(int(round(1e9 / rate_hz))) / 1e3
+
+
+def stage_parameters(duration: float, rate_hz: float, priority: int,
+                     spin_us: float | None = None) -> dict:
+    """The stage node's parameters: the shipped law's file of the rate, the complex
+    signal, the spin (default: the period's)."""
+    law = yaml.safe_load(law_file(rate_hz).read_text())["/**/controller"]["ros__parameters"]
     law = _flat(law)
+    spin = spin_us_for(rate_hz) if spin_us is None else spin_us
     return law | {"rate_hz": rate_hz, "stage": "realistic", "experiment": "complex",
                   "complex.duration": duration, "initial_position_um": X0,
                   "initial_velocity_um_s": V0, "start_subscribers": 1,
-                  "rt.sched_fifo_priority": priority}
+                  "rt.sched_fifo_priority": priority, "rt.lock_memory": priority > 0,
+                  "spin_us": spin, "reference_source": "parameters",
+                  "exit_after_experiment": True}
 
 
 def rmse_pct(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> float:
@@ -97,15 +124,17 @@ def offline_rmse_pct(params: dict) -> float:
     return rmse_pct(run.t, run.x[0], run.xd[0])
 
 
-def bare_p99_us(rate_hz: float, duration: float, priority: int) -> tuple[float, list[str]]:
-    """The bare loop's lateness p99 (µs), and the outcomes of its rt options."""
+def bare_p99_us(rate_hz: float, duration: float, priority: int,
+                spin_us: float) -> tuple[float, list[str]]:
+    """The bare loop's lateness p99 (µs) with ``spin_us``, and the outcomes of its rt
+    options."""
     outcomes: list[str] = []
 
     def setup():
         tight_timer_slack()
         outcomes.extend(o.line() for o in apply_options(sched_fifo_priority=priority))
 
-    lateness = bare_lateness_us(rate_hz, duration, thread_setup=setup)
+    lateness = bare_lateness_us(rate_hz, duration, spin_us=spin_us, thread_setup=setup)
     return float(np.percentile(lateness, 99)), outcomes
 
 
@@ -195,6 +224,10 @@ def figures(records: dict, rate_hz: float, threshold_us: float) -> dict:
 
 
 def checks(f: dict) -> list[tuple[str, bool]]:
+    target = RMSE_TARGET_PCT.get(float(f["target_rate_hz"]))
+    own = [] if target is None else [
+        (f"RMSE <= {target:g} % offline and in the loop (the rate's target)",
+         max(f["rmse_pct"], f["offline_rmse_pct"]) <= target)]
     return [
         ("achieved rate within 0.01 % of the target",
          abs(f["achieved_rate_hz"] / f["target_rate_hz"] - 1.0) <= 1e-4),
@@ -204,6 +237,7 @@ def checks(f: dict) -> list[tuple[str, bool]]:
         ("RMSE within 5 % of offline",
          abs(f["rmse_pct"] / f["offline_rmse_pct"] - 1.0) <= 0.05),
         ("every sample in the bag", f["recorded_samples"] == f["samples"]),
+        *own,
     ]
 
 
@@ -213,13 +247,16 @@ def main(argv=None) -> int:
     parser.add_argument("--rate", type=float, default=10_000.0, help="Hz")
     parser.add_argument("--priority", type=int, default=80,
                         help="SCHED_FIFO priority of both loops (0: off; refused: reported)")
+    parser.add_argument("--spin-us", type=float, default=None,
+                        help="µs both loops spin before each deadline (default: the "
+                             "period's, rt_clock.spin_ns_for)")
     parser.add_argument("--out", type=Path, default=None, help="write the figures here (JSON)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the run (bag, logs) here")
     parser.add_argument("--hog", action="store_true", help="a busy Python loop beside the run")
     parser.add_argument("--live", action="store_true",
                         help="once more with the live node and a subscribed client")
     args = parser.parse_args(argv)
-    params = stage_parameters(args.duration, args.rate, args.priority)
+    params = stage_parameters(args.duration, args.rate, args.priority, args.spin_us)
     threshold = defaults("stage")["late_threshold_us"]
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.hog else None
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_fastloop_"))
@@ -227,7 +264,7 @@ def main(argv=None) -> int:
         parser.error(f"{args.keep} exists: give a new directory")
     work.mkdir(parents=True, exist_ok=True)
     try:
-        bare, outcomes = bare_p99_us(args.rate, args.duration, args.priority)
+        bare, outcomes = bare_p99_us(args.rate, args.duration, args.priority, params["spin_us"])
         records = recorded_run(work, params, timeout=120.0 + 5.0 * args.duration)
         if args.live:
             live = figures(with_live_client(work / "live", params, 120.0 + 5.0 * args.duration),
@@ -240,7 +277,8 @@ def main(argv=None) -> int:
               "bare_lateness_p99_us": bare, **figures(records, args.rate, threshold),
               "offline_rmse_pct": offline_rmse_pct(params), "duration_s": args.duration,
               "late_threshold_us": threshold, "hog": args.hog,
-              "sched_fifo_priority": args.priority, "rt_outcomes": outcomes}
+              "sched_fifo_priority": args.priority, "rt_outcomes": outcomes,
+              "spin_us": params["spin_us"], "law_file": law_file(args.rate).name}
     if args.live:
         result["live"] = live
         print(f"lateness p99 / max without a live client {result['lateness_p99_us']:.1f} / "
@@ -253,7 +291,8 @@ def main(argv=None) -> int:
     print(f"fast loop at {args.rate:g} Hz for {args.duration:g} s"
           f"{' beside a CPU hog' if args.hog else ''}: achieved "
           f"{result['achieved_rate_hz']:.3f} Hz, {result['samples']} samples, "
-          f"{result['late_samples']} late (> {threshold:g} µs)")
+          f"{result['late_samples']} late (> {threshold:g} µs); law "
+          f"config/controller/{result['law_file']}, spin {result['spin_us']:g} µs")
     print(f"  lateness p50/p99/max {result['lateness_p50_us']:.1f}/"
           f"{result['lateness_p99_us']:.1f}/{result['lateness_max_us']:.1f} µs; bare loop p99 "
           f"{bare:.1f} µs; latency p99 {result['latency_p99_us']:.1f} µs; law p99 "

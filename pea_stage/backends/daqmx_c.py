@@ -162,7 +162,8 @@ class HwTimedChain:
 
     @classmethod
     def open(cls, daqmx: Daqmx, *, ai_channel: str, ao_channel: str, rate_hz: float,
-             ai_range_v=(-10.0, 10.0), ao_range_v=(-10.0, 10.0), sensor_um_per_v: float = 10.0,
+             ai_range_v=(-10.0, 10.0), ao_range_v=(-10.0, 10.0),
+             ai_terminal: int = VAL_CFG_DEFAULT, sensor_um_per_v: float = 10.0,
              sensor_offset_um: float = 0.0, safe_voltage: float = 0.0, timeout_s: float = 0.1,
              ao_clock_source: str = "", watchdog: tuple[str, float] | None = None
              ) -> "HwTimedChain":
@@ -179,7 +180,7 @@ class HwTimedChain:
                            (int32 * 1)(VAL_VOLTAGE), 1)
             chain.ai_task = daqmx.create_task("")
             daqmx.call("DAQmxCreateAIVoltageChan", chain.ai_task, ai_channel.encode(), b"",
-                       VAL_CFG_DEFAULT, float(ai_range_v[0]), float(ai_range_v[1]), VAL_VOLTS,
+                       int(ai_terminal), float(ai_range_v[0]), float(ai_range_v[1]), VAL_VOLTS,
                        None)
             daqmx.call("DAQmxCfgSampClkTiming", chain.ai_task, b"", float(rate_hz), VAL_RISING,
                        VAL_HW_TIMED_SINGLE_POINT, 1)

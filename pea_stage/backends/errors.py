@@ -1,5 +1,7 @@
 """Errors of the backends subpackage: one clear message each."""
 
+from ..core.errors import ParameterError
+
 
 class BackendError(Exception):
     """A backend cannot do what was asked; the message says what and why."""
@@ -21,3 +23,14 @@ class BackendFault(BackendError):
         super().__init__(message)
         self.code = code
         self.recoverable = recoverable
+
+
+class BackendRefused(ParameterError):
+    """The backend named by a node's ``backend`` parameter cannot start (exit 2)."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        super().__init__("backend", name, "a backend that starts")
+        self.reason = reason
+
+    def __str__(self) -> str:
+        return f"backend = {self.value!r} cannot start: {self.reason}"

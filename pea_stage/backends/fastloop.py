@@ -69,22 +69,35 @@ from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
 from ..core.batch.stage import BatchStage
 from ..core.errors import ParameterError
 from ..core.robust_kernel import gain_factor
-from . import daqmx_c
+from . import daqmx_c, rt_clock
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
-    C_ACTIVE, C_APPLIED_AT, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP, C_LATE,
-    C_IN_USE, C_REF_VALID, C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT,
-    F_K, F_LATE, F_LATENCY, F_LAW, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
-    FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, _KIND_INDEX, _bare, _run, _run_daq)
+    C_ACTIVE, C_APPLIED_AT, C_AT_SAFE, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP,
+    C_IN_USE, C_LATE, C_REF_DRY, C_REF_FROM, C_REF_GRACE, C_REF_LAST, C_REF_OPEN, C_REF_VALID,
+    C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT, F_K, F_LATE,
+    F_LATENCY, F_LAW, F_REF, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
+    FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, REF_DRY, REF_HOLD, REF_TRACK, _KIND_INDEX, _bare,
+    _run, _run_daq)
 
 SLOT_WAIT_S = 1.0  # s: a second gain change waits this long at most for the loop to take the first
+REFERENCE_RING = 1 << 17  # samples of streamed reference the loop can hold ahead (13 s at 10 kHz)
+NOISE_RING = 1 << 16  # samples of sensor noise drawn ahead in a continuous run
+NEVER = np.iinfo(np.int64).max
 
-def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float = 50.0,
+
+def default_spin_us(period_s: float) -> float:
+    """µs before each deadline at which the loop stops sleeping and spins, chosen from
+    the period (:func:`~pea_stage.backends.rt_clock.spin_ns_for`)."""
+    return rt_clock.spin_ns_for(int(round(period_s * 1e9))) * 1e-3
+
+def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float | None = None,
                      thread_setup=None) -> np.ndarray:
     """Run the bare paced loop in a thread (``thread_setup()`` first, e.g. rt options);
-    the lateness of every deadline, µs."""
+    the lateness of every deadline, µs (``spin_us`` None: chosen from the period)."""
     count = int(round(duration_s * rate_hz))
     lateness = np.zeros(count, dtype=np.int64)
     ts = np.zeros(2, np.int64)
+    if spin_us is None:
+        spin_us = default_spin_us(1.0 / rate_hz)
     period_ns, spin_ns = int(round(1e9 / rate_hz)), int(spin_us * 1e3)
     _bare(2, period_ns, spin_ns, lateness[:2], ts)  # compile outside the timing
 
@@ -125,43 +138,67 @@ class SafetyLimits:
 
 
 class FastLoop:
-    """One experiment of ``law`` (a single-run position-only law: LAW_KINDS) on the
-    simulated ``stage`` (RealisticStage / MeasuredStage) against ``reference``
-    (an object with ``sample(t)`` and ``duration``), at the law's rate; or, with
-    ``daq`` (an open :class:`~pea_stage.backends.daqmx_c.HwTimedChain` at the law's
-    rate; ``stage`` is then ignored), on that DAQmx device (module text).
+    """``law`` (a single-run position-only law: LAW_KINDS) on the simulated ``stage``
+    (RealisticStage / MeasuredStage), or with ``daq`` (an open
+    :class:`~pea_stage.backends.daqmx_c.HwTimedChain` at the law's rate; ``stage`` is
+    then ignored) on that DAQmx device (module text).
+
+    ``reference`` (an object with ``sample(t)`` and ``duration``, µm) is the
+    experiment, its points written into the reference ring from sample 0. Without
+    ``continuous`` the run ends after its last sample (a bounded experiment: the
+    offline twin's samples); with it the loop runs until :meth:`stop` (or
+    :meth:`shutdown`), holds the last point between trajectories and takes streamed
+    points (:meth:`write_reference`, :class:`~.reference_stream.ReferenceStream`).
+    ``reference=None`` is a continuous run that starts by holding the first measured
+    position.
 
     ``start()`` runs it in its own thread (``thread_setup()`` first there: rt
-    options); ``drain()`` returns the new records; ``set_law()`` changes the
-    gains live; ``estop()``; ``stop()``; ``join()``. ``paced=False`` runs as fast as
-    it can (the offline run of the same samples). The law and stage objects are not
-    modified.
+    options); ``drain()`` returns the new records (and draws the next noise of a
+    continuous simulated run); ``set_law()`` changes the gains live; ``estop()``;
+    ``stop()``; ``join()``. ``paced=False`` runs as fast as it can (the offline run of
+    the same samples). ``spin_us`` None: chosen from the period. The law and stage
+    objects are not modified.
     """
 
-    def __init__(self, law, stage, reference, *, limits: SafetyLimits, x0: float = 0.0,
-                 v0: float = 0.0, spin_us: float = 50.0, paced: bool = True,
-                 ring_size: int = 1 << 16, daq: "daqmx_c.HwTimedChain | None" = None) -> None:
+    def __init__(self, law, stage, reference=None, *, limits: SafetyLimits, x0: float = 0.0,
+                 v0: float = 0.0, spin_us: float | None = None, paced: bool = True,
+                 ring_size: int = 1 << 16, daq: "daqmx_c.HwTimedChain | None" = None,
+                 continuous: bool = False, reference_ring: int = REFERENCE_RING,
+                 grace_s: float = 0.1) -> None:
         self.batch = batch_laws([law])
         self.kind = self.batch.kind
         self.period = self.batch.period
         self.rate_hz = 1.0 / self.period
         self.daq = daq
-        self.count = int(round(reference.duration / self.period)) + 1
-        self.reference = np.array([tuple(reference.sample(k * self.period))
-                                   for k in range(self.count)]).T.copy()  # (3, n)
+        self.continuous = bool(continuous) or reference is None
+        samples = 0 if reference is None else int(round(reference.duration / self.period)) + 1
+        self.count = -1 if self.continuous else samples
+        size = max(int(reference_ring), samples + 1) if self.continuous else max(samples, 1)
+        self.ref = np.full((3, size), np.nan)
+        self.ref_index = np.full(size, -1, dtype=np.int64)
+        if samples:
+            self.ref[:, :samples] = np.array([tuple(reference.sample(k * self.period))
+                                              for k in range(samples)]).T
+            self.ref_index[:samples] = np.arange(samples)
+        self.point = np.full(3, np.nan)  # the reference point in use (the hold)
         self.noise = None
+        self._noise_drawn = 0
         self.stage = None if daq is not None else self._simulated(stage, x0, v0)
         self.batch.reset()
-        table, phi, gamma, gain, state, z, samples = self.batch.scalar_args()
+        table, phi, gamma, gain, state, z, samples_ = self.batch.scalar_args()
         self._tables = [np.stack([a, a]) for a in (table, phi, gamma, gain)]
-        self._state = (state, z, samples)
+        self._state = (state, z, samples_)
         self.limits = limits
         self._safety = np.array([limits.u_min, limits.u_max, limits.slew_rate * self.period,
                                  limits.safe_voltage, limits.late_threshold_us * 1e3])
         self.ctrl = np.zeros(CTRL_WORDS, dtype=np.int64)
-        self.ctrl[C_REF_VALID] = self.count
+        self.ctrl[C_REF_VALID] = NEVER if self.continuous else self.count
         self.ctrl[C_SWITCH_AT] = -1
+        self.ctrl[C_REF_LAST] = -1
+        self.ctrl[C_REF_GRACE] = max(1, int(round(grace_s / self.period)))
         self.ring = np.full((int(ring_size), len(FIELDS)), np.nan)
+        if spin_us is None:
+            spin_us = default_spin_us(self.period)
         self.spin_ns = int(spin_us * 1e3)
         self.paced = bool(paced)
         self._read = 0
@@ -173,16 +210,27 @@ class FastLoop:
         self._compile()
 
     def _simulated(self, stage, x0: float, v0: float) -> BatchStage:
-        """The simulated stage at x0, v0 and its noise (the batch loop's draws)."""
+        """The simulated stage at x0, v0 and its noise (the batch loop's draws: all of
+        a bounded run's, a ring of them for a continuous one)."""
         batch_stage = BatchStage([stage])
         if batch_stage.period != self.period:
             raise ParameterError("stage's period", batch_stage.period,
                                  f"the law's period {self.period} s")
         batch_stage.reset(np.array([x0]), np.array([v0]))
-        noise = [batch_stage.draw_noise(min(NOISE_CHUNK, self.count - k0))[0]
-                 for k0 in range(0, self.count, NOISE_CHUNK)]
-        self.noise = np.concatenate(noise)
+        self.noise = np.zeros(NOISE_RING if self.continuous else max(self.count, 1))
+        self._noise_stage = batch_stage
+        self._draw_noise(self.noise.size)
         return batch_stage
+
+    def _draw_noise(self, upto: int) -> None:
+        """Draw the noise of samples [drawn, upto) into its ring (NOISE_CHUNK at a time,
+        as the batch loop draws)."""
+        size = self.noise.size
+        while self._noise_drawn < upto:
+            n = min(NOISE_CHUNK, upto - self._noise_drawn)
+            k = np.arange(self._noise_drawn, self._noise_drawn + n) % size
+            self.noise[k] = self._noise_stage.draw_noise(n)[0]
+            self._noise_drawn += n
 
     def _compile(self) -> None:
         """Compile the loop for these tables before the run (a run of no sample; numba
@@ -202,14 +250,15 @@ class FastLoop:
         kind, period_ns = _KIND_INDEX[self.kind], int(round(self.period * 1e9))
         if self.daq is not None:
             daq = self.daq
-            return (kind, self.count, period_ns, self.reference, self.period, s_row,
-                    *self._tables, *self._state, self._safety, self.ctrl, self.ring,
+            return (kind, self.count, period_ns, self.ref, self.ref_index, self.point,
+                    self.period, s_row, *self._tables, *self._state, self._safety, self.ctrl,
+                    self.ring,
                     np.zeros(2, np.int64), np.array(daq.handles(), dtype=np.int64),
                     np.array([daq.timeout_s, daq.sensor_um_per_v, daq.sensor_offset_um]),
                     np.zeros(1, np.uint32), np.zeros(1), self._daq_error_text)
         stage, s = self.stage, self.stage.state
-        return (kind, self.count, period_ns, self.spin_ns,
-                self.paced, self.reference, self.noise, self.period, s_row, *self._tables,
+        return (kind, self.count, period_ns, self.spin_ns, self.paced, self.ref, self.ref_index,
+                self.point, self.noise, self.period, s_row, *self._tables,
                 *self._state, stage.arrays.substeps, stage.arrays.dt, stage.table, stage.modes,
                 s.table, s.z, s.history, s.slot, self._safety, self.ctrl, self.ring,
                 np.zeros(2, np.int64))
@@ -261,6 +310,44 @@ class FastLoop:
 
     def estop(self) -> None:
         self.ctrl[C_ESTOP] = 1
+
+    def shutdown(self, timeout_s: float = 2.0) -> bool:
+        """Ramp the output to the safe voltage at the slew limit (an e-stop), then stop
+        the loop and wait for its thread; True if the ramp ended at the safe voltage
+        within ``timeout_s`` (or the loop had already ended)."""
+        if not self.running:
+            self.stop()
+            return self.join(timeout_s)
+        self.estop()
+        deadline = time.monotonic() + timeout_s
+        while self.running and not self.ctrl[C_AT_SAFE] and time.monotonic() < deadline:
+            time.sleep(0.002)
+        at_safe = bool(self.ctrl[C_AT_SAFE]) or not self.running
+        self.stop()
+        return self.join(max(0.1, deadline - time.monotonic())) and at_safe
+
+    @property
+    def at_safe(self) -> bool:
+        """True once a fault (or an e-stop) has brought the output to the safe voltage."""
+        return bool(self.ctrl[C_AT_SAFE])
+
+    @property
+    def dry_samples(self) -> int:
+        """Samples held because an open trajectory's point was missing (REF_DRY)."""
+        return int(self.ctrl[C_REF_DRY])
+
+    def write_reference(self, k0: int, values: np.ndarray) -> None:
+        """Points for samples k0, k0+1, … (``values``: (n, 3) µm, µm/s, µm/s²) into the
+        ring: the values first, the indices last, so that the loop never reads a point
+        half written. The caller keeps them ahead of the loop and within the ring
+        (:class:`~.reference_stream.ReferenceStream` does)."""
+        n = values.shape[0]
+        if n == 0:
+            return
+        k = np.arange(k0, k0 + n, dtype=np.int64)
+        slots = k % self.ref_index.size
+        self.ref[:, slots] = values.T
+        self.ref_index[slots] = k
 
     @property
     def done(self) -> bool:
@@ -335,6 +422,8 @@ class FastLoop:
         While the loop runs, the newest record is left for the next drain (its
         words may still be in flight); once done, everything is handed out."""
         written = self.written
+        if self.noise is not None and self.continuous:  # the noise stays a ring ahead
+            self._draw_noise(written + self.noise.size - NOISE_CHUNK)
         end = written if self.done else max(written - 1, self._read)
         rows = self.ring.shape[0]
         start = max(self._read, end - rows)

@@ -18,14 +18,19 @@ from . import daqmx_c, rt_clock
 numba = numba_module() if HAVE_NUMBA else None  # after the imports: their kernels registered
 
 FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault",
-          "xd_dot")
+          "xd_dot", "ref")
 (F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT,
- F_XD_DOT) = range(len(FIELDS))
+ F_XD_DOT, F_REF) = range(len(FIELDS))
 FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 1, 2, 3, 4
+# the ref column: the sample followed a reference point (track), held the last point's
+# position at rest between trajectories (hold), or held it because an open trajectory's
+# point was missing past the grace (dry: a reference fault, counted)
+REF_TRACK, REF_HOLD, REF_DRY = 0, 1, 2
 # ctrl: the int64 words the loop and Python share
 (C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
- C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS, C_IN_USE) = range(15)
-CTRL_WORDS = 15
+ C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS, C_IN_USE, C_REF_OPEN,
+ C_REF_LAST, C_REF_GRACE, C_REF_DRY, C_AT_SAFE, C_REF_FROM) = range(21)
+CTRL_WORDS = 21
 # safety: the float64 words of the in-loop safety layer
 S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
 _KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
@@ -75,10 +80,39 @@ def _boundary(k, ctrl, active):
 
 
 @_njit
-def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
+def _reference(k, y, ref, ref_index, point, ctrl):
+    """Sample k's reference point into ``point`` (µm, µm/s, µm/s²) and its REF_* state.
+
+    The ring holds the point of sample k in slot k % size when ``ref_index`` there is
+    k (Python writes the values first, the index last). Without one the last point's
+    position is held at rest (before any point: the first measurement, so that the
+    loop starts where the stage is); a trajectory that is open (C_REF_OPEN, its first
+    point at C_REF_FROM) and has had no point for more than C_REF_GRACE samples is
+    dry."""
+    slot = k % ref_index.size
+    if ref_index[slot] == k:
+        point[0] = ref[0, slot]
+        point[1] = ref[1, slot]
+        point[2] = ref[2, slot]
+        ctrl[C_REF_LAST] = k
+        return REF_TRACK
+    if math.isnan(point[0]):
+        point[0] = y
+    point[1] = 0.0
+    point[2] = 0.0
+    if ctrl[C_REF_OPEN] != 0 and \
+            k - max(ctrl[C_REF_LAST], ctrl[C_REF_FROM] - 1) > ctrl[C_REF_GRACE]:
+        ctrl[C_REF_DRY] += 1
+        return REF_DRY
+    return REF_HOLD
+
+
+@_njit
+def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
              active, ctrl, fault, u_last, safety, ts):
     """The sample's fault checks, law and safety layer (u clamped and slewed, or the
-    ramp to the safe voltage): (u, s, fault, the time the law returned)."""
+    ramp to the safe voltage): (u, s, fault, the time the law returned). On a fault,
+    C_AT_SAFE tells when the output has reached the safe voltage."""
     s = math.nan
     u = math.nan
     if fault == 0:
@@ -87,7 +121,7 @@ def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_sa
         elif k >= ctrl[C_REF_VALID]:
             fault = FAULT_REFERENCE
     if fault == 0:
-        u = _law(kind, y, ref[0, k], ref[1, k], ref[2, k], t, law_samples[0] == 0,
+        u = _law(kind, y, point[0], point[1], point[2], t, law_samples[0] == 0,
                  LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ)
         law_samples[0] += 1
         s = LS[s_row, 0]
@@ -97,19 +131,23 @@ def _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_sa
     step = safety[S_MAX_STEP]
     target = u if fault == 0 else safety[S_SAFE]
     target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
-    return min(max(target, u_last - step), u_last + step), s, fault, t_law
+    u = min(max(target, u_last - step), u_last + step)
+    if fault != 0 and u == target:
+        ctrl[C_AT_SAFE] = 1
+    return u, s, fault, t_law
 
 
 @_njit
-def _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness_ns, t_read, t_law,
-            t_write, fault):
+def _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, lateness_ns, t_read,
+            t_law, t_write, fault):
     row = ring[k % ring.shape[0]]
     row[F_K] = k
     row[F_T] = k * period_ns * 1e-9
     row[F_Y] = y
     row[F_X] = x_true
-    row[F_XD] = ref[0, k] if k < ref.shape[1] else math.nan
-    row[F_XD_DOT] = ref[1, k] if k < ref.shape[1] else math.nan
+    row[F_XD] = point[0]
+    row[F_XD_DOT] = point[1]
+    row[F_REF] = ref_state
     row[F_U] = u
     row[F_S] = s
     row[F_LATE] = lateness_ns * 1e-3
@@ -120,17 +158,18 @@ def _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness_ns, t_read,
 
 
 @_njit
-def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2, gamma2,
-         gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history, slot_now, safety,
-         ctrl, ring, ts):
-    """Every sample of the run (module text); returns when done or told to stop."""
+def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t, s_row, LP2,
+         phi2, gamma2, gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history,
+         slot_now, safety, ctrl, ring, ts):
+    """Every sample of the run (count < 0: until told to stop; module text)."""
     hist_rows = history.shape[0]
     u_last = 0.0
     fault = 0
     active = ctrl[C_ACTIVE]
     t0 = _now_ns(ts) + 2 * period_ns
     ctrl[C_T0] = t0
-    for k in range(count):
+    k = 0
+    while k < count or count < 0:
         if ctrl[C_STOP] != 0:
             break
         deadline = t0 + k * period_ns
@@ -143,16 +182,20 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, noise, t, s_row, LP2, phi2
         y = SS[scalar.MEASURED, 0]
         x_true = SS[scalar.X1, 0] + SS[scalar.X2, 0]
         t_read = _now_ns(ts)
-        u, s, fault, t_law = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS,
-                                      LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
+        ref_state = _reference(k, y, ref, ref_index, point, ctrl)
+        u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2,
+                                      LS, LZ, law_samples, active, ctrl, fault, u_last,
+                                      safety, ts)
         u_last = u
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
         slot = (slot_now[0] + 1) % hist_rows
-        scalar.stage_step(0, u, noise[k], slot, substeps, dt, SP, SM, SS, z, history)
+        scalar.stage_step(0, u, noise[k % noise.size], slot, substeps, dt, SP, SM, SS, z,
+                          history)
         slot_now[0] = slot
-        _record(ring, ctrl, k, period_ns, y, x_true, ref, u, s, lateness, t_read, t_law,
-                t_write, fault)
+        _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, lateness, t_read,
+                t_law, t_write, fault)
+        k += 1
     ctrl[C_DONE] = 1
 
 
@@ -164,7 +207,7 @@ def _late_status(status):
 
 
 @_njit
-def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref, y, s,
+def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, point, y, s,
               t_read, t_law, t_write):
     """An error from ``call``: its code, call and sample, the driver's text (now, before
     another call replaces it), one write of the safe voltage (its status kept), and
@@ -174,15 +217,15 @@ def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, 
     ctrl[C_ERROR_AT] = k
     daqmx_c.extended_error_info(err, err.size)
     ctrl[C_SAFE_STATUS] = daqmx_c.write_analog_scalar(ao, 0, timeout, safety[S_SAFE])
-    _record(ring, ctrl, k, period_ns, y, math.nan, ref, safety[S_SAFE], s, 0, t_read, t_law,
-            t_write, FAULT_DAQ)
+    _record(ring, ctrl, k, period_ns, y, math.nan, point, REF_HOLD, safety[S_SAFE], s, 0,
+            t_read, t_law, t_write, FAULT_DAQ)
 
 
 @_njit
-def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-             law_samples, safety, ctrl, ring, ts, handles, io, is_late, value, err):
-    """Every sample of the run on a DAQmx device (FastLoop's text); returns when done,
-    told to stop, or on a DAQmx error."""
+def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2,
+             LS, LZ, law_samples, safety, ctrl, ring, ts, handles, io, is_late, value, err):
+    """Every sample of the run on a DAQmx device (count < 0: until told to stop;
+    FastLoop's text); returns when done, told to stop, or on a DAQmx error."""
     ai, ao, watchdog = handles[0], handles[1], handles[2]
     timeout, um_per_v, offset_um = io[0], io[1], io[2]
     u_last = safety[S_SAFE]  # the chain starts at the safe voltage
@@ -190,14 +233,15 @@ def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS
     fault = 0
     active = ctrl[C_ACTIVE]
     ctrl[C_T0] = _now_ns(ts)
-    for k in range(count):
+    k = 0
+    while k < count or count < 0:
         if ctrl[C_STOP] != 0:
             break
         is_late[0] = 0
         status = daqmx_c.wait_for_next_sample_clock(ai, timeout, is_late)
         late = is_late[0] != 0 or _late_status(status)
         if status < 0 and not late:
-            _daq_fail(1, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+            _daq_fail(1, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, point,
                       math.nan, math.nan, 0, 0, 0)
             break
         active = _boundary(k, ctrl, active)
@@ -206,32 +250,35 @@ def _run_daq(kind, count, period_ns, ref, t, s_row, LP2, phi2, gamma2, gain2, LS
         if _late_status(status):
             late = True  # the sample is not there in time: the last one stands
         elif status < 0:
-            _daq_fail(2, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+            _daq_fail(2, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, point,
                       math.nan, math.nan, t_read, t_read, t_read)
             break
         else:
             y = offset_um + um_per_v * value[0]
-        u, s, fault, t_law = _control(kind, k, y, ref, t, s_row, LP2, phi2, gamma2, gain2, LS,
-                                      LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
+        ref_state = _reference(k, y, ref, ref_index, point, ctrl)
+        u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2,
+                                      LS, LZ, law_samples, active, ctrl, fault, u_last,
+                                      safety, ts)
         u_last = u
         t_write = _now_ns(ts)
         status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)
         if _late_status(status):
             late = True
         elif status < 0:
-            _daq_fail(3, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref, y, s,
-                      t_read, t_law, t_write)
+            _daq_fail(3, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, point, y,
+                      s, t_read, t_law, t_write)
             break
         if watchdog != 0:
             status = daqmx_c.control_watchdog(watchdog, daqmx_c.VAL_RESET_TIMER)
             if status < 0:
-                _daq_fail(4, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, ref,
+                _daq_fail(4, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, point,
                           y, s, t_read, t_law, t_write)
                 break
         if late:
             ctrl[C_LATE] += 1
-        _record(ring, ctrl, k, period_ns, y, math.nan, ref, u, s, period_ns if late else 0,
-                t_read, t_law, t_write, fault)
+        _record(ring, ctrl, k, period_ns, y, math.nan, point, ref_state, u, s,
+                period_ns if late else 0, t_read, t_law, t_write, fault)
+        k += 1
     ctrl[C_DONE] = 1
 
 

@@ -45,13 +45,13 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, JointStateBytes,
                      ParameterGuard, POSITION_LIMIT_M, apply_rt_options, decode_joint_state,
-                     plausible_reference, rt_request, run_node, settle_sim_time, stamp_ns,
+                     rt_request, run_node, settle_sim_time, stamp_ns,
                      to_m, to_um)
 from ..core.laws import build_law, elapsed_aware, law_status, needs_velocity, velocity_refusal
 from .controller_drivers import driver_for
 from .loop_timing import LoopTiming
 from .reference_buffer import ReferenceBuffer
-from .reference_cdr import ChunkCodec
+from .reference_cdr import ChunkCodec, chunk_points
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
 OK, ERROR = DiagnosticStatus.OK, DiagnosticStatus.ERROR
@@ -172,30 +172,11 @@ class ControllerNode(Node):
         self.driver.on_input(measurement=True)
 
     def _on_reference_cdr(self, data: bytes) -> None:
-        chunk = self._codec.decode(data) if self._codec is not None else None
-        if chunk is None:  # another shape of JointTrajectory: rclpy's general path
-            self._on_reference(deserialize_message(data, JointTrajectory))
-            return
-        start, points = chunk
+        start, points = chunk_points(data, self._codec)
         add = self.references.add
         for offset, position, velocity, acceleration in points:
-            if plausible_reference(position, velocity, acceleration):
-                add(start + offset, ReferenceSample(to_um(position), to_um(velocity),
-                                                    to_um(acceleration)))
-        self.driver.on_input()
-
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        start = stamp_ns(msg.header.stamp)
-        for point in msg.points:
-            if len(point.positions) < 1:
-                continue
-            velocity = point.velocities[0] if point.velocities else 0.0
-            acceleration = point.accelerations[0] if point.accelerations else 0.0
-            if not plausible_reference(point.positions[0], velocity, acceleration):
-                continue
-            offset = point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
-            self.references.add(start + offset, ReferenceSample(
-                to_um(point.positions[0]), to_um(velocity), to_um(acceleration)))
+            add(start + offset, ReferenceSample(to_um(position), to_um(velocity),
+                                                to_um(acceleration)))
         self.driver.on_input()
 
     def _on_done(self, msg: Header) -> None:

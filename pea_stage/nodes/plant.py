@@ -55,7 +55,7 @@ from std_srvs.srv import Trigger
 
 from ..backends import registry
 from ..backends.base import SimulatedBackend, TrueStateBackend
-from ..backends.errors import BackendError
+from ..backends.errors import BackendError, BackendRefused
 from ..backends.field_options import parameter_fields
 from ..backends.loop import HardwareLoop, LoopConfig
 from ..backends.nidaqmx_options import DaqOptions
@@ -78,17 +78,6 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 OWNERSHIP = "ownership: "  # the start of the e-stop reason while two publishers command
 # what main() found and did about DDS discovery before rclpy.init (None: not run by main)
 _discovery: discovery.Decision | None = None
-
-
-class BackendRefused(ParameterError):
-    """The backend named by the ``backend`` parameter cannot start (exit 2)."""
-
-    def __init__(self, name: str, reason: str) -> None:
-        super().__init__("backend", name, "a backend that starts")
-        self.reason = reason
-
-    def __str__(self) -> str:
-        return f"backend = {self.value!r} cannot start: {self.reason}"
 
 
 def backend_options(c: dict) -> dict:

@@ -142,3 +142,25 @@ class ChunkCodec:
             if not ok or self.decode(serialize_message(message)) != (stamp, points):
                 return False
         return True
+
+
+def chunk_points(data: bytes, codec: ChunkCodec | None):
+    """(stamp ns, [(offset ns, position, velocity, acceleration), ...] SI) of a serialized
+    ``reference`` chunk: the codec's fast path for the regular shape, else rclpy's
+    deserializer (a missing velocity or acceleration is 0). Points that are not
+    plausible (:func:`~.common.plausible_reference`) or have no position are left out."""
+    from .common import plausible_reference, stamp_ns
+
+    chunk = codec.decode(data) if codec is not None else None
+    if chunk is None:
+        from rclpy.serialization import deserialize_message
+        from trajectory_msgs.msg import JointTrajectory
+
+        msg = deserialize_message(data, JointTrajectory)
+        points = [(p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec,
+                   p.positions[0], p.velocities[0] if p.velocities else 0.0,
+                   p.accelerations[0] if p.accelerations else 0.0)
+                  for p in msg.points if len(p.positions) >= 1]
+        chunk = (stamp_ns(msg.header.stamp), points)
+    start, points = chunk
+    return start, [point for point in points if plausible_reference(*point[1:])]

@@ -1,28 +1,37 @@
-"""stage node: the simulated stage and its position-only law in one process, in the
-fast loop (:class:`~pea_stage.backends.fastloop.FastLoop`), with ROS around it.
+"""stage node: the fast loop (:class:`~pea_stage.backends.fastloop.FastLoop`) on a
+device, with ROS around it: the simulated stage (``backend: sim``) or the user's
+NI-DAQmx chain (``backend: nidaqmx``, :mod:`~pea_stage.backends.fast_devices`).
 
-The loop (read → safety → law → write at rate_hz) runs in one compiled call in its
-own thread, without the GIL, paced on absolute CLOCK_MONOTONIC deadlines; this
-node only wires it: parameters in, records out. It is the in-process counterpart
-of the plant + controller pair, as ros2_control's controller manager hosts the
-hardware and the controller in one loop (docs/ros_interface.md); the split nodes
-stay for lockstep, slow loops and several hosts.
+The loop (read → law → safety → write at rate_hz) runs in one compiled call in its own
+thread, without the GIL, paced on absolute CLOCK_MONOTONIC deadlines (sim) or on the
+DAQ's sample clock; this node only wires it, as ros2_control's controller manager
+hosts hardware and controller in one real-time loop (docs/ros_interface.md). The
+loop's thread asks for SCHED_FIFO and locked memory by default (rt.*), and the log
+says what was granted or refused.
 
-Publishes, every 10 ms (wall), what the loop recorded since:
-``samples`` (std_msgs/Float64MultiArray, reliable): samples_per_message records
-per message, every sample exactly once, layout dim[0] = ("samples", n, n·F),
-dim[1] = (FIELDS, F, F) with the fields k, t_s, y_m, x_m, xd_m, u_v, s, lateness_s,
-latency_s, law_s, fault, xd_dot_m_s (SI; t_s from the first deadline; x_m the simulated true
-position; s in the law's unit × 1e-6); ``measured_state`` (sensor_msgs/JointState:
-position y, effort u; every state_decimation-th sample, for live viewers);
-``/diagnostics`` (rate, lateness p50/p99/max, late samples, latency, the law's
-execution time, faults); ``experiment_done`` (std_msgs/Header, latched) at the end,
-after which the node exits 0.
+References: ``reference_source: topic`` (the default) takes ``reference`` chunks
+(trajectory_msgs/JointTrajectory, the trajectory node's or any application's) into a
+ring the loop reads without a lock (:class:`~pea_stage.backends.reference_stream.
+ReferenceStream`: the rules for late, early, dry and abandoned points), and
+``experiment_done`` closes a trajectory. Between trajectories the loop holds the last
+position under the law. ``reference_source: parameters`` runs the experiment.*
+parameters from sample 0. The node runs until SIGINT/SIGTERM or ``~/stop``
+(std_srvs/Trigger), each ramping the output to safe_voltage at the slew limit first;
+``exit_after_experiment`` ends it after one experiment (scripts, benchmarks, CI).
+
+Publishes, every 10 ms (wall), what the loop recorded since: ``samples``
+(std_msgs/Float64MultiArray, reliable): samples_per_message records per message,
+every sample exactly once, dim[0] = ("samples", n, n·F), dim[1] = (SAMPLE_FIELDS, F,
+F): k, t_s, y_m, x_m, xd_m, u_v, s, lateness_s, latency_s, law_s, fault, xd_dot_m_s,
+ref (SI; t_s from the first deadline; x_m the simulated true position, NaN on a DAQ;
+ref 0 tracking, 1 holding, 2 dry); ``measured_state`` (sensor_msgs/JointState,
+every state_decimation-th sample); ``/diagnostics``; with reference_source
+parameters, ``experiment_done`` (std_msgs/Header, latched) after the last sample.
 
 Live parameter changes: the gains of the running law (robust.*, pid_ff.*, irc_pi.*,
 sign_smc.*) are validated by building the new law, then applied whole at a sample
-boundary (double buffer); everything else is read-only. ``~/estop``
-(std_srvs/Trigger) ramps the output to safe_voltage at the slew limit.
+boundary (double buffer); everything else is read-only. ``~/estop`` ramps the output
+to safe_voltage at the slew limit and keeps it there.
 """
 
 from __future__ import annotations
@@ -38,15 +47,17 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
-from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_S, F_T, F_U, F_X,
-                                 F_XD, F_XD_DOT, F_Y, FIELDS, FastLoop, SafetyLimits)
-from ..core.errors import ParameterError
-from ..core.model import StageModel
-from ..stages import StageError, load_stage
-from .common import (DONE_QOS, ParameterGuard, apply_rt_options, ns_stamp, reliable_qos,
-                     rt_request, run_node)
+from ..backends.fast_devices import open_device
+from ..backends.fastloop import (C_REF_FROM, F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S,
+                                 F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY,
+                                 FastLoop, SafetyLimits)
+from ..backends.reference_stream import ReferenceStream
 from ..core.laws import build_law
+from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
+                     reliable_qos, rt_request, run_node, stamp_ns)
+from .reference_cdr import ChunkCodec, chunk_points
 from .rt_options import tight_timer_slack
 from .trajectory import build_reference
 
@@ -54,38 +65,44 @@ WALL = Clock(clock_type=ClockType.STEADY_TIME)
 PUBLISH_PERIOD_S = 0.01
 START_SETTLE_S = 0.5
 SAMPLE_FIELDS = ("k", "t_s", "y_m", "x_m", "xd_m", "u_v", "s", "lateness_s", "latency_s",
-                 "law_s", "fault", "xd_dot_m_s")
+                 "law_s", "fault", "xd_dot_m_s", "ref")
 # record columns → SI: µm → m, µs → s
 _SI_SCALE = np.ones(len(FIELDS))
 _SI_SCALE[[F_Y, F_X, F_XD, F_S, F_XD_DOT]] = 1e-6
 _SI_SCALE[[F_LATE, F_LATENCY, F_LAW]] = 1e-6
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+FAULTS = "1 e-stop, 2 reference missing, 3 non-finite law output, 4 DAQ error"
 
 
 class StageNode(Node):
     def __init__(self) -> None:
         super().__init__("stage")
         self.loop: FastLoop | None = None
+        self.device = None
         self._law = None
         self._change_from: int | None = None  # the sample count when gains were changed
         self._guard = ParameterGuard(self, "stage", self._configure)
         c = self._guard.config
-        try:
-            config = load_stage(c["stage"])
-        except StageError as error:
-            raise ParameterError("stage", c["stage"], f"a stage preset or YAML ({error})")
+        self._rt = rt_request(c)  # a malformed rt.* value stops the node (exit 2)
+        self.streamed = c["reference_source"] == "topic"
+        self.exit_after = c["exit_after_experiment"]
         period = 1.0 / c["rate_hz"]
-        reference = build_reference(c)
+        reference = None if self.streamed else build_reference(c)
+        self.device = open_device(c, period)  # ParameterError / BackendRefused: exit 2
+        u_min, u_max = self.device.u_limits
         slew = c["slew_rate"] if c["slew_rate"] > 0.0 else math.inf
         self.loop = FastLoop(
-            self._law, config.build(StageModel(), period=period), reference,
-            limits=SafetyLimits(c["u_min"], c["u_max"], slew, c["safe_voltage"],
-                                c["late_threshold_us"]),
-            x0=c["initial_position_um"], v0=c["initial_velocity_um_s"], spin_us=c["spin_us"])
-        self._rt = rt_request(c)  # applied in the loop's thread
+            self._law, self.device.stage, reference,
+            limits=SafetyLimits(u_min, u_max, slew, c["safe_voltage"], c["late_threshold_us"]),
+            x0=c["initial_position_um"], v0=c["initial_velocity_um_s"],
+            spin_us=None if c["spin_us"] < 0 else c["spin_us"], daq=self.device.chain,
+            continuous=not (self.exit_after and not self.streamed),
+            grace_s=c["reference_grace_s"])
+        self.stream = ReferenceStream(self.loop, timeout_s=c["reference_timeout_s"]) \
+            if self.streamed else None
         self.rt_outcomes: list = []
         self.joint = c["joint_name"]
-        self.experiment = c["experiment"]
+        self.experiment = c["experiment"] if not self.streamed else "reference"
         self._per_message = c["samples_per_message"]
         self._decimation = c["state_decimation"]
         self._pending = np.empty((0, len(FIELDS)))
@@ -94,20 +111,33 @@ class StageNode(Node):
         self._started = False
         self._epoch_ns = 0
         self._gate_since = None
+        self._stop_requested = False
+        self._dry_seen = 0
+        self._dry_logged = False
         self.finished = False
         self.samples_pub = self.create_publisher(Float64MultiArray, "samples", reliable_qos(1000))
         self.state_pub = self.create_publisher(JointState, "measured_state", reliable_qos(100))
-        self.done_pub = self.create_publisher(Header, "experiment_done", DONE_QOS)
+        self.done_pub = self.create_publisher(Header, "experiment_done", DONE_QOS) \
+            if not self.streamed else None
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        if self.streamed:
+            codec = ChunkCodec(self.joint)
+            self._codec = codec if codec.verified else None
+            self.create_subscription(JointTrajectory, "reference", self._on_reference,
+                                     LATCHED_QOS, raw=True)
+            self.create_subscription(Header, "experiment_done", self._on_done, DONE_QOS)
         self.create_service(Trigger, "~/estop", self._on_estop)
+        self.create_service(Trigger, "~/stop", self._on_stop)
         self._state_msg = JointState(name=[self.joint], position=[0.0], effort=[0.0])
         self._samples_msg = Float64MultiArray()
         self.create_timer(PUBLISH_PERIOD_S, self._tick, clock=WALL)
         self.create_timer(c["diagnostics_period"], self._publish_diagnostics, clock=WALL)
+        what = "references from the topic reference" if self.streamed else \
+            f"{c['experiment']} of {reference.duration:g} s"
         self.get_logger().info(
-            f"loop: fast {c['law']} at {c['rate_hz']:g} Hz on stage {c['stage']}, "
-            f"{c['experiment']} of {reference.duration:g} s ({self.loop.count} samples), "
-            "publishes samples")
+            f"loop: fast {c['law']} at {c['rate_hz']:g} Hz on {self.device.description}, "
+            f"{what}, " + ("one experiment, then exit" if self.exit_after
+                           else "until SIGINT/SIGTERM or ~/stop"))
 
     # -- configuration ----------------------------------------------------------
     def _configure(self, c: dict) -> None:
@@ -123,10 +153,40 @@ class StageNode(Node):
         self.get_logger().warning("e-stop: ramping to the safe voltage")
         return response
 
+    def _on_stop(self, request, response):  # noqa: ARG002
+        self._stop_requested = True
+        response.success, response.message = True, "stopping: the output ramps to the " \
+            "safe voltage, then the node exits"
+        self.get_logger().info("~/stop: ramping to the safe voltage, then exiting")
+        return response
+
+    # -- references in ------------------------------------------------------------
+    def _on_reference(self, data: bytes) -> None:
+        stamp, points = chunk_points(data, self._codec)
+        um = [(offset, p * 1e6, v * 1e6, a * 1e6) for offset, p, v, a in points]
+        if self.stream.add(stamp, um) == "new" and self._started:
+            self.get_logger().info(
+                f"trajectory {self.stream.counts.trajectories} starts at sample "
+                f"{self.loop.ctrl[C_REF_FROM]} ({len(um)} points in its first chunk)")
+
+    def _on_done(self, msg: Header) -> None:
+        if self.stream.epoch_ns is None:
+            return
+        self.stream.end(stamp_ns(msg.stamp))
+        self.get_logger().info(f"experiment '{msg.frame_id}' done: the trajectory ends at "
+                               f"sample {self.stream.ended_at_k}; holding")
+
     # -- the loop's thread ------------------------------------------------------
     def _thread_setup(self) -> None:
         tight_timer_slack()
         self.rt_outcomes = apply_rt_options(self, self._guard.config)
+        refused = [o.option for o in self.rt_outcomes if not o.applied]
+        if refused:
+            self.get_logger().warning(
+                f"real time refused ({', '.join(refused)}): the loop runs, with more "
+                "lateness; grant it (CAP_SYS_NICE / CAP_IPC_LOCK, or `ulimit -r 99 -l "
+                "unlimited`, or rtprio and memlock in /etc/security/limits.conf) or ask "
+                "for less (rt.sched_fifo_priority:=0, rt.lock_memory:=false)")
 
     def _start_when_subscribed(self) -> bool:
         wanted = self._guard.config["start_subscribers"]
@@ -140,7 +200,11 @@ class StageNode(Node):
             return False
         self.loop.start(self._thread_setup)
         self._started = True
+        while not self.loop.t0_ns and not self.loop.done:
+            time.sleep(1e-4)
         self._epoch_ns = time.time_ns() - time.monotonic_ns()  # CLOCK_MONOTONIC → ROS time
+        if self.stream is not None:
+            self.stream.bind(self.loop.t0_ns + self._epoch_ns)
         self.get_logger().info(f"connected: {self.experiment} started")
         return True
 
@@ -151,6 +215,11 @@ class StageNode(Node):
         if self._change_from is not None and self.loop.applied_at >= self._change_from:
             self.get_logger().info(f"gains changed: in effect from sample {self.loop.applied_at}")
             self._change_from = None
+        if self.stream is not None:
+            self._watch_stream()
+        if self._stop_requested or self._experiment_over():
+            self._stop_requested = False
+            self.loop.shutdown()
         done = self.loop.done
         records = self.loop.drain()
         if records.size:
@@ -164,6 +233,26 @@ class StageNode(Node):
             self._pending = self._pending[n:]
         if done and not self.finished:
             self._finish()
+
+    def _watch_stream(self) -> None:
+        if self.stream.service() == "abandoned":
+            self.get_logger().error(
+                f"reference: no point for {self._guard.config['reference_timeout_s']:g} s: "
+                "the trajectory is abandoned, the position held; its remaining points "
+                "will be ignored")
+        dry = self.loop.dry_samples
+        if dry > self._dry_seen and not self._dry_logged:
+            self.get_logger().error(f"reference dry at sample ≈ {self.loop.written}: "
+                                    "holding the last point (a reference fault)")
+        self._dry_logged = dry > self._dry_seen
+        self._dry_seen = dry
+
+    def _experiment_over(self) -> bool:
+        """exit_after_experiment with streamed references: the first trajectory closed
+        by experiment_done and the loop past its end."""
+        return (self.exit_after and self.stream is not None and not self.loop.done
+                and self.stream.ended_at_k is not None
+                and self.loop.written > self.stream.ended_at_k)
 
     def _publish_samples(self, records: np.ndarray) -> None:
         msg = self._samples_msg
@@ -188,23 +277,34 @@ class StageNode(Node):
         self.finished = True
         if self.loop.error is not None:
             self.get_logger().error(f"the fast loop failed: {self.loop.error!r}")
-        end = self.loop.t0_ns + self._epoch_ns + int(round((self.loop.count - 1) * self.loop.period * 1e9))
-        self.done_pub.publish(Header(stamp=ns_stamp(end), frame_id=self.experiment))
+        if self.done_pub is not None:
+            end = self.loop.t0_ns + self._epoch_ns + \
+                int(round((self.loop.written - 1) * self.loop.period * 1e9))
+            self.done_pub.publish(Header(stamp=ns_stamp(end), frame_id=self.experiment))
         self._publish_diagnostics()
         self.get_logger().info(
             f"experiment '{self.experiment}' done: {self._published} samples published, "
-            f"{self.loop.late_samples} late, {self.loop.lost} lost")
+            f"{self.loop.late_samples} late, {self.loop.lost} lost, "
+            f"{self.loop.dry_samples} without a reference (dry)")
 
     def _publish_diagnostics(self) -> None:
         window = np.concatenate(self._window) if self._window else None
         self._window = []
-        name = self.get_fully_qualified_name()
-        values = {"samples_total": float(self.loop.written),
-                  "late_samples_total": float(self.loop.late_samples),
-                  "lost_total": float(self.loop.lost),
-                  "target_rate_hz": float(self.loop.rate_hz),
-                  **{f"law.{k}": v for k, v in self.loop.law_status.items()}}
-        level, message = OK, f"fast loop {self._guard.config['law']} at {self.loop.rate_hz:g} Hz"
+        loop = self.loop
+        values = {"samples_total": float(loop.written),
+                  "late_samples_total": float(loop.late_samples),
+                  "lost_total": float(loop.lost),
+                  "target_rate_hz": float(loop.rate_hz),
+                  **{f"law.{k}": v for k, v in loop.law_status.items()}}
+        if self.stream is not None:
+            counts = self.stream.counts
+            values |= {"reference.trajectories_total": float(counts.trajectories),
+                       "reference.dry_samples_total": float(loop.dry_samples),
+                       "reference.late_samples_total": float(counts.late_samples),
+                       "reference.ignored_points_total": float(counts.ignored_points),
+                       "reference.abandoned_total": float(counts.abandoned),
+                       "reference.pending_samples": float(self.stream.pending)}
+        level, message = OK, f"fast loop {self._guard.config['law']} at {loop.rate_hz:g} Hz"
         if window is not None and window.shape[0] > 1:
             woke = window[:, F_T] + window[:, F_LATE] * 1e-6
             span = woke[-1] - woke[0]
@@ -215,24 +315,32 @@ class StageNode(Node):
                 p50, p99 = np.percentile(window[:, column], [50, 99])
                 values |= {f"{key}_p50": p50, f"{key}_p99": p99,
                            f"{key}_max": float(window[:, column].max())}
+            if np.any(window[:, F_REF] == REF_DRY):
+                level, message = WARN, "reference dry: the last point held"
             faults = window[:, F_FAULT]
             if np.any(faults):
-                level, message = ERROR, f"safe voltage: fault {int(faults.max())} " \
-                    "(1 e-stop, 2 reference missing, 3 non-finite law output)"
+                level, message = ERROR, f"safe voltage: fault {int(faults.max())} ({FAULTS})"
         status = DiagnosticStatus(
-            level=level, name=f"{name}: fast loop", message=message, hardware_id=self.joint,
+            level=level, name=f"{self.get_fully_qualified_name()}: fast loop",
+            message=message, hardware_id=self.joint,
             values=[KeyValue(key=k, value=f"{v:.6g}") for k, v in values.items()]
             + [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else
                                                      "refused: ") + o.detail)
                for o in self.rt_outcomes])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(array)
+        diagnostics = DiagnosticArray(status=[status])
+        diagnostics.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(diagnostics)
 
     def close(self) -> None:
+        """The output ramped to the safe voltage (a running loop), the loop stopped, the
+        device closed (a DAQ: its safe voltage written, its tasks cleared)."""
         if self.loop is not None:
-            self.loop.stop()
-            self.loop.join(timeout=2.0)
+            if not self.loop.shutdown():
+                self.get_logger().warning("the ramp to the safe voltage did not finish in "
+                                          "time; the loop was stopped")
+        if self.device is not None:
+            for error in self.device.close():
+                self.get_logger().error(f"closing the device: {error}")
 
 
 def main(args=None) -> None:

@@ -1,0 +1,117 @@
+"""The devices the fast loop (the ``stage`` node) reads and writes itself, by backend name.
+
+``sim``: the simulated stage of a preset or stage YAML (the loop integrates it per
+sample). ``nidaqmx``: an NI-DAQmx analog chain, hardware-timed single point through
+NI's C library (:mod:`.daqmx_c`), with the options of the plant's ``nidaqmx`` backend
+(:class:`~.nidaqmx_options.DaqOptions`, the node's ``nidaqmx.*`` parameters: one
+declaration) and the hardware watchdog armed. The same analog path serves a PI E-727
+driven on its analog control input, the position read back on a DAQ input
+(docs/hardware.md). Any other backend (``pi_gcs``, an installed entry point) has no
+compiled read/write: :func:`check_backend` refuses it and names the plant node, whose
+Python loop drives any backend.
+
+ROS-free: the node passes its configuration (the parameter dict).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..core.errors import ParameterError
+from ..core.model import StageModel
+from ..stages import StageError, load_stage
+from . import registry
+from .errors import BackendError, BackendRefused
+
+FAST_BACKENDS = ("sim", "nidaqmx")
+# DAQmx terminal configurations (NIDAQmx.h) by DaqOptions.ai_terminal
+TERMINAL_VALUES = {"default": -1, "rse": 10083, "nrse": 10078, "diff": 10106,
+                   "pseudo_diff": 12529}
+
+
+def check_backend(name: str) -> None:
+    """Refuse a backend the fast loop cannot drive: unknown (listing the known ones) or
+    without a compiled read/write (naming the plant node as its path)."""
+    if name in FAST_BACKENDS:
+        return
+    try:
+        registry.load(name)
+    except registry.UnknownBackend:
+        raise ParameterError("backend", name, "sim or nidaqmx (the fast loop's devices); "
+                             "known backends: " + ", ".join(registry.names())) from None
+    except BackendError as error:
+        raise BackendRefused(name, str(error)) from None
+    raise BackendRefused(name, (
+        f"it has no compiled read/write for the fast loop (only {' and '.join(FAST_BACKENDS)} "
+        "have); run it with the plant node and the controller: `ros2 run pea_stage plant "
+        f"--ros-args -p backend:={name} -p timing:=realtime` beside `ros2 run pea_stage "
+        "controller --ros-args -p timing:=realtime` (docs/hardware.md)"))
+
+
+@dataclass
+class FastDevice:
+    """What the loop runs on: a simulated ``stage`` or an open DAQ ``chain``, and the
+    output range it may use (V: the configured limits ∩ the device's)."""
+
+    stage: object | None
+    chain: object | None
+    u_limits: tuple[float, float]
+    description: str
+
+    def close(self) -> list:
+        """The DAQ chain's safe voltage and tasks cleared (its errors, in order)."""
+        if self.chain is None:
+            return []
+        errors, self.chain = self.chain.close(), None
+        return errors
+
+
+def daq_options(c: dict):
+    """The DaqOptions of the node's ``nidaqmx.*`` parameters (rate and safe voltage the
+    node's own)."""
+    from .nidaqmx_options import DaqOptions
+    options = {name[len("nidaqmx."):]: value for name, value in c.items()
+               if name.startswith("nidaqmx.") and name != "nidaqmx.watchdog_s"}
+    return DaqOptions.from_mapping(options | {"rate_hz": c["rate_hz"],
+                                              "safe_voltage": c["safe_voltage"]})
+
+
+def open_device(c: dict, period: float) -> FastDevice:
+    """The device of ``c["backend"]`` (checked), open. ParameterError / BackendRefused
+    name what is wrong; nothing is left open on an error."""
+    name = c["backend"]
+    check_backend(name)
+    if name == "sim":
+        try:
+            config = load_stage(c["stage"])
+        except StageError as error:
+            raise ParameterError("stage", c["stage"], f"a stage preset or YAML ({error})")
+        return FastDevice(config.build(StageModel(), period=period), None,
+                          (c["u_min"], c["u_max"]), f"stage {c['stage']} (simulated)")
+    from . import daqmx_c
+    options = daq_options(c)
+    lo, hi = options.u_limits
+    u_limits = (max(c["u_min"], lo), min(c["u_max"], hi))
+    if not u_limits[0] < u_limits[1]:
+        raise ParameterError("u_max", c["u_max"], f"a range overlapping the chain's "
+                             f"[{lo:g}, {hi:g}] V (AO range ∩ piezo limits / gain)")
+    watchdog = (options.device, c["nidaqmx.watchdog_s"]) if c["nidaqmx.watchdog_s"] > 0 \
+        else None
+    try:
+        daqmx = daqmx_c.Daqmx()
+        chain = daqmx_c.HwTimedChain.open(
+            daqmx, ai_channel=options.ai_channel, ao_channel=options.ao_channel,
+            rate_hz=c["rate_hz"], ai_range_v=options.ai_range_v, ao_range_v=options.ao_range_v,
+            ai_terminal=TERMINAL_VALUES[options.ai_terminal],
+            sensor_um_per_v=options.sensor_um_per_v, sensor_offset_um=options.sensor_offset_um,
+            safe_voltage=c["safe_voltage"], timeout_s=options.timeout_s,
+            ao_clock_source=options.ao_clock_source, watchdog=watchdog)
+    except BackendError as error:
+        raise BackendRefused(name, str(error)) from None
+    return FastDevice(None, chain, u_limits,
+                      f"NI-DAQmx {options.ao_channel} → {options.ai_channel} "
+                      f"({daqmx.path}), watchdog "
+                      + (f"{watchdog[1]:g} s" if watchdog else "off"))
+
+
+__all__ = ["FAST_BACKENDS", "FastDevice", "check_backend", "daq_options", "open_device"]
