@@ -46,7 +46,9 @@ Sample clock: ``fake.period_s = 0`` (the default) runs free: each wait (or read
 without a wait) is the next sample at once, so a loop runs as fast as it can and the
 stage still sees exactly one sample per clock; ``fake.period_s = 1e-4`` paces the
 clock on CLOCK_MONOTONIC at 10 kHz (a late caller finds the stage the missed samples
-on). The stage's dt is 1 / the rate the AI task asked for, unless ``FakeStage.dt``.
+on; ``fake.lockstep = True``: one stage sample per wait all the same, the clock then
+only paces). The stage's dt is 1 / the rate the AI task asked for, unless
+``FakeStage.dt``.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ AI_CONSTANT, AI_ECHO, AI_STAGE = range(3)
 CALL = {"wait": 1, "read": 2, "write": 3, "watchdog": 4}
 # the stage's int64 words (SI_*) and float64 words (SF_*)
 (SI_MODES, SI_DELAY, SI_ALLPASS, SI_ADC_BITS, SI_DAC_BITS, SI_SEED, SI_CLAMP, SI_CLOCKS,
- SI_REMOVED_AT, SI_REMOVED_CODE, SI_READS, SI_IMPLIED_WAITS) = range(12)
+ SI_REMOVED_AT, SI_REMOVED_CODE, SI_READS, SI_IMPLIED_WAITS, SI_LOCKSTEP) = range(13)
 (SF_M1_A0, SF_M1_A1, SF_M1_B0, SF_M2_A0, SF_M2_A1, SF_M2_B0, SF_DT, SF_ETA, SF_NOISE_UM,
  SF_ADC_LO, SF_ADC_HI, SF_DAC_LO, SF_DAC_HI, SF_AMP_LO, SF_AMP_HI, SF_OFFSET_UM,
  SF_UM_PER_V, SF_X0, SF_V0, SF_X, SF_V, SF_U_APPLIED, SF_Y_UM, SF_AI_LO, SF_AI_HI,
@@ -275,23 +277,33 @@ class FakeStage:
 
 class FakeDaq:
     """The fake device's state file at ``path`` (written with the defaults: AI echoes
-    the AO, no faults, free-running clock), mapped here; ``library``: build_library()."""
+    the AO, no faults, free-running clock; ``fresh=False``: as it is, :meth:`attach`),
+    mapped here; ``library``: build_library()."""
 
-    def __init__(self, path: Path, library: Path | None = None) -> None:
+    def __init__(self, path: Path, library: Path | None = None, *, fresh: bool = True) -> None:
         self.path = Path(path)
         self.library = Path(library) if library is not None else build_library()
-        words = np.zeros(LAYOUT.total, dtype=np.int64)
-        words[W_MAGIC] = MAGIC
-        words[[W_LATE_AT, W_LATE_CODE_AT, W_ERROR_AT]] = -1
-        words[W_AI_ECHO] = AI_ECHO
-        words[16:32].view(np.float64)[F_ECHO_GAIN] = 1.0
-        words.tofile(self.path)
+        if fresh:
+            words = np.zeros(LAYOUT.total, dtype=np.int64)
+            words[W_MAGIC] = MAGIC
+            words[[W_LATE_AT, W_LATE_CODE_AT, W_ERROR_AT]] = -1
+            words[W_AI_ECHO] = AI_ECHO
+            words[16:32].view(np.float64)[F_ECHO_GAIN] = 1.0
+            words.tofile(self.path)
+        elif self.path.stat().st_size < 8 * LAYOUT.total:
+            raise ValueError(f"{self.path} is not a fake DAQmx state file of this layout")
         self.words = np.memmap(self.path, dtype=np.int64, mode="r+", shape=(LAYOUT.total,))
         self.floats = self.words[16:32].view(np.float64)
         self.ao_ring = self.words[32:32 + AO_RING].view(np.float64)
         self.stage_i = self.words[LAYOUT.stage_i:LAYOUT.stage_f]
         self.stage_f = self.words[LAYOUT.stage_f:LAYOUT.x_ring].view(np.float64)
         self.x_ring = self.words[LAYOUT.x_ring:LAYOUT.total].view(np.float64)
+
+    @classmethod
+    def attach(cls, path: Path | None = None, library: Path | None = None) -> "FakeDaq":
+        """The state file another process made (default: $FAKE_DAQMX_STATE), as it is."""
+        path = path or Path(os.environ["FAKE_DAQMX_STATE"])
+        return cls(path, library or os.environ.get("PEA_STAGE_DAQMX_LIBRARY"), fresh=False)
 
     def env(self) -> dict[str, str]:
         """The environment variables a process needs to use this fake (module text)."""
@@ -339,6 +351,21 @@ class FakeDaq:
     def period_s(self, value: float) -> None:
         """0: the clock runs free; else paced on CLOCK_MONOTONIC (set before start)."""
         self.words[W_PERIOD_NS] = int(round(value * 1e9))
+
+    @property
+    def lockstep(self) -> bool:
+        return bool(self.stage_i[SI_LOCKSTEP])
+
+    @lockstep.setter
+    def lockstep(self, value: bool) -> None:
+        """True: one stage sample per wait even when the caller missed paced clocks."""
+        self.stage_i[SI_LOCKSTEP] = int(value)
+
+    @property
+    def clocks(self) -> int:
+        """Stage samples advanced since the AI task started (> samples - 1 when a paced
+        caller missed clocks)."""
+        return int(self.stage_i[SI_CLOCKS])
 
     def inject_error(self, call: str, code: int, at: int) -> None:
         """``call`` (wait, read, write, watchdog) returns ``code`` once, at sample ``at``."""

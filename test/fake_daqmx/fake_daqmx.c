@@ -297,7 +297,8 @@ int32 DAQmxGetExtendedErrorInfo(char errorString[], uInt32 bufferSize) {
 /* -- the hot calls ------------------------------------------------------------------- */
 /* The next sample clock: paced on CLOCK_MONOTONIC (period_ns > 0) or at once (free
    run); the stage advances one sample per clock edge passed with the AO held (a caller
-   that missed ticks finds the stage that many samples on). Sets *late. */
+   that missed ticks finds the stage that many samples on, unless SI_LOCKSTEP). Sets
+   *late. */
 static void next_clock(bool32 *late) {
     int64_t ticks = 1;
     *late = 0;
@@ -319,6 +320,7 @@ static void next_clock(bool32 *late) {
         first_clock = 0;
     }
     if (state->ai_echo == AI_STAGE) {
+        if (state->stage_i[SI_LOCKSTEP] && ticks > 1) ticks = 1;
         for (int64_t i = 0; i < ticks; i++) stage_advance();
         state->x_ring[state->sample % X_RING] = state->stage_f[SF_X];
     }

@@ -46,6 +46,9 @@ enum {
     SI_REMOVED_CODE,  /*   the clock of index SI_REMOVED_AT on (a device gone) */
     SI_READS,         /* out: AI reads answered */
     SI_IMPLIED_WAITS, /* out: reads that waited for the clock themselves (no Wait call) */
+    SI_LOCKSTEP,      /* 1: one stage sample per wait even when the caller missed clocks
+                         (the paced clock then only paces); 0: the stage runs on the clock,
+                         a late caller finds it the missed samples on */
     SI_WORDS = 32
 };
 
