@@ -22,10 +22,11 @@ The rules, as the loop and :class:`ReferenceStream` apply them:
   (REF_HOLD); before any, the first measured position.
 * **a buffer that runs dry** (an open trajectory with no point for the sample, longer
   than the loop's grace, ``grace_s``) holds the last point too and is a reference
-  fault: each such sample is flagged REF_DRY in the records and counted. After
-  ``timeout_s`` without a point the trajectory is abandoned: the loop keeps holding
-  (no longer flagged), and the rest of that trajectory, should its publisher resume,
-  is ignored (counted) rather than jumped to; a new trajectory is taken as usual.
+  fault: each such sample is flagged REF_DRY in the records and counted. The
+  trajectory is broken there: the rest of it, should its publisher resume, is ignored
+  (counted) rather than jumped to. The samples stay flagged until its
+  ``experiment_done``, a new trajectory, or ``timeout_s`` after its last point, when
+  it is abandoned (counted): the loop keeps holding, no longer flagged.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ class ReferenceStream:
         self._deferred: deque[tuple[int, np.ndarray]] = deque()
         self._early: list[tuple[int, list]] = []
         self.last_k = -1  # the last sample written of the open trajectory
+        self._dry_before = 0  # the loop's dry count when the open trajectory started
         self.ended_at_k: int | None = None  # the sample the last closed trajectory ended at
 
     # -- time base -------------------------------------------------------------
@@ -97,6 +99,7 @@ class ReferenceStream:
         if self.epoch_ns is None:
             self._early.append((stamp_ns, list(points)))
             return None
+        self._check_broken()
         array = np.asarray(points, dtype=float)
         order = np.argsort(array[:, 0], kind="stable")
         array = array[order]
@@ -127,17 +130,25 @@ class ReferenceStream:
             return event
         if event == "new":
             self.loop.ctrl[C_REF_FROM] = start  # dry is counted from its first point on
+            self._dry_before = self.loop.dry_samples
         self.loop.ctrl[C_REF_OPEN] = 1
         return event
 
     def end(self, stamp_ns: int) -> None:
-        """``experiment_done``: the open trajectory ends (at ``stamp_ns``)."""
+        """``experiment_done``: the open trajectory (or a broken one) ends (at
+        ``stamp_ns``)."""
         if self._last is None and not self.loop.ctrl[C_REF_OPEN]:
             return
         self.loop.ctrl[C_REF_OPEN] = 0
         self._last = None
         if self.epoch_ns is not None:
             self.ended_at_k = max(self.last_k, int(round(self.sample_of(stamp_ns))))
+
+    def _check_broken(self) -> None:
+        """An open trajectory that ran dry is broken: what continues it is ignored."""
+        if self._last is not None and self.loop.dry_samples > self._dry_before:
+            self._abandoned_last_ns = self._last[0]
+            self._last = None
 
     def _continues(self, last_ns: int | None, first_ns: int) -> bool:
         return last_ns is not None and 0 < first_ns - last_ns <= 1.5 * self._spacing_ns
@@ -174,12 +185,14 @@ class ReferenceStream:
             if len(self._deferred) > before:  # still beyond the horizon: the rest waits
                 self._deferred.rotate(1)
                 break
+        self._check_broken()
         ctrl = self.loop.ctrl
         if ctrl[C_REF_OPEN] and self.loop.written - max(ctrl[C_REF_LAST], self.last_k) \
                 > self.timeout_samples:
             ctrl[C_REF_OPEN] = 0
             self.counts.abandoned += 1
-            self._abandoned_last_ns = self._last[0] if self._last is not None else None
+            if self._last is not None:
+                self._abandoned_last_ns = self._last[0]
             self._last = None
             return "abandoned"
         return None
