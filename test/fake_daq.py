@@ -28,9 +28,11 @@ The environment a process needs (:meth:`FakeDaq.env`):
 * ``FAKE_DAQMX_STATE``: the state file (the library maps it at its first task);
 * ``PEA_STAGE_DAQMX_LIBRARY``: the library, for the compiled loop (``daqmx_c``);
 * ``LD_LIBRARY_PATH`` and ``LIBRARY_PATH`` with the library's directory first: the
-  file is named ``libnidaqmx.so`` there, which is how nidaqmx-python's
-  ``ctypes.util.find_library("nidaqmx")`` finds it on Linux (through ``ld``/``gcc``
-  searching those paths; NI's driver is not installed here, so nothing else answers).
+  file is named ``libnidaqmx.so`` there (SONAME libnidaqmx.so), which is how
+  nidaqmx-python's ``ctypes.util.find_library("nidaqmx")`` finds it on Linux (``gcc``
+  or ``ld`` searching those paths, then the SONAME loaded through LD_LIBRARY_PATH;
+  NI's driver is not installed here, so nothing else answers). Set them before the
+  process starts: the dynamic loader reads LD_LIBRARY_PATH once, at exec.
 
 The stage (:class:`FakeStage`): one or two modes x'' + a1 x' + a0 x = b0 u (position
 x1 + x2), the sensor's delay (whole samples, or fractional through a Thiran all-pass),
@@ -70,6 +72,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SOURCE_DIR = ROOT / "test" / "fake_daqmx"
 LIBRARY_NAME = "libnidaqmx.so"  # the name nidaqmx-python looks for on Linux
 MAGIC = 0x46414B45
+BUILD_FLAGS_VERSION = b"2"  # in the cache key with the sources: bump it when the flags change
 AO_RING = 4096
 
 # int64 words 0..15 (fake_daqmx.h, struct fake_state)
@@ -113,7 +116,7 @@ def build_library() -> Path:
     temporary directory under that hash: a session, or the next one, reuses it). Its
     directory holds nothing else, so it can go first on LD_LIBRARY_PATH."""
     sources = sorted(SOURCE_DIR.glob("*.c"))
-    digest = hashlib.sha256()
+    digest = hashlib.sha256(BUILD_FLAGS_VERSION)
     for path in sorted(SOURCE_DIR.glob("*.[ch]")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     directory = Path(tempfile.gettempdir()) / f"pea_stage_fake_daqmx_{digest.hexdigest()[:16]}"
@@ -121,8 +124,10 @@ def build_library() -> Path:
     if not library.exists():
         directory.mkdir(parents=True, exist_ok=True)
         partial = directory / f".{LIBRARY_NAME}.{os.getpid()}"
-        command = [_compiler(), "-shared", "-fPIC", "-O2", "-Wall", "-o", str(partial),
-                   *map(str, sources), "-lm"]
+        # the SONAME: Python 3.11's find_library returns a library's SONAME (None without
+        # one), which nidaqmx-python then loads by that name through LD_LIBRARY_PATH
+        command = [_compiler(), "-shared", "-fPIC", "-O2", "-Wall",
+                   f"-Wl,-soname,{LIBRARY_NAME}", "-o", str(partial), *map(str, sources), "-lm"]
         done = subprocess.run(command, capture_output=True, text=True, timeout=120)
         if done.returncode != 0:
             raise FakeDaqBuildError(f"{' '.join(command)} failed:\n{done.stderr}")

@@ -1,6 +1,7 @@
 /* The fake DAQmx library's answers to what nidaqmx-python (1.7) asks besides the tasks'
  * calls in fake_daqmx.c, for NidaqmxPort (pea_stage/backends/nidaqmx_port.py):
  *
+ *   DAQmxGetSystemInfoAttribute         the driver's version (24.0.0: nidaqmx asks first)
  *   DAQmxGetErrorString                 a warning's or error's text
  *   DAQmxGetTaskAttribute               the task's name (Task() reads it back)
  *   DAQmxGetDeviceAttribute             product type, AO and AI voltage ranges
@@ -18,6 +19,9 @@
 
 #include "fake_daqmx.h"
 
+#define ATTR_SYS_MAJOR 0x1272
+#define ATTR_SYS_MINOR 0x1923
+#define ATTR_SYS_UPDATE 0x2f22
 #define ATTR_TASK_NAME 0x1276
 #define ATTR_DEV_PRODUCT_TYPE 0x0631
 #define ATTR_DEV_AO_VOLTAGE_RNGS 0x299b
@@ -29,6 +33,18 @@
 static const double ao_ranges[] = {-10.0, 10.0, -5.0, 5.0};
 static const double ai_ranges[] = {-10.0, 10.0, -5.0, 5.0, -2.0, 2.0, -1.0, 1.0,
                                    -0.5, 0.5, -0.2, 0.2, -0.1, 0.1};
+
+int32 DAQmxGetSystemInfoAttribute(int32 attribute, void *value, ...) {
+    uInt32 version;
+    switch (attribute) {
+    case ATTR_SYS_MAJOR: version = 24; break;
+    case ATTR_SYS_MINOR: version = 0; break;
+    case ATTR_SYS_UPDATE: version = 0; break;
+    default: return fake_fail(UNSUPPORTED, "DAQmxGetSystemInfoAttribute");
+    }
+    *(uInt32 *)value = version;
+    return 0;
+}
 
 int32 DAQmxGetErrorString(int32 errorCode, char errorString[], uInt32 bufferSize) {
     const char *text = fake_code_text(errorCode);
