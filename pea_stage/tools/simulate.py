@@ -250,8 +250,9 @@ def controller_params_path(law: str, rate_hz: float) -> Path:
     return find_law_file(law, rate_hz)
 
 
-def law_config(law: str, rate_hz: float, params: Path | None) -> dict:
-    """The controller's full configuration from a params file, checked and built once."""
+def law_config(law: str, rate_hz: float, params: Path | None = None) -> dict:
+    """The controller's full configuration from a params file (default: the shipped
+    config/controller/<law>_<10khz|1khz>.yaml), checked and built once."""
     path = params if params is not None else controller_params_path(law, rate_hz)
     if not Path(path).is_file():
         raise PresetError(f"controller params file {str(path)!r} not found")
