@@ -1,7 +1,8 @@
 """ament_python package set-up for pea_stage.
 
 install_requires names only plain Python packages (numpy, PyYAML, and rosbags, mcap,
-matplotlib for recording and analysis, tqdm for progress displays); rclpy and the
+matplotlib for recording and analysis, tqdm for progress displays, scipy and control,
+python-control, for identification, margins and discretisation); rclpy and the
 message packages come from the ROS 2 installation (package.xml exec_depends) or, in
 the project's virtual environment, from requirements.txt. setup.py never requires
 the PyPI ROS wheels.
@@ -27,7 +28,7 @@ setup(
         ("share/" + package_name + "/config/tuned", glob("config/tuned/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "rosbags", "mcap", "matplotlib",
-                      "tqdm"],
+                      "tqdm", "scipy", "control"],
     zip_safe=True,
     maintainer="pea_stage maintainers",
     maintainer_email="maintainers@pea-stage.org",
