@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Draw the ROS graph of pea_stage.graph (nodes, topics, services, backends) as a
-Mermaid diagram and a table into docs/graph.md (GitHub renders Mermaid).
+Mermaid diagram and a table into docs/graph.md (GitHub renders Mermaid), and the
+diagram into README.md between its graph markers.
 
-    python scripts/draw_graph.py           # write docs/graph.md
-    python scripts/draw_graph.py --check   # exit 1 if docs/graph.md is not what it draws
+    python scripts/draw_graph.py           # write docs/graph.md and README.md's block
+    python scripts/draw_graph.py --check   # exit 1 if either is not what it draws
 
 test/test_graph.py runs ``--check`` and checks the table against the nodes' code.
 """
@@ -20,6 +21,9 @@ sys.path.insert(0, str(ROOT))
 from pea_stage.graph import NODES, RECORDED_BY_DEFAULT, WAYS_TO_RUN  # noqa: E402
 
 OUT = ROOT / "docs" / "graph.md"
+README = ROOT / "README.md"
+BEGIN = "<!-- graph:begin (scripts/draw_graph.py writes this block) -->"
+END = "<!-- graph:end -->"
 
 
 def _id(name: str) -> str:
@@ -100,20 +104,33 @@ def document() -> str:
     return "\n".join(out) + "\n"
 
 
+def readme(text: str) -> str:
+    """``text`` (README.md) with the diagram between BEGIN and END."""
+    head, found, rest = text.partition(BEGIN)
+    _, found_end, tail = rest.partition(END)
+    if not (found and found_end):
+        raise SystemExit(f"README.md has no {BEGIN} ... {END} block")
+    return head + BEGIN + "\n```mermaid\n" + "\n".join(mermaid()) + "\n```\n" + END + tail
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if docs/graph.md differs from the drawing")
     args = parser.parse_args(argv)
-    text = document()
+    wanted = {OUT: document(), README: readme(README.read_text())}
     if args.check:
-        if not OUT.is_file() or OUT.read_text() != text:
-            print("docs/graph.md is not what scripts/draw_graph.py draws: run it",
+        stale = [path.name for path, text in wanted.items()
+                 if not path.is_file() or path.read_text() != text]
+        if stale:
+            print(f"{' and '.join(stale)} not what scripts/draw_graph.py draws: run it",
                   file=sys.stderr)
             return 1
         return 0
-    OUT.write_text(text)
-    print(f"wrote {OUT.relative_to(ROOT)}")
+    for path, text in wanted.items():
+        if not path.is_file() or path.read_text() != text:
+            path.write_text(text)
+            print(f"wrote {path.relative_to(ROOT)}")
     return 0
 
 
