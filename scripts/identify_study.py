@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """identify on every stage preset: what it recovers against the preset's truth, and
 how the robust law designed from it tracks against the law designed from the truth
-(README, "identify"; docs/robust_ntsmc.md, "A second mode").
+(docs/identify.md; docs/robust_ntsmc.md, "A second mode").
 
 Per preset (config/stages/, the simulated backend at 10 kHz, identify's default
 experiment): the errors of a0, a1, b0 (%), the second mode (%, or found/none), the

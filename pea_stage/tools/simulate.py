@@ -10,7 +10,7 @@ continuous-time law and with the sampled-data law at ``--rate-hz``, prints each
 table beside the published values with the differences, compares the preset with
 ``--compare`` (effect of N < 1), checks the 100× disturbance claim, and writes
 ``results.json`` and ``steps.csv`` to ``--out-dir``. ``--check`` exits 1 when a
-reproduction tolerance (README) is missed. Progress goes to stderr: a bar on a
+reproduction tolerance (docs/reproduction.md) is missed. Progress goes to stderr: a bar on a
 terminal, a line every 5 s otherwise (see :mod:`pea_stage.progress`).
 
 With ``--law`` (a law that estimates the velocity from the measured position), the
