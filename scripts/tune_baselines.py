@@ -17,15 +17,17 @@ of RobustDesign). For each law and rate:
    penalty + 0.1 × the relative excess of the 10 µm step's overshoot over 2 % and of
    its ±2 % settling time over 20 ms on each stage (the step specification;
    ``--tracking-only`` leaves it out) + for robust_ntsmc 1 × each sample its delay
-   margin on `realistic` falls short of 3 at 10 kHz, 6 at 1 kHz
+   margin on `realistic` falls short of 3 at 10 kHz, 6 at 1 kHz and at 20 kHz
    (DELAY_MARGIN_BOUND_SAMPLES); unstable on
    any of them, or on the 10 µm step, = 1000 + 100 × the fraction of runs not passed;
-   the hand design (initial()) is the first candidate;
+   the hand design (initial()) is the first candidate (robust_ntsmc at 20 kHz, the
+   E-727's servo rate: the shipped 10 kHz design, START_FROM_RATE_HZ);
 2. the tuned gains go to the law's params file config/controller/<law>_<rate>.yaml
-   (``<rate>``: 10khz, 1khz; robust_ntsmc: every RobustDesign field, the untuned ones
-   the hand design's), the one file of those gains (the controller loads it, the
-   benchmark and ``tune`` start from it, the 10 kHz ones are the parameters' defaults),
-   and the objective and the search beside it, in <law>_<rate>.tuning.yaml;
+   (``<rate>``: 10khz, 1khz, and 20khz for robust_ntsmc; robust_ntsmc: every
+   RobustDesign field, the untuned ones the hand design's), the one file of those gains
+   (the controller loads it, the benchmark and ``tune`` start from it, the 10 kHz ones
+   are the parameters' defaults), and the objective and the search beside it, in
+   <law>_<rate>.tuning.yaml;
 3. the report: every law on REPORT_STAGES, the complex signal over REPORT_DURATION
    (errors after T_START) and a 10 µm step from rest (STEP_DURATION), with
    chattering index and stability; and for the linear laws the closed-loop poles,
@@ -33,10 +35,11 @@ of RobustDesign). For each law and rate:
 
 Usage:
   scripts/tune_baselines.py [--laws pid_ff irc_pi sign_smc robust_ntsmc] [--rates 10000 1000]
-      [--budget 160] [--seed 7] [--workers 2] [--no-tune] [--quick]
+      [--budget 160] [--seed 7] [--global-fraction 0.5] [--workers 2] [--no-tune] [--quick]
       [--config-dir DIR] [--json runs/baselines/results.json]
-``--no-tune`` measures the params files already in --config-dir (default:
-config/controller). ``--quick``: the report
+``--global-fraction``: the share of the budget the Latin hypercube takes (the rest:
+the local phase around the best). ``--no-tune`` measures the params files already in
+--config-dir (default: config/controller). ``--quick``: the report
 runs 3 s of the complex signal and the realistic stage only.
 """
 
@@ -107,7 +110,13 @@ STEP_SETTLING_BOUND_S = 0.02  # <= 2 % overshoot
 # At 1 kHz 6: across the 3 samples of realistic_delay_3, which the law predicts across,
 # it keeps 3.35 more (the quasi-static observer is an integral loop whose margin the
 # prediction does not raise; tuned for 3 on `realistic` it kept none there)
-DELAY_MARGIN_BOUND_SAMPLES = {("robust_ntsmc", 10000.0): 3.0, ("robust_ntsmc", 1000.0): 6.0}
+# At 20 kHz 6: the same 300 µs as 3 samples at 10 kHz
+DELAY_MARGIN_BOUND_SAMPLES = {("robust_ntsmc", 10000.0): 3.0, ("robust_ntsmc", 1000.0): 6.0,
+                              ("robust_ntsmc", 20000.0): 6.0}
+# a rate whose search starts from the shipped design at another rate instead of the hand
+# design: robust_ntsmc at 20 kHz from the 10 kHz file (the same loop in continuous time;
+# run at 20 kHz it already keeps 6.1 samples of delay margin)
+START_FROM_RATE_HZ = {("robust_ntsmc", 20000.0): 10000.0}
 REPORT_STAGES = ("nominal", "realistic", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10", "realistic_b0_plus10",
                  "realistic_b0_minus10", "realistic_delay", "realistic_mode2")
@@ -133,7 +142,13 @@ def robust_preset(rate_hz: float) -> RobustDesign:
 
 
 def initial(law: str, rate_hz: float) -> dict:
-    """The hand designs, each the first candidate of its search."""
+    """The hand designs, each the first candidate of its search (or, at a rate of
+    START_FROM_RATE_HZ, the gains of the law's shipped file at the rate it names)."""
+    start_rate = START_FROM_RATE_HZ.get((law, float(rate_hz)))
+    if start_rate is not None:
+        names = {p.name for p in spaces(rate_hz)[law]}
+        shipped = read_preset(preset_path(None, law, start_rate), law, start_rate)
+        return {k: float(v) for k, v in shipped.items() if k in names}
     return {
         "pid_ff": {"kp": 1e-3, "ki": 10.0, "kd": 1e-8,
                    "derivative_cutoff_hz": min(1000.0, 0.2 * rate_hz)},   # SPEC 5's I + FF
@@ -169,9 +184,12 @@ def preset_path(config_dir: Path | None, law: str, rate_hz: float) -> Path:
 
 
 def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float,
-                 step_spec: bool = True) -> None:
+                 step_spec: bool = True, global_fraction: float = 0.5) -> None:
     """The params file of the tuned gains (robust_ntsmc: over the hand design's other
     fields) and its tuning record beside it."""
+    start_rate = START_FROM_RATE_HZ.get((law, float(rate_hz)))
+    start = "hand design" if start_rate is None else \
+        f"config/controller/{law_file_name(law, start_rate)}"
     best = result.best_evaluation
     tuning = {
         "objective": round(float(result.value), 6),
@@ -190,6 +208,8 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
         else round(best.delay_margin_samples, 4),
         "budget": result.budget,
         "seed": result.seed,
+        "global_fraction": global_fraction,
+        "start": start,
         "best_index": result.best_index,
         "stages": list(tuning_stages(law)),
         "reference": f"published complex signal from x(0) = {X0} um, x'(0) = {V0} um/s",
@@ -330,12 +350,13 @@ def tune_all(args) -> dict:
                           step_stages=step_stages, step_um=STEP_UM,
                           step_duration=STEP_DURATION, workers=args.workers,
                           delay_margin_bound_samples=DELAY_MARGIN_BOUND_SAMPLES.get((law, rate)),
-                          **step_bounds)
+                          global_fraction=args.global_fraction, **step_bounds)
             seconds = time.perf_counter() - start
             unstable = sum(e.value >= UNSTABLE_COST for e in result.evaluations)
             first = result.evaluations[0].value
             write_preset(preset_path(args.config_dir, law, rate), law, rate, result,
-                         seconds=seconds, step_spec=not args.tracking_only)
+                         seconds=seconds, step_spec=not args.tracking_only,
+                         global_fraction=args.global_fraction)
             tuning_log[f"{law}@{rate:g}"] = {
                 "objective_pct": result.value, "hand_design_pct": first,
                 "best_index": result.best_index, "unstable_candidates": unstable,
@@ -354,6 +375,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rates", nargs="+", type=float, default=[10000.0, 1000.0])
     parser.add_argument("--budget", type=int, default=160)
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--global-fraction", type=float, default=0.5,
+                        help="the share of the budget the global phase takes")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--no-tune", action="store_true")
     parser.add_argument("--quick", action="store_true")

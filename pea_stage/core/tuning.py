@@ -344,14 +344,15 @@ def tune(factory: LawFactory, space: Sequence[Parameter], stages, reference: Ref
          step_duration: float = 1.0, step_overshoot_bound_pct: float | None = None,
          step_settling_bound_s: float | None = None,
          delay_margin_bound_samples: float | None = None, workers: int = 1,
-         progress=None) -> SearchResult:
-    """The whole procedure: :class:`TrackingObjective` minimised by :func:`search`."""
+         progress=None, global_fraction: float = 0.5) -> SearchResult:
+    """The whole procedure: :class:`TrackingObjective` minimised by :func:`search`
+    (``global_fraction``: the budget's share of its global phase)."""
     objective = TrackingObjective(factory, tuple(stages), reference, period, x0, v0, t_start,
                                   duration, model, corner_bound_pct, tuple(step_stages),
                                   step_um, step_duration, step_overshoot_bound_pct,
                                   step_settling_bound_s, delay_margin_bound_samples)
     return search(objective, space, budget=budget, seed=seed, initial=initial,
-                  workers=workers, progress=progress)
+                  workers=workers, progress=progress, global_fraction=global_fraction)
 
 
 __all__ = [
