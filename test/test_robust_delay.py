@@ -23,8 +23,10 @@ from pea_stage.tools.simulate import law_config
 PEAK_TO_PEAK_UM = 38.0
 # sha256 of u (little-endian float64) of the law before delay_samples existed: the
 # published complex signal on `realistic` from x(0) = 5 µm, x'(0) = −2 µm/s
-# (every design field spelt out, so that a change of the presets' defaults leaves it)
-BEFORE = {10_000.0: (0.05, "cae8d1cdd89e98a6aae10eb9909e1a67b836e3daebf7a103a7b34a9c46bfb4ef"),
+# (every design field spelt out, so that a change of the presets' defaults leaves it);
+# at 10 kHz since the ZOH matrices come from scipy.linalg.expm (the hand-written expm
+# before it was 1e-12 off in Φ: u moved by at most 3.2e-9 V, x by 7e-11 µm)
+BEFORE = {10_000.0: (0.05, "53292c8c1ce88ba502ee8b3de6b7762d5cd82a087e2b90b512f0409064d4ffdb"),
           1_000.0: (0.3, "6e5fbe889551060fa71967f21028371919b312c3d854346fe0f8ea78238fd6a4")}
 FIXED = {10_000.0: RobustDesign(
     control_bandwidth_hz=250.0, damping=2.0, exponent_n=0.9, error_scale_um=1.0,

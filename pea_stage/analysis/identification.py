@@ -1,4 +1,4 @@
-"""Identification of a stage model from open-loop data (pure numpy, no ROS).
+"""Identification of a stage model from open-loop data (numpy and scipy, no ROS).
 
 Sampling convention (the one of :func:`pea_stage.core.stage.openloop.measure_loop`):
 ``u[k]`` is held over [kT, (k+1)T] and ``y[k]`` is the position measured after it,
@@ -18,8 +18,9 @@ or, the second mode in series with the first (a sensor that sees it),
 (the second mode only when it is found; of the two, the one that fits better), compared with the data through its exact
 zero-order-hold discretisation (fractional delay included), so nothing is lost to
 aliasing up to the Nyquist frequency. Poles: Sanathanan–Koerner iterations of a
-discrete rational fit (linear least squares), then a Levenberg–Marquardt polish of
-(ω, ζ, τ) with the gains K, r solved linearly at every step. a0 = ω1², a1 = 2ζ1ω1,
+discrete rational fit (linear least squares), then a bounded nonlinear least-squares
+polish of (ω, ζ, τ) (``scipy.optimize.least_squares``, trust region reflective) with the
+gains K, r solved linearly at every step. a0 = ω1², a1 = 2ζ1ω1,
 b0 = K·a0 (the small-signal gain; the large-signal b0 is the chord gain of the
 hysteresis loop times a0, see :mod:`.identification_nonlinear`).
 Units: µm, V, s, Hz.
@@ -31,8 +32,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from ..core.model import expm
+from scipy.linalg import expm
+from scipy.optimize import least_squares
 
 
 @dataclass(frozen=True)
@@ -232,34 +233,6 @@ def _pairs(poles: np.ndarray) -> list[tuple[float, float]]:
     return sorted(found)
 
 
-def _levenberg_marquardt(residual, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                         iterations: int = 40) -> tuple[np.ndarray, float]:
-    """Minimise |residual(theta)|² within [lower, upper] (numerical Jacobian)."""
-    r = residual(theta)
-    cost = float(r @ r)
-    damping = 1e-3
-    for _ in range(iterations):
-        steps = 1e-6 * np.maximum(np.abs(theta), 1e-3)
-        jacobian = np.stack([(residual(theta + np.eye(len(theta))[i] * steps[i]) - r) / steps[i]
-                             for i in range(len(theta))], axis=1)
-        jtj, jtr = jacobian.T @ jacobian, jacobian.T @ r
-        improved = False
-        while damping < 1e12:
-            step = np.linalg.solve(jtj + damping * np.diag(np.diag(jtj) + 1e-30), -jtr)
-            candidate = np.clip(theta + step, lower, upper)
-            r_new = residual(candidate)
-            cost_new = float(r_new @ r_new)
-            if cost_new < cost:
-                theta, r, damping, improved = candidate, r_new, damping / 3.0, True
-                break
-            damping *= 4.0
-        if not improved or abs(cost - cost_new) <= 1e-12 * cost:
-            cost = min(cost, cost_new)
-            break
-        cost = cost_new
-    return theta, cost
-
-
 def _fit_order(fr: FrequencyResponse, rate_hz: float, order: int, weight: np.ndarray,
                max_delay: float, series: bool = False):
     """Best (theta, gains, cost) of a model with ``order // 2`` modes (``series``: two,
@@ -281,10 +254,17 @@ def _fit_order(fr: FrequencyResponse, rate_hz: float, order: int, weight: np.nda
     nyquist = math.pi * rate_hz
     lower = np.array([1.0, 1e-4] * (order // 2) + [0.0])
     upper = np.array([2.0 * nyquist, 2.0] * (order // 2) + [max_delay])
-    theta, cost = _levenberg_marquardt(
-        lambda t: _solve_gains(t, fr, rate_hz, weight, series)[1], theta, lower, upper)
-    gains, _ = _solve_gains(theta, fr, rate_hz, weight, series)
-    return theta, gains, cost
+    # the polish: scipy's bounded trust-region least squares (numerical Jacobian), the
+    # gains solved linearly inside every residual (variable projection); at most 40
+    # evaluations of it besides the Jacobian's: a 4th-order fit to data without a second
+    # mode wanders for hundreds otherwise
+    polished = least_squares(lambda t: _solve_gains(t, fr, rate_hz, weight, series)[1],
+                             np.clip(theta, lower, upper), bounds=(lower, upper),
+                             method="trf", x_scale="jac", ftol=1e-12, xtol=1e-12,
+                             gtol=1e-12, max_nfev=40)
+    theta = polished.x
+    gains, residual = _solve_gains(theta, fr, rate_hz, weight, series)
+    return theta, gains, float(residual @ residual)
 
 
 def band(fr: FrequencyResponse, max_hz: float) -> FrequencyResponse:

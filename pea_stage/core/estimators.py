@@ -32,9 +32,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import expm
 
 from .errors import ParameterError
-from .model import expm
 
 # Levant's gains for the non-recursive form, λ_0 … λ_n (λ_i multiplies L^((i+1)/(n+1))
 # in the equation of z_i). Levant 2003 (IJC 76), as tabulated for the non-recursive

@@ -3,8 +3,8 @@
     x'' + a1 x' + a0 x = b0 u + p(x, x')
 
 x in µm, u in V, p in µm/s². The linear part is integrated exactly between samples
-with a zero-order hold on ``u`` (matrix exponential); the nonlinear disturbance is
-held over ``substeps`` sub-intervals of each period.
+with a zero-order hold on ``u`` (the matrix exponential: ``scipy.linalg.expm``); the
+nonlinear disturbance is held over ``substeps`` sub-intervals of each period.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import expm
 
 from .errors import ParameterError
 
@@ -70,27 +71,6 @@ class TrigDisturbance:
 
 
 NO_DISTURBANCE = TrigDisturbance(0.0, 0.0)
-
-
-def expm(matrix: np.ndarray) -> np.ndarray:
-    """Matrix exponential of a small square matrix (scaling and squaring, Taylor).
-
-    Accurate to machine precision for the 3×3 augmented matrices used here.
-    """
-    matrix = np.asarray(matrix, dtype=float)
-    if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:
-        raise ValueError(f"expm expects a square matrix, found shape {matrix.shape}")
-    norm = np.linalg.norm(matrix, ord=np.inf)
-    squarings = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0.5 else 0
-    scaled = matrix / (2.0**squarings)
-    result = np.eye(matrix.shape[0])
-    term = np.eye(matrix.shape[0])
-    for order in range(1, 20):
-        term = term @ scaled / order
-        result = result + term
-    for _ in range(squarings):
-        result = result @ result
-    return result
 
 
 @dataclass(frozen=True)

@@ -40,9 +40,10 @@ from dataclasses import dataclass, field, fields, replace
 from operator import mul
 
 import numpy as np
+from scipy.linalg import expm
 
 from ..errors import ParameterError
-from ..model import StageModel, TrigDisturbance, ZohModel, expm
+from ..model import StageModel, TrigDisturbance, ZohModel
 from .hysteresis import bouc_wen_increment
 from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor, thiran_split
 
