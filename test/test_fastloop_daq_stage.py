@@ -35,6 +35,7 @@ from pea_stage.core.laws import build_law
 from pea_stage.core.model import StageModel, ZohModel
 from pea_stage.core.reference import published_complex
 from pea_stage.params import defaults
+from pea_stage.presets import flatten
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fake_daq import (DEVICE_CANNOT_BE_ACCESSED, DEVICE_NOT_PRESENT, SF_X,  # noqa: E402
@@ -57,20 +58,10 @@ def stage(**changes) -> FakeStage:
     return FakeStage.from_preset("realistic", **values)
 
 
-def _flat(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out |= _flat(value, f"{prefix}{key}.")
-        else:
-            out[prefix + key] = value
-    return out
-
-
 def law_config(name: str) -> dict:
     path = ROOT / "config" / "controller" / f"{name}_10khz.yaml"
     shipped = yaml.safe_load(path.read_text())["/**/controller"]["ros__parameters"]
-    return defaults("controller") | _flat(shipped)
+    return defaults("controller") | flatten(shipped)
 
 
 def limits(config: dict, safe: float) -> SafetyLimits:
