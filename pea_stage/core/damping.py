@@ -302,20 +302,24 @@ def spectral_radius(matrix: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(matrix))))
 
 
+def _response(a, b, c, d, period: float, omega: np.ndarray) -> np.ndarray:
+    """(inputs, len(omega)): the response of the sampled system (a, b, c, d) at ω rad/s,
+    python-control's frequency response (imported here: the laws of this module run in
+    the nodes, which need not load it)."""
+    import control
+
+    system = control.ss(a, b, c[np.newaxis, :], np.full((1, b.shape[1]), d), dt=period)
+    return system(np.exp(1j * omega * period), squeeze=False)[0]
+
+
 def frequency_response(law, frequencies_hz, model: StageModel = StageModel(), *,
                        delay_samples: int = 0) -> np.ndarray:
     """y/xd of the closed loop at ``frequencies_hz`` for xd = e^{jωt} (xd' = jω xd,
     xd'' = −ω² xd, as the trajectory publishes them)."""
-    period = law.period
     m, n, cy = closed_loop_matrices(law, model, delay_samples=delay_samples)
-    identity = np.eye(m.shape[0])
-    out = []
-    for f in np.atleast_1d(frequencies_hz):
-        w = 2.0 * math.pi * f
-        zeta = np.exp(1j * w * period)
-        drive = n @ np.array([1.0, 1j * w, -w * w])
-        out.append(cy @ np.linalg.solve(zeta * identity - m, drive))
-    return np.array(out)
+    w = 2.0 * math.pi * np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
+    response = _response(m, n, cy, 0.0, law.period, w)  # (inputs xd, xd', xd'', ω)
+    return response[0] + 1j * w * response[1] - w * w * response[2]
 
 
 def _first_exit(law, model: StageModel, delay_samples: int, inside) -> float:
@@ -354,12 +358,8 @@ def sensitivity(law, frequencies_hz, model: StageModel = StageModel(), *,
     """S = y_meas/d at ``frequencies_hz``: how much of a disturbance d added to the
     measured position the loop leaves in it (|S| < 1: feedback suppresses it)."""
     m, n, cy = closed_loop_matrices(law, model, delay_samples=delay_samples, disturbance=True)
-    identity = np.eye(m.shape[0])
-    out = []
-    for f in np.atleast_1d(frequencies_hz):
-        zeta = np.exp(2j * math.pi * f * law.period)
-        out.append(1.0 + cy @ np.linalg.solve(zeta * identity - m, n[:, 3]))
-    return np.array(out)
+    w = 2.0 * math.pi * np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
+    return _response(m, n[:, 3:], cy, 1.0, law.period, w)[0]
 
 
 def feedback_bandwidth(law, model: StageModel = StageModel(), *, delay_samples: int = 0,
