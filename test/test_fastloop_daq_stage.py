@@ -106,8 +106,9 @@ def test_the_fakes_stage_is_the_packages_sample_for_sample(fake):
     phi, gamma = fake.phi_gamma(1)
     zoh = ZohModel.of(StageModel(fake_stage.mode1.a1, fake_stage.mode1.a0, fake_stage.mode1.b0),
                       PERIOD)
-    np.testing.assert_allclose(phi, zoh.phi, rtol=1e-12)
-    np.testing.assert_allclose(gamma, zoh.gamma, rtol=1e-12)
+    # the fake's C series is within 1.3e-12 of scipy.linalg.expm (the package's Φ, Γ)
+    np.testing.assert_allclose(phi, zoh.phi, rtol=1e-11)
+    np.testing.assert_allclose(gamma, zoh.gamma, rtol=1e-11)
     offline = fake_stage.offline(PERIOD)
     u = np.concatenate([np.zeros(20), np.full(400, 3.0), np.linspace(3.0, -6.0, 600),
                         np.full(200, 25.0)])  # the last beyond the amplifier's 20 V
