@@ -5,6 +5,7 @@ both sides of it."""
 
 import math
 
+import control
 import numpy as np
 import pytest
 
@@ -52,6 +53,27 @@ def test_loop_margins_of_a_loop_known_in_closed_form():
     assert abs(delayed[i] + 1.0) < 1e-3
 
 
+@pytest.mark.parametrize("k", [0.05, 0.2, 0.6])
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # control's search for |1 + L|'s minimum
+def test_loop_margins_agree_with_python_control(k):
+    """The hand-written margins (kept for speed: scripts/bench_margins_libraries.py)
+    against control.stability_margins of the same loop as a transfer function (its
+    polynomial method, exact): within the linear interpolation between grid points."""
+    omega = mg.frequency_grid()
+    z = np.exp(1j * omega)
+    found = mg.loop_margins(0.5 * k * (z + 1.0) / (z * (z - 1.0) ** 2) * (z - 0.9),
+                            omega, PERIOD)
+    loop = control.tf([0.5 * k, 0.5 * k * (1.0 - 0.9), -0.5 * k * 0.9], [1.0, -2.0, 1.0, 0.0],
+                      dt=PERIOD)
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(loop)
+    assert found.gain_margin_db == pytest.approx(20.0 * math.log10(gm), rel=1e-6)
+    assert found.phase_margin_deg == pytest.approx(pm % 360.0, rel=1e-6)
+    assert found.crossover_hz == pytest.approx(wgc / (2.0 * math.pi), rel=1e-6)
+    assert found.phase_crossover_hz == pytest.approx(wpc / (2.0 * math.pi), rel=1e-6)
+    lag = math.radians(pm % 360.0) / (wgc * PERIOD)
+    assert found.delay_margin_samples == pytest.approx(lag, rel=1e-6)
+
+
 @pytest.mark.parametrize("law", ["pid_ff", "irc_pi"])
 def test_identified_controller_equals_the_linear_laws_matrices(law):
     controller, _ = bm.build_law(_spec(law))
@@ -69,8 +91,7 @@ def test_plant_response_is_the_zoh_model_and_the_delay():
     omega = mg.frequency_grid(1 << 12)
     zoh = ZohModel.of(StageModel(), PERIOD)
     z = np.exp(1j * omega)
-    exact = np.array([np.array([1.0, 0.0]) @ np.linalg.solve(w * np.eye(2) - zoh.phi, zoh.gamma)
-                      for w in z])
+    exact = control.ss(zoh.phi, zoh.gamma[:, None], [[1.0, 0.0]], 0.0, dt=PERIOD)(z)
     nominal = mg.plant_response(load_stage("nominal"), StageModel(), PERIOD, omega)
     assert np.max(np.abs(nominal - exact) / np.abs(exact)) < 1e-9
     delayed = mg.plant_response(load_stage("realistic_delay"), StageModel(), PERIOD, omega)

@@ -1,4 +1,4 @@
-"""Stability margins of the linearised sampled loop: law × stage (numpy only).
+"""Stability margins of the linearised sampled loop: law × stage (numpy).
 
 The loop, cut at the measurement::
 
@@ -45,6 +45,15 @@ The loop, cut at the measurement::
   simulation does not confirm: the robust law is not linear, and a fractional
   delay is a Thiran all-pass, not a pure delay, whose phase drifts above ωT ≈ 0.5;
   see thiran_split).
+
+The margins and P(z) are computed here, not by python-control, on purpose: on the
+GRID points the suite uses, ``control.stability_margins`` of the loop as an FRD takes
+about 10⁴-10⁵ times as long as :func:`loop_margins` (15 s against 0.2 ms per loop),
+and ``control.ss`` evaluated on the unit circle about 40 times as long as
+:func:`plant_response` (3 s against 0.07 s), for one of each per law × stage × rate
+of the benchmark (190 rows); they agree within 1e-5 (the spline against the linear
+interpolation between grid points) and 1e-11. ``scripts/bench_margins_libraries.py``
+measures both side by side; test_margins checks both against python-control.
 """
 
 from __future__ import annotations
