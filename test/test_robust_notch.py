@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from pea_stage.core.batch import simulate_batch
 from pea_stage.core.closed_loop import simulate_position_feedback
@@ -47,6 +48,18 @@ def test_the_notch_passes_0_hz_and_high_frequencies_and_removes_its_own(notch_hz
     for x in (math.sqrt(1 + zeta**2) - zeta, math.sqrt(1 + zeta**2) + zeta):
         edge = RATE_HZ / math.pi * math.atan(x * w_n / k)
         assert abs(response(rows, edge)) == pytest.approx(1 / math.sqrt(2), abs=1e-9)
+
+
+@pytest.mark.parametrize("notch_hz, zeta", [(1800.0, 0.5), (2500.0, 0.2), (900.0, 1.0)])
+def test_the_notch_is_scipys_prewarped_bilinear_map(notch_hz, zeta):
+    """notch_rows (a table the compiled loop reads) against scipy.signal.bilinear of
+    N(s) with the sampling rate that prewarps at f_n: fs = ω_n / (2 tan(ω_n T/2))."""
+    rows = notch_rows(shipped(notch_hz=notch_hz, notch_damping=zeta))
+    w_n = 2 * math.pi * notch_hz
+    b, a = signal.bilinear([1.0, 0.0, w_n**2], [1.0, 2.0 * zeta * w_n, w_n**2],
+                           fs=w_n / (2.0 * math.tan(w_n / (2 * RATE_HZ))))
+    np.testing.assert_allclose(rows, np.concatenate([b / a[0], a[1:] / a[0]]), rtol=1e-12,
+                               atol=1e-12)
 
 
 def test_no_notch_is_no_rows_and_leaves_the_law_as_it_was():

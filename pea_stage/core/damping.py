@@ -304,8 +304,7 @@ def spectral_radius(matrix: np.ndarray) -> float:
 
 def _response(a, b, c, d, period: float, omega: np.ndarray) -> np.ndarray:
     """(inputs, len(omega)): the response of the sampled system (a, b, c, d) at ω rad/s,
-    python-control's frequency response (imported here: the laws of this module run in
-    the nodes, which need not load it)."""
+    python-control's frequency response (imported here, see :func:`_first_exit`)."""
     import control
 
     system = control.ss(a, b, c[np.newaxis, :], np.full((1, b.shape[1]), d), dt=period)
@@ -322,26 +321,22 @@ def frequency_response(law, frequencies_hz, model: StageModel = StageModel(), *,
     return response[0] + 1j * w * response[1] - w * w * response[2]
 
 
-def _first_exit(law, model: StageModel, delay_samples: int, inside) -> float:
-    """The lowest frequency (Hz) at which ``inside(y/xd)`` turns false: found on a
-    log grid from 0.1 Hz to Nyquist, then bisected; Nyquist if it never does."""
-    nyquist = 0.5 / law.period
-    grid = np.logspace(-1, math.log10(0.999 * nyquist), 400)
-    response = frequency_response(law, grid, model, delay_samples=delay_samples)
-    outside = np.nonzero(~inside(response))[0]
+def _first_exit(response, nyquist: float, lowest_hz: float, margin) -> float:
+    """The lowest frequency (Hz) at which ``margin(response(f))`` (> 0 inside) falls
+    below 0: found on a log grid from ``lowest_hz`` to Nyquist, then by Brent's method
+    (scipy.optimize.brentq) between the grid points around it; Nyquist if never.
+    scipy.optimize and python-control are imported where used: the laws of this module
+    run in the nodes, which need not load them."""
+    from scipy.optimize import brentq
+
+    grid = np.logspace(math.log10(lowest_hz), math.log10(0.999 * nyquist), 400)
+    outside = np.nonzero(margin(response(grid)) < 0.0)[0]
     if outside.size == 0:
         return float(nyquist)
     i = int(outside[0])
     if i == 0:
         return float(grid[0])
-    lo, hi = grid[i - 1], grid[i]
-    for _ in range(40):
-        mid = math.sqrt(lo * hi)
-        if inside(frequency_response(law, [mid], model, delay_samples=delay_samples))[0]:
-            lo = mid
-        else:
-            hi = mid
-    return float(math.sqrt(lo * hi))
+    return float(brentq(lambda f: margin(response([f]))[0], grid[i - 1], grid[i]))
 
 
 def closed_loop_bandwidth(law, model: StageModel = StageModel(), *, delay_samples: int = 0,
@@ -349,8 +344,9 @@ def closed_loop_bandwidth(law, model: StageModel = StageModel(), *, delay_sample
     """The lowest frequency (Hz) at which |y/xd| leaves 1 ± ``level_db`` dB (the −3 dB
     bandwidth, or the first +3 dB peak if that comes first)."""
     limit = 10.0 ** (abs(level_db) / 20.0)
-    return _first_exit(law, model, delay_samples,
-                       lambda h: (np.abs(h) >= 1.0 / limit) & (np.abs(h) <= limit))
+    return _first_exit(lambda f: frequency_response(law, f, model, delay_samples=delay_samples),
+                       0.5 / law.period, 0.1,
+                       lambda h: np.minimum(np.abs(h) - 1.0 / limit, limit - np.abs(h)))
 
 
 def sensitivity(law, frequencies_hz, model: StageModel = StageModel(), *,
@@ -366,24 +362,9 @@ def feedback_bandwidth(law, model: StageModel = StageModel(), *, delay_samples: 
                        level_db: float = -3.0) -> float:
     """The lowest frequency (Hz) at which |S| rises to ``level_db`` (−3 dB): below
     it the feedback suppresses disturbances, whatever any feedforward does."""
-    nyquist = 0.5 / law.period
     limit = 10.0 ** (level_db / 20.0)
-    grid = np.logspace(-2, math.log10(0.999 * nyquist), 400)
-    magnitude = np.abs(sensitivity(law, grid, model, delay_samples=delay_samples))
-    above = np.nonzero(magnitude >= limit)[0]
-    if above.size == 0:
-        return float(nyquist)
-    i = int(above[0])
-    if i == 0:
-        return float(grid[0])
-    lo, hi = grid[i - 1], grid[i]
-    for _ in range(40):
-        mid = math.sqrt(lo * hi)
-        if abs(sensitivity(law, [mid], model, delay_samples=delay_samples)[0]) < limit:
-            lo = mid
-        else:
-            hi = mid
-    return float(math.sqrt(lo * hi))
+    return _first_exit(lambda f: sensitivity(law, f, model, delay_samples=delay_samples),
+                       0.5 / law.period, 0.01, lambda s: limit - np.abs(s))
 
 
 __all__ = [
