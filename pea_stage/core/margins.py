@@ -48,11 +48,11 @@ The loop, cut at the measurement::
 
 The margins and P(z) are computed here, not by python-control, on purpose: on the
 GRID points the suite uses, ``control.stability_margins`` of the loop as an FRD takes
-about 10⁴-10⁵ times as long as :func:`loop_margins` (15 s against 0.2 ms per loop),
-and ``control.ss`` evaluated on the unit circle about 40 times as long as
-:func:`plant_response` (3 s against 0.07 s), for one of each per law × stage × rate
-of the benchmark (190 rows); they agree within 1e-5 (the spline against the linear
-interpolation between grid points) and 1e-11. ``scripts/bench_margins_libraries.py``
+7·10³-7·10⁴ times as long as :func:`loop_margins` (8-16 s against 0.1-1.4 ms per
+loop), and ``control.ss`` evaluated on the unit circle 40-160 times as long as
+:func:`plant_response` (1-3 s against 0.01-0.07 s), for one of each per law × stage ×
+rate of the benchmark (190 rows); they agree within 2e-5 (the spline against the
+linear interpolation between grid points) and 5e-12. ``scripts/bench_margins_libraries.py``
 measures both side by side; test_margins checks both against python-control.
 """
 
