@@ -5,7 +5,8 @@ read the ``controller`` section; the nodes get the whole file with
 ``--ros-args --params-file``.
 
 The gains of each position-only law at each rate live in one such file,
-``config/controller/<law>_<10khz|1khz>.yaml`` (:func:`law_gains`): the controller's
+``config/controller/<law>_<10khz|1khz>.yaml`` (:func:`law_gains`; the robust law also
+at 20 kHz, the E-727's servo rate: :func:`law_rates`): the controller's
 params file, the defaults of the law's parameters (the 10 kHz files, read by
 :mod:`pea_stage.params` at import), and what the benchmark and the tuners start from.
 The config dirs (:func:`_search_dirs`): the directories of ``$PEA_STAGE_CONFIG_PATH``
@@ -35,6 +36,15 @@ LAW_PREFIXES = {name: LAWS[name].prefix.rstrip(".") for name in POSITION_ONLY_LA
 """The laws with a params file per rate (the position-only laws of the registry,
 pea_stage.core.laws), and the prefix of their gains' parameters."""
 LAW_RATES_HZ = (10_000.0, 1_000.0)
+"""The rates every law of LAW_PREFIXES has a params file for (the benchmark's)."""
+EXTRA_LAW_RATES_HZ = {"robust_ntsmc": (20_000.0,)}
+"""Rates only some laws have a file for: the robust law at 20 kHz (the E-727's servo
+rate; config/controller/robust_ntsmc_20khz.yaml)."""
+
+
+def law_rates(law: str) -> tuple[float, ...]:
+    """The rates ``law`` has a params file for: LAW_RATES_HZ, then its extra rates."""
+    return (*LAW_RATES_HZ, *EXTRA_LAW_RATES_HZ.get(law, ()))
 
 
 def _search_dirs() -> list[Path]:
@@ -109,15 +119,18 @@ def preset_gains(name_or_path: str) -> NtsmcGains:
 
 
 def law_file_name(law: str, rate_hz: float) -> str:
-    """``<law>_<10khz|1khz>.yaml``, the name of the params file of ``law`` at ``rate_hz``."""
+    """``<law>_<10khz|1khz|20khz>.yaml``, the name of the params file of ``law`` at
+    ``rate_hz``."""
     return f"{law}_{int(rate_hz) // 1000}khz.yaml"
 
 
 def find_law_file(law: str, rate_hz: float, dirs: list[Path] | None = None) -> Path:
     """config/controller/<law>_<rate>.yaml in the first config dir that has it."""
-    if law not in LAW_PREFIXES or float(rate_hz) not in LAW_RATES_HZ:
+    if law not in LAW_PREFIXES or float(rate_hz) not in law_rates(law):
+        extra = "".join(f", {name} also at {', '.join(f'{r:g}' for r in rates)} Hz"
+                        for name, rates in EXTRA_LAW_RATES_HZ.items())
         raise PresetError(f"no params file for law {law!r} at {rate_hz:g} Hz: there are "
-                          f"{', '.join(LAW_PREFIXES)} at 10000 and 1000 Hz")
+                          f"{', '.join(LAW_PREFIXES)} at 10000 and 1000 Hz{extra}")
     dirs = _search_dirs() if dirs is None else dirs
     name = law_file_name(law, rate_hz)
     for directory in dirs:

@@ -38,7 +38,7 @@ def test_the_check_names_a_bad_file_and_a_missing_record(tmp_path, capsys):
 def test_every_file_has_its_tuning_record_for_the_same_law_and_rate():
     for path in CONTROLLER.glob("*khz.yaml"):
         law, rate = path.stem.rsplit("_", 1)
-        rate_hz = {"10khz": 1e4, "1khz": 1e3}[rate]
+        rate_hz = {"10khz": 1e4, "1khz": 1e3, "20khz": 2e4}[rate]
         record = yaml.safe_load((CONTROLLER / tuning_name(law, rate_hz)).read_text())
         assert (record["law"], record["rate_hz"]) == (law, rate_hz)
         assert record["tuning"]["budget"] >= 2

@@ -90,6 +90,12 @@ REFERENCES = ("complex",
               *(f"triangle_{f:g}hz" for f in PERIODIC_FREQUENCIES_HZ))
 FAMILIES = ("complex", "step", "sine", "triangle")
 RATES_HZ = (10_000.0, 1_000.0)
+EXTRA_RATES_HZ = (20_000.0,)
+"""Rates only some laws have a params file for (pea_stage.presets.EXTRA_LAW_RATES_HZ:
+the robust law at 20 kHz, the E-727's servo rate): accepted by :func:`grid` (a law
+without a file there is refused by its preset), not in the default grid. Their law
+files' margins are in the report's margins section."""
+ACCEPTED_RATES_HZ = (*RATES_HZ, *EXTRA_RATES_HZ)
 
 QUICK_STAGES = ("realistic", "realistic_b0_minus10", "realistic_delay")
 QUICK_REFERENCES = ("complex", "step_10um", "triangle_10hz")
@@ -240,8 +246,9 @@ def grid(laws=ALL_LAWS, stages=STAGES, references=REFERENCES, rates=RATES_HZ) ->
         if law not in ALL_LAWS:
             raise ParameterError("law", law, f"one of {', '.join(ALL_LAWS)}")
     for rate in rates:
-        if float(rate) not in RATES_HZ:
-            raise ParameterError("rate_hz", rate, f"one of {', '.join(f'{r:g}' for r in RATES_HZ)}")
+        if float(rate) not in ACCEPTED_RATES_HZ:
+            raise ParameterError("rate_hz", rate,
+                                 f"one of {', '.join(f'{r:g}' for r in ACCEPTED_RATES_HZ)}")
     for name in references:
         reference_spec(name)  # raises for a name of no known form
     cases = [Case(law, stage, reference, float(rate))
@@ -468,8 +475,9 @@ def robust_variant(spec: LawSpec, **changes) -> LawSpec:
 
 
 __all__ = [
-    "ALL_LAWS", "BASELINES", "CORNERS", "Case", "CaseResult", "FAMILIES", "LAWS",
-    "LawSpec", "REAL_LOOP_STAGES", "QUICK_REFERENCES", "QUICK_RATES_HZ", "QUICK_STAGES", "RATES_HZ", "REFERENCES",
+    "ACCEPTED_RATES_HZ", "ALL_LAWS", "BASELINES", "CORNERS", "Case", "CaseResult",
+    "EXTRA_RATES_HZ", "FAMILIES", "LAWS", "LawSpec", "REAL_LOOP_STAGES", "QUICK_REFERENCES",
+    "QUICK_RATES_HZ", "QUICK_STAGES", "RATES_HZ", "REFERENCES",
     "REFERENCE_LAW", "ROBUST_LAW", "ROW_KEYS", "ReferenceSpec", "STAGES", "Settings",
     "TrueVelocity", "build_law", "case_metrics", "case_samples", "decay_times",
     "grid", "known_parts", "reference_spec", "robust_variant", "run_case", "run_reference",

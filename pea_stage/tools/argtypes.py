@@ -12,7 +12,7 @@ import argparse
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from ..analysis.benchmark import RATES_HZ
+from ..analysis.benchmark import ACCEPTED_RATES_HZ
 from ..stages import StageError, load_stage
 
 
@@ -41,11 +41,13 @@ def non_negative_int(text: str) -> int:
 
 
 def control_rate(text: str) -> float:
-    """A control rate the benchmark laws have presets for (10000 or 1000 Hz)."""
+    """A control rate the benchmark laws have presets for (10000 or 1000 Hz; 20000 Hz:
+    the robust law only)."""
     value = _number(text, float, float("nan"))
-    if value not in RATES_HZ:
+    if value not in ACCEPTED_RATES_HZ:
         raise argparse.ArgumentTypeError(
-            f"expected one of {', '.join(f'{r:g}' for r in RATES_HZ)} Hz, found {text!r}")
+            f"expected one of {', '.join(f'{r:g}' for r in ACCEPTED_RATES_HZ)} Hz, "
+            f"found {text!r}")
     return value
 
 

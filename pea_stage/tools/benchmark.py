@@ -19,12 +19,13 @@ lists a subcommand's options.
 signal for 3 s, the 10 µm step and the 10 Hz triangle, 10 kHz only; it prints the
 robust-vs-baselines summary table on stdout. The filters narrow the grid (with
 ``--quick`` they replace the quick defaults they name). ``--seed`` is the sensor-noise
-seed of every stage preset. Writes DIR/results.json (a header: versions, command,
-seed, wall time; one row per case; the claim runs; the stability margins per law ×
-stage × rate, :mod:`pea_stage.analysis.margins_report`), DIR/report.md and, unless
---no-plots, DIR/*.png. An existing DIR/results.json is not overwritten without
---force. Exit status: 0 done, 1 a case failed, 2 bad arguments or a results.json in
-the way.
+seed of every stage preset. Writes DIR/results.json (a header: versions, command, seed,
+wall time; one row per case; the claim runs; the stability margins per law × stage ×
+rate, :mod:`pea_stage.analysis.margins_report`, with the default rates also of the law
+files at the rates only some laws have, the robust law's 20 kHz), DIR/report.md and,
+unless --no-plots, DIR/*.png. An existing DIR/results.json is not overwritten without
+--force. Exit status: 0 done, 1 a case failed, 2 bad arguments or a results.json in the
+way.
 
 ``monte-carlo N``: N plants drawn from the uncertainty of the ``--stage`` preset, every
 law of the suite on each, in chunks through the batch loop, locally or on a Dask
@@ -55,7 +56,7 @@ from .argtypes import refuse_overwrite, stage_config
 from .benchmark_args import (check_references, common_parser, hide_options, refuse_options,
                              settings)
 from .law_presets import (FINITE_TIME_PRESET, PUBLISHED_PRESET, BenchmarkError, law_spec,
-                          published_spec)
+                          law_specs, published_spec)
 from .provenance import command_line, utc_stamp, versions
 
 SUBCOMMANDS = ("suite", "monte-carlo")
@@ -266,7 +267,11 @@ def run_suite(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     claims = {"finite_time": decay_runs}
     if loop is not None:
         claims["open_loop"] = _open_loop_claims(loop)
-    margins = margins_report.margin_rows(specs, configs)
+    margin_specs = dict(specs)
+    if args.rates is None and not args.quick:  # the law files at the extra rates too
+        margin_specs |= law_specs(sorted({law for law, _ in specs if law in bm.LAWS},
+                                         key=bm.LAWS.index), bm.EXTRA_RATES_HZ)
+    margins = margins_report.margin_rows(margin_specs, configs)
     document = {"header": header, "rows": rows, "claims": claims, "margins": margins}
     results_path.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     text = report.markdown_report(rows, header, decay_runs=decay_runs, robust_trace=robust_trace,

@@ -23,7 +23,8 @@ def common_parser() -> argparse.ArgumentParser:
     p.add_argument("--laws", nargs="+", choices=bm.ALL_LAWS, metavar="LAW",
                    help=f"laws ({', '.join(bm.ALL_LAWS)})")
     p.add_argument("--references", nargs="+", metavar="REF", help=bm.REFERENCE_FORMS)
-    p.add_argument("--rates", nargs="+", type=control_rate, metavar="HZ", help="10000 and/or 1000")
+    p.add_argument("--rates", nargs="+", type=control_rate, metavar="HZ",
+                   help="10000 and/or 1000 (20000: robust_ntsmc alone)")
     p.add_argument("--seed", type=non_negative_int, default=1,
                    help="sensor-noise seed of every stage; with monte-carlo, of the plants too (1)")
     p.add_argument("--force", action="store_true", help="overwrite the existing results")

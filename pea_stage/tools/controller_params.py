@@ -2,14 +2,14 @@
 
     python -m pea_stage.tools.controller_params [--dir config/controller]
 
-``config/controller/<law>_<10khz|1khz>.yaml`` is the one file of a law's gains at a
-rate (:func:`pea_stage.presets.law_gains`): loadable as it is with ``controller
---ros-args --params-file FILE`` (``/**/controller: ros__parameters:``, the controller
-in any namespace) with ``law``, ``rate_hz``, the drive limits the laws were designed and
-tuned with (the realistic stage's amplifier: u_min, u_max, slew_rate) and the law's
-gains. scripts/tune_baselines.py writes it (:func:`write_law_file`) with its tuning
-record beside it, ``<law>_<rate>.tuning.yaml``; ``tune`` writes the same format
-(:func:`render_parameters`). Run as a script it checks every committed file (each
+``config/controller/<law>_<10khz|1khz>.yaml`` (robust_ntsmc also ``_20khz``) is the one
+file of a law's gains at a rate (:func:`pea_stage.presets.law_gains`): loadable as it is
+with ``controller --ros-args --params-file FILE`` (``/**/controller: ros__parameters:``,
+the controller in any namespace) with ``law``, ``rate_hz``, the drive limits the laws
+were designed and tuned with (the realistic stage's amplifier: u_min, u_max, slew_rate)
+and the law's gains. scripts/tune_baselines.py writes it (:func:`write_law_file`) with
+its tuning record beside it, ``<law>_<rate>.tuning.yaml``; ``tune`` writes the same
+format (:func:`render_parameters`). Run as a script it checks every committed file (each
 declared and valid, for the law and rate its name says, beside its tuning record) and
 exits 1 naming the files that are not.
 """
@@ -24,7 +24,7 @@ import yaml
 
 from ..params import check_all
 from ..presets import (LAW_PREFIXES, LAW_RATES_HZ, PresetError, law_file_name, law_gains,
-                       node_parameters, read_law_gains)
+                       law_rates, node_parameters, read_law_gains)
 
 LAWS = tuple(LAW_PREFIXES)  # the laws with a params file per rate (config/controller)
 RATES_HZ = LAW_RATES_HZ
@@ -98,7 +98,7 @@ def problems(directory: Path) -> list[str]:
     """What is wrong with the params files in ``directory`` (empty: nothing)."""
     out = []
     for law in LAWS:
-        for rate in RATES_HZ:
+        for rate in law_rates(law):
             path = directory / law_file_name(law, rate)
             try:
                 read_law_gains(path, law, rate)
