@@ -172,3 +172,27 @@ def test_compensator_matrices_refuse_an_affine_law():
 
     with pytest.raises(ParameterError, match="linear"):
         compensator_matrices(Offset(period=T))
+
+
+@pytest.mark.parametrize("period", [1e-4, 1e-3])
+def test_irc_is_scipys_bilinear_map_of_the_continuous_law(period):
+    """IrcPi's update (trapezoidal integrators with the prewarped step h) against
+    scipy.signal.cont2discrete(method="bilinear") of the continuous law at dt = h
+    (Tustin prewarped at f_n): the same transfer functions y → u and xd → u."""
+    from scipy import signal
+
+    gains = IrcGains(irc_gain=540.0, feedthrough=1.5 * G, kp=0.3, ki=300.0)
+    law = IrcPi(gains, period=period)
+    k, dp, kp, ki = gains.irc_gain, gains.feedthrough, gains.kp, gains.ki
+    sigma = (dp - G) / G
+    # q' = xd − y, z' = k·(y − D'z + σ·(xd + kp·(xd − y) + ki·q)), u = z; inputs (y, xd)
+    a = np.array([[0.0, 0.0], [k * sigma * ki, -k * dp]])
+    b = np.array([[-1.0, 1.0], [k * (1.0 - sigma * kp), k * sigma * (1.0 + kp)]])
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, np.array([[0.0, 1.0]]), np.zeros((1, 2))),
+                                             law.step, method="bilinear")
+    al, bl, cl, dl = compensator_matrices(law)
+    for f in (1.0, 30.0, 300.0, 0.4 / period):
+        z = np.exp(2j * math.pi * f * period)
+        scipy_tf = cd @ np.linalg.solve(z * np.eye(2) - ad, bd) + dd
+        law_tf = cl @ np.linalg.solve(z * np.eye(al.shape[0]) - al, bl[:, :2]) + dl[:2]
+        np.testing.assert_allclose(law_tf, scipy_tf[0], rtol=1e-9)
