@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -32,9 +33,14 @@ sys.path.insert(0, str(ROOT))
 
 from bench_fastloop import stage_parameters  # noqa: E402
 
-RSS_PERIOD_S = 5.0
+RSS_PERIOD_S = 1.0
 TRAJECTORY_S = 16.0  # the published complex signal
 PAUSE_S = 1.0
+
+
+def done_in(log: Path) -> bool:
+    """The trajectory node's experiment is over (its experiment_done published)."""
+    return log.exists() and "experiment done at" in log.read_text()
 
 
 def rss_mb(pid: int) -> float:
@@ -60,6 +66,8 @@ class SampleCounter:
         self.node = rclpy.create_node("soak_counter", context=self.context)
         self.records = self.gaps = self.lost = 0
         self.next_k = 0
+        self.gap_events: list[tuple[float, int, int]] = []  # (s, expected k, received k)
+        self.started = time.monotonic()
         self.diagnostics: dict[str, str] = {}
 
         def on_samples(data: bytes) -> None:
@@ -69,6 +77,8 @@ class SampleCounter:
             if first != self.next_k:
                 self.gaps += 1
                 self.lost += int(first - self.next_k)
+                self.gap_events.append((round(time.monotonic() - self.started, 3),
+                                        self.next_k, int(first)))
             self.next_k = int(last) + 1
             self.records += rows
 
@@ -126,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     end = start + 60.0 * args.minutes
     next_rss = start
     trajectory = None
+    log = out / "soak_trajectory_0.log"
+    trajectory_deadline = math.inf
     next_trajectory = start + 3.0
     try:
         while time.monotonic() < end:
@@ -136,18 +148,19 @@ def main(argv: list[str] | None = None) -> int:
             if now >= next_rss:
                 rss.append((now - start, rss_mb(stage.pid)))
                 next_rss += RSS_PERIOD_S
-            if trajectory is not None and trajectory.poll() is None and \
-                    now >= next_trajectory - PAUSE_S:
-                trajectory.send_signal(signal.SIGTERM)
+            if trajectory is not None and (done_in(log) or now > trajectory_deadline):
+                trajectory.send_signal(signal.SIGTERM)  # its experiment_done is out
                 trajectory.wait(30)
                 trajectory = None
-            if trajectory is None and now >= next_trajectory and now + TRAJECTORY_S + 2 < end:
+                next_trajectory = now + PAUSE_S
+            if trajectory is None and now >= next_trajectory and now + TRAJECTORY_S + 5 < end:
+                trajectories += 1
+                log = out / f"soak_trajectory_{trajectories % 2}.log"
                 trajectory = node("trajectory", "-p", "timing:=realtime", "-p",
                                   "experiment:=complex", "-p", f"sample_rate_hz:={args.rate}",
                                   "-p", f"complex.duration:={TRAJECTORY_S}", "-p",
-                                  "start_delay:=0.3", log=out / "soak_trajectory.log")
-                trajectories += 1
-                next_trajectory = now + TRAJECTORY_S + 0.3 + 2 * PAUSE_S
+                                  "start_delay:=0.3", log=log)
+                trajectory_deadline = now + TRAJECTORY_S + 30.0
             time.sleep(0.2)
     finally:
         if trajectory is not None:
@@ -166,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         if after_minute else None, "rss_mb_max_after_1_min": max(after_minute)
         if after_minute else None, "rss_growth_after_1_min_mb": growth,
         "records_received": counter.records, "gaps": counter.gaps,
-        "lost_received": counter.lost,
+        "lost_received": counter.lost, "gap_events": counter.gap_events,
         "node_samples_total": float(diag.get("samples_total", "nan")),
         "node_lost_total": float(diag.get("lost_total", "nan")),
         "node_late_samples_total": float(diag.get("late_samples_total", "nan")),
