@@ -1,187 +1,233 @@
-"""One self-contained HTML page of a recorded run: the metrics tables (beside the
-published values where they apply), the figures as base64 PNG (matplotlib), then the
-run's parameters and versions.
+"""One self-contained HTML page of one recorded run, or of several side by side.
 
-:func:`render_html` takes what :mod:`pea_stage.analysis.report` computed, the run,
-and what the caller read from the bag (parameters, timing, safety events: any object
-with the attributes of :class:`pea_stage.recording.details.RunDetails`, or None).
+First what ran (law, stage or backend and device, rate, timing, experiment, duration,
+start, version and commit: the run's context, any object with the attributes of
+:class:`pea_stage.tools.run_context.RunContext`), the headline steady-state RMSE, then
+the metrics with their windows stated (one column per run, and beside every run after
+the first its ratio to the first), the published figures only for the published
+experiments on the published model, the loop's timing as the run kept it (real time:
+lateness; lockstep: its pace on the wall clock, there is no deadline to miss), the
+figures (pea_stage.analysis.html_figures) and the parameters that differ from the
+shipped ones. The spectra's data are embedded as JSON (``<script id="report-data">``).
 No file is read here and nothing outside the page is referenced.
 """
 
 from __future__ import annotations
 
-import base64
 import html
-import io
-from datetime import datetime, timezone
+import json
+from dataclasses import dataclass
 
 import numpy as np
 
-from .plots import pyplot
+from .html_figures import (error_figure, lateness_figures, phase_figure, safety_figure,
+                           spectrum_figure, tracking_figure, voltage_figure)
 from .run import RecordedRun
-from .tables import CONTROL_ROWS, STEP_COLUMNS, TRACKING_ROWS, _fmt, incomplete_note, window_note
+from .tables import CONTROL_ROWS, STEP_COLUMNS, _fmt, incomplete_note
 
-STYLE = """body{font-family:system-ui,sans-serif;margin:1.5em auto;max-width:980px;color:#222}
+STYLE = """body{font-family:system-ui,sans-serif;margin:1.5em auto;max-width:1000px;color:#222}
 table{border-collapse:collapse;margin:.6em 0 1.4em}th,td{border:1px solid #bbb;
 padding:.25em .6em;text-align:right}th{background:#eee}td:first-child,th:first-child{
 text-align:left}figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}
 figcaption{font-size:.9em;color:#555}.note{font-size:.9em;color:#555}
-.params td{font-family:monospace;font-size:.85em}"""
+.headline{font-size:1.25em;margin:.4em 0 1em}.params td{font-family:monospace;font-size:.85em}
+table.what td{text-align:left}"""
 SAFETY_SUFFIXES = ("safety", "fast loop", "measurement")
-TIMING_SUFFIXES = ("fast loop", "loop timing")
+LATE_THRESHOLD_US = 10.0  # the stage node's default late_threshold_us
+
+WINDOW_ROWS = [("rmse_nm", "RMSE nm"), ("rmse_pct", "RMSE % of p-p"),
+               ("rmse_over_noise", "RMSE × sensor noise"), ("mae_nm", "MAE nm"),
+               ("max_error_nm", "max |e| nm"), ("max_error_pct", "max |e| % of p-p")]
 
 
-def _table(title: str, columns: list[str], rows: list[list[str]], css: str = "") -> str:
+@dataclass
+class ReportRun:
+    """One run of the page: its samples, its metrics (pea_stage.analysis.report), what
+    the bag says beside them (pea_stage.recording.details.RunDetails) and its context."""
+
+    run: RecordedRun
+    report: dict
+    details: object | None = None
+    context: object | None = None
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.label:
+            self.label = getattr(self.context, "label", "") or self.report.get("source", "run")
+
+
+def _cell(text) -> str:
+    return f"<td>{html.escape(str(text))}</td>"
+
+
+def _table(title: str, columns: list[str], rows: list[list], css: str = "", ident: str = "") -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>"
-                   for row in rows)
-    cls = f' class="{css}"' if css else ""
-    return (f"<h3>{html.escape(title)}</h3><table{cls}><thead><tr>{head}</tr></thead>"
+    body = "".join("<tr>" + "".join(c if str(c).startswith("<td") else _cell(c) for c in row)
+                   + "</tr>" for row in rows)
+    attributes = (f' class="{css}"' if css else "") + (f' id="{ident}"' if ident else "")
+    return (f"<h3>{html.escape(title)}</h3><table{attributes}><thead><tr>{head}</tr></thead>"
             f"<tbody>{body}</tbody></table>")
 
 
-def _pub(value, pattern="{:g}") -> str:
-    return "-" if value is None else pattern.format(value)
+def _lookup(report: dict, key: str):
+    value = report
+    for part in key.split("."):
+        if isinstance(value, list):
+            value = value[int(part)] if part.isdigit() and int(part) < len(value) else None
+        elif isinstance(value, dict):
+            value = value.get(part)
+        else:
+            return None
+        if value is None:
+            return None
+    return value
 
 
-def metric_tables(report: dict, published_steps: dict | None = None,
-                  published_complex: dict | None = None, experiment: str | None = None
-                  ) -> list[str]:
-    """The metric tables: steps or tracking (with the published values: a complex-signal
-    run's, by its experiment or its 38 µm peak-to-peak), control, timing."""
-    out = []
-    if report["kind"] == "step":
-        columns, rows = ["step µm"], []
-        for _, label, _ in STEP_COLUMNS[1:4]:
-            columns += [label, "published"]
-        columns.append(STEP_COLUMNS[4][1])
-        fields = ("rise_time", "settling_time", "overshoot_pct")
+def metric_rows(report: dict) -> list[tuple[str, str]]:
+    """(JSON key in the report, label) of every metric the page tabulates."""
+    rows = []
+    if report["kind"] == "tracking" and "windows" in report:
+        w = report["windows"]
+        steady = f"steady state (t ≥ {w['steady']['t_start_s']:.4g} s)"
+        whole = f"whole run (t ≥ {w['whole']['t_start_s']:.4g} s, transient included)"
+        for section, name in (("steady", steady), ("whole", whole)):
+            rows += [(f"windows.{section}.{key}", f"{name}: {label}") for key, label in WINDOW_ROWS
+                     if key != "rmse_over_noise" or w[section][key] is not None]
+    for i, step in enumerate(report.get("steps", [])):
+        rows += [(f"steps.{i}.{key}", f"step {step['step_um']:g} µm at {step['t_step_s']:g} s: "
+                  f"{label}") for key, label, _ in STEP_COLUMNS[1:]]
+    cutoff = report["control"]["chatter_cutoff_Hz"]
+    rows += [(f"control.{key}", f"control signal: {label}" + (
+        f" (above {cutoff:g} Hz)" if "cutoff" in key else "")) for key, label in CONTROL_ROWS]
+    return rows
+
+
+def _number_cell(key: str, value) -> str:
+    if value is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return _cell("-")
+    return (f'<td data-key="{html.escape(key)}" data-value="{float(value)!r}">'
+            f"{html.escape(_fmt(float(value), '{:.4g}'))}</td>")
+
+
+def compare_table(items: list[ReportRun]) -> str:
+    """Every metric, one column per run, and for the runs after the first their ratio
+    to the first."""
+    keys, seen = [], set()
+    for item in items:
+        for key, label in metric_rows(item.report):
+            if key not in seen:
+                seen.add(key)
+                keys.append((key, label))
+    columns = ["metric"]
+    for i, item in enumerate(items):
+        columns += [item.label] + ([f"{item.label} / first"] if i else [])
+    rows = []
+    for key, label in keys:
+        first = _lookup(items[0].report, key)
+        row = [label]
+        for i, item in enumerate(items):
+            value = _lookup(item.report, key)
+            row.append(_number_cell(key, value))
+            if i:
+                ratio = value / first if isinstance(value, (int, float)) and \
+                    isinstance(first, (int, float)) and first else None
+                row.append("-" if ratio is None else f"× {ratio:.3g}")
+        rows.append(row)
+    title = "metrics" if len(items) == 1 else \
+        f"metrics of {len(items)} runs (ratios to the first, {items[0].label})"
+    return _table(title, columns, rows, ident="metrics")
+
+
+def headline(item: ReportRun) -> str:
+    w = item.report.get("windows")
+    if not w:
+        return ""
+    s = w["steady"]
+    noise = f", {s['rmse_over_noise']:.3g} × the sensor's {w['noise_rms_nm']:g} nm RMS noise" \
+        if s["rmse_over_noise"] is not None else ""
+    return (f"<p class=\"headline\"><b>steady-state RMSE {s['rmse_pct']:.4g} % of p-p</b> "
+            f"({s['rmse_nm']:.4g} nm{noise}) over t ≥ {s['t_start_s']:.4g} s, "
+            f"{html.escape(w['steady_from'])}; the {html.escape(w['position'])} position's "
+            f"error, % of {html.escape(w['peak_to_peak_from'])}. Whole run (t ≥ 0, the initial "
+            f"transient included): RMSE {w['whole']['rmse_pct']:.4g} %.</p>")
+
+
+def published_tables(item: ReportRun, published_steps, published_complex) -> list[str]:
+    """Only beside the published experiments on the published model."""
+    context, report = item.context, item.report
+    if context is None or not getattr(context, "published_experiment", False):
+        return []
+    note = "the thesis's figures: its law (ntsmc) on the published model"
+    if report["kind"] == "step" and published_steps:
+        rows = []
         for step in report["steps"]:
-            ref = (published_steps or {}).get(round(step["step_um"], 9))
-            row = [f"{step['step_um']:g}"]
-            for (key, _, pattern), field in zip(STEP_COLUMNS[1:4], fields):
-                row += [_fmt(step[key], pattern), _pub(getattr(ref, field, None))]
-            rows.append(row + [_fmt(step["final_error_um"], STEP_COLUMNS[4][2])])
-        out.append(_table("step response (published: the thesis' step table)", columns, rows))
-    else:
-        whole = report["tracking"]["whole"]
-        complex_run = published_complex is not None and (experiment == "complex" or abs(
-            whole["peak_to_peak_um"] - published_complex["peak_to_peak_um"]) < 0.5)
-        published = {"RMSE µm": "rmse_um", "RMSE %": "rmse_pct", "MAE µm": "mae_um",
-                     "MAE %": "mae_pct", "max error µm (after transient)": "max_error_um",
-                     "max error % (after transient)": "max_error_pct"}
-        rows = [[label, _fmt(report["tracking"][section][key]),
-                 _pub(published_complex.get(published.get(label)) if complex_run
-                      and label in published else None)]
-                for section, key, label in TRACKING_ROWS]
-        out.append(_table("tracking (published: the complex signal)" if complex_run
-                          else "tracking", ["metric", "value", "published"], rows))
-    control = report["control"]
-    out.append(_table(f"control signal (chattering above {control['chatter_cutoff_Hz']:g} Hz)",
-                      ["metric", "value"], [[label, _fmt(control[key])]
-                                            for key, label in CONTROL_ROWS]))
-    if report.get("timing"):
-        out.append(_table("loop timing (last diagnostics)", ["key", "value"],
-                          [[k, v] for k, v in sorted(report["timing"].items())]))
-    return out
+            ref = published_steps.get(round(step["step_um"], 9))
+            rows.append([f"{step['step_um']:g}"] + [
+                x for key, field in (("rise_s", "rise_time"), ("settling_s", "settling_time"),
+                                     ("overshoot_pct", "overshoot_pct"))
+                for x in (_fmt(step[key], "{:.4g}"), _fmt(getattr(ref, field, None), "{:.4g}"))])
+        return [_table(f"step response beside the published one ({note})",
+                       ["step µm", "rise s", "published", "settling s", "published",
+                        "overshoot %", "published"], rows)]
+    if report["kind"] == "tracking" and published_complex and \
+            getattr(context, "experiment", None) == "complex":
+        tracking = report["tracking"]
+        rows = [[label, _fmt(tracking[section][key], "{:.4g}"), _fmt(published_complex.get(key),
+                                                                    "{:.4g}")]
+                for section, key, label in (
+                    ("whole", "rmse_um", "RMSE µm, whole run"),
+                    ("whole", "mae_um", "MAE µm, whole run"),
+                    ("after_transient", "max_error_um", "max |e| µm after the transient"))]
+        return [_table(f"complex signal beside the published figures ({note})",
+                       ["metric", "this run", "published"], rows)]
+    return []
 
 
-def _png(figure) -> str:
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    pyplot().close(figure)
-    return base64.b64encode(buffer.getvalue()).decode("ascii")
+def _lockstep_rows(item: ReportRun) -> list[list[str]]:
+    arrivals = getattr(item.details, "arrivals_ns", None)
+    if arrivals is None or arrivals.size < 2:
+        return [["pace", "no per-sample messages with receive times"]]
+    span = float(arrivals[-1] - arrivals[0]) / 1e9
+    gaps = np.diff(arrivals) / 1e9
+    worst = int(np.argmax(gaps))
+    return [["samples per wall second", f"{item.report['samples'] / span:.4g}" if span > 0 else "-"],
+            ["simulated seconds per wall second", f"{item.report['duration_s'] / span:.4g}"
+             if span > 0 else "-"],
+            ["wall time of the run", f"{span:.4g} s"],
+            ["longest gap between samples (wall)", f"{gaps[worst] * 1e3:.4g} ms, after "
+             f"{(arrivals[worst] - arrivals[0]) / 1e9:.4g} s"],
+            ["receive times of", item.details.arrival_topic]]
 
 
-def _axes(xlabel: str, ylabel: str):
-    figure, axes = pyplot().subplots(figsize=(9, 3.6), dpi=100)
-    axes.set_xlabel(xlabel)
-    axes.set_ylabel(ylabel)
-    axes.grid(True, alpha=0.3)
-    return figure, axes
+def _realtime_rows(item: ReportRun, threshold_us: float) -> list[list[str]]:
+    t, lateness = item.details.lateness
+    woke = t + lateness * 1e-6
+    rate = (woke.size - 1) / (woke[-1] - woke[0]) if woke.size > 1 and woke[-1] > woke[0] else None
+    return [["achieved rate", "-" if rate is None else f"{rate:.6g} Hz"],
+            ["lateness p50 / p99 / max", " / ".join(f"{np.percentile(lateness, q):.3g}"
+                                                    for q in (50, 99, 100)) + " µs"],
+            [f"late samples (> {threshold_us:g} µs)",
+             f"{int(np.count_nonzero(lateness > threshold_us))} of {lateness.size}"]]
 
 
-def _finish(figure, axes) -> str:
-    if axes.get_legend_handles_labels()[0]:
-        axes.legend(fontsize=8, loc="best")
-    figure.tight_layout()
-    return _png(figure)
-
-
-def _clip(axes, t: np.ndarray, y: np.ndarray, after: float | None) -> str:
-    """Clip the y axis to the signal after ``after`` when the initial transient is more
-    than 5 times larger (it would flatten the rest); the caption's note, or ""."""
-    if after is None or not t.size:
-        return ""
-    late = np.abs(y[t >= after])
-    peak = float(np.nanmax(late)) if late.size else 0.0
-    if not 0.0 < 5.0 * peak < float(np.nanmax(np.abs(y))):
-        return ""
-    axes.set_ylim(-1.2 * peak, 1.2 * peak)
-    return f" (y clipped to its range after t = {after:.3g} s; the initial transient leaves the plot)"
-
-
-def _signal_figures(run: RecordedRun, limits, after: float | None) -> list[tuple[str, str]]:
-    out = []
-    figure, axes = _axes("t (s)", "position (µm)")
-    axes.plot(run.t, run.x, lw=0.9, label="x (measured)")
-    axes.plot(run.t, run.xd, "k--", lw=0.8, label="xd (reference)")
-    out.append(("tracking: measured position and reference", _finish(figure, axes)))
-    figure, axes = _axes("t (s)", "e1 = x − xd (µm)")
-    axes.plot(run.t, run.error, lw=0.8)
-    out.append(("tracking error" + _clip(axes, run.t, run.error, after), _finish(figure, axes)))
-    figure, axes = _axes("t (s)", "u (V)")
-    axes.plot(run.t, run.u, lw=0.8, label="u (commanded)")
-    if limits is not None:
-        for value, name in zip(limits, ("u_min", "u_max")):
-            axes.axhline(value, color="r", ls=":", lw=1.0, label=f"{name} = {value:g} V")
-    out.append(("voltage and its limits", _finish(figure, axes)))
-    if run.s is not None:
-        figure, axes = _axes("t (s)", "s (law's unit)")
-        axes.plot(run.t, run.s, lw=0.8)
-        out.append(("sliding variable" + _clip(axes, run.t, run.s, after),
-                    _finish(figure, axes)))
-    rate, derived = run.error_rate, False
-    if not np.any(np.isfinite(rate)) and run.t.size > 2:  # position only: the derivative
-        rate, derived = np.gradient(run.error, run.t), True
-    figure, axes = _axes("e1 (µm)", "e2 = x' − xd' (µm/s)")
-    axes.plot(run.error, rate, lw=0.6)
-    out.append(("phase plane (e1, e2)" + (" — e2 from the derivative of e1" if derived else ""),
-                _finish(figure, axes)))
-    return out
-
-
-def _status_figures(details) -> list[tuple[str, str]]:
-    out = []
-    if details.lateness is not None:
-        figure, axes = _axes("t (s)", "lateness (µs)")
-        axes.plot(*details.lateness, lw=0.5)
-        out.append(("loop timing: wake-up lateness of every sample", _finish(figure, axes)))
-    else:
-        timing = {n: s for n, s in details.statuses.items() if n.endswith(TIMING_SUFFIXES)}
-        keys = ("achieved_rate_hz", "jitter_p99_us", "lateness_us_p99")
-        if any(k in s.values for s in timing.values() for k in keys):
-            figure, axes = _axes("t (s, from the bag's first message)", "value")
-            for name, series in timing.items():
-                for key in keys:
-                    if key in series.values:
-                        axes.plot(series.t, series.values[key], ".-", label=f"{name}: {key}")
-            out.append(("loop timing (diagnostics)", _finish(figure, axes)))
-    safety = {n: s for n, s in details.statuses.items() if n.endswith(SAFETY_SUFFIXES)}
-    if details.fault is not None or safety:
-        figure, axes = _axes("t (s)", "fault code / diagnostics level")
-        if details.fault is not None:
-            axes.step(*details.fault, where="post", lw=0.9, label="fault code of the sample")
-        for name, series in safety.items():
-            axes.step(series.t, series.level, where="post", lw=0.9, label=f"{name} level")
-        axes.set_ylim(-0.2, max(3.2, axes.get_ylim()[1]))
-        out.append(("safety events (0 ok; levels 1 warn, 2 error; fault codes: 1 e-stop, "
-                    "2 reference missing, 3 non-finite law output)", _finish(figure, axes)))
-    return out
+def timing_section(item: ReportRun, threshold_us: float) -> str:
+    """What the run's clock was: real time (lateness against the deadlines) or lockstep
+    (simulated time; its pace on the wall clock, no deadlines)."""
+    timing = getattr(item.context, "timing", "unknown")
+    title = f"loop timing of {item.label}"
+    if timing == "lockstep":
+        return _table(f"{title}: lockstep (simulated time: each sample waits for the last; "
+                      "there is no deadline to miss)", ["what", "value"], _lockstep_rows(item))
+    if item.details is not None and item.details.lateness is not None:
+        return _table(f"{title}: real time, every sample against its deadline", ["what", "value"],
+                      _realtime_rows(item, threshold_us))
+    if item.report.get("timing"):
+        return _table(f"{title}: {timing} (the last loop-timing diagnostics)", ["key", "value"],
+                      [[k, v] for k, v in sorted(item.report["timing"].items())])
+    return ""
 
 
 def _events(details) -> list[list[str]]:
-    """Every change of level of a safety status, with its message."""
     rows = []
     for name, series in details.statuses.items():
         if not name.endswith(SAFETY_SUFFIXES):
@@ -195,48 +241,78 @@ def _events(details) -> list[list[str]]:
 
 
 def _value(value) -> str:
-    text = str(value)
+    text = json.dumps(value) if isinstance(value, (list, dict)) else str(value)
     return text if len(text) <= 120 else text[:117] + "..."
 
 
-def render_html(run: RecordedRun, report: dict, *, details=None, published_steps=None,
-                published_complex=None, versions: dict | None = None) -> str:
-    """The page, as one string."""
-    limits = details.limits() if details is not None else None
-    experiment = run.experiment.get("experiment") or next(
-        (v["experiment"] for v in (details.parameters.values() if details else [])
-         if isinstance(v.get("experiment"), str)), None)
-    after = report["tracking"]["after_transient"]["t_start_s"] if report["kind"] == "tracking" \
-        else None
-    figures = _signal_figures(run, limits, after) + (_status_figures(details) if details else [])
-    title = f"{report['source']}: {report['kind']} run"
+def _what_ran(items: list[ReportRun]) -> str:
+    rows_of = [item.context.header_rows(item.report["duration_s"], item.report["samples"])
+               if item.context is not None else [("source", item.report["source"])]
+               for item in items]
+    names = [name for name, _ in rows_of[0]]
+    rows = [[name] + [dict(r).get(name, "-") for r in rows_of] for name in names]
+    rows.append(["bag"] + [item.report["source"] + incomplete_note(item.report)
+                           for item in items])
+    return _table("what ran", ["", *(item.label for item in items)], rows, css="what")
+
+
+def _figures(items: list[ReportRun], threshold_us: float) -> tuple[list[tuple[str, str]], list]:
+    figures = [tracking_figure(items), error_figure(items)]
+    spectra = []
+    if all(item.run.t.size >= 16 for item in items):
+        caption, image, spectra = spectrum_figure(items)
+        figures.append((caption, image))
+    figures.append(voltage_figure(items))
+    figures += lateness_figures(items, threshold_us)
+    if len(items) == 1:
+        figures += phase_figure(items[0])
+        if items[0].details is not None:
+            figures += safety_figure(items[0].details, SAFETY_SUFFIXES)
+    return figures, spectra
+
+
+def render_html(items: list[ReportRun], *, published_steps=None, published_complex=None,
+                versions: dict | None = None, threshold_us: float = LATE_THRESHOLD_US) -> str:
+    """The page of ``items`` (one run, or several side by side), as one string."""
+    first = items[0]
+    title = first.label + (f": {getattr(first.context, 'experiment', None) or first.report['kind']}"
+                           f" run" if len(items) == 1 else f" and {len(items) - 1} more, compared")
+    figures, spectra = _figures(items, threshold_us)
     parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
              f"<title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
-             f"<h1>{html.escape(title)}</h1><p>{report['samples']} samples, "
-             f"{report['duration_s']:.3f} s{html.escape(incomplete_note(report))}; "
-             f"experiment: {html.escape(str(experiment or '-'))}</p>",
-             *metric_tables(report, published_steps, published_complex, experiment),
-             f"<p class=\"note\">{html.escape(window_note(report))}</p><h2>Figures</h2>"]
-    parts += [f"<figure><img alt=\"{html.escape(caption)}\" src=\"data:image/png;base64,{png}\">"
+             f"<h1>{html.escape(title)}</h1>", _what_ran(items)]
+    parts += [headline(item) for item in items[:1]] + [compare_table(items)]
+    for item in items:
+        parts += published_tables(item, published_steps, published_complex)
+    parts += [timing_section(item, threshold_us) for item in items]
+    parts.append("<h2>Figures</h2>")
+    parts += [f"<figure><img alt=\"{html.escape(caption)}\" src=\"data:image/png;base64,{image}\">"
               f"<figcaption>{html.escape(caption)}</figcaption></figure>"
-              for caption, png in figures]
-    if details is not None and _events(details):
+              for caption, image in figures]
+    if len(items) == 1 and first.details is not None and _events(first.details):
         parts.append(_table("safety state changes", ["t s", "status", "level", "message"],
-                            _events(details)))
+                            _events(first.details)))
     parts.append("<h2>Parameters and versions</h2>")
-    for node, values in (details.parameters.items() if details else []):
-        parts.append(_table(f"parameters of {node}", ["name", "value"],
-                            [[k, _value(v)] for k, v in sorted(values.items())], "params"))
-    recorded = dict(details.recorded) if details else {}
-    started = recorded.get("pea_stage.started_unix_ns")
-    if started and started.isdigit():
-        recorded["pea_stage.started_unix_ns"] = f"{started} (" + datetime.fromtimestamp(
-            int(started) / 1e9, tz=timezone.utc).isoformat(timespec="seconds") + ")"
-    rows = [[f"recorded {k}", v] for k, v in recorded.items()]
-    rows += [[f"report made with {k}", v] for k, v in (versions or {}).items()]
+    for item in items:
+        rows = [[node, name, _value(value), _value(ship)]
+                for node, name, value, ship in getattr(item.context, "differing", [])]
+        parts.append(_table(f"parameters of {item.label} that differ from the shipped ones",
+                            ["node", "name", "recorded", "shipped"],
+                            rows or [["-", "none", "-", "-"]], "params"))
+        for node, values in (item.details.parameters.items() if item.details else []):
+            parts.append(f"<details><summary>every recorded parameter of {html.escape(node)} "
+                         f"({html.escape(item.label)})</summary>" + _table(
+                             f"parameters of {node}", ["name", "value"],
+                             [[k, _value(v)] for k, v in sorted(values.items())], "params")
+                         + "</details>")
+    rows = [[f"report made with {k}", v] for k, v in (versions or {}).items()]
     parts.append(_table("versions", ["what", "version"], rows))
+    data = {"runs": [{"label": item.label, "source": item.report["source"]} for item in items],
+            "spectra": spectra}
+    parts.append('<script type="application/json" id="report-data">'
+                 + json.dumps(data).replace("</", "<\\/") + "</script>")
     parts.append("</body></html>")
     return "\n".join(parts)
 
 
-__all__ = ["metric_tables", "render_html"]
+__all__ = ["ReportRun", "compare_table", "metric_rows", "render_html"]

@@ -15,6 +15,7 @@ from ..core.experiments import complex_metrics
 from ..core.metrics import step_metrics
 from ..core.simulate import Run
 from .run import RecordedRun
+from .steady import tracking_windows
 
 CHATTER_CUTOFF_HZ = 100.0  # content of u above this is counted as chattering
 
@@ -83,8 +84,13 @@ def control_summary(run: RecordedRun, *, cutoff_hz: float = CHATTER_CUTOFF_HZ) -
     }
 
 
-def report(run: RecordedRun) -> dict:
-    """Everything the metrics tool prints for one run."""
+def report(run: RecordedRun, *, steady_from_s: float | None = None,
+           noise_rms_nm: float | None = None) -> dict:
+    """Everything the metrics tool prints for one run. A tracking run's ``windows``: the
+    steady-state (from ``steady_from_s``, default :func:`~.steady.default_steady_from`)
+    and whole-run figures of the true position where the bag has it (the simulated
+    stage's), else of the measured one; ``noise_rms_nm``: the sensor's noise (the
+    stage's), for the figures in its multiples."""
     rows = step_rows(run)
     out = {
         "source": run.source,
@@ -102,4 +108,10 @@ def report(run: RecordedRun) -> dict:
         out["steps"] = rows
     else:
         out["tracking"] = tracking_summary(run)
+        true = run.x_true is not None
+        out["windows"] = tracking_windows(
+            run.t, run.x_true if true else run.x, run.xd, kind="tracking",
+            experiment=(run.experiment or {}).get("experiment"),
+            position="true" if true else "measured", steady_from_s=steady_from_s,
+            noise_rms_nm=noise_rms_nm)
     return out

@@ -52,6 +52,14 @@ CONTROL_ROWS = [("u_rms_V", "u RMS V"), ("u_peak_V", "u peak V"),
                 ("effort_integral_V2s", "∫u² dt V²s")]
 
 
+def tracking_rows(report: dict) -> list[tuple[str, str, str]]:
+    """TRACKING_ROWS without the last-5-s row when the run is no longer than 5 s (its
+    window would be the whole run's, the same number under another name)."""
+    tracking = report["tracking"]
+    repeats = tracking["late"]["t_start_s"] <= tracking["whole"]["t_start_s"]
+    return [row for row in TRACKING_ROWS if not (repeats and row[0] == "late")]
+
+
 def _fmt(value, pattern="{:.6g}") -> str:
     if value is None:
         return "-"
@@ -68,7 +76,7 @@ def _metric_rows(report: dict) -> list[tuple[str, float]]:
             for key, label, _ in STEP_COLUMNS[1:]:
                 rows.append((f"{step['step_um']:g} µm @ {step['t_step_s']:g} s: {label}", step[key]))
     else:
-        for section, key, label in TRACKING_ROWS:
+        for section, key, label in tracking_rows(report):
             rows.append((label, report["tracking"][section][key]))
     for key, label in CONTROL_ROWS:
         rows.append((label, report["control"][key]))
@@ -117,7 +125,7 @@ def render_one(report: dict, fmt: str) -> str:
         parts.append(table)
     else:
         table = Table(title, ["metric", "value"])
-        for section, key, label in TRACKING_ROWS:
+        for section, key, label in tracking_rows(report):
             table.add([label, _fmt(report["tracking"][section][key], "{:.6g}")])
         parts.append(table)
     control = Table(f"control signal (chattering above {report['control']['chatter_cutoff_Hz']:g} Hz)",

@@ -82,6 +82,8 @@ class RecordedRun:
     slew limit, ramps); lockstep: exactly that; real time: a measurement taken before
     the command arrived carries the previous one. NaN where unknown: no measurement
     follows, a bag recorded before the plant published it, or a run not from a bag.
+    ``x_true``: µm, like t: the simulated stage's true position where the bag has it
+    (the fast loop's x_m on its simulated stage), else None (``x`` is what was measured).
     """
 
     t: np.ndarray
@@ -96,13 +98,15 @@ class RecordedRun:
     source: str = ""
     completeness: Completeness | None = None
     u_applied: np.ndarray | None = None
+    x_true: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = np.shape(self.t)[0]
         if self.u_applied is None:
             self.u_applied = np.full(n, np.nan)
         for name in ("x", "v", "xd", "xd_dot", "u", "u_applied") + \
-                (("s",) if self.s is not None else ()):
+                (("s",) if self.s is not None else ()) + \
+                (("x_true",) if self.x_true is not None else ()):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (n,):
                 raise ValueError(f"{name}: expected shape ({n},) like t, found {value.shape}")

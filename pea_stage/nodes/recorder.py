@@ -25,10 +25,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 
-from .. import __version__
 from ..core.errors import ParameterError
 from ..recording.errors import BagError
 from ..recording.writer import BagWriter
+from ..revision import recorded_provenance
 from .common import ParameterGuard, reliable_qos, run_node
 
 WALL = Clock(clock_type=ClockType.STEADY_TIME)
@@ -74,11 +74,8 @@ class RecorderNode(Node):
         c = self._guard.config
         output = c["output"] or time.strftime("runs/bag_%Y%m%d_%H%M%S")
         try:
-            self.writer = BagWriter(output, flush_period=c["flush_period"], custom_data={
-                "pea_stage.version": __version__,
-                "pea_stage.description": c["description"],
-                "pea_stage.started_unix_ns": str(time.time_ns()),
-            }).open()
+            self.writer = BagWriter(output, flush_period=c["flush_period"], custom_data=recorded_provenance(
+                c["description"])).open()
         except BagError as error:
             raise ParameterError("output", output, f"a path where a new bag can be made ({error})")
         self.get_logger().info(f"recording to {Path(output).resolve()}")

@@ -2,7 +2,8 @@
 recorded versions, the loop's timing and the safety events (for the HTML report).
 
 :func:`run_details` reads them: the fast loop's per-sample lateness and fault code
-(the ``samples`` topic), every /diagnostics status (its level, message and numeric
+(the ``samples`` topic), when the per-sample messages arrived (wall clock: a
+lockstep run's pace), every /diagnostics status (its level, message and numeric
 values, on the bag's log clock from its first message), and the recorder's custom
 data (``parameters:<node>``, ``pea_stage.*``).
 """
@@ -50,6 +51,10 @@ class RunDetails:
     lateness: tuple[np.ndarray, np.ndarray] | None = None  # fast loop: t s, lateness µs
     fault: tuple[np.ndarray, np.ndarray] | None = None  # fast loop: t s, fault code
     statuses: dict[str, StatusSeries] = field(default_factory=dict)
+    # the per-sample topic's receive times (ns, sorted; samples on a fast-loop bag,
+    # command otherwise) and how many samples those messages carried
+    arrivals_ns: np.ndarray | None = None
+    arrival_topic: str = ""
 
     def limits(self) -> tuple[float, float] | None:
         """u_min, u_max of the first node that has both."""
@@ -90,6 +95,11 @@ def run_details(path) -> RunDetails:
     details = RunDetails(_parameters(bag), {k: v for k, v in sorted(bag.custom_data.items())
                                             if k.startswith("pea_stage.")},
                          statuses=_statuses(bag))
+    per_sample = [t for t in bag.topics if t.endswith(("/samples", "/command"))
+                  and bag.message_count(t)]
+    if per_sample:
+        details.arrival_topic = sorted(per_sample, key=lambda t: not t.endswith("/samples"))[0]
+        details.arrivals_ns = np.sort(bag.log_times(details.arrival_topic))
     if has_samples(bag):
         records = fast_samples(bag)
         t = records["t_s"] - records["t_s"][0]

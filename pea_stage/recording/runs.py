@@ -115,14 +115,30 @@ def _timing(bag: Bag) -> dict[str, str]:
     return {}
 
 
+EXPERIMENT_PREFIXES = ("step.", "step_series.", "complex.", "sine.", "triangle.")
+
+
+def _recorded(bag: Bag, key: str) -> dict:
+    try:
+        return {k: json.loads(v) for k, v in json.loads(bag.custom_data[key]).items()}
+    except (json.JSONDecodeError, AttributeError):
+        raise BagError(f"{bag.path}: unreadable experiment description {key}") from None
+
+
 def experiment_of(bag: Bag) -> dict:
-    """The trajectory node's parameters as recorded (the experiment description)."""
-    for key, value in bag.custom_data.items():
-        if key.startswith("parameters:") and key.endswith("/trajectory"):
-            try:
-                return {k: json.loads(v) for k, v in json.loads(value).items()}
-            except (json.JSONDecodeError, AttributeError):
-                raise BagError(f"{bag.path}: unreadable experiment description {key}") from None
+    """The trajectory node's parameters as recorded (the experiment description); a
+    fast-loop run's own experiment (the stage node's experiment parameters, with its
+    reference_source parameters) when no trajectory node was recorded."""
+    keys = [k for k in bag.custom_data if k.startswith("parameters:")]
+    for key in keys:
+        if key.endswith("/trajectory"):
+            return _recorded(bag, key)
+    for key in keys:
+        if key.endswith(("/stage", ":stage")):
+            stage = _recorded(bag, key)
+            if stage.get("reference_source") == "parameters":
+                return {k: v for k, v in stage.items()
+                        if k == "experiment" or k.startswith(EXPERIMENT_PREFIXES)}
     return {}
 
 
@@ -255,19 +271,23 @@ def load_run(path, *, namespace: str | None = None, progress=None) -> RecordedRu
 
 def _fast_run(bag: Bag) -> RecordedRun:
     """The run of a fast-loop bag (the stage node's samples topic): every sample, x the
-    measured position, u the voltage written (after the in-loop safety layer, so also
-    u_applied), v NaN (position only)."""
+    measured position, x_true the simulated stage's true position (None on a DAQ: NaN
+    there), u the voltage written (after the in-loop safety layer, so also u_applied),
+    v NaN (position only)."""
     records = fast_samples(bag)
     if "xd_dot_m_s" not in records:
         raise BagError(f"{bag.path}: the samples topic has no xd_dot_m_s field "
                        f"(fields: {sorted(records)})")
     t_ns = np.round(records["t_s"] * 1e9).astype(np.int64)
     u = records["u_v"]
+    x_true = records.get("x_m")
+    x_true = x_true * UM_PER_M if x_true is not None and np.all(np.isfinite(x_true)) else None
     return RecordedRun(records["t_s"] - records["t_s"][0], records["y_m"] * UM_PER_M,
                        np.full(u.size, np.nan), records["xd_m"] * UM_PER_M,
                        records["xd_dot_m_s"] * UM_PER_M, u, records["s"] * UM_PER_M,
                        experiment=experiment_of(bag), timing=_timing(bag), source=str(bag.path),
-                       completeness=_fast_completeness(bag, records, t_ns), u_applied=u)
+                       completeness=_fast_completeness(bag, records, t_ns), u_applied=u,
+                       x_true=x_true)
 
 
 def _fast_completeness(bag: Bag, records: dict, t_ns: np.ndarray) -> Completeness:

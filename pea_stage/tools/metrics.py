@@ -1,15 +1,21 @@
 """Metrics of recorded runs, computed from the bag alone (no ROS graph).
 
-    metrics BAG [BAG2] [--format text|markdown|csv|json] [--plots DIR] [--html OUT.html]
-            [--namespace NS]
+    metrics BAG [BAG2 …] [--format text|markdown|csv|json] [--plots DIR] [--html OUT.html]
+            [--steady-from S] [--namespace NS]
 
 Recognises the experiment from the recorded reference: a step experiment gets the
 published step table (rise 10–90 %, settling ±2 %, overshoot), a tracking run max
 error, RMSE and MAE (absolute and in % of the reference peak-to-peak) over the stated
 window. Both get the control effort, the chattering of u (total variation, content
 above 100 Hz) and the loop timing when the bag has /diagnostics. With two bags the
-metrics are printed side by side with the difference b − a. ``--plots DIR`` writes
+metrics are printed side by side with the difference b − a (more bags: one table each).
+A tracking run also gets its figures over stated windows (``windows`` in the JSON:
+steady state from ``--steady-from`` S, default the benchmark's 0.5 s, and the whole
+run, in nm, % of p-p and multiples of the stage's sensor noise) and what ran (``run``:
+law, stage, rate, timing, commit, from the recorded parameters). ``--plots DIR`` writes
 tracking, error, control, sliding-variable and phase-plane PNGs (two bags overlaid).
+``--html OUT.html`` writes one self-contained page: one run, or all the bags side by
+side (overlaid figures, each metric per run with its ratio to the first).
 
 A bag cut short (no MCAP footer, fewer messages than its metadata.yaml counts, or a
 run that stops before the experiment's end) is read as far as it goes, with one
@@ -22,6 +28,7 @@ Reading a big bag shows its progress on stderr.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -30,13 +37,17 @@ from ..analysis.run import RecordedRun
 from ..analysis.tables import render_one, render_pair
 from ..progress import Progress
 from ..recording.errors import BagError
+from ..recording.details import run_details
 from ..recording.runs import load_run
+from .run_context import run_context
 
 PROGRESS_DELAY_S = 2.0  # reading a bag that takes longer than this shows its progress
 
 
-def read_run(path: Path, *, tool: str, namespace: str | None = None) -> tuple[RecordedRun, dict]:
-    """The run in bag ``path`` and its report, with progress on stderr for a big bag."""
+def read_run(path: Path, *, tool: str, namespace: str | None = None,
+             steady_from_s: float | None = None) -> tuple[RecordedRun, dict]:
+    """The run in bag ``path`` and its report (with what ran, ``run``), with progress
+    on stderr for a big bag."""
     with Progress(f"{tool}: reading {path}", unit="B", delay=PROGRESS_DELAY_S,
                   leave=False) as progress:
         def reading(done: int, total: int) -> None:
@@ -47,7 +58,12 @@ def read_run(path: Path, *, tool: str, namespace: str | None = None) -> tuple[Re
 
         run = load_run(path, namespace=namespace, progress=reading)
         progress.note("computing the metrics")
-        return run, report(run)
+        details = run_details(path)
+        context = run_context(details, fast_loop=details.arrival_topic.endswith("/samples"),
+                              experiment=run.experiment)
+        out = report(run, steady_from_s=steady_from_s, noise_rms_nm=context.noise_rms_nm)
+        out["run"] = context.as_dict()
+        return run, out
 
 
 def incomplete_lines(runs: list[RecordedRun]) -> list[str]:
@@ -64,11 +80,13 @@ def add_strict(parser: argparse.ArgumentParser) -> None:
 
 
 def read_runs(paths: list[Path], *, tool: str, namespace: str | None = None,
-              strict: bool = False) -> tuple[list[RecordedRun], list[dict]] | None:
+              strict: bool = False, steady_from_s: float | None = None
+              ) -> tuple[list[RecordedRun], list[dict]] | None:
     """(runs, reports) of the bags, one line on stderr per incomplete one; None, with the
     reason on stderr, if a bag cannot be read or (``strict``) one is incomplete."""
     try:
-        runs, reports = map(list, zip(*(read_run(path, tool=tool, namespace=namespace)
+        runs, reports = map(list, zip(*(read_run(path, tool=tool, namespace=namespace,
+                                                 steady_from_s=steady_from_s)
                                         for path in paths)))
     except BagError as error:
         print(f"{tool}: {error}", file=sys.stderr)
@@ -82,27 +100,38 @@ def read_runs(paths: list[Path], *, tool: str, namespace: str | None = None,
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="metrics", description=__doc__.split("\n\n")[0])
     parser.add_argument("bags", nargs="+", type=Path, metavar="BAG",
-                        help="one bag, or two to compare")
+                        help="one bag, or two to compare (more: with --html)")
     parser.add_argument("--format", choices=("text", "markdown", "csv", "json"), default="text")
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures here")
     parser.add_argument("--html", type=Path, metavar="OUT.html",
-                        help="write the first bag's one-page HTML report here")
+                        help="write the one-page HTML report here (several bags: side by side)")
+    parser.add_argument("--steady-from", type=float, metavar="S", default=None,
+                        help="the steady-state window starts at S s (default: 0.5 s, the "
+                             "benchmark's periodic window and make run's; steps: the second "
+                             "half)")
     parser.add_argument("--namespace", help="the stage's namespace when a bag holds several")
     parser.add_argument("--output", type=Path, help="write the table here instead of stdout")
     add_strict(parser)
     args = parser.parse_args(argv)
-    if len(args.bags) > 2:
-        parser.error("give one bag, or two to compare")
-    read = read_runs(args.bags, tool="metrics", namespace=args.namespace, strict=args.strict)
+    if len(args.bags) > 2 and not args.html:
+        parser.error("give one bag, or two to compare (more with --html)")
+    read = read_runs(args.bags, tool="metrics", namespace=args.namespace, strict=args.strict,
+                     steady_from_s=args.steady_from)
     if read is None:
         return 2
     runs, reports = read
-    if len(reports) == 2 and reports[0]["kind"] != reports[1]["kind"]:
-        print(f"metrics: cannot compare a {reports[0]['kind']} run with a "
-              f"{reports[1]['kind']} run", file=sys.stderr)
+    kinds = sorted({r["kind"] for r in reports})
+    if len(kinds) > 1:
+        print(f"metrics: cannot compare a {kinds[0]} run with a {kinds[1]} run", file=sys.stderr)
         return 2
-    text = render_one(reports[0], args.format) if len(reports) == 1 else \
-        render_pair(reports[0], reports[1], args.format)
+    if len(reports) == 1:
+        text = render_one(reports[0], args.format)
+    elif len(reports) == 2:
+        text = render_pair(reports[0], reports[1], args.format)
+    elif args.format == "json":
+        text = json.dumps(reports, indent=2)
+    else:
+        text = "\n".join(render_one(r, args.format) for r in reports)
     if args.output:
         args.output.write_text(text)
     else:
@@ -116,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.html:
         from .html_report import write_html_report
 
-        print(f"html: {write_html_report(args.html, runs[0], reports[0])}", file=sys.stderr)
+        print(f"html: {write_html_report(args.html, runs, reports)}", file=sys.stderr)
     return 0
 
 

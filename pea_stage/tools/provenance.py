@@ -6,10 +6,10 @@ from __future__ import annotations
 import datetime
 import platform
 import shlex
-import subprocess
-from pathlib import Path
 
 import numpy as np
+
+from ..revision import source_commit
 
 
 def command_line(tool: str, argv: list[str]) -> str:
@@ -34,13 +34,7 @@ def versions() -> dict:
         out["pea_stage"] = version("pea_stage")
     except Exception:  # noqa: BLE001 - not installed (run from the source tree)
         pass
-    root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                                capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-        out["git"] = commit + (" with local changes" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        pass
+    commit = source_commit()
+    if commit is not None:
+        out["git"] = commit
     return out
