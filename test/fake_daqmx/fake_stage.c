@@ -17,7 +17,7 @@
  * Integration: exact between samples: each mode's zero-order-hold discretisation
  * (Φ, Γ) = the matrix exponential of [[0, 1, 0], [−a0, −a1, b0], [0, 0, 0]]·dt,
  * computed here in C when the AI task starts (scaling and squaring of a Taylor series,
- * the algorithm of pea_stage.core.model.expm) at dt = SF_DT or 1 / the AI task's rate;
+ * within 1.3e-12 of scipy.linalg.expm, the package's) at dt = SF_DT or 1 / the AI task's rate;
  * they are written back to the state (SF_PHI1, SF_PHI2) for the test to check.
  * Clock 0 (the first wait after the AI task starts) is the stage at rest (SF_X0,
  * SF_V0) with no sample advanced, as the offline loop's first sample.
