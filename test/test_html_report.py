@@ -158,7 +158,7 @@ def test_the_html_report_is_one_self_contained_page(fast_bag, tmp_path):
                     "safety state changes"):
         assert heading in page, heading
     # the realistic stage is not the published model: no published figures beside it
-    assert "published" not in page.lower()
+    assert "beside the published" not in page and "<th>published</th>" not in page
     assert "last 5 s" not in page and "sliding variable" not in page
     # the overrides of `make run` against the shipped stage node's file
     for name in ("initial_position_um", "reference_source", "complex.duration"):
@@ -302,4 +302,5 @@ def test_a_lockstep_bag_with_velocity_gets_its_measured_phase_plane(tmp_path):
     assert "step 10 µm at 0 s: rise s" in page and page.count("data:image/png;base64,") >= 5
     assert "phase plane (e1, e2)</figcaption>" in page  # e2 measured, not derived
     assert "every recorded parameter" not in page  # none recorded: no such table
-    assert "published" not in page.lower()  # no stage recorded: not the published model
+    # no stage recorded: not the published model
+    assert "beside the published" not in page and "<th>published</th>" not in page

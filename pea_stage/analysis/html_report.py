@@ -190,7 +190,8 @@ def _lockstep_rows(item: ReportRun) -> list[list[str]]:
     span = float(arrivals[-1] - arrivals[0]) / 1e9
     gaps = np.diff(arrivals) / 1e9
     worst = int(np.argmax(gaps))
-    return [["samples per wall second", f"{item.report['samples'] / span:.4g}" if span > 0 else "-"],
+    per_second = f"{item.report['samples'] / span:.4g}" if span > 0 else "-"
+    return [["samples per wall second", per_second],
             ["simulated seconds per wall second", f"{item.report['duration_s'] / span:.4g}"
              if span > 0 else "-"],
             ["wall time of the run", f"{span:.4g} s"],

@@ -41,7 +41,7 @@ def default_steady_from(kind: str, duration_s: float) -> tuple[float, str]:
     "tracking") that lasts ``duration_s``."""
     if kind == "step":
         return STEP_WINDOW_FRACTION * duration_s, \
-            f"the second half of the record (the benchmark's step window)"
+            "the second half of the record (the benchmark's step window)"
     if duration_s >= PERIODIC_WINDOW_S + 0.1:
         return PERIODIC_WINDOW_S, (f"from {PERIODIC_WINDOW_S:g} s (the benchmark's periodic "
                                    "window, the one make run prints)")
@@ -90,7 +90,8 @@ def tracking_windows(t, x, xd, *, kind: str, experiment: str | None,
         why = "as asked (--steady-from)"
     reference = np.asarray(xd, dtype=float)
     if experiment in ("complex", "sine", "triangle"):
-        peak_to_peak, pp_from = PEAK_TO_PEAK_UM, f"the {experiment} signal's {PEAK_TO_PEAK_UM:g} µm"
+        peak_to_peak = PEAK_TO_PEAK_UM
+        pp_from = f"the {experiment} signal's {PEAK_TO_PEAK_UM:g} µm"
     else:
         peak_to_peak = float(np.ptp(reference)) if reference.size else math.nan
         pp_from = f"the recorded reference's {peak_to_peak:.4g} µm"

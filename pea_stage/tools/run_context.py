@@ -62,7 +62,8 @@ class RunContext:
 
     @property
     def label(self) -> str:
-        where = self.stage if self.backend in (None, "sim") else f"{self.backend} {self.device or ''}"
+        where = self.stage if self.backend in (None, "sim") else \
+            f"{self.backend} {self.device or ''}".strip()
         rate = f" at {self.rate_hz / 1000:g} kHz" if self.rate_hz else ""
         return f"{self.law or 'law ?'} on {where or 'stage ?'}{rate}"
 
