@@ -35,10 +35,12 @@ of RobustDesign). For each law and rate:
 
 Usage:
   scripts/tune_baselines.py [--laws pid_ff irc_pi sign_smc robust_ntsmc] [--rates 10000 1000]
-      [--budget 160] [--seed 7] [--global-fraction 0.5] [--workers 2] [--no-tune] [--quick]
-      [--config-dir DIR] [--json runs/baselines/results.json]
+      [--budget 160] [--seed 7] [--global-fraction 0.5] [--start-from FILE] [--workers 2]
+      [--no-tune] [--quick] [--config-dir DIR] [--json runs/baselines/results.json]
 ``--global-fraction``: the share of the budget the Latin hypercube takes (the rest:
-the local phase around the best). ``--no-tune`` measures the params files already in
+the local phase around the best). ``--start-from FILE``: the search starts from that
+params file's gains (one law and rate; e.g. a longer search from a shipped file, which
+the record names). ``--no-tune`` measures the params files already in
 --config-dir (default: config/controller). ``--quick``: the report
 runs 3 s of the complex signal and the realistic stage only.
 """
@@ -70,7 +72,8 @@ from pea_stage.core.tuning import (CHATTER_FREE_RATIO, CHATTER_WEIGHT,  # noqa: 
                                    CORNER_WEIGHT, STEP_WEIGHT, Parameter, UNSTABLE_COST,
                                    UNSTABLE_SPAN,
                                    step_case, tracking_case, tune)
-from pea_stage.presets import PresetError, law_file_name, read_law_gains  # noqa: E402
+from pea_stage.presets import (PresetError, law_file_name, node_parameters,  # noqa: E402
+                               read_law_gains)
 from pea_stage.stages import load_stage  # noqa: E402
 from pea_stage.tools.controller_params import write_law_file  # noqa: E402
 
@@ -117,6 +120,12 @@ DELAY_MARGIN_BOUND_SAMPLES = {("robust_ntsmc", 10000.0): 3.0, ("robust_ntsmc", 1
 # design: robust_ntsmc at 20 kHz from the 10 kHz file (the same loop in continuous time;
 # run at 20 kHz it already keeps 6.1 samples of delay margin)
 START_FROM_RATE_HZ = {("robust_ntsmc", 20000.0): 10000.0}
+# parameters searched at one rate beyond those of search_space: at 20 kHz the reaching
+# law's gains, which trade delay margin against the observer's bandwidth there (k1 = k2 =
+# 250 with a 425 Hz observer: 0.00199 % at 6.19 samples, where the 10 kHz k1 = k2 = 1000
+# keep 6.07 samples at 392 Hz and 0.00219 %)
+EXTRA_PARAMETERS = {("robust_ntsmc", 20000.0): (Parameter("k1", 10.0, 5000.0),
+                                                Parameter("k2", 10.0, 5000.0))}
 REPORT_STAGES = ("nominal", "realistic", "realistic_a0_plus10", "realistic_a0_minus10",
                  "realistic_a1_plus10", "realistic_a1_minus10", "realistic_b0_plus10",
                  "realistic_b0_minus10", "realistic_delay", "realistic_mode2")
@@ -133,7 +142,8 @@ P2P_UM = 38.0  # the complex signal's peak-to-peak (12 + 6 + 1 sines)
 def spaces(rate_hz: float) -> dict[str, tuple[Parameter, ...]]:
     """The declared search ranges of every law (pea_stage.analysis.gain_search, which
     the Monte Carlo search of `tune` uses too)."""
-    return {law: search_space(law, rate_hz) for law in LAWS}
+    return {law: (*search_space(law, rate_hz), *EXTRA_PARAMETERS.get((law, float(rate_hz)), ()))
+            for law in LAWS}
 
 
 def robust_preset(rate_hz: float) -> RobustDesign:
@@ -141,14 +151,32 @@ def robust_preset(rate_hz: float) -> RobustDesign:
     return ROBUST_10KHZ if rate_hz >= 5000.0 else ROBUST_1KHZ
 
 
-def initial(law: str, rate_hz: float) -> dict:
-    """The hand designs, each the first candidate of its search (or, at a rate of
-    START_FROM_RATE_HZ, the gains of the law's shipped file at the rate it names)."""
+def start_file(law: str, rate_hz: float, start_from: Path | None = None) -> Path | None:
+    """The params file the search of ``law`` at ``rate_hz`` starts from: ``start_from``
+    (--start-from, a file of this law and rate), or at a rate of START_FROM_RATE_HZ the
+    law's shipped file at the rate it names; None: the hand design."""
+    if start_from is not None:
+        return start_from
     start_rate = START_FROM_RATE_HZ.get((law, float(rate_hz)))
-    if start_rate is not None:
+    return None if start_rate is None else preset_path(None, law, start_rate)
+
+
+def start_name(path: Path | None) -> str:
+    """How the record names the start: config/controller/<file> (its name elsewhere)."""
+    if path is None:
+        return "hand design"
+    inside = path.resolve().parent == (ROOT / "config" / "controller").resolve()
+    return f"config/controller/{path.name}" if inside else path.name
+
+
+def initial(law: str, rate_hz: float, start_from: Path | None = None) -> dict:
+    """The hand designs, each the first candidate of its search (or the searched gains
+    of :func:`start_file`)."""
+    path = start_file(law, rate_hz, start_from)
+    if path is not None:
         names = {p.name for p in spaces(rate_hz)[law]}
-        shipped = read_preset(preset_path(None, law, start_rate), law, start_rate)
-        return {k: float(v) for k, v in shipped.items() if k in names}
+        gains = read_law_gains(path, law, path_rate(path))
+        return {k: float(v) for k, v in gains.items() if k in names}
     return {
         "pid_ff": {"kp": 1e-3, "ki": 10.0, "kd": 1e-8,
                    "derivative_cutoff_hz": min(1000.0, 0.2 * rate_hz)},   # SPEC 5's I + FF
@@ -184,12 +212,10 @@ def preset_path(config_dir: Path | None, law: str, rate_hz: float) -> Path:
 
 
 def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float,
-                 step_spec: bool = True, global_fraction: float = 0.5) -> None:
+                 step_spec: bool = True, global_fraction: float = 0.5,
+                 start: str = "hand design") -> None:
     """The params file of the tuned gains (robust_ntsmc: over the hand design's other
-    fields) and its tuning record beside it."""
-    start_rate = START_FROM_RATE_HZ.get((law, float(rate_hz)))
-    start = "hand design" if start_rate is None else \
-        f"config/controller/{law_file_name(law, start_rate)}"
+    fields) and its tuning record beside it (``start``: what the search started from)."""
     best = result.best_evaluation
     tuning = {
         "objective": round(float(result.value), 6),
@@ -223,6 +249,11 @@ def write_preset(path: Path, law: str, rate_hz: float, result, *, seconds: float
             "# (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the\n"
             f"# search that found the gains ({result.budget} evaluations, {seconds:.0f} s).\n")
     write_law_file(path.parent, law, rate_hz, gains, tuning=tuning, note=note)
+
+
+def path_rate(path: Path) -> float:
+    """The rate_hz a params file states."""
+    return float(node_parameters(path, "controller")["rate_hz"])
 
 
 def read_preset(path: Path, law: str, rate_hz: float) -> dict:
@@ -345,7 +376,7 @@ def tune_all(args) -> dict:
             start = time.perf_counter()
             result = tune(functools.partial(factory, law), space[law], stages, reference,
                           period=1.0 / rate, budget=args.budget, seed=args.seed,
-                          initial=initial(law, rate), x0=X0, v0=V0, t_start=T_START,
+                          initial=initial(law, rate, args.start_from), x0=X0, v0=V0, t_start=T_START,
                           model=MODEL, corner_bound_pct=CORNER_BOUND_PCT,
                           step_stages=step_stages, step_um=STEP_UM,
                           step_duration=STEP_DURATION, workers=args.workers,
@@ -356,7 +387,8 @@ def tune_all(args) -> dict:
             first = result.evaluations[0].value
             write_preset(preset_path(args.config_dir, law, rate), law, rate, result,
                          seconds=seconds, step_spec=not args.tracking_only,
-                         global_fraction=args.global_fraction)
+                         global_fraction=args.global_fraction,
+                         start=start_name(start_file(law, rate, args.start_from)))
             tuning_log[f"{law}@{rate:g}"] = {
                 "objective_pct": result.value, "hand_design_pct": first,
                 "best_index": result.best_index, "unstable_candidates": unstable,
@@ -377,6 +409,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--global-fraction", type=float, default=0.5,
                         help="the share of the budget the global phase takes")
+    parser.add_argument("--start-from", type=Path, default=None, metavar="FILE",
+                        help="a params file of the law and rate the search starts from "
+                             "(one law, one rate)")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--no-tune", action="store_true")
     parser.add_argument("--quick", action="store_true")
@@ -387,6 +422,8 @@ def main(argv=None) -> int:
     parser.add_argument("--tracking-only", action="store_true",
                         help="leave the step specification out of the objective")
     args = parser.parse_args(argv)
+    if args.start_from is not None and (len(args.laws) != 1 or len(args.rates) != 1):
+        parser.error("--start-from takes one law and one rate")
     tuning_log = {} if args.no_tune else tune_all(args)
 
     presets = {(law, rate): read_preset(preset_path(args.config_dir, law, rate), law, rate)

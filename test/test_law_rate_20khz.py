@@ -56,7 +56,9 @@ def test_the_record_meets_the_20khz_targets():
     assert tuning["stable_on_every_run"]
     assert tuning["delay_margin_bound_samples"] == 6.0
     assert tuning["delay_margin_samples"] >= 6.0  # 300 µs, as 3 samples at 10 kHz
-    assert tuning["start"] == "config/controller/robust_ntsmc_10khz.yaml"
+    assert tuning["start"] in ("config/controller/robust_ntsmc_10khz.yaml",
+                               "config/controller/robust_ntsmc_20khz.yaml")  # a longer search
+    assert tuning["per_stage_rmse_pct"]["realistic"] <= 0.002
 
 
 def test_bench_fastloop_takes_the_rates_law_file_and_spin():

@@ -1,53 +1,53 @@
 # Tuning record of robust_ntsmc_20khz.yaml (beside it): robust_ntsmc at 20000 Hz, tuned by
 # scripts/tune_baselines.py (procedure and ranges: docs/baselines.md); the objective
 # (RMSE % of p-p on realistic, corners bounded, chattering penalised) and the
-# search that found the gains (120 evaluations, 2056 s).
+# search that found the gains (2 evaluations, 37 s).
 law: robust_ntsmc
 rate_hz: 20000.0
 tuning:
-  objective: 0.002174
+  objective: 0.001956
   stable_on_every_run: true
   per_stage_rmse_pct:
-    realistic: 0.002174
-    realistic_delay: 0.011202
-    realistic_mode2: 0.002311
-    realistic_b0_plus10: 0.002344
-    realistic_b0_minus10: 0.33204
-    realistic_a0_plus10: 0.25456
-    realistic_a0_minus10: 0.002334
-    realistic_a1_plus10: 0.002213
-    realistic_a1_minus10: 0.002193
-  worst_rmse_pct: 0.33204
+    realistic: 0.001956
+    realistic_delay: 0.010966
+    realistic_mode2: 0.002034
+    realistic_b0_plus10: 0.002029
+    realistic_b0_minus10: 0.333458
+    realistic_a0_plus10: 0.256779
+    realistic_a0_minus10: 0.002055
+    realistic_a1_plus10: 0.001953
+    realistic_a1_minus10: 0.001941
+  worst_rmse_pct: 0.333458
   corner_bound_pct: 0.4
   step_overshoot_bound_pct: 2.0
   step_settling_bound_s: 0.02
   step_overshoot_pct:
-    realistic: 0.0197
-    realistic_delay: 0.0205
-    realistic_mode2: 0.0252
-    realistic_b0_plus10: 0.0211
-    realistic_b0_minus10: 0.0221
-    realistic_a0_plus10: 0.0231
-    realistic_a0_minus10: 0.0222
-    realistic_a1_plus10: 0.0212
-    realistic_a1_minus10: 0.0244
+    realistic: 0.0233
+    realistic_delay: 0.0201
+    realistic_mode2: 0.0883
+    realistic_b0_plus10: 0.0227
+    realistic_b0_minus10: 0.0209
+    realistic_a0_plus10: 0.0211
+    realistic_a0_minus10: 0.0279
+    realistic_a1_plus10: 0.0258
+    realistic_a1_minus10: 0.0229
   step_settling_s:
-    realistic: 0.007048
-    realistic_delay: 0.007203
-    realistic_mode2: 0.007296
-    realistic_b0_plus10: 0.007538
-    realistic_b0_minus10: 0.005479
-    realistic_a0_plus10: 0.005613
-    realistic_a0_minus10: 0.007776
-    realistic_a1_plus10: 0.007057
-    realistic_a1_minus10: 0.007046
+    realistic: 0.006271
+    realistic_delay: 0.006484
+    realistic_mode2: 0.006797
+    realistic_b0_plus10: 0.006294
+    realistic_b0_minus10: 0.004789
+    realistic_a0_plus10: 0.004907
+    realistic_a0_minus10: 0.006019
+    realistic_a1_plus10: 0.006276
+    realistic_a1_minus10: 0.006263
   delay_margin_bound_samples: 6.0
-  delay_margin_samples: 6.0687
-  budget: 120
+  delay_margin_samples: 6.2511
+  budget: 2
   seed: 7
-  global_fraction: 0.2
-  start: config/controller/robust_ntsmc_10khz.yaml
-  best_index: 113
+  global_fraction: 0.5
+  start: config/controller/robust_ntsmc_20khz.yaml
+  best_index: 0
   stages:
   - realistic
   - realistic_delay

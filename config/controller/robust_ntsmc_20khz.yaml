@@ -11,17 +11,17 @@
     u_max: 20.0
     slew_rate: 10000.0
     robust:
-      control_bandwidth_hz: 347.867
-      damping: 1.81733
-      exponent_n: 0.996543
-      error_scale_um: 0.123338
-      observer_bandwidth_hz: 391.747
+      control_bandwidth_hz: 382.084
+      damping: 1.79426
+      exponent_n: 0.999314
+      error_scale_um: 0.125136
+      observer_bandwidth_hz: 415.0
       extended_states: 2
-      k1: 1000.0
-      k2: 1000.0
+      k1: 250.0
+      k2: 250.0
       rho3: 8.0
       eta2: 0.2
-      b0_scale: 0.845589
+      b0_scale: 0.848363
       discretisation: dynamic
       delay_samples: 0.0
       notch_hz: 0.0
