@@ -221,6 +221,13 @@ class StageNode(Node):
             self._stop_requested = False
             self.loop.shutdown()
         done = self.loop.done
+        self._publish_records(done)
+        if done and not self.finished:
+            self._finish()
+
+    def _publish_records(self, done: bool) -> None:
+        """What the loop recorded since the last call, on samples and measured_state
+        (``done``: the last partial message too)."""
         records = self.loop.drain()
         if records.size:
             self._window.append(records)
@@ -231,8 +238,6 @@ class StageNode(Node):
         while self._pending.shape[0] >= n or (done and self._pending.shape[0]):
             self._publish_samples(self._pending[:n])
             self._pending = self._pending[n:]
-        if done and not self.finished:
-            self._finish()
 
     def _watch_stream(self) -> None:
         if self.stream.service() == "abandoned":
@@ -338,6 +343,10 @@ class StageNode(Node):
             if not self.loop.shutdown():
                 self.get_logger().warning("the ramp to the safe voltage did not finish in "
                                           "time; the loop was stopped")
+            if self._started:
+                self._publish_records(True)  # the ramp's samples too
+                if not self.finished:
+                    self._finish()
         if self.device is not None:
             for error in self.device.close():
                 self.get_logger().error(f"closing the device: {error}")
