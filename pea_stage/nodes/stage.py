@@ -114,6 +114,8 @@ class StageNode(Node):
         self._stop_requested = False
         self._dry_seen = 0
         self._dry_logged = False
+        self.publish_failures = 0
+        self._failure_logged = -math.inf
         self.finished = False
         self.samples_pub = self.create_publisher(Float64MultiArray, "samples", reliable_qos(1000))
         self.state_pub = self.create_publisher(JointState, "measured_state", reliable_qos(100))
@@ -236,7 +238,8 @@ class StageNode(Node):
                 if self._pending.size else records
         n = self._per_message
         while self._pending.shape[0] >= n or (done and self._pending.shape[0]):
-            self._publish_samples(self._pending[:n])
+            if not self._publish_samples(self._pending[:n]):
+                break  # kept for the next tick: no record is dropped
             self._pending = self._pending[n:]
 
     def _watch_stream(self) -> None:
@@ -259,15 +262,33 @@ class StageNode(Node):
                 and self.stream.ended_at_k is not None
                 and self.loop.written > self.stream.ended_at_k)
 
-    def _publish_samples(self, records: np.ndarray) -> None:
+    def _published_ok(self, publisher, msg) -> bool:
+        """``publisher.publish(msg)``; a failure of the middleware (rmw: "cannot publish
+        data", seen on a machine at 6× its cores) is counted and logged at most every 5 s,
+        never raised: the loop and the node go on."""
+        try:
+            publisher.publish(msg)
+            return True
+        except Exception as error:  # noqa: BLE001 - rclpy's RCLError has no public name
+            self.publish_failures += 1
+            now = time.monotonic()
+            if now - self._failure_logged > 5.0:
+                self._failure_logged = now
+                self.get_logger().error(f"publishing on {publisher.topic_name} failed "
+                                        f"({self.publish_failures} so far): {error}")
+            return False
+
+    def _publish_samples(self, records: np.ndarray) -> bool:
         msg = self._samples_msg
         rows, columns = records.shape
         msg.layout.dim = [MultiArrayDimension(label="samples", size=rows, stride=rows * columns),
                           MultiArrayDimension(label=",".join(SAMPLE_FIELDS), size=columns,
                                               stride=columns)]
         msg.data = array.array("d", (records * _SI_SCALE).ravel().tobytes())
-        self.samples_pub.publish(msg)
+        if not self._published_ok(self.samples_pub, msg):
+            return False
         self._published += rows
+        return True
 
     def _publish_states(self, records: np.ndarray) -> None:
         chosen = records[records[:, 0] % self._decimation == 0]
@@ -276,7 +297,8 @@ class StageNode(Node):
             msg.header.stamp = ns_stamp(start + int(round(row[F_T] * 1e9)))
             msg.position[0] = row[F_Y] * 1e-6
             msg.effort[0] = row[F_U]
-            self.state_pub.publish(msg)
+            if not self._published_ok(self.state_pub, msg):
+                return  # a live view's sample: dropped, counted
 
     def _finish(self) -> None:
         self.finished = True
@@ -285,7 +307,7 @@ class StageNode(Node):
         if self.done_pub is not None:
             end = self.loop.t0_ns + self._epoch_ns + \
                 int(round((self.loop.written - 1) * self.loop.period * 1e9))
-            self.done_pub.publish(Header(stamp=ns_stamp(end), frame_id=self.experiment))
+            self._published_ok(self.done_pub, Header(stamp=ns_stamp(end), frame_id=self.experiment))
         self._publish_diagnostics()
         self.get_logger().info(
             f"experiment '{self.experiment}' done: {self._published} samples published, "
@@ -300,6 +322,7 @@ class StageNode(Node):
                   "late_samples_total": float(loop.late_samples),
                   "lost_total": float(loop.lost),
                   "target_rate_hz": float(loop.rate_hz),
+                  "publish_failures_total": float(self.publish_failures),
                   **{f"law.{k}": v for k, v in loop.law_status.items()}}
         if self.stream is not None:
             counts = self.stream.counts
@@ -334,7 +357,7 @@ class StageNode(Node):
                for o in self.rt_outcomes])
         diagnostics = DiagnosticArray(status=[status])
         diagnostics.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(diagnostics)
+        self._published_ok(self.diag_pub, diagnostics)
 
     def close(self) -> None:
         """The output ramped to the safe voltage (a running loop), the loop stopped, the
