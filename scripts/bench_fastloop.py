@@ -48,7 +48,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pea_stage.analysis.benchmark import PEAK_TO_PEAK_UM, PERIODIC_WINDOW_S  # noqa: E402
+from pea_stage.analysis.steady import steady_rmse_pct  # noqa: E402
 from pea_stage.backends.fastloop import bare_lateness_us  # noqa: E402
 from pea_stage.backends.rt_clock import spin_ns_for  # noqa: E402
 from pea_stage.core.batch.loop import simulate_batch  # noqa: E402
@@ -57,7 +57,7 @@ from pea_stage.core.laws import build_law  # noqa: E402
 from pea_stage.nodes.rt_options import apply_options, tight_timer_slack  # noqa: E402
 from pea_stage.nodes.trajectory import build_reference  # noqa: E402
 from pea_stage.params import defaults  # noqa: E402
-from pea_stage.presets import PresetError, find_law_file  # noqa: E402
+from pea_stage.presets import PresetError, find_law_file, flatten  # noqa: E402
 from pea_stage.recording.reader import open_bag  # noqa: E402
 from pea_stage.recording.samples import fast_samples  # noqa: E402
 from pea_stage.stages import load_stage  # noqa: E402
@@ -68,16 +68,6 @@ X0, V0 = 5.0, -2.0  # µm, µm/s: the published complex experiment's initial sta
 # the complex-signal RMSE a rate's own law file must reach, offline and in the loop (% of
 # p-p): 20 kHz, the E-727's servo rate (GitHub issue 30)
 RMSE_TARGET_PCT = {20_000.0: 0.002}
-
-
-def _flat(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out |= _flat(value, f"{prefix}{key}.")
-        else:
-            out[prefix + key] = value
-    return out
 
 
 def law_file(rate_hz: float) -> Path:
@@ -99,7 +89,7 @@ def stage_parameters(duration: float, rate_hz: float, priority: int,
     """The stage node's parameters: the shipped law's file of the rate, the complex
     signal, the spin (default: the period's)."""
     law = yaml.safe_load(law_file(rate_hz).read_text())["/**/controller"]["ros__parameters"]
-    law = _flat(law)
+    law = flatten(law)
     spin = spin_us_for(rate_hz) if spin_us is None else spin_us
     return law | {"rate_hz": rate_hz, "stage": "realistic", "experiment": "complex",
                   "complex.duration": duration, "initial_position_um": X0,
@@ -109,9 +99,7 @@ def stage_parameters(duration: float, rate_hz: float, priority: int,
                   "exit_after_experiment": True}
 
 
-def rmse_pct(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> float:
-    window = t >= PERIODIC_WINDOW_S - 1e-12
-    return float(100.0 * np.sqrt(np.mean((x[window] - xd[window]) ** 2)) / PEAK_TO_PEAK_UM)
+rmse_pct = steady_rmse_pct  # the one formula; the run report's headline is the same
 
 
 def offline_rmse_pct(params: dict) -> float:
