@@ -2,17 +2,22 @@
 
 :class:`FastLoop` runs a position-only law on a simulated realistic stage in a
 thread that does not hold the GIL: one numba ``njit(nogil=True)`` call runs every
-sample of the experiment, paced on absolute CLOCK_MONOTONIC deadlines
+sample of the run, paced on absolute CLOCK_MONOTONIC deadlines
 (:mod:`~pea_stage.backends.rt_clock`: an absolute sleep to ``spin_us`` before each
-deadline, then a spin). The law and the stage are the batch loop's per-run
+deadline, chosen from the period by default, then a spin). A run is bounded (an
+experiment, then the end) or continuous (until stopped, references streamed in). The law and the stage are the batch loop's per-run
 kernels (:mod:`pea_stage.core.batch.scalar`, ``LAW_KINDS``), so the samples equal
 :func:`~pea_stage.core.batch.loop.simulate_batch`'s for the same law, stage and
 seed, whatever the pacing (tested).
 
 Per sample k, at deadline t0 + k·T:
-  read the sensor sample y_k → the reference point k (missing: a fault) → the law
-  (u_k, s_k) → the safety layer: a non-finite u, an e-stop or a missing reference
-  ramps the output to ``safe_voltage`` at the slew limit and keeps it there (the
+  read the sensor sample y_k → the reference point k from the reference ring (slot
+  k mod size holds it when its index there is k: written by Python ahead of the
+  loop, values first, index last, so no lock; without one the last point's position
+  is held at rest, and an open trajectory's missing point past the grace is "dry",
+  counted: :mod:`.reference_stream` says when) → the law (u_k, s_k) → the safety
+  layer: a non-finite u, an e-stop or (bounded runs) a sample past the experiment's
+  end ramps the output to ``safe_voltage`` at the slew limit and keeps it there (the
   law is no longer updated: the loop stays safe until the run ends); otherwise u is
   clamped to [u_min, u_max] and to ±slew_rate·T from the last output → write u_k
   (the stage holds it for the period) → the record of sample k into the ring.
@@ -34,7 +39,8 @@ Records (the ring's columns, :data:`FIELDS`): k; t (s from the first deadline);
 y (µm, measured); x (µm, the simulated true position); xd (µm); u (V, written);
 s (the law's sliding variable or error); lateness, latency (read → write) and the
 law's execution time (µs); xd_dot (µm/s, last); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
-non-finite law output). The ring holds ``ring_size`` samples; :meth:`drain` hands
+non-finite law output). The ring holds ``ring_size`` samples (default: RING_S of them,
+at least 2^16); :meth:`drain` hands
 out the new ones (a reader that falls behind by more than the ring loses the
 oldest, and :attr:`lost` counts them).
 
@@ -79,6 +85,7 @@ from .fastloop_kernels import (  # noqa: F401 - the record layout and fault code
     _run, _run_daq)
 
 SLOT_WAIT_S = 1.0  # s: a second gain change waits this long at most for the loop to take the first
+RING_S = 10.0  # s of records the ring holds for a reader that stalls (rounded up to 2^n)
 REFERENCE_RING = 1 << 17  # samples of streamed reference the loop can hold ahead (13 s at 10 kHz)
 NOISE_RING = 1 << 16  # samples of sensor noise drawn ahead in a continuous run
 NEVER = np.iinfo(np.int64).max
@@ -162,7 +169,7 @@ class FastLoop:
 
     def __init__(self, law, stage, reference=None, *, limits: SafetyLimits, x0: float = 0.0,
                  v0: float = 0.0, spin_us: float | None = None, paced: bool = True,
-                 ring_size: int = 1 << 16, daq: "daqmx_c.HwTimedChain | None" = None,
+                 ring_size: int | None = None, daq: "daqmx_c.HwTimedChain | None" = None,
                  continuous: bool = False, reference_ring: int = REFERENCE_RING,
                  grace_s: float = 0.1) -> None:
         self.batch = batch_laws([law])
@@ -196,6 +203,8 @@ class FastLoop:
         self.ctrl[C_SWITCH_AT] = -1
         self.ctrl[C_REF_LAST] = -1
         self.ctrl[C_REF_GRACE] = max(1, int(round(grace_s / self.period)))
+        if ring_size is None:  # RING_S of records, whatever the rate
+            ring_size = max(1 << 16, int(2 ** math.ceil(math.log2(RING_S * self.rate_hz))))
         self.ring = np.full((int(ring_size), len(FIELDS)), np.nan)
         if spin_us is None:
             spin_us = default_spin_us(self.period)
