@@ -30,7 +30,12 @@ way.
 ``monte-carlo N``: N plants drawn from the uncertainty of the ``--stage`` preset, every
 law of the suite on each, in chunks through the batch loop, locally or on a Dask
 cluster; DIR/monte_carlo.json, DIR/monte_carlo.md and plots (see
-:mod:`pea_stage.tools.benchmark_monte_carlo`).
+:mod:`pea_stage.tools.benchmark_monte_carlo`); ``--html OUT.html``: also a page with the
+distribution of the RMSE per law and its p50 / p95 / worst.
+
+``case --law L --stage S --reference R --rate HZ --html OUT.html``: one case simulated
+offline and its page, the run report of ``metrics BAG --html`` (see
+:mod:`pea_stage.tools.case_report`).
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ from ..analysis import margins_report
 from ..core.errors import ParameterError
 from ..progress import Progress
 from ..stages import load_stage
-from . import benchmark_monte_carlo
+from . import benchmark_monte_carlo, case_report
 from .argtypes import refuse_overwrite, stage_config
 from .benchmark_args import (check_references, common_parser, hide_options, refuse_options,
                              settings)
@@ -59,7 +64,7 @@ from .law_presets import (FINITE_TIME_PRESET, PUBLISHED_PRESET, BenchmarkError, 
                           law_specs, published_spec)
 from .provenance import command_line, utc_stamp, versions
 
-SUBCOMMANDS = ("suite", "monte-carlo")
+SUBCOMMANDS = ("suite", "monte-carlo", "case")
 MONTE_CARLO_ONLY = ("--stage", "--dask", "--chunk")
 DECAY_DURATION_S = {"robust": 0.3, "published": 12.0}  # the published law settles in seconds
 OPEN_LOOP_CLAIMS = ("width_pct", "width_um", "range_um", "voltages", "frequency_hz",
@@ -296,7 +301,7 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="benchmark", description=paragraphs[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="\n\n".join(paragraphs[2:]))
-    subs = p.add_subparsers(dest="subcommand", metavar="{suite,monte-carlo}")
+    subs = p.add_subparsers(dest="subcommand", metavar="{suite,monte-carlo,case}")
     common = common_parser()
     suite = subs.add_parser("suite", parents=[common], help="the whole grid (the default)",
                             description=paragraphs[0].partition(": ")[2],
@@ -313,6 +318,12 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     benchmark_monte_carlo.add_arguments(monte_carlo)
     monte_carlo.set_defaults(run=benchmark_monte_carlo.run, command_parser=monte_carlo)
+    case_doc = case_report.__doc__.split("\n\n")
+    case = subs.add_parser("case", help="one case simulated offline, its run report page (--html)",
+                           description=case_doc[0].replace("\n", " "),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    case_report.add_arguments(case)
+    case.set_defaults(run=case_report.run, command_parser=case)
     return p
 
 

@@ -11,7 +11,9 @@ workers need this pea_stage installed). The results are the same whatever runs t
 Writes DIR/monte_carlo.json (header, the uncertainty, the plants drawn, the per-law
 distributions, the per-plant rows), DIR/monte_carlo.md and, unless --no-plots,
 DIR/monte_carlo_<law>.png and DIR/monte_carlo_box.png; an existing monte_carlo.json
-needs --force. Exit status: 0 done, 1 a chunk failed, 2 bad arguments.
+needs --force. ``--html OUT.html`` also writes a page of the steady-state RMSE's
+distribution per law (an ECDF per reference) and its p50 / p95 / worst per law
+(:mod:`pea_stage.analysis.monte_carlo_html`). Exit status: 0 done, 1 a chunk failed, 2 bad arguments.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import multiprocessing
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 from ..analysis import benchmark as bm
 from ..analysis import monte_carlo as mc
@@ -107,6 +110,9 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
                      help="run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)")
     sub.add_argument("--chunk", type=positive_int, metavar="K",
                      help=f"plants per chunk of the batch loop ({mc.DEFAULT_CHUNK})")
+    sub.add_argument("--html", type=Path, metavar="OUT.html",
+                     help="also write a page: the RMSE's distribution per law (ECDF) and its "
+                          "p50 / p95 / worst")
     hide_options(sub, SUITE_ONLY, nargs="+")
 
 
@@ -206,6 +212,12 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     plots = [] if args.no_plots else mc_report.write_plots(document, args.out_dir)
     results_path.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     (args.out_dir / "monte_carlo.md").write_text(mc_report.markdown_section(document, plots))
+    if args.html:
+        from ..analysis.monte_carlo_html import render_monte_carlo_html
+
+        args.html.parent.mkdir(parents=True, exist_ok=True)
+        args.html.write_text(render_monte_carlo_html(document), encoding="utf-8")
+        print(f"html: {args.html}", file=sys.stderr)
     print(mc_report.summary_text(document))
     print(f"benchmark: Monte Carlo, {args.plants} plants x {len(specs)} law(s) x "
           f"{len(references)} reference(s) in {wall:.1f} s on {where}; wrote {results_path}, "

@@ -40,7 +40,7 @@ def report_run(run: RecordedRun, report: dict) -> ReportRun:
 
 def _threshold(items: list[ReportRun]) -> float:
     for item in items:
-        for values in item.details.parameters.values():
+        for values in (item.details.parameters.values() if item.details is not None else ()):
             value = values.get("late_threshold_us")
             if isinstance(value, (int, float)):
                 return float(value)
@@ -52,7 +52,12 @@ def write_html_report(path: Path, runs, reports) -> Path:
     ``reports`` (one run and its report, or lists of them) to ``path``."""
     if isinstance(runs, RecordedRun):
         runs, reports = [runs], [reports]
-    items = [report_run(run, report) for run, report in zip(runs, reports)]
+    return write_page(path, [report_run(run, report) for run, report in zip(runs, reports)])
+
+
+def write_page(path: Path, items: list[ReportRun]) -> Path:
+    """Write the page of ``items`` (ReportRun: a bag's, report_run, or a simulated
+    benchmark case's, pea_stage.tools.case_report) to ``path``."""
     labels = [item.label for item in items]
     for i, item in enumerate(items):  # two runs of one law and stage: say which is which
         if labels.count(item.label) > 1:
