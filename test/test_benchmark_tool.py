@@ -67,7 +67,7 @@ def test_an_existing_results_json_is_not_overwritten_without_force(tmp_path, cap
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--rates", "500"], "expected one of 10000, 1000 Hz, found '500'"),
+    (["--rates", "500"], "expected one of 10000, 1000, 20000 Hz, found '500'"),
     (["--stages", "no_such_stage"], "unknown stage 'no_such_stage'"),
     (["--references", "ramp_3hz"], "--references: 'ramp_3hz': expected complex"),
     (["--laws", "pid"], "invalid choice: 'pid'"),
