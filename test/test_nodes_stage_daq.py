@@ -99,6 +99,7 @@ def test_the_stage_node_tracks_on_the_fake_daq_within_10_percent_of_offline(tmp_
                              [fake_stage.offline(PERIOD)], period=PERIOD)
     reference = offline.y[0][:n], offline.xd[0][:n]
     expected = rmse_pct(*reference)
+    print(f"complex RMSE on the fake DAQ: {online:.5f} % of p-p, offline {expected:.5f} %")
     assert abs(online - expected) <= 0.1 * expected, (online, expected)
     assert fake.ao == config["safe_voltage"]  # ramped there, then the chain closed
 
