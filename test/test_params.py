@@ -219,16 +219,20 @@ def test_every_controller_params_file_is_declared_valid_and_builds_its_law(path)
     assert list(document) == ["/**/controller"]  # the controller in any namespace
     checked = check_all("controller", _flatten(document["/**/controller"]["ros__parameters"]))
     law, rate = path.stem.rsplit("_", 1)
-    assert checked["law"] == law and checked["rate_hz"] == {"10khz": 1e4, "1khz": 1e3}[rate]
+    assert checked["law"] == law
+    assert checked["rate_hz"] == {"20khz": 2e4, "10khz": 1e4, "1khz": 1e3}[rate]
     controller = build_law(defaults("controller") | checked)
     assert controller.period == pytest.approx(1.0 / checked["rate_hz"])
 
 
 def test_the_controller_params_files_cover_every_position_only_law_and_rate():
+    from pea_stage.presets import law_rates
+
     names = {p.name for p in (ROOT / "config" / "controller").glob("*.yaml")}
-    assert names == {f"{law}_{rate}{kind}.yaml" for law in ("robust_ntsmc", "pid_ff", "irc_pi",
-                                                            "sign_smc")
-                     for rate in ("10khz", "1khz") for kind in ("", ".tuning")}
+    laws = ("robust_ntsmc", "pid_ff", "irc_pi", "sign_smc")
+    assert names == {f"{law}_{rate / 1000:g}khz{kind}.yaml" for law in laws
+                     for rate in law_rates(law) for kind in ("", ".tuning")}
+    assert "robust_ntsmc_20khz.yaml" in names  # the E-727's servo rate, the robust law alone
 
 
 def test_the_backend_parameters_are_the_fields_of_the_options_dataclasses():
