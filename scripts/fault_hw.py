@@ -7,7 +7,6 @@ builds; and the fast-loop ``stage`` process stopped and killed."""
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -182,18 +181,15 @@ def _wait(predicate, timeout: float) -> bool:
 
 
 # -- DAQ errors ------------------------------------------------------------------------
-def build_fake_daqmx(out: Path) -> Path | None:
-    """The fake DAQmx library, compiled as test/test_fastloop_daq.py does (None: no C
-    compiler)."""
-    compiler = next((c for c in (os.environ.get("CC"), "cc", "gcc", "clang")
-                     if c and shutil.which(c)), None)
-    if compiler is None:
+def build_fake_daqmx(out: Path) -> Path | None:  # noqa: ARG001 - cached by fake_daq
+    """The fake DAQmx library, built as the tests build it (test/fake_daq.py: every C
+    file of test/fake_daqmx; None: no C compiler)."""
+    from fake_daq import FakeDaqBuildError, build_library
+
+    try:
+        return build_library()
+    except FakeDaqBuildError:
         return None
-    library = out / "libfake_daqmx.so"
-    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(library),
-                    str(ROOT / "test" / "fake_daqmx" / "fake_daqmx.c")],
-                   check=True, capture_output=True, timeout=120)
-    return library
 
 
 def daq_cases(out: Path, wanted) -> list[dict]:

@@ -36,8 +36,10 @@ def stage_params() -> dict:
 
 
 def trajectory(log, *params):
+    """The trajectory node in real time, 1 s of points ahead (a loaded machine can delay
+    a chunk by more than the default 0.2 s)."""
     return start_node("trajectory", "-p", "timing:=realtime", "-p", "start_delay:=0.3",
-                      *params, log=log)
+                      "-p", "preview:=1.0", *params, log=log)
 
 
 def run_trajectory(log, *params, timeout=60.0):
@@ -45,7 +47,7 @@ def run_trajectory(log, *params, timeout=60.0):
     try:
         assert wait_for_line(log, "experiment done at", timeout), log.read_text()
     finally:
-        assert stop(node) == 0, log.read_text()
+        assert stop(node, timeout=30) == 0, log.read_text()
 
 
 def test_two_trajectories_a_pause_and_a_stalled_publisher(tmp_path):
@@ -75,12 +77,12 @@ def test_two_trajectories_a_pause_and_a_stalled_publisher(tmp_path):
             assert wait_for_line(tmp_path / "c.log", "starts at", 30)
             time.sleep(1.0)
             stalled.send_signal(signal.SIGSTOP)
-            time.sleep(1.5)
+            time.sleep(2.5)  # past the 1 s of points it sent ahead
             stalled.send_signal(signal.SIGCONT)
             assert wait_for_line(tmp_path / "c.log", "experiment done at", 30)
         finally:
             stalled.send_signal(signal.SIGCONT)
-            assert stop(stalled) == 0
+            assert stop(stalled, timeout=30) == 0
         time.sleep(0.3)
         from std_srvs.srv import Trigger
         reply = listener.call(Trigger, "/stage/stop", Trigger.Request(), timeout=30)
@@ -102,18 +104,22 @@ def test_two_trajectories_a_pause_and_a_stalled_publisher(tmp_path):
     y, xd = y * 1e6, xd * 1e6
     assert np.max(np.abs(np.diff(u))) <= SLEW / RATE + 1e-9  # no output step, anywhere
     tracking = ref == REF_TRACK
-    starts = np.flatnonzero(np.diff(tracking.astype(int)) == 1) + 1
-    ends = np.flatnonzero(np.diff(tracking.astype(int)) == -1) + 1
-    assert starts.size >= 3, starts
+    tracked = np.flatnonzero(tracking)
+    split = np.flatnonzero(np.diff(tracked) > 5000) + 1  # trajectories: 0.5 s apart at least
+    starts = tracked[np.concatenate([[0], split])]
+    ends = tracked[np.concatenate([split - 1, [tracked.size - 1]])] + 1
+    assert starts.size == 3, (starts, ends)
     for first, last in zip(starts[:2], ends[:2]):  # a and b, after 0.1 s of settling
-        error = (y - xd)[first + 1000:last]
+        assert last - first >= 10_000  # their 1 s each
+        inside = np.arange(first + 1000, last)
+        error = (y - xd)[inside[tracking[inside]]]
         assert np.sqrt(np.mean(error ** 2)) < 0.03, (first, last)  # µm, of 10 and 6 µm p-p
     pause = slice(ends[0] + 2000, starts[1])  # 0.2 s after a's end … b's start
     assert np.all(ref[pause] == REF_HOLD)
     np.testing.assert_array_equal(xd[pause], xd[ends[0] - 1])  # a's last point, held
     assert np.max(np.abs(y[pause] - xd[ends[0] - 1])) < 0.05  # µm: the stage held there
     dry = ref == REF_DRY
-    assert dry[starts[2]:].sum() > 5000  # ≥ 0.5 s of the 1.5 s stall flagged
+    assert dry[starts[2]:].sum() > 5000  # ≥ 0.5 s of the 2.5 s stall flagged
     first_dry = np.flatnonzero(dry)[0]
     held = xd[first_dry:][ref[first_dry:] != REF_TRACK]
     np.testing.assert_array_equal(held, xd[first_dry - 1])  # held, and no jump on resume
