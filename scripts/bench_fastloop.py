@@ -66,7 +66,7 @@ LAW = "robust_ntsmc"
 FALLBACK_RATE_HZ = 10_000.0  # the law file of a rate that has none
 X0, V0 = 5.0, -2.0  # µm, µm/s: the published complex experiment's initial state
 # the complex-signal RMSE a rate's own law file must reach, offline and in the loop (% of
-# p-p): 20 kHz, the E-727's servo rate (GitHub issue 30)
+# p-p): 20 kHz, the E-727's servo rate
 RMSE_TARGET_PCT = {20_000.0: 0.002}
 
 

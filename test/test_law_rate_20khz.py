@@ -1,4 +1,4 @@
-"""The robust law's 20 kHz params file (the E-727's servo rate, GitHub issue 30): found
+"""The robust law's 20 kHz params file (the E-727's servo rate): found
 by rate, accepted by the benchmark and the margins table, its record's figures."""
 
 import importlib.util

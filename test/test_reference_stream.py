@@ -76,6 +76,20 @@ def test_late_points_are_dropped_and_far_ones_wait_for_the_horizon():
     assert fast.ref_index[6029 % 4096] == 6029
 
 
+def test_a_trajectory_whose_first_chunk_came_late_starts_at_its_first_point_written():
+    from pea_stage.backends.fastloop import C_REF_FROM, C_REF_OPEN
+
+    fast = loop()
+    stream = ReferenceStream(fast, lead=20)
+    stream.bind(0)
+    fast.ctrl[0] = 1000  # the loop has written 1000 samples
+    assert stream.add(*chunk(500 * PERIOD_NS, 100, lambda t: 1.0)) == "new"  # all late
+    assert stream.started_at is None and fast.ctrl[C_REF_OPEN] == 0
+    assert stream.add(*chunk(600 * PERIOD_NS, 1000, lambda t: 1.0)) is None  # continues
+    assert stream.started_at == fast.ctrl[C_REF_FROM] == 1020  # dry counts from here on
+    assert fast.ctrl[C_REF_OPEN] == 1
+
+
 def test_a_chunk_that_does_not_continue_starts_a_new_trajectory():
     fast = loop()
     stream = ReferenceStream(fast, lead=0)

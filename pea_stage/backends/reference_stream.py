@@ -76,6 +76,7 @@ class ReferenceStream:
         self.last_k = -1  # the last sample written of the open trajectory
         self._dry_before = 0  # the loop's dry count when the open trajectory started
         self.ended_at_k: int | None = None  # the sample the last closed trajectory ended at
+        self.started_at: int | None = None  # the open trajectory's first sample written
 
     # -- time base -------------------------------------------------------------
     def bind(self, epoch_ns: int) -> None:
@@ -117,6 +118,7 @@ class ReferenceStream:
         else:
             self.counts.trajectories += 1
             self._abandoned_last_ns = None
+            self.started_at = None
             event = "new"
         self._last = (int(times[-1]), *map(float, array[-1, 1:]))
         f = (times - self.epoch_ns) / self.period_ns
@@ -126,9 +128,10 @@ class ReferenceStream:
         ks = np.arange(first, last + 1)
         values = np.column_stack([np.interp(ks, f, array[:, c]) for c in (1, 2, 3)])
         start = self._write(int(first), values)
-        if start > last:  # every point late: nothing to follow
+        if start > last:  # every point late: nothing to follow yet
             return event
-        if event == "new":
+        if self.started_at is None:  # the trajectory's first point written
+            self.started_at = start
             self.loop.ctrl[C_REF_FROM] = start  # dry is counted from its first point on
             self._dry_before = self.loop.dry_samples
         self.loop.ctrl[C_REF_OPEN] = 1

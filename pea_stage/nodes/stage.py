@@ -50,9 +50,9 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..backends.fast_devices import open_device
-from ..backends.fastloop import (C_REF_FROM, F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S,
-                                 F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY,
-                                 FastLoop, SafetyLimits)
+from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S, F_T, F_U,
+                                 F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY, FastLoop,
+                                 SafetyLimits)
 from ..backends.reference_stream import ReferenceStream
 from ..core.laws import build_law
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
@@ -83,7 +83,7 @@ class StageNode(Node):
         self._change_from: int | None = None  # the sample count when gains were changed
         self._guard = ParameterGuard(self, "stage", self._configure)
         c = self._guard.config
-        self._rt = rt_request(c)  # a malformed rt.* value stops the node (exit 2)
+        rt_request(c)  # a malformed rt.* value stops the node (exit 2)
         self.streamed = c["reference_source"] == "topic"
         self.exit_after = c["exit_after_experiment"]
         period = 1.0 / c["rate_hz"]
@@ -167,9 +167,12 @@ class StageNode(Node):
         stamp, points = chunk_points(data, self._codec)
         um = [(offset, p * 1e6, v * 1e6, a * 1e6) for offset, p, v, a in points]
         if self.stream.add(stamp, um) == "new" and self._started:
+            start = self.stream.started_at
             self.get_logger().info(
-                f"trajectory {self.stream.counts.trajectories} starts at sample "
-                f"{self.loop.ctrl[C_REF_FROM]} ({len(um)} points in its first chunk)")
+                f"trajectory {self.stream.counts.trajectories} starts at sample {start} "
+                f"({len(um)} points in its first chunk)" if start is not None else
+                f"trajectory {self.stream.counts.trajectories}: its first chunk came late "
+                "(every point past); it starts with the first point still ahead")
 
     def _on_done(self, msg: Header) -> None:
         if self.stream.epoch_ns is None:
