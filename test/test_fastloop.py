@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from pea_stage.backends.fastloop import (C_ACTIVE, C_REF_VALID, F_FAULT, F_K, F_U, F_X, F_Y,
-                                         FAULT_ESTOP, FAULT_REFERENCE, FastLoop, SafetyLimits,
+                                         FAULT_ESTOP, FAULT_REFERENCE, FastLoop,
                                          bare_lateness_us)
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.batch.loop import batch_laws, simulate_batch
 from pea_stage.core.closed_loop import simulate_position_feedback
 from pea_stage.core.errors import ParameterError
@@ -41,7 +42,7 @@ def robust(**changes):
 
 
 def limits(**changes):
-    return SafetyLimits(**(LIMITS | {"slew_rate": SLEW} | changes))
+    return SafetyConfig(**({"period": PERIOD} | LIMITS | {"slew_rate": SLEW} | changes))
 
 
 @pytest.mark.parametrize("make_law", [robust, lambda: PositionPid(period=PERIOD, **LIMITS)],
@@ -148,12 +149,16 @@ def test_the_ring_hands_out_every_record_once_and_counts_what_a_slow_reader_lost
 
 
 def test_limits_are_checked_with_expected_and_found():
-    with pytest.raises(ParameterError, match="safe_voltage.*within"):
-        SafetyLimits(u_min=0.0, u_max=1.0, safe_voltage=2.0)
-    with pytest.raises(ParameterError, match="u_max"):
-        SafetyLimits(u_min=1.0, u_max=1.0)
-    with pytest.raises(ParameterError, match="slew_rate"):
-        SafetyLimits(u_min=0.0, u_max=1.0, slew_rate=0.0)
+    with pytest.raises(ParameterError, match="limits = .*allowed a SafetyConfig"):
+        FastLoop(robust(), stage(), published_complex(0.01), limits=LIMITS, paced=False)
+    with pytest.raises(ParameterError, match="limits.period = 0.001 is invalid: allowed "
+                       "the law's period 0.0001 s"):
+        FastLoop(robust(), stage(), published_complex(0.01), limits=limits(period=1e-3),
+                 paced=False)
+    with pytest.raises(ParameterError, match="late_threshold_us = -1.0 is invalid: allowed "
+                       ">= 0 µs"):
+        FastLoop(robust(), stage(), published_complex(0.01), limits=limits(),
+                 late_threshold_us=-1.0, paced=False)
 
 
 def test_the_bare_loop_reports_the_lateness_of_every_deadline():

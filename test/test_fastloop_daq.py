@@ -19,7 +19,8 @@ import pytest
 
 from pea_stage.backends import daqmx_c
 from pea_stage.backends.fastloop import (C_SAFE_STATUS, F_FAULT, F_K, F_LATE, F_U, F_Y,
-                                         FAULT_DAQ, FastLoop, SafetyLimits)
+                                         FAULT_DAQ, FastLoop)
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.position_pid import PositionPid
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -30,7 +31,7 @@ pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (con
 ROOT = Path(__file__).resolve().parents[1]
 PERIOD = 1e-4
 SAFE = 1.5
-LIMITS = SafetyLimits(u_min=-4.0, u_max=20.0, slew_rate=1e4, safe_voltage=SAFE)
+LIMITS = SafetyConfig(PERIOD, u_min=-4.0, u_max=20.0, slew_rate=1e4, safe_voltage=SAFE)
 # the state file's words (fake_daqmx.c, struct fake_state)
 MAGIC, PERIOD_NS, SAMPLE, LATE_AT, LATE_CODE_AT, ERROR_AT, ERROR_CALL, ERROR_CODE, AO_WRITES, \
     AI_ECHO, WD_ARMED, WD_EXPIRED, WD_RESETS = range(13)
@@ -141,7 +142,7 @@ def test_the_open_refuses_a_library_that_is_not_there(monkeypatch, tmp_path):
 CHILD = """
 import sys
 from pea_stage.backends import daqmx_c
-from pea_stage.backends.fastloop import FastLoop, SafetyLimits
+from pea_stage.backends.fastloop import FastLoop
 from pea_stage.core.position_pid import PositionPid
 sys.path.insert(0, {test!r})
 from test_fastloop_daq import LIMITS, PERIOD, Constant, chain

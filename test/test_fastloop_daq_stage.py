@@ -28,8 +28,8 @@ import yaml
 
 from pea_stage.analysis.benchmark import PEAK_TO_PEAK_UM, PERIODIC_WINDOW_S
 from pea_stage.backends import daqmx_c
-from pea_stage.backends.fastloop import (C_SAFE_STATUS, F_FAULT, F_U, FAULT_DAQ, FastLoop,
-                                         SafetyLimits)
+from pea_stage.backends.fastloop import C_SAFE_STATUS, F_FAULT, F_U, FAULT_DAQ, FastLoop
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.batch.loop import simulate_batch
 from pea_stage.core.laws import build_law
 from pea_stage.core.model import StageModel, ZohModel
@@ -64,8 +64,8 @@ def law_config(name: str) -> dict:
     return defaults("controller") | flatten(shipped)
 
 
-def limits(config: dict, safe: float) -> SafetyLimits:
-    return SafetyLimits(u_min=config["u_min"], u_max=config["u_max"],
+def limits(config: dict, safe: float) -> SafetyConfig:
+    return SafetyConfig(PERIOD, u_min=config["u_min"], u_max=config["u_max"],
                         slew_rate=config["slew_rate"], safe_voltage=safe)
 
 

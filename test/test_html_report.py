@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 from nodes_support import ROOT, node_env, script_module
-from pea_stage.backends.fastloop import FastLoop, SafetyLimits
+from pea_stage.backends.fastloop import FastLoop
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.laws import build_law
 from pea_stage.core.model import StageModel
 from pea_stage.nodes.trajectory import build_reference
@@ -44,7 +45,8 @@ def fast_loop_records(config: dict) -> np.ndarray:
     period = 1.0 / config["rate_hz"]
     loop = FastLoop(build_law(config), load_stage(config["stage"]).build(StageModel(), period=period),
                     build_reference(config), paced=False,
-                    limits=SafetyLimits(config["u_min"], config["u_max"], config["slew_rate"]),
+                    limits=SafetyConfig(period, config["u_min"], config["u_max"],
+                                        slew_rate=config["slew_rate"]),
                     x0=config["initial_position_um"], v0=config["initial_velocity_um_s"])
     return loop.run().drain()
 

@@ -17,7 +17,8 @@ import pytest
 import yaml
 
 from nodes_support import ROOT, Listener, script_module, start_node, stop, wait_for_line
-from pea_stage.backends.fastloop import F_U, FastLoop, SafetyLimits
+from pea_stage.backends.fastloop import F_U, FastLoop
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.model import StageModel
 from pea_stage.core.laws import build_law
 from pea_stage.nodes.trajectory import build_reference
@@ -59,7 +60,8 @@ def offline_twin(params, change_at, changes):
     period = 1.0 / config["rate_hz"]
     loop = FastLoop(build_law(config), load_stage("realistic").build(StageModel(), period=period),
                     build_reference(config), paced=False,
-                    limits=SafetyLimits(config["u_min"], config["u_max"], config["slew_rate"]),
+                    limits=SafetyConfig(period, config["u_min"], config["u_max"],
+                                        slew_rate=config["slew_rate"]),
                     x0=config["initial_position_um"], v0=config["initial_velocity_um_s"])
     loop.set_law(build_law(config | changes), at_sample=change_at)
     return loop.run().drain()[:, F_U]

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from pea_stage.backends.fastloop import (F_K, F_REF, F_U, F_XD, F_Y, REF_DRY, REF_HOLD,
-                                         REF_TRACK, FastLoop, SafetyLimits)
+                                         REF_TRACK, FastLoop)
 from pea_stage.backends.reference_stream import ReferenceStream
+from pea_stage.backends.safety_config import SafetyConfig
 from pea_stage.core.model import StageModel
 from pea_stage.core.position_pid import PositionPid
 from pea_stage.stages import load_stage
@@ -26,7 +27,7 @@ SLEW = 1e4
 def loop(**options) -> FastLoop:
     stage = load_stage("realistic").build(StageModel(), period=PERIOD)
     return FastLoop(PositionPid(period=PERIOD, u_min=-4.0, u_max=20.0), stage, None,
-                    limits=SafetyLimits(-4.0, 20.0, SLEW, 0.0), x0=3.0, **options)
+                    limits=SafetyConfig(PERIOD, -4.0, 20.0, 0.0, SLEW), x0=3.0, **options)
 
 
 def chunk(first_ns, n, f, spacing_ns=PERIOD_NS):

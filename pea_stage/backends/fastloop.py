@@ -18,8 +18,9 @@ Per sample k, at deadline t0 + k·T:
   counted: :mod:`.reference_stream` says when) → the law (u_k, s_k) → the safety
   layer: a non-finite u, an e-stop or (bounded runs) a sample past the experiment's
   end ramps the output to ``safe_voltage`` at the slew limit and keeps it there (the
-  law is no longer updated: the loop stays safe until the run ends); otherwise u is
-  clamped to [u_min, u_max] and to ±slew_rate·T from the last output → write u_k
+  law is no longer updated: the loop stays safe until the run ends); otherwise u
+  moves at most ±slew_rate·T from the last output, within [u_min, u_max] (the one
+  voltage rule, :func:`~pea_stage.core.kernels.safety.limit`) → write u_k
   (the stage holds it for the period) → the record of sample k into the ring.
 
 A late sample (woken after its deadline) is computed as any other, with the
@@ -67,7 +68,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -76,6 +76,7 @@ from ..core.batch.stage import BatchStage
 from ..core.errors import ParameterError
 from ..core.robust_kernel import gain_factor
 from . import daqmx_c, rt_clock
+from .safety_config import SafetyConfig
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
     C_ACTIVE, C_APPLIED_AT, C_AT_SAFE, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP,
     C_IN_USE, C_LATE, C_REF_DRY, C_REF_FROM, C_REF_GRACE, C_REF_LAST, C_REF_OPEN, C_REF_VALID,
@@ -119,31 +120,6 @@ def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float | None
     return lateness * 1e-3
 
 
-@dataclass(frozen=True)
-class SafetyLimits:
-    """The in-loop safety layer: output range (V), slew rate (V/s; inf: none), the
-    safe voltage it ramps to on a fault (V), and the lateness above which a sample
-    counts as late (µs)."""
-
-    u_min: float
-    u_max: float
-    slew_rate: float = math.inf
-    safe_voltage: float = 0.0
-    late_threshold_us: float = 10.0
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.u_min) and math.isfinite(self.u_max)
-                and self.u_min < self.u_max):
-            raise ParameterError("u_max", self.u_max, f"a finite voltage > u_min = {self.u_min}")
-        if not self.u_min <= self.safe_voltage <= self.u_max:
-            raise ParameterError("safe_voltage", self.safe_voltage,
-                                 f"within [u_min, u_max] = [{self.u_min}, {self.u_max}]")
-        if not self.slew_rate > 0.0:
-            raise ParameterError("slew_rate", self.slew_rate, "a rate > 0 V/s (inf: none)")
-        if not self.late_threshold_us >= 0.0:
-            raise ParameterError("late_threshold_us", self.late_threshold_us, ">= 0 µs")
-
-
 class FastLoop:
     """``law`` (a single-run position-only law: LAW_KINDS) on the simulated ``stage``
     (RealisticStage / MeasuredStage), or with ``daq`` (an open
@@ -165,9 +141,15 @@ class FastLoop:
     ``stop()``; ``join()``. ``paced=False`` runs as fast as it can (the offline run of
     the same samples). ``spin_us`` None: chosen from the period. The law and stage
     objects are not modified.
+
+    ``limits`` (a :class:`~.safety_config.SafetyConfig` at the law's period, checked
+    when made) gives the in-loop safety layer its range, slew rate and safe voltage
+    (the plant's other checks do not apply here); a sample woken more than
+    ``late_threshold_us`` (µs) after its deadline counts as late.
     """
 
-    def __init__(self, law, stage, reference=None, *, limits: SafetyLimits, x0: float = 0.0,
+    def __init__(self, law, stage, reference=None, *, limits: SafetyConfig,
+                 late_threshold_us: float = 10.0, x0: float = 0.0,
                  v0: float = 0.0, spin_us: float | None = None, paced: bool = True,
                  ring_size: int | None = None, daq: "daqmx_c.HwTimedChain | None" = None,
                  continuous: bool = False, reference_ring: int = REFERENCE_RING,
@@ -195,9 +177,11 @@ class FastLoop:
         table, phi, gamma, gain, state, z, samples_ = self.batch.scalar_args()
         self._tables = [np.stack([a, a]) for a in (table, phi, gamma, gain)]
         self._state = (state, z, samples_)
+        self._check_limits(limits, late_threshold_us)
         self.limits = limits
+        self.late_threshold_us = float(late_threshold_us)
         self._safety = np.array([limits.u_min, limits.u_max, limits.slew_rate * self.period,
-                                 limits.safe_voltage, limits.late_threshold_us * 1e3])
+                                 limits.safe_voltage, self.late_threshold_us * 1e3])
         self.ctrl = np.zeros(CTRL_WORDS, dtype=np.int64)
         self.ctrl[C_REF_VALID] = NEVER if self.continuous else self.count
         self.ctrl[C_SWITCH_AT] = -1
@@ -217,6 +201,16 @@ class FastLoop:
         self.error: BaseException | None = None
         self._daq_error_text = np.zeros(2048, dtype=np.uint8)
         self._compile()
+
+    def _check_limits(self, limits, late_threshold_us) -> None:
+        if not isinstance(limits, SafetyConfig):
+            raise ParameterError("limits", limits, "a SafetyConfig")
+        if not math.isclose(limits.period, self.period, rel_tol=1e-9):
+            raise ParameterError("limits.period", limits.period,
+                                 f"the law's period {self.period} s")
+        if isinstance(late_threshold_us, bool) or \
+                not isinstance(late_threshold_us, (int, float)) or not late_threshold_us >= 0.0:
+            raise ParameterError("late_threshold_us", late_threshold_us, ">= 0 µs")
 
     def _simulated(self, stage, x0: float, v0: float) -> BatchStage:
         """The simulated stage at x0, v0 and its noise (the batch loop's draws: all of
@@ -444,4 +438,4 @@ class FastLoop:
         return self.ring[index].copy()
 
 
-__all__ = ["FIELDS", "FastLoop", "SafetyLimits", "bare_lateness_us"]
+__all__ = ["FIELDS", "FastLoop", "bare_lateness_us"]

@@ -13,6 +13,7 @@ from ..core.batch import scalar
 from ..core.batch.baselines import irc_update_run, sign_update_run
 from ..core.batch.loop import LAW_KINDS
 from ..core.jit import HAVE_NUMBA, numba_module
+from ..core.kernels.safety import limit
 from . import daqmx_c, rt_clock
 
 numba = numba_module() if HAVE_NUMBA else None  # after the imports: their kernels registered
@@ -128,10 +129,10 @@ def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_
         if not math.isfinite(u):
             fault = FAULT_OUTPUT
     t_law = _now_ns(ts)
-    step = safety[S_MAX_STEP]
     target = u if fault == 0 else safety[S_SAFE]
-    target = min(max(target, safety[S_U_MIN]), safety[S_U_MAX])
-    u = min(max(target, u_last - step), u_last + step)
+    # slew from u_last, then the range: the same as the range then the slew whenever
+    # u_last is within range (every output is; the simulated run starts from 0 V)
+    u, _ = limit(target, u_last, safety[S_U_MIN], safety[S_U_MAX], safety[S_MAX_STEP])
     if fault != 0 and u == target:
         ctrl[C_AT_SAFE] = 1
     return u, s, fault, t_law

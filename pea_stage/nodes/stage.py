@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import array
 import math
+import sys
 import time
 
 import numpy as np
@@ -51,8 +52,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..backends.fast_devices import open_device
 from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S, F_T, F_U,
-                                 F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY, FastLoop,
-                                 SafetyLimits)
+                                 F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY, FastLoop)
+from ..backends.safety_config import SafetyConfig
 from ..backends.reference_stream import ReferenceStream
 from ..core.laws import build_law
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
@@ -90,10 +91,12 @@ class StageNode(Node):
         reference = None if self.streamed else build_reference(c)
         self.device = open_device(c, period)  # ParameterError / BackendRefused: exit 2
         u_min, u_max = self.device.u_limits
-        slew = c["slew_rate"] if c["slew_rate"] > 0.0 else math.inf
+        # slew_rate 0: no slew limit, as the largest finite rate (no step reaches it)
+        slew = c["slew_rate"] if c["slew_rate"] > 0.0 else sys.float_info.max
         self.loop = FastLoop(
             self._law, self.device.stage, reference,
-            limits=SafetyLimits(u_min, u_max, slew, c["safe_voltage"], c["late_threshold_us"]),
+            limits=SafetyConfig(period, u_min, u_max, c["safe_voltage"], slew),
+            late_threshold_us=c["late_threshold_us"],
             x0=c["initial_position_um"], v0=c["initial_velocity_um_s"],
             spin_us=None if c["spin_us"] < 0 else c["spin_us"], daq=self.device.chain,
             continuous=not (self.exit_after and not self.streamed),
