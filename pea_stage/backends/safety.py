@@ -16,7 +16,8 @@ What it guarantees, for any sequence of calls:
   (:class:`~.base.BackendInfo` ``u_min`` / ``u_max``); a command outside is clamped,
   a NaN / inf / non-number is rejected (counted, never applied);
 * the output never changes by more than ``slew_rate × min(Δt, period)`` between two
-  ``output()`` calls (a late loop does not buy a bigger step);
+  ``output()`` calls (a late loop does not buy a bigger step); the slew and the range
+  are :func:`~pea_stage.core.kernels.safety.limit`, the fast loop's rule too;
 * **watchdog**: no fresh command for ``watchdog_periods`` periods → state ``safe``,
   ramp to ``safe_voltage`` at the slew limit; the next fresh command resumes control,
   from the present output;
@@ -52,6 +53,7 @@ from collections import deque
 from typing import Callable
 
 from ..core.errors import ParameterError
+from ..core.kernels.safety import limit
 from .base import BackendInfo, Measurement
 from .safety_config import (Decision, Limits, SafetyConfig, SafetyStateError, SafetyStatus,
                             State, Transition, effective_limits)
@@ -168,7 +170,7 @@ class SafetyLayer:
             raise SafetyStateError(f"bind() needs the inactive state, found {self._state}")
         self.limits = effective_limits(self.config, device)
         self.device = device
-        self._u = min(max(self._u, self.limits.u_min), self.limits.u_max)
+        self._u = limit(self._u, self._u, self.limits.u_min, self.limits.u_max, math.inf)[0]
         return self.limits
 
     def activate(self, now: float) -> State:
@@ -224,11 +226,10 @@ class SafetyLayer:
         if self._state in (State.INACTIVE, State.ESTOP):
             self.counters["ignored"] += 1
             return False
-        lo, hi = self.limits.u_min, self.limits.u_max
-        value = float(u)
-        if value < lo or value > hi:
+        value = float(u)  # the range alone here (the slew is output()'s)
+        value, clamped = limit(value, value, self.limits.u_min, self.limits.u_max, math.inf)
+        if clamped:
             self.counters["clamped"] += 1
-            value = lo if value < lo else hi
         self._t_cmd = now
         if self._state is State.FAULT:
             self.counters["ignored"] += 1
@@ -355,21 +356,21 @@ class SafetyLayer:
         config, period = self.config, self._period
         if self._state is State.ACTIVE:
             last = self._t_cmd if self._t_cmd is not None else self._t_watch
-            limit = config.watchdog_periods * period
-            if now - last > limit * (1 + TIME_EPS):
+            bound = config.watchdog_periods * period
+            if now - last > bound * (1 + TIME_EPS):
                 self.counters["watchdog"] += 1
                 self._pending = None
                 since = "the last command" if self._t_cmd is not None else self._watch_origin
                 self._go(State.SAFE, f"watchdog: no fresh command for "
                          f"{(now - last) * 1e3:.6g} ms since {since} (limit "
-                         f"{config.watchdog_periods} periods = {limit * 1e3:.6g} ms)", now)
+                         f"{config.watchdog_periods} periods = {bound * 1e3:.6g} ms)", now)
         if config.measurement_timeout_periods and self._t_meas is not None and \
                 self._state in (State.ACTIVE, State.SAFE):
-            limit = config.measurement_timeout_periods * period
-            if now - self._t_meas > limit * (1 + TIME_EPS):
+            bound = config.measurement_timeout_periods * period
+            if now - self._t_meas > bound * (1 + TIME_EPS):
                 self._fault(f"no measurement for {(now - self._t_meas) * 1e3:.6g} ms "
                             f"(limit {config.measurement_timeout_periods} periods = "
-                            f"{limit * 1e3:.6g} ms)", now)
+                            f"{bound * 1e3:.6g} ms)", now)
 
     def output(self, now: float) -> float:
         """The voltage to hand to the backend now: towards the target, at most
@@ -383,15 +384,10 @@ class SafetyLayer:
             dt = now - self._t_out
             dt = 0.0 if dt <= 0 else (self._period if dt >= self._period * (1 - TIME_EPS)
                                       else dt)
-        step = self.config.slew_rate * dt
-        u = self._u
-        delta = target - u
-        if abs(delta) <= step * (1 + TIME_EPS):  # (1 ulp short of the target is not a step)
-            u = target
-        else:
-            u = u + step if delta > 0 else u - step
-        lo, hi = self.limits.u_min, self.limits.u_max
-        self._u = lo if u < lo else (hi if u > hi else u)
+        # a step within step·(1 + TIME_EPS) is taken whole (1 ulp short of the target is
+        # not a step)
+        self._u, _ = limit(target, self._u, self.limits.u_min, self.limits.u_max,
+                           self.config.slew_rate * dt, TIME_EPS)
         self._t_out = now if self._t_out is None else max(self._t_out, now)
         return self._u
 

@@ -65,6 +65,8 @@ class SafetyConfig:
     stuck_periods: this many identical positions in a row → fault "sensor stuck"
     (0: off; use it only with a noisy sensor, whose readings never repeat that long).
     resume_periods: consecutive good measurements that clear a fault when auto_resume.
+    The fast loop (:class:`~.fastloop.FastLoop`) takes one too, at its law's period: its
+    range, safe voltage and slew rate (the other checks are the plant's).
     """
 
     period: float

@@ -42,6 +42,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
+from ..core.kernels.safety import limit
 from ..core.reference import ReferenceSample
 from .common import (DONE_QOS, LATCHED_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS, JointStateBytes,
                      ParameterGuard, POSITION_LIMIT_M, apply_rt_options, decode_joint_state,
@@ -193,9 +194,10 @@ class ControllerNode(Node):
         if not fault:
             x, v, u, fault = self._law_output(t_ns, m, reference)
         if fault:
+            # (both within [u_min, u_max]: a law's output passed it, safe_voltage is
+            # checked against it, and a new configuration forgets the last output)
             u = self._last_good_u if self.hold and self._last_good_u is not None \
                 else self.safe_voltage
-            u = min(max(u, self.u_min), self.u_max)
             x, v = (m[1], m[2]) if m is not None else (math.nan, math.nan)
         else:
             s = self.law.sliding_variable
@@ -245,7 +247,9 @@ class ControllerNode(Node):
         if u - u != 0.0:  # NaN or inf
             self.law.reset()
             return x, v, u, f"the law's output is not finite ({u})"
-        return x, v, min(max(u, self.u_min), self.u_max), ""
+        # the range alone (the slew is the plant's safety layer's): every law but ntsmc
+        # (SampledNtsmc has no output limits) holds its output within it already
+        return x, v, limit(u, u, self.u_min, self.u_max, math.inf)[0], ""
 
     def _set_fault(self, fault: str) -> None:
         if fault and fault != self.fault:

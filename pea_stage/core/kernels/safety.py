@@ -2,8 +2,9 @@
 to a stage passes :func:`limit` once: the compiled laws call it for their own output
 (its result is what their anti-windup sees), the fast loop and the batch loop through
 them, the fast loop's fault ramp and the plant's :class:`~pea_stage.backends.safety.
-SafetyLayer` directly. Plain Python when called from Python, compiled inside a compiled
-caller (:func:`~pea_stage.core.jit.kernel`). Units: V.
+SafetyLayer` directly (the controller node too, for ntsmc, a law without output limits:
+the range alone, ``max_step`` inf). Plain Python when called from Python, compiled
+inside a compiled caller (:func:`~pea_stage.core.jit.kernel`). Units: V.
 """
 
 from __future__ import annotations
