@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pea_stage.core import robust_kernel  # noqa: E402
+from pea_stage.core.kernels import law as kernel_law  # noqa: E402
 from pea_stage.core.reference import ReferenceSample  # noqa: E402
 from pea_stage.core.robust_ntsmc import ROBUST_10KHZ, RobustNtsmc  # noqa: E402
 
@@ -47,10 +47,10 @@ def compiled_calls(inputs) -> tuple[float, list[float]]:
 
 def python_calls(inputs) -> tuple[float, list[float]]:
     law = _law()
-    step, period = robust_kernel._step, law.period  # the uncompiled step function
-    args = (law._parameters, law._flat_state)
+    step, period, k = kernel_law._law_step, law.period, law.KERNEL  # the uncompiled step
+    args = (law._parameters, law._flat_state, k.p_rows, k.s_rows)
     start = time.perf_counter()
-    out = [step(y, ref.position, ref.velocity, ref.acceleration, period, *args)
+    out = [step(k.kind, y, ref.position, ref.velocity, ref.acceleration, period, *args)
            for y, ref in inputs]
     return (time.perf_counter() - start) / len(inputs), out
 

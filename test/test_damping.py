@@ -196,3 +196,32 @@ def test_irc_is_scipys_bilinear_map_of_the_continuous_law(period):
         scipy_tf = cd @ np.linalg.solve(z * np.eye(2) - ad, bd) + dd
         law_tf = cl @ np.linalg.solve(z * np.eye(al.shape[0]) - al, bl[:, :2]) + dl[:2]
         np.testing.assert_allclose(law_tf, scipy_tf[0], rtol=1e-9)
+
+
+def test_a_slew_limit_moves_the_output_at_most_its_step_and_holds_the_integral():
+    """slew_rate (V/s): the drive's limit, through the one voltage rule; the outer
+    integral is held while it acts and the error drives further."""
+    law = IrcPi(period=T, slew_rate=1e3)  # 0.1 V per period
+    target = ReferenceSample(50.0, 0.0, 0.0)
+    outputs = [law.update(0.0, math.nan, target) for _ in range(20)]
+    assert np.max(np.abs(np.diff([0.0] + outputs))) == pytest.approx(0.1)
+    assert law.saturated
+    held = law.integral
+    law.update(0.0, math.nan, target)
+    assert law.integral == held
+    with pytest.raises(ParameterError, match="slew_rate"):
+        IrcPi(period=T, slew_rate=0.0)
+
+
+def test_state_round_trip_continues_the_law():
+    law = IrcPi(period=T)
+    assert all(math.isnan(v) for v in law.state[2:])  # no sample yet
+    for y in (0.5, 1.0):
+        law.update(y, math.nan, ReferenceSample(1.0, 0.0, 0.0))
+    other = IrcPi(period=T)
+    other.set_state(law.state)
+    assert other.state == law.state
+    ref = ReferenceSample(1.2, 0.0, 0.0)
+    assert other.update(1.1, math.nan, ref) == law.update(1.1, math.nan, ref)
+    with pytest.raises(ParameterError, match="both NaN"):
+        other.set_state((0.0, 0.0, math.nan, 1.0))

@@ -125,8 +125,8 @@ def test_a_node_that_compiles_nothing_at_start_does_not_import_numba(node):
 def test_the_robust_law_compiles_its_step_when_it_is_made_not_at_its_first_sample():
     probe = ("import sys\n"
              "from pea_stage.core.robust_ntsmc import RobustNtsmc\n"
-             "from pea_stage.core.robust_kernel import robust_step\n"
-             "print('numba' in sys.modules, len(robust_step.signatures))\n"
+             "from pea_stage.core.kernels.law import law_step\n"
+             "print('numba' in sys.modules, len(law_step.signatures))\n"
              "law = RobustNtsmc(period=1e-4)\n"
-             "print('numba' in sys.modules, len(robust_step.signatures))\n")
+             "print('numba' in sys.modules, len(law_step.signatures))\n")
     assert _printed(probe) == ["False", "0", "True", "1"]

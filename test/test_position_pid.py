@@ -51,10 +51,10 @@ def test_anti_windup_holds_the_integral_in_saturation():
     target = ReferenceSample(1000.0, 0.0, 0.0)  # needs 183 V
     outputs = [law.update(0.0, math.nan, target) for _ in range(1000)]
     assert outputs[-1] == 20.0 and law.saturated
-    held = law.pid.integral
+    held = law.integral
     assert held * 100.0 == pytest.approx(20.0, rel=0.01)  # stopped at the limit, not beyond
     law.update(0.0, math.nan, target)
-    assert law.pid.integral == held
+    assert law.integral == held
     # the error reverses: the output leaves the limit at once
     assert law.update(1001.0, math.nan, target) < 20.0
 
@@ -83,3 +83,16 @@ def test_state_round_trip_and_errors():
         law.update(math.inf, math.nan, ZERO)
     assert PositionPidGains.from_mapping({"kp": 1, "ki": 2.5}) == PositionPidGains(1.0, 2.5)
     assert np.isnan(PositionPid(period=T).state[2])  # no sample yet
+
+
+def test_a_slew_limit_moves_the_output_at_most_its_step_and_holds_the_integral():
+    law = PositionPid(PositionPidGains(kp=1.0, ki=100.0), period=T, feedforward=False,
+                      slew_rate=1e3)  # 0.1 V per period; kp·e = 50 V is out of its reach
+    target = ReferenceSample(50.0, 0.0, 0.0)
+    outputs = [law.update(0.0, math.nan, target) for _ in range(20)]
+    assert np.max(np.abs(np.diff([0.0] + outputs))) == pytest.approx(0.1)
+    assert law.saturated and law.max_step == pytest.approx(0.1)
+    assert law.integral == 0.0  # held from the first sample: the error drives further
+    assert law.update(100.0, math.nan, target) < outputs[-1]  # it reverses: down at once
+    with pytest.raises(ParameterError, match="slew_rate"):
+        PositionPid(period=T, slew_rate=-1.0)

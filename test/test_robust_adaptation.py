@@ -12,7 +12,8 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.laws import build_law, law_status
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import StepReference, published_complex
-from pea_stage.core.robust_kernel import ADAPTATION_RATE, GAIN_ERROR, robust_step
+from pea_stage.core.kernels.law import law_step
+from pea_stage.core.kernels.robust import ADAPTATION_RATE, GAIN_ERROR
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustDesign
 from pea_stage.stages import load_stage
 from pea_stage.tools.simulate import law_config
@@ -76,8 +77,10 @@ def test_turned_off_live_the_law_assumes_b0_b0_scale_again(weak_triangle):
     cleared = carried.copy()
     cleared[GAIN_ERROR] = 0.0
     assert carried[GAIN_ERROR] < -0.2
-    assert robust_step(20.0, 20.5, 0.0, 0.0, T, parameters, carried) == \
-        robust_step(20.0, 20.5, 0.0, 0.0, T, parameters, cleared)
+    k = law.KERNEL
+    assert law_step(k.kind, 20.0, 20.5, 0.0, 0.0, T, parameters, carried, k.p_rows,
+                    k.s_rows) == \
+        law_step(k.kind, 20.0, 20.5, 0.0, 0.0, T, parameters, cleared, k.p_rows, k.s_rows)
 
 
 def test_the_adaptation_holds_the_triangle_on_the_weak_drive(weak_triangle):

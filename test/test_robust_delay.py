@@ -13,7 +13,8 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.laws import build_law
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import published_complex
-from pea_stage.core.robust_kernel import MAX_DELAY_SAMPLES, predictor_rows
+from pea_stage.core.kernels.layout import columns
+from pea_stage.core.kernels.robust import MAX_DELAY_SAMPLES, predictor_rows
 from pea_stage.core.robust_linear import closed_loop_matrix
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, ROBUST_10KHZ, RobustDesign, RobustNtsmc
 from pea_stage.params import defaults
@@ -147,7 +148,7 @@ def test_a_delayed_law_runs_on_the_per_run_kernel_only_and_has_no_linearisation(
 def test_the_prediction_is_the_state_now_on_the_observers_own_model(delay):
     """A plant that is the ESO's model (f = 0), at rest before t = 0 and measured d
     samples late: the predicted (x̂, x̂') is the state at t_k, to rounding."""
-    from pea_stage.core import robust_kernel as rk
+    from pea_stage.core.kernels import robust as rk
 
     law_ = law(ROBUST_10KHZ, 1e4, delay)
     obs, sub = law_.observer, 4  # the true plant on a grid of T/4
@@ -160,7 +161,8 @@ def test_the_prediction_is_the_state_now_on_the_observers_own_model(delay):
     for k in range(len(u)):
         for _ in range(sub):
             states.append(phi_q @ states[-1] + gamma_q * u[k])
-    P, phi, gamma, gain, S, z = rk.columns(law_._parameters, np.zeros(rk.STATE_SIZE))
+    P, phi, gamma, gain, S, z = columns(law_._parameters, np.zeros(law_.KERNEL.state_size),
+                                        rk.P_ROWS, rk.S_ROWS)
     for k in range(len(u)):
         now, y = states[lag + sub * k], states[sub * k][0]  # x(t_k), x(t_k − dT)
         w = rk._predicted_estimate(0, y, k == 0, P, phi, gamma, gain, S, z, 1.0)

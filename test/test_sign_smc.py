@@ -79,3 +79,13 @@ def test_bad_parameters_are_refused():
         SignSmc(SignSmcGains(observer_bandwidth_hz=600.0), period=1e-3)
     with pytest.raises(ParameterError, match="finite measured position"):
         SignSmc(period=T).update(math.nan, math.nan, ReferenceSample(0.0, 0.0, 0.0))
+
+
+def test_the_observer_estimate_and_the_held_voltage_are_the_kernel_state():
+    law = SignSmc(period=1e-4, slew_rate=1e4)
+    assert math.isnan(law.estimate.position)
+    u = law.update(2.0, math.nan, ReferenceSample(2.0, 0.0, 0.0))
+    assert law.estimate.position == 2.0 and law.estimate.velocity == 0.0  # starts at y
+    assert law.held_voltage == u and abs(u) <= 1.0  # slew 1 V per period from 0 V
+    law.reset()
+    assert math.isnan(law.estimate.position) and law.held_voltage == 0.0

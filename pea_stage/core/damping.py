@@ -38,6 +38,9 @@ Anti-windup: z is the voltage itself, so it is clamped to [u_min, u_max] (exact
 back-calculation); the outer integral is held while the output is clamped and
 the error would drive it further (conditional integration, as in :mod:`pid`).
 
+The update is the compiled kernel :mod:`pea_stage.core.kernels.irc`; :class:`IrcPi`
+holds its parameters and state.
+
 Units: µm, µm/s, V, s.
 """
 
@@ -50,8 +53,11 @@ from typing import Mapping
 import numpy as np
 
 from .errors import ParameterError
+from .kernels import irc as kernel
+from .kernels.law import KERNELS, KernelLaw
+from .kernels.layout import parameter_column
 from .model import StageModel, ZohModel
-from .position_pid import _from_mapping
+from .position_pid import _from_mapping, _limits
 from .reference import ReferenceSample
 
 
@@ -103,23 +109,23 @@ def prewarped_step(period: float, frequency_hz: float | None) -> float:
     return 2.0 * math.tan(0.5 * w * period) / w
 
 
-class IrcPi:
+class IrcPi(KernelLaw):
     """IRC damping of the first mode + outer PI with static feedforward, sampled.
 
     ``update(x, v, reference)`` uses the measured position ``x`` (µm) only (``v``
     may be NaN). ``model``: the nominal model (its static gain scales the
     reference; its fn is the prewarp frequency). ``sliding_variable``: the error
-    xd − y (µm), for logging.
+    xd − y (µm), for logging. Output limits ``u_min``, ``u_max`` (V) and ``slew_rate``
+    (V/s, inf: none), through the one voltage rule.
     """
+
+    KERNEL = KERNELS["irc_pi"]
 
     def __init__(self, gains: IrcGains = IrcGains(), *, period: float,
                  model: StageModel = StageModel(), u_min: float = -4.0, u_max: float = 20.0,
-                 prewarp_hz: float | None | str = "first_mode") -> None:
-        if isinstance(period, bool) or not isinstance(period, (int, float)) or not (
-                math.isfinite(period) and period > 0.0):
-            raise ParameterError("period", period, "a finite time > 0 s")
-        if not (math.isfinite(u_min) and math.isfinite(u_max) and u_min < u_max):
-            raise ParameterError("u_max", u_max, f"a finite voltage > u_min = {u_min}")
+                 prewarp_hz: float | None | str = "first_mode",
+                 slew_rate: float = math.inf) -> None:
+        _limits(period, u_min, u_max, slew_rate)
         g = model.static_gain
         if not gains.feedthrough > g:
             raise ParameterError("feedthrough", gains.feedthrough,
@@ -130,69 +136,45 @@ class IrcPi:
         self.model = model
         self.u_min = float(u_min)
         self.u_max = float(u_max)
+        self.slew_rate = float(slew_rate)
+        self.max_step = self.slew_rate * self.period  # V per period
         if prewarp_hz == "first_mode":
             prewarp_hz = model.natural_frequency_hz
         self.prewarp_hz = prewarp_hz
         self.step = prewarped_step(self.period, prewarp_hz)
         k, dp = gains.irc_gain, gains.feedthrough
         half = 0.5 * self.step
-        self._reference_scale = (dp - g) / g
-        self._hk = half * k
-        self._den = 1.0 + half * k * dp
-        self._keep = (1.0 - half * k * dp) / self._den
-        self.reset()
+        den = 1.0 + half * k * dp
+        self._load(parameter_column(kernel.FIELDS, dict(
+            kp=gains.kp, ki=gains.ki, step=self.step, scale=(dp - g) / g, hk=half * k,
+            den=den, keep=(1.0 - half * k * dp) / den, u_min=self.u_min, u_max=self.u_max,
+            max_step=self.max_step)))
 
-    def reset(self) -> None:
-        self.z = 0.0  # the voltage (the drive starts at 0 V)
-        self.integral = 0.0  # q, µm·s
-        self._e: float | None = None  # e_{k−1}
-        self._d: float | None = None  # integrator input y + scale·r' at k−1
-        self.sliding_variable = 0.0
-        self.saturated = False
+    z = KernelLaw.state_row(kernel.Z, "the integrator's output: the voltage (V)")
+    integral = KernelLaw.state_row(kernel.INTEGRAL, "q, the outer integral (µm·s)")
 
     @property
     def state(self) -> tuple[float, ...]:
+        """(z, q, e and d of the last sample, NaN before the first)."""
         nan = math.nan
-        return (self.z, self.integral, nan if self._e is None else self._e,
-                nan if self._d is None else self._d)
+        started = self.started
+        return (self.z, self.integral, self._row(kernel.E) if started else nan,
+                self._row(kernel.D) if started else nan)
 
     def set_state(self, state) -> None:
-        self.z, self.integral, e, d = (float(s) for s in state)
-        self._e = None if math.isnan(e) else e
-        self._d = None if math.isnan(d) else d
+        """Continue from ``state`` (as :attr:`state` gives it) at the next update."""
+        z, integral, e, d = (float(s) for s in state)
+        if math.isnan(e) != math.isnan(d):
+            raise ParameterError("state", state, "e and d both numbers (after a sample) or "
+                                 "both NaN (before the first)")
+        self.z, self.integral = z, integral
+        self._set_started(not math.isnan(e))
+        self._state[kernel.E, 0] = 0.0 if math.isnan(e) else e
+        self._state[kernel.D, 0] = 0.0 if math.isnan(d) else d
 
     def unsaturated(self) -> "IrcPi":
         return IrcPi(self.gains, period=self.period, model=self.model, u_min=-1e12,
                      u_max=1e12, prewarp_hz=self.prewarp_hz)
-
-    def _integrate(self, integral: float, e: float, y: float, r: float) -> tuple[float, float]:
-        g = self.gains
-        r_prime = r + g.kp * e + g.ki * integral
-        d = y + self._reference_scale * r_prime
-        d_previous = d if self._d is None else self._d
-        z = self._keep * self.z + self._hk * (d + d_previous) / self._den
-        return z, d
-
-    def update(self, x: float, v: float, reference: ReferenceSample) -> float:
-        y = float(x)
-        if not math.isfinite(y):
-            raise ParameterError("x", x, "a finite measured position (µm)")
-        r = reference.position
-        e = r - y
-        self.sliding_variable = e
-        e_previous = e if self._e is None else self._e
-        integral = self.integral + 0.5 * self.step * (e + e_previous)
-        z, d = self._integrate(integral, e, y, r)
-        self.saturated = False
-        if z > self.u_max or z < self.u_min:
-            self.saturated = True
-            high = z > self.u_max
-            if (high and e > 0.0) or (not high and e < 0.0):
-                integral = self.integral  # hold: the error drives further into the limit
-                z, d = self._integrate(integral, e, y, r)
-            z = min(max(z, self.u_min), self.u_max)
-        self.z, self.integral, self._e, self._d = z, integral, e, d
-        return z
 
 
 # -- linear analysis of a sampled law against the stage ---------------------------

@@ -1,14 +1,15 @@
-"""The PID baseline from the measured position alone.
+"""The PID baseline from the measured position alone (pid_ff).
 
-:class:`~pea_stage.core.pid.Pid` (static feedforward, clamping anti-windup) takes a
-velocity; a capacitive sensor gives none. :class:`PositionPid` feeds it a filtered
-backward difference of the measured position, so the derivative term acts on
+A capacitive sensor gives no velocity; the derivative term acts on a filtered backward
+difference of the measured position,
 
     v̂_k = a·v̂_{k−1} + (1 − a)·(y_k − y_{k−1})/T,   a = exp(−2π f_d T)
 
-(a first-order low-pass with cut-off f_d, pole matched exactly, unit gain on a
-ramp). With kd = 0 the estimate is still computed but multiplies nothing. Units:
-µm, µm/s, V, s.
+(a first-order low-pass with cut-off f_d, pole matched exactly, unit gain on a ramp),
+with static feedforward and clamping anti-windup as :class:`~pea_stage.core.pid.Pid`
+(the law with a measured velocity). With kd = 0 the estimate is still computed but
+multiplies nothing. The update is the compiled kernel :mod:`pea_stage.core.kernels.pid`;
+:class:`PositionPid` holds its parameters and state. Units: µm, µm/s, V, s.
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from .errors import ParameterError
+from .kernels import pid as kernel
+from .kernels.law import KERNELS, KernelLaw
+from .kernels.layout import parameter_column
 from .model import StageModel
-from .pid import Pid, PidGains
-from .reference import ReferenceSample
+from .pid import PidGains
 
 
 @dataclass(frozen=True)
@@ -55,74 +58,72 @@ def _from_mapping(cls, gains: Mapping[str, float]):
                   for k, v in gains.items()})
 
 
-class PositionPid:
-    """PID + static feedforward + anti-windup (:class:`Pid`) on the measured position.
+def _limits(period, u_min, u_max, slew_rate) -> None:
+    if isinstance(period, bool) or not isinstance(period, (int, float)) or not (
+            math.isfinite(period) and period > 0.0):
+        raise ParameterError("period", period, "a finite time > 0 s")
+    if not (math.isfinite(u_min) and math.isfinite(u_max) and u_min < u_max):
+        raise ParameterError("u_max", u_max, f"a finite voltage > u_min = {u_min}")
+    if isinstance(slew_rate, bool) or not isinstance(slew_rate, (int, float)) or not (
+            slew_rate > 0.0):
+        raise ParameterError("slew_rate", slew_rate, "a rate > 0 V/s (inf: none)")
+
+
+class PositionPid(KernelLaw):
+    """PID + static feedforward + anti-windup on the measured position, sampled at
+    ``period`` (s).
 
     ``update(x, v, reference)``: ``x`` is the measured position (µm); ``v`` is ignored
-    (it may be NaN). Limits ``u_min``, ``u_max`` (V) as for :class:`Pid`.
+    (it may be NaN). Output limits ``u_min``, ``u_max`` (V) and ``slew_rate`` (V/s, inf:
+    none), through the one voltage rule; the integral is held while a limit acts and
+    the error drives further into it. ``feedforward``: u_ff = xd/(b0/a0) of ``model``.
+    ``sliding_variable``: the error xd − y (µm).
     """
+
+    KERNEL = KERNELS["pid_ff"]
 
     def __init__(self, gains: PositionPidGains = PositionPidGains(), *, period: float,
                  u_min: float = -4.0, u_max: float = 20.0, feedforward: bool = True,
-                 model: StageModel = StageModel()) -> None:
-        self.gains = gains
-        self.pid = Pid(PidGains(gains.kp, gains.ki, gains.kd), period=period, u_min=u_min,
-                       u_max=u_max, feedforward=feedforward, model=model)
-        self.period = self.pid.period
+                 model: StageModel = StageModel(), slew_rate: float = math.inf) -> None:
+        _limits(period, u_min, u_max, slew_rate)
+        self.period = float(period)
         nyquist = 0.5 / self.period
         if gains.derivative_cutoff_hz >= nyquist:
             raise ParameterError("derivative_cutoff_hz", gains.derivative_cutoff_hz,
                                  f"below the Nyquist frequency {nyquist:g} Hz")
-        self._a = math.exp(-2.0 * math.pi * gains.derivative_cutoff_hz * self.period)
+        self.gains = gains
         self.model = model
         self.feedforward = feedforward
-        self.reset()
+        self.u_min = float(u_min)
+        self.u_max = float(u_max)
+        self.slew_rate = float(slew_rate)
+        self.max_step = self.slew_rate * self.period  # V per period
+        self.feedforward_gain = 1.0 / model.static_gain if feedforward else 0.0  # V/µm
+        self.pole = math.exp(-2.0 * math.pi * gains.derivative_cutoff_hz * self.period)
+        self._load(parameter_column(kernel.FIELDS, dict(
+            kp=gains.kp, ki=gains.ki, kd=gains.kd, feedforward=self.feedforward_gain,
+            pole=self.pole, u_min=self.u_min, u_max=self.u_max, max_step=self.max_step)))
 
-    @property
-    def u_min(self) -> float:
-        return self.pid.u_min
-
-    @property
-    def u_max(self) -> float:
-        return self.pid.u_max
-
-    def reset(self) -> None:
-        self.pid.reset()
-        self.velocity = 0.0  # v̂, µm/s
-        self._y: float | None = None
-
-    @property
-    def sliding_variable(self) -> float:
-        return self.pid.sliding_variable
-
-    @property
-    def saturated(self) -> bool:
-        return self.pid.saturated
+    integral = KernelLaw.state_row(kernel.INTEGRAL, "∫e dt (µm·s)")
+    velocity = KernelLaw.state_row(kernel.VELOCITY, "v̂, the filtered velocity (µm/s)")
 
     # state access, for the linear analysis (damping.compensator_matrices)
     @property
     def state(self) -> tuple[float, ...]:
-        return (self.pid.integral, self.velocity, math.nan if self._y is None else self._y)
+        """(∫e dt, v̂, the last measurement or NaN before the first sample)."""
+        y = self._row(kernel.Y_LAST) if self.started else math.nan
+        return (self.integral, self.velocity, y)
 
     def set_state(self, state) -> None:
-        self.pid.integral, self.velocity, y = (float(s) for s in state)
-        self._y = None if math.isnan(y) else y
+        """Continue from ``state`` (as :attr:`state` gives it) at the next update."""
+        self.integral, self.velocity, y = (float(s) for s in state)
+        self._set_started(not math.isnan(y))
+        self._state[kernel.Y_LAST, 0] = 0.0 if math.isnan(y) else y
 
     def unsaturated(self) -> "PositionPid":
         """The same law with limits far out of reach (for the linear analysis)."""
         return PositionPid(self.gains, period=self.period, u_min=-1e12, u_max=1e12,
                            feedforward=self.feedforward, model=self.model)
-
-    def update(self, x: float, v: float, reference: ReferenceSample) -> float:
-        y = float(x)
-        if not math.isfinite(y):
-            raise ParameterError("x", x, "a finite measured position (µm)")
-        previous = self._y
-        if previous is not None:
-            a = self._a
-            self.velocity = a * self.velocity + (1.0 - a) * (y - previous) / self.period
-        self._y = y
-        return self.pid.update(y, self.velocity, reference)
 
 
 __all__ = ["PositionPid", "PositionPidGains"]

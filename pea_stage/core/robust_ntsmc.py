@@ -53,14 +53,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-import numpy as np
-
 from .errors import ParameterError
 from .estimators import EsoEstimate, ExtendedStateObserver
 from .gains import NtsmcGains
+from .kernels import robust as kernel
+from .kernels.law import KERNELS, KernelLaw
 from .model import StageModel
 from .reference import ReferenceSample
-from . import robust_kernel as kernel
 
 
 DISCRETISATIONS = ("dynamic", "quasi_static")
@@ -220,7 +219,7 @@ def implicit_reaching_step(s: float, period: float, gains: NtsmcGains) -> float:
     Backward Euler of u_r' = −g(s) with s = u_r + p, p held over the step: the new
     sliding variable is z and u_r increases by z − s. Unique (the left side is
     maximal monotone); z = 0 when |s| <= T·η2; |z| <= |s| and sgn z = sgn s. Solved
-    by bracketed Newton iterations (:func:`pea_stage.core.robust_kernel.
+    by bracketed Newton iterations (:func:`pea_stage.core.kernels.robust.
     implicit_reaching_step`, the law's one source).
     """
     return kernel.implicit_reaching_step(s, period, gains.k1, gains.beta1, gains.k2,
@@ -239,14 +238,15 @@ def implicit_feedback(e1: float, e2: float, period: float, gains: NtsmcGains) ->
     rule. a + c1 sig^α1(e1⁺) + c2 sig^α2(e2⁺) is strictly increasing in a, so the
     root is unique; it lies between 0 and the explicit value, and is found by
     safeguarded Newton iterations to machine precision
-    (:func:`pea_stage.core.robust_kernel.implicit_feedback`).
+    (:func:`pea_stage.core.kernels.robust.implicit_feedback`).
     """
     return kernel.implicit_feedback(e1, e2, period, gains.c1, gains.alpha1, gains.c2,
                                     gains.alpha2)
 
 
-class RobustNtsmc:
-    """The robust NTSMC at a fixed ``period`` (s), from the measured position.
+class RobustNtsmc(KernelLaw):
+    """The robust NTSMC at a fixed ``period`` (s), from the measured position: the
+    parameters and state of the compiled kernel :mod:`pea_stage.core.kernels.robust`.
 
     ``model``: the nominal model the law believes (its a0, a1 are cancelled through
     the observer's estimates, b0·b0_scale is the assumed input gain).
@@ -264,8 +264,12 @@ class RobustNtsmc:
     f̂ += ω_o T·a0·(y − x_c) (a0 (y − x_c) is f − f̂ once the stage is quasi-static).
     The command's sliding variable is identically u_r, so the reaching law is inert
     there (u_r stays 0) and ``sliding_variable`` reports the measured deviation
-    y − x_c (µm).
+    y − x_c (µm). ``update`` refuses a non-finite ``x`` in the quasi-static form; the
+    dynamic form lets it through (its output is then NaN, which the loops fault on).
     """
+
+    KERNEL = KERNELS["robust_ntsmc"]
+    FINITE_ONLY = False
 
     def __init__(self, design: RobustDesign = RobustDesign(), model: StageModel = StageModel(),
                  *, period: float, u_min: float = -math.inf, u_max: float = math.inf,
@@ -302,26 +306,17 @@ class RobustNtsmc:
             period=self.period, bandwidth_hz=design.observer_bandwidth_hz, b0=self.b0,
             a0=model.a0, a1=model.a1, extended_states=design.extended_states)
         self.disturbance_gain = 2.0 * math.pi * design.observer_bandwidth_hz * self.period
-        self._parameters = kernel.parameter_column(self)
-        kernel.prepare(self._parameters, self.period)
-        self.reset()
+        self._load(kernel.parameter_column(self))  # compiles the step now, not at sample 1
 
     @property
     def reaching(self) -> bool:
         """k1 = k2 = η2 = 0 switches the reaching law off (u_r stays at its value)."""
         return self._reaching
 
-    def reset(self) -> None:
-        self.observer.reset()
-        self._flat_state = np.zeros(kernel.STATE_SIZE)  # the kernel's: rows, z, count
-        self._state = self._flat_state[:kernel.S_ROWS].reshape(-1, 1)
-        # dynamic: x̂, x̂', f̂, f̂'; quasi-static: x_c, v_c, a_c and f̂
-        self._z = self._flat_state[kernel.S_ROWS:kernel.S_ROWS + 4].reshape(4, 1)
-
     @property
     def _command(self) -> tuple[float, float, float] | None:
         """The quasi-static command (x_c, v_c, a_c) of the last sample (None before)."""
-        if not self._flat_state[-1]:
+        if not self.started:
             return None
         return tuple(float(v) for v in self._z[:3, 0])
 
@@ -338,28 +333,19 @@ class RobustNtsmc:
         return float(self._z[3, 0]) if self.quasi_static else 0.0
 
     # the law's state, one store for both discretisations (the kernel's state column)
-    def _row(index: int, doc: str):  # noqa: N805 - a property factory of the class body
-        def get(self) -> float:
-            return float(self._state[index, 0])
-
-        def put(self, value: float) -> None:
-            self._state[index, 0] = value
-        return property(get, put, doc=doc)
-
-    u_r = _row(kernel.U_R, "u_r, the reaching law's integral (µm/s²)")
-    sliding_variable = _row(kernel.S_ROBUST, "the last sample's sliding variable")
-    _last = _row(kernel.LAST, "the last output, V (the drive starts at 0 V)")
-    held_voltage = _row(kernel.U_HELD, "the voltage the observer was told was applied, V")
-    saturated = property(lambda self: bool(self._state[kernel.SATURATED, 0]),
-                         lambda self, value: self._state.__setitem__(
-                             (kernel.SATURATED, 0), 1.0 if value else 0.0),
-                         doc="whether the last output was at a limit (range or slew)")
-    del _row
+    row = KernelLaw.state_row
+    u_r = row(kernel.U_R, "u_r, the reaching law's integral (µm/s²)")
+    sliding_variable = row(kernel.S_ROBUST, "the last sample's sliding variable")
+    _last = row(kernel.LAST, "the last output, V (the drive starts at 0 V)")
+    held_voltage = row(kernel.U_HELD, "the voltage the observer was told was applied, V")
+    saturated = row(kernel.SATURATED, "whether the last output was at a limit (range or slew)",
+                    flag=True)
+    del row
 
     @property
     def _previous(self) -> tuple[float, float, float] | None:
         """e2, feedback and xd'' of the last sample (None before the first)."""
-        if not self._flat_state[-1]:
+        if not self.started:
             return None
         column = self._state[:, 0]
         return (float(column[kernel.E2]), float(column[kernel.FEEDBACK]),
@@ -368,18 +354,15 @@ class RobustNtsmc:
     @property
     def estimate(self):
         """The observer's (x̂, x̂', f̂, f̂') (dynamic discretisation)."""
-        if not self._flat_state[-1]:
+        if not self.started:
             return EsoEstimate(math.nan, math.nan, math.nan, math.nan)
         return EsoEstimate(*(float(v) for v in self._z[:, 0]))
 
     def update(self, x: float, v: float, reference: ReferenceSample) -> float:
         """u (V) for the measured position ``x`` (µm); ``v`` is not used."""
-        x = float(x)
-        if self.quasi_static and not math.isfinite(x):
+        if self.quasi_static and not math.isfinite(float(x)):
             raise ParameterError("x", x, "a finite measured position (µm)")
-        return kernel.robust_step(x, reference.position, reference.velocity,
-                                  reference.acceleration, self.period, self._parameters,
-                                  self._flat_state)
+        return super().update(x, v, reference)
 
 
 ROBUST_10KHZ = RobustDesign(gain_adaptation_s=0.25)

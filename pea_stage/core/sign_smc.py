@@ -25,7 +25,9 @@ Output limits [u_min, u_max] (V) and an optional slew limit (V/s, the drive's:
 the switching then moves u by at most slew_rate·T per period, and the observer is
 told the voltage the drive can actually follow); the observer is told the limited
 value.
-``sliding_variable``: s (µm/s). Units: µm, µm/s, µm/s², V, s.
+``sliding_variable``: s (µm/s). The update is the compiled kernel
+:mod:`pea_stage.core.kernels.sign`; :class:`SignSmc` holds its parameters and state.
+Units: µm, µm/s, µm/s², V, s.
 """
 
 from __future__ import annotations
@@ -35,10 +37,12 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from .errors import ParameterError
-from .estimators import ExtendedStateObserver
+from .estimators import EsoEstimate, ExtendedStateObserver
+from .kernels import sign as kernel
+from .kernels.law import KERNELS, KernelLaw
+from .kernels.layout import parameter_column
 from .model import StageModel
-from .position_pid import _from_mapping
-from .reference import ReferenceSample
+from .position_pid import _from_mapping, _limits
 
 
 EQUIVALENT_FORMS = ("reference", "state")
@@ -65,12 +69,15 @@ class SignSmcGains:
         return _from_mapping(cls, gains)
 
 
-class SignSmc:
+class SignSmc(KernelLaw):
     """The sampled sign SMC at a fixed ``period`` (s) from the measured position.
 
     ``update(x, v, reference)``: ``x`` is the measured position (µm), ``v`` is not
-    used (it may be NaN).
+    used (it may be NaN). ``observer``: the ESO's design (its φ, Γ, L are the kernel's;
+    its estimate is the kernel state's, :attr:`estimate`).
     """
+
+    KERNEL = KERNELS["sign_smc"]
 
     def __init__(self, gains: SignSmcGains = SignSmcGains(), *, period: float,
                  model: StageModel = StageModel(), u_min: float = -4.0,
@@ -78,54 +85,32 @@ class SignSmc:
                  slew_rate: float = math.inf) -> None:
         if equivalent not in EQUIVALENT_FORMS:
             raise ParameterError("equivalent", equivalent, f"one of {', '.join(EQUIVALENT_FORMS)}")
+        _limits(period, u_min, u_max, slew_rate)
         self.equivalent = equivalent
-        if isinstance(period, bool) or not isinstance(period, (int, float)) or not (
-                math.isfinite(period) and period > 0.0):
-            raise ParameterError("period", period, "a finite time > 0 s")
-        if not (math.isfinite(u_min) and math.isfinite(u_max) and u_min < u_max):
-            raise ParameterError("u_max", u_max, f"a finite voltage > u_min = {u_min}")
-        if isinstance(slew_rate, bool) or not isinstance(slew_rate, (int, float)) or not (
-                slew_rate > 0.0):
-            raise ParameterError("slew_rate", slew_rate, "a rate > 0 V/s (inf: none)")
         self.gains = gains
         self.period = float(period)
-        self.max_step = float(slew_rate) * float(period)  # V per period
+        self.slew_rate = float(slew_rate)
+        self.max_step = self.slew_rate * self.period  # V per period
         self.model = model
         self.u_min = float(u_min)
         self.u_max = float(u_max)
         self.observer = ExtendedStateObserver(
             period=self.period, bandwidth_hz=gains.observer_bandwidth_hz, b0=model.b0,
             a0=model.a0, a1=model.a1, extended_states=1)
-        self.reset()
+        self._load(parameter_column(kernel.FIELDS, dict(
+            lam=gains.lam, k_switch=gains.k_switch, a0=model.a0, a1=model.a1, b0=model.b0,
+            state_form=1.0 if equivalent == "state" else 0.0, u_min=self.u_min,
+            u_max=self.u_max, max_step=self.max_step), observer=self.observer))
 
-    def reset(self) -> None:
-        self.observer.reset()
-        self.sliding_variable = 0.0
-        self.saturated = False
-        self._last = 0.0  # the last output, V (the drive starts at 0 V)
+    held_voltage = KernelLaw.state_row(kernel.U_HELD, "the voltage the observer was told "
+                                       "was applied (V)")
 
-    def update(self, x: float, v: float, reference: ReferenceSample) -> float:
-        y = float(x)
-        if not math.isfinite(y):
-            raise ParameterError("x", x, "a finite measured position (µm)")
-        g, m = self.gains, self.model
-        xh, vh, _, _ = self.observer.update(y)
-        e = xh - reference.position
-        e_dot = vh - reference.velocity
-        s = e_dot + g.lam * e
-        self.sliding_variable = s
-        if self.equivalent == "state":
-            spring = m.a0 * xh + m.a1 * vh
-        else:
-            spring = m.a0 * reference.position + m.a1 * reference.velocity
-        u_eq = (spring + reference.acceleration - g.lam * e_dot) / m.b0
-        u = u_eq - (g.k_switch if s > 0.0 else (-g.k_switch if s < 0.0 else 0.0))
-        last, step = self._last, self.max_step
-        limited = min(max(u, last - step, self.u_min), last + step, self.u_max)
-        self.saturated = limited != u
-        self._last = limited
-        self.observer.hold(limited)
-        return limited
+    @property
+    def estimate(self) -> EsoEstimate:
+        """The observer's (x̂, x̂', f̂, 0) (NaN before the first sample)."""
+        if not self.started:
+            return EsoEstimate(math.nan, math.nan, math.nan, math.nan)
+        return EsoEstimate(*(float(v) for v in self._z[:3, 0]), 0.0)
 
 
 __all__ = ["SignSmc", "SignSmcGains"]
