@@ -33,6 +33,9 @@ def _drive(stage, commands):
 @pytest.mark.parametrize("substeps", [1, 2, 3])
 @pytest.mark.parametrize("disturbance", [TrigDisturbance(), TrigDisturbance().scaled(1e4)])
 def test_all_parts_off_equals_simulated_stage(substeps, disturbance):
+    # a rounding apart: SimulatedStage computes Γ·(u + p/b0), the stage's compiled step
+    # Γ·W + (Γ/b0)·p; v (±2.8e5 µm/s here) is the sum of terms ~1e3 times larger than x,
+    # so near its zero crossings it is compared against the run's velocity scale
     rng = np.random.default_rng(4)
     commands = (rng.normal(size=5000) * 3 + 5).tolist()
     old = SimulatedStage(MODEL, period=1e-4, substeps=substeps, disturbance=disturbance,
@@ -40,12 +43,16 @@ def test_all_parts_off_equals_simulated_stage(substeps, disturbance):
     new = load_stage("nominal").build(MODEL, period=1e-4, substeps=substeps,
                                       disturbance=disturbance, x0=5.0, v0=-2.0)
     assert new.measure() == 5.0
+    vs_old, vs_new = [], []
     for u in commands:
         xo, vo = old.advance(u)
         xn, vn = new.advance(u)
         assert abs(xn - xo) <= 1e-12 * max(1.0, abs(xo))
-        assert abs(vn - vo) <= 1e-12 * max(1.0, abs(vo))
+        vs_old.append(vo)
+        vs_new.append(vn)
         assert new.measure() == xn and (new.x, new.v) == (xn, vn)
+    vs_old = np.array(vs_old)
+    assert np.max(np.abs(np.array(vs_new) - vs_old)) <= 1e-13 * np.max(np.abs(vs_old))
     old.reset(1.0, 3.0)
     new.reset(1.0, 3.0)
     assert new.advance(2.0) == pytest.approx(old.advance(2.0), rel=1e-12, abs=1e-12)

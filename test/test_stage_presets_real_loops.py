@@ -1,6 +1,6 @@
 """The stage parts and presets of real loops: a fractional sensor delay (Thiran
 all-pass), a second mode in series with the first, a payload, a weak drive, a noisy
-sensor; the batch simulator equal to the per-sample stage on them."""
+sensor; the stage's tables and the batch simulator equal to the per-sample stage on them."""
 
 import math
 from dataclasses import replace
@@ -122,25 +122,25 @@ def _single_stages(names):
             for i, c in enumerate(load_stage(n) for n in names)]
 
 
-def test_batch_stage_equals_single_stages_on_the_new_parts():
-    from pea_stage.core.batch import BatchStage
+def test_stage_tables_equal_single_stages_on_the_new_parts():
+    """The new parts (the all-pass, a 3-sample delay line, the series mode) in tables of
+    several stages: each column runs as its stage alone."""
+    from pea_stage.core.kernels.stage import StageTables
 
     names = ("realistic_delay_0p5", "realistic_delay_1p5", "realistic_delay_3",
              "realistic_mode2_series", "realistic_mode2", "realistic")
     singles = _single_stages(names)
-    batch = BatchStage(singles)
+    tables = StageTables(singles)
     drive = np.cumsum(np.random.default_rng(3).normal(0.0, 0.4, (1200, len(singles))), axis=0)
-    batch.reset(0.3, 0.0)
+    tables.reset(0.3, 0.0)
     for stage in singles:
         stage.reset(0.3, 0.0)
-    worst = 0.0
     for k in range(drive.shape[0]):
-        worst = max(worst, np.max(np.abs(batch.measure() - [s.measure() for s in singles])),
-                    np.max(np.abs(batch.x - [s.x for s in singles])))
+        assert np.array_equal(tables.measure(), [s.measure() for s in singles]), k
+        assert np.array_equal(tables.x, [s.x for s in singles]), k
         for stage, u in zip(singles, drive[k]):
             stage.advance(u)
-        batch.advance(drive[k])
-    assert worst <= 1e-9
+        tables.advance(drive[k])
 
 
 def _law(kind: str, backend: str = "numba"):

@@ -17,13 +17,21 @@ all-pass (:func:`~pea_stage.core.stage.parts.thiran_split`).
 
 a0, a1, b0 are the caller's nominal model scaled by the hidden ``ModelError``
 factors. Every part is optional; with all of them off the stage is
-:class:`~pea_stage.core.model.SimulatedStage` (same matrices, same arithmetic).
+:class:`~pea_stage.core.model.SimulatedStage` (same matrices; SimulatedStage computes
+Γ·(W + p/b0) where the stage computes Γ·W + (Γ/b0)·p: a rounding apart per step).
+
+This module is the stage's physics: it computes the coefficients (the DAC, amplifier,
+Bouc–Wen and sensor constants, the exact ZOH matrices of the linear part). The state
+equations that use them are written once, as the compiled step of
+:mod:`pea_stage.core.kernels.stage` that the batch loop and the fast loop run too;
+:class:`RealisticStage` holds one run of its tables (compiled at its first
+:meth:`~RealisticStage.advance`, or plain Python without numba).
 
 Integration: the linear part (both modes and the creep modes) is exact between
 samples: a matrix exponential of the whole linear system per sub-step, with its
 input W and the disturbance p held over each of ``substeps`` sub-intervals.
 Hysteresis is integrated over the increments of u_a, exactly
-(:func:`bouc_wen_increment`), so it does not depend on the step size. Without a
+(:func:`~pea_stage.core.kernels.hysteresis.bouc_wen_increment`), so it does not depend on the step size. Without a
 slew limit u_a jumps at the sample instant (zero-order hold) and W is exact; with
 one, u_a ramps; each sub-step holds W's mean over the sub-step (h's mean along the
 ramp by Simpson's rule) plus the exact response to a zero-mean ramp with the same first
@@ -35,19 +43,17 @@ Bouc–Wen (n = 1), with h in volts: h' = A·d·u' − β|u'|h − γ u'|h|.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field, fields, replace
-from operator import mul
 
 import numpy as np
 from scipy.linalg import expm
 
 from ..errors import ParameterError
+from ..kernels.stage import H, MEASURED, UA, V1, V2, X1, X2, StageTables, advance_one
 from ..model import StageModel, TrigDisturbance, ZohModel
-from .hysteresis import bouc_wen_increment
 from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor, thiran_split
 
-NOISE_BLOCK = 8192  # normal samples drawn at a time (scalar reads in the step path)
+NOISE_BLOCK = 8192  # normal samples drawn at a time (a list read one by one per period)
 
 
 @dataclass(frozen=True)
@@ -101,8 +107,11 @@ class RealisticStage:
     ``x``, ``v`` (true state, µm, µm/s), ``period``, ``substeps``. In addition:
     ``measure()`` → the sensor chain's output (µm) for the current sample, and for
     analysis ``h`` (V), ``u_applied`` (the amplifier's output, V), ``creep``
-    (Σ z_i, V), ``plant`` (the true, perturbed model); ``model`` is the nominal
-    model the caller passed (what a controller may know).
+    (Σ z_i, V), ``z`` (the z_i), ``plant`` (the true, perturbed model); ``model`` is the
+    nominal model the caller passed (what a controller may know). The state lives in a
+    one-run :class:`~pea_stage.core.kernels.stage.StageTables`; ``disturbance`` is a
+    :class:`~pea_stage.core.model.TrigDisturbance` (the compiled step evaluates it from its
+    gains) fixed at construction.
     """
 
     def __init__(self, model: StageModel = StageModel(), *, period: float, substeps: int = 2,
@@ -112,16 +121,21 @@ class RealisticStage:
             raise ParameterError("substeps", substeps, "an integer >= 1")
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ParameterError("period", period, "a finite number of seconds > 0")
+        if type(disturbance) is not TrigDisturbance:
+            raise ParameterError("disturbance", type(disturbance).__name__,
+                                 "a TrigDisturbance (the stage's compiled step evaluates "
+                                 "p = cos_gain·cos x + sin_gain·sin x')")
         self.model = model
         self.config = config
         self.plant = config.model_error.apply(model)
         self.period = float(period)
         self.substeps = int(substeps)
-        self.disturbance = disturbance
+        self._disturbance = disturbance
         self._dt = self.period / self.substeps
         self._setup_drive(config.drive, config.hysteresis)
         self._setup_linear(config.creep, config.second_mode)
         self._setup_sensor(config.sensor)
+        self._tables = StageTables([self])  # this stage's column of the compiled step
         self.reset(x0, v0)
 
     @classmethod
@@ -232,183 +246,94 @@ class RealisticStage:
     def reset(self, x0: float = 0.0, v0: float = 0.0) -> None:
         """State (x0, v0) with 0 V applied: h, creep and the second mode at zero, the
         sensor's noise sequence restarted from its seed, its delay line filled."""
-        self._x1, self._v1 = float(x0), float(v0)
-        self._x2 = self._v2 = 0.0
-        self.z = [0.0] * self._n_creep
-        self.h = 0.0
-        self.u_applied = 0.0
-        self._ramp = 0.0
-        self._rng = np.random.default_rng(self._seed)
+        tables = self._tables
+        tables.reset(float(x0), float(v0))
+        self._state = tables.state
+        self._args = tables.kernel_args()
+        self._rng = tables.rngs[0]  # the stream after the first sample's draw
         self._noise: list[float] = []
         self._noise_i = 0
-        y = self._sense()
-        self._history = deque([y] * (self._delay + 1), maxlen=self._delay + 1)
-        self._ap_in = self._ap_out = y  # the all-pass at rest on y
-        self._measured = y
 
     @property
     def x(self) -> float:
-        return self._x1 + self._x2
+        return float(self._state[X1, 0] + self._state[X2, 0])
 
     @property
     def v(self) -> float:
-        return self._v1 + self._v2
+        return float(self._state[V1, 0] + self._state[V2, 0])
+
+    @property
+    def h(self) -> float:
+        """The Bouc–Wen state (V; 0 without hysteresis)."""
+        return float(self._state[H, 0])
+
+    @property
+    def u_applied(self) -> float:
+        """The amplifier's output (V)."""
+        return float(self._state[UA, 0])
+
+    @property
+    def z(self) -> list[float]:
+        """The creep modes' states (V), one per time constant."""
+        return self._tables.z[:, 0].tolist()
 
     @property
     def creep(self) -> float:
         return math.fsum(self.z)
+
+    @property
+    def disturbance(self) -> TrigDisturbance:
+        """p(x, x′), fixed at construction (its gains are in the kernel's tables)."""
+        return self._disturbance
 
     def true_state(self) -> tuple[float, float]:
         return self.x, self.v
 
     def measure(self) -> float:
         """The sensor chain's output for the current sample, µm (position only)."""
-        return self._measured
+        return float(self._state[MEASURED, 0])
 
     # -- one period ------------------------------------------------------------------
-    def _command(self, u: float) -> float:
-        """The amplifier's target: the DAC level of ``u``, within the amplifier limits."""
-        if self._dac:
-            code = math.floor((u - self._dac_lo) / self._dac_lsb + 0.5)
-            code = 0 if code < 0 else (self._dac_max_code if code > self._dac_max_code else code)
-            u = self._dac_lo + code * self._dac_lsb
-        if u < self._amp_lo:
-            return self._amp_lo
-        if u > self._amp_hi:
-            return self._amp_hi
-        return u
-
-    def _drive_substep(self, target: float) -> float:
-        """Move the amplifier towards ``target`` for one sub-step; returns W's mean over
-        it and sets ``_ramp``, the slope of W's ramp part (0 without slew)."""
-        ua = self.u_applied
-        delta = target - ua
-        if delta == 0.0:
-            self._ramp = 0.0
-            return self._d * ua - self.h if self._hyst is not None else ua
-        limit = self._max_move
-        if delta > limit:
-            ub, frac = ua + limit, 1.0
-        elif delta < -limit:
-            ub, frac = ua - limit, 1.0
-        else:
-            ub, frac = target, abs(delta) / limit if limit != math.inf else 0.0
-        self.u_applied = ub
-        # u ramps for the fraction frac of the sub-step, then holds: its mean, and the
-        # slope of the zero-mean ramp with the same first moment, (Δu/dt)·(3f − 2f²)
-        mean = ub - 0.5 * frac * (ub - ua)
-        shape = frac * (3.0 - 2.0 * frac) / self._dt
-        if self._hyst is None:
-            self._ramp = (ub - ua) * shape
-            return mean
-        ha = self.h
-        if frac == 0.0:  # no slew: the voltage jumps, h follows it at once
-            hb = self.h = bouc_wen_increment(ha, ub - ua, *self._bw)
-            self._ramp = 0.0
-            return self._d * ub - hb
-        half = 0.5 * (ub - ua)
-        hm = bouc_wen_increment(ha, half, *self._bw)
-        hb = self.h = bouc_wen_increment(hm, half, *self._bw)
-        d = self._d
-        self._ramp = (d * (ub - ua) - (hb - ha)) * shape
-        # h's mean along the ramp by Simpson's rule (h(u) is curved), then the hold
-        return d * mean - (frac * (ha + 4.0 * hm + hb) / 6.0 + (1.0 - frac) * hb)
-
     def advance(self, u: float) -> tuple[float, float]:
         """Hold the command ``u`` (V) for one period; the true (x, v) at its end."""
-        target = self._command(u)
-        if not self._simple:
-            self._advance_linear(target)
-        elif self._slew is None:  # zero-order hold: the drive jumps at the sample instant
-            w_held = self._drive_substep(target)
-            x, v = self._x1, self._v1
-            p11, p12, p21, p22, g1, g2 = (self._p11, self._p12, self._p21, self._p22,
-                                          self._g1, self._g2)
-            disturbance, inv_b0 = self.disturbance, self._inv_b0
-            for _ in range(self.substeps):
-                w = w_held + disturbance(x, v) * inv_b0
-                x, v = p11 * x + p12 * v + g1 * w, p21 * x + p22 * v + g2 * w
-            self._x1, self._v1 = x, v
-        else:
-            x, v = self._x1, self._v1
-            disturbance, inv_b0, drive = self.disturbance, self._inv_b0, self._drive_substep
-            for _ in range(self.substeps):
-                w = drive(target) + disturbance(x, v) * inv_b0
-                c = self._ramp
-                x, v = (self._p11 * x + self._p12 * v + self._g1 * w + self._r1 * c,
-                        self._p21 * x + self._p22 * v + self._g2 * w + self._r2 * c)
-            self._x1, self._v1 = x, v
-        self._measured = self._next_measurement()
-        return self.x, self.v
-
-    def _advance_linear(self, target: float) -> None:
-        x1, v1, x2, v2, z = self._x1, self._v1, self._x2, self._v2, self.z
-        disturbance, mode2 = self.disturbance, self._mode2
-        p11, p12, p21, p22 = self._p11, self._p12, self._p21, self._p22
-        gw1, gp1, gw2, gp2, r1, r2 = (self._gw1, self._gp1, self._gw2, self._gp2,
-                                      self._r1, self._r2)
-        cx, cv, ez, fz, rz = self._cx, self._cv, self._ez, self._fz, self._rz
-        slewing = self._slew is not None
-        if not slewing:  # zero-order hold: the drive jumps at the sample instant
-            w = self._drive_substep(target)
-            c = 0.0
-        for _ in range(self.substeps):
-            if slewing:
-                w = self._drive_substep(target)
-                c = self._ramp
-            p = disturbance(x1 + x2, v1 + v2)
-            zx = sum(map(mul, cx, z))
-            zv = sum(map(mul, cv, z))
-            if mode2:
-                zx2 = sum(map(mul, self._dx, z))
-                zv2 = sum(map(mul, self._dv, z))
-                x2, v2 = (self._q11 * x2 + self._q12 * v2 + self._hw1 * w + zx2 + self._hr1 * c,
-                          self._q21 * x2 + self._q22 * v2 + self._hw2 * w + zv2 + self._hr2 * c)
-                if self._series:
-                    x2, v2 = self._series_terms(x2, v2, x1, v1, p)
-            x1, v1 = (p11 * x1 + p12 * v1 + gw1 * w + gp1 * p + zx + r1 * c,
-                      p21 * x1 + p22 * v1 + gw2 * w + gp2 * p + zv + r2 * c)
-            if slewing:
-                z = [e * zi + f * w + g * c for e, zi, f, g in zip(ez, z, fz, rz)]
-            else:
-                z = [e * zi + f * w for e, zi, f in zip(ez, z, fz)]
-        self._x1, self._v1, self._x2, self._v2, self.z = x1, v1, x2, v2, z
-
-    # -- sensor -------------------------------------------------------------------
-    def _sense(self) -> float:
-        y = self._x1 + self._x2
-        if self._sigma:
+        noise = 0.0
+        if self._sigma:  # the stream in blocks (the same draws as one at a time)
             i = self._noise_i
             if i >= len(self._noise):
                 self._noise = self._rng.standard_normal(NOISE_BLOCK).tolist()
                 i = 0
-            y += self._sigma * self._noise[i]
+            noise = self._noise[i]
             self._noise_i = i + 1
-        if self._adc:
-            code = math.floor((y - self._adc_lo) / self._adc_lsb + 0.5)
-            code = 0 if code < 0 else (self._adc_max_code if code > self._adc_max_code else code)
-            y = self._adc_lo + code * self._adc_lsb
-        return y
+        return advance_one(float(u), noise, *self._args)
 
-    def _next_measurement(self) -> float:
-        y = self._sense()
-        if self._delay:
-            history = self._history
-            history.append(y)
-            y = history[0]
-        return y if self._eta is None else self._allpass(y)
-
-    def _allpass(self, y: float) -> float:
-        """The fractional part of the delay: first-order Thiran all-pass."""
-        eta = self._eta
-        out = eta * y + self._ap_in - eta * self._ap_out
-        self._ap_in, self._ap_out = y, out
-        return out
-
-    def _series_terms(self, x2: float, v2: float, x1: float, v1: float, p: float):
-        """Mode 2 in series: what mode 1's x1, v1 and p add to it over the sub-step."""
-        return (x2 + self._k11 * x1 + self._k12 * v1 + self._hp1 * p,
-                v2 + self._k21 * x1 + self._k22 * v1 + self._hp2 * p)
+    def kernel_coefficients(self) -> dict:
+        """This stage's coefficients for the compiled step (:mod:`pea_stage.core.kernels.
+        stage`, :func:`~pea_stage.core.kernels.stage.run_coefficients` says the keys);
+        the constructor's, so it holds for any state."""
+        if self._simple:  # the ZOH form: g·(W + p/b0)
+            gw1, gw2 = self._g1, self._g2
+            gp1, gp2 = self._g1 * self._inv_b0, self._g2 * self._inv_b0
+            modes, mode2 = [], None
+        else:
+            gw1, gw2, gp1, gp2 = self._gw1, self._gw2, self._gp1, self._gp2
+            zeros = [0.0] * self._n_creep
+            modes = list(zip(self._cx, self._cv, self._ez, self._fz, self._rz,
+                             self._dx if self._mode2 else zeros,
+                             self._dv if self._mode2 else zeros))
+            mode2 = (self._q11, self._q12, self._q21, self._q22, self._hw1, self._hw2,
+                     self._hr1, self._hr2) if self._mode2 else None
+        series = (self._k11, self._k12, self._k21, self._k22, self._hp1, self._hp2) \
+            if not self._simple and self._mode2 and self._series else (0.0,) * 6
+        return dict(p11=self._p11, p12=self._p12, p21=self._p21, p22=self._p22, gw1=gw1,
+                    gw2=gw2, gp1=gp1, gp2=gp2, r1=self._r1, r2=self._r2, modes=modes,
+                    mode2=mode2, dac=self._dac, dac_lo=self._dac_lo, dac_lsb=self._dac_lsb,
+                    dac_max=float(self._dac_max_code), amp_lo=self._amp_lo,
+                    amp_hi=self._amp_hi, max_move=self._max_move,
+                    hyst=self._bw if self._hyst is not None else None, sigma=self._sigma,
+                    adc=self._adc, adc_lo=self._adc_lo, adc_lsb=self._adc_lsb,
+                    adc_max=float(self._adc_max_code), delay=self._delay, seed=self._seed,
+                    substeps=self.substeps, period=self.period, series=series, eta=self._eta,
+                    cos_gain=self.disturbance.cos_gain, sin_gain=self.disturbance.sin_gain)
 
     def linear_zoh(self) -> tuple[np.ndarray, np.ndarray]:
         """(Φ, Γ) of the linear part over one sub-step, input the drive W held: the
