@@ -3,10 +3,11 @@ and drive chains and hidden model error, each switched on by its own part.
 
 :class:`RealisticStage` drops in where :class:`~pea_stage.core.model.SimulatedStage`
 is used (``reset``, ``advance``, ``x``, ``v``) and adds ``measure()``, the sensor
-chain's position output. With every part off it equals ``SimulatedStage``.
+chain's position output. With every part off it equals ``SimulatedStage`` within a
+rounding. Its state equations are the compiled step of :mod:`pea_stage.core.kernels.stage`.
 """
 
-from .hysteresis import bouc_wen_increment
+from ..kernels.hysteresis import bouc_wen_increment
 from .parts import Creep, Drive, Hysteresis, ModelError, SecondMode, Sensor
 from .plant import RealisticStage, StageConfig
 
