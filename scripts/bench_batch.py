@@ -8,8 +8,9 @@ signal, laws robust_ntsmc (ROBUST_10KHZ) and pid_ff (config/controller/pid_ff_10
 is measured in this run: the single-run loop
 (:func:`~pea_stage.core.closed_loop.simulate_position_feedback`, one run at a time),
 then :func:`~pea_stage.core.batch.simulate_batch` with N = 1, 10, 100, 1000 runs
-(each its own noise seed and gains) on the numpy and numba backends (numba's
-compilation is timed apart, once). Time is the process's CPU time (one core: nothing
+(each its own noise seed and gains) on the numba backend and, for N <= 10 and few
+samples, the same loop uncompiled ("python", a machine without numba); numba's
+compilation is timed apart, once. Time is the process's CPU time (one core: nothing
 here runs threads), so the figures are per core even on a loaded machine.
 
 The physical reference: the arithmetic itself, ARITHMETIC_OPS floating-point
@@ -44,7 +45,7 @@ from pea_stage.stages import load_stage  # noqa: E402
 
 PERIOD = 1e-4
 SLEW = 1e4
-# Operations per run and sample, counted from the kernels (stage.py, laws.py) for
+# Operations per run and sample, counted from the kernels (core/kernels/) for
 # realistic + robust_ntsmc: per sub-step (2 per sample) the drive ≈ 25, two Bouc–Wen
 # increments ≈ 2 × 25, the disturbance 5, 6 creep modes into 2 states ≈ 24 and their
 # own update ≈ 30, the two modes ≈ 40 → ≈ 175; DAC, ADC, noise ≈ 15; the ESO ≈ 44,
@@ -62,7 +63,7 @@ def stages(count: int):
 
 
 def laws(kind: str, count: int):
-    if kind == "robust_ntsmc":  # without the gain adaptation, which the array kernels lack
+    if kind == "robust_ntsmc":  # without the gain adaptation (as measured before the kernels)
         design = replace(ROBUST_10KHZ, gain_adaptation_s=0.0)
         return [RobustNtsmc(replace(design, control_bandwidth_hz=240.0 + 20.0 * i / count)
                             if count > 1 else design, period=PERIOD, u_min=-4.0,
@@ -131,10 +132,9 @@ def main(argv=None) -> int:
     if "numba" in backends:
         start = time.perf_counter()
         for kind in ("robust_ntsmc", "pid_ff"):
-            for backend in backends[1:]:
-                batch_rate(kind, 2, 20, backend)
+            batch_rate(kind, 2, 20, "numba")
         print(f"numba compilation (or load from its cache): {time.perf_counter() - start:.1f} s "
-              "wall, both laws, both compiled backends")
+              "wall, both laws")
     for kind in ("robust_ntsmc", "pid_ff"):
         base = single_rate(kind, 400 if args.quick else 1000)
         print(f"\n{kind}: single-run loop {base:,.0f} samples/s/core "
@@ -144,7 +144,9 @@ def main(argv=None) -> int:
         for count in sizes:
             samples = max(100 if args.quick else 1000, min(2000, budget // count))
             for backend in backends:
-                rate = batch_rate(kind, count, samples, backend)
+                if backend == "python" and count > 10:
+                    continue  # hundreds of times slower: N <= 10 tells its rate
+                rate = batch_rate(kind, count, 100 if backend == "python" else samples, backend)
                 print(f"{count:6d} {backend:>8} {rate:16,.0f} {1e6 / rate:14.3f} "
                       f"{rate / base:9.1f}")
     if "numba" in backends:

@@ -1,4 +1,5 @@
-"""simulate_batch (pea_stage.core.batch) equals simulate_position_feedback run by run."""
+"""simulate_batch (pea_stage.core.batch) equals simulate_position_feedback run by run: the
+batch loop and the single-run loop drive the same kernels, through different loops."""
 
 from dataclasses import replace
 from pathlib import Path
@@ -73,12 +74,22 @@ def assert_runs_equal(batch, kind, reference, x0=0.0):
 @pytest.mark.parametrize("reference", ["complex", "step"])
 def test_batch_equals_single_runs(kind, reference):
     ref = REFERENCES[reference]
-    batch = simulate_batch([law(kind, i) for i in range(5)], ref, stages(), period=PERIOD,
-                           backend="numpy")
+    batch = simulate_batch([law(kind, i) for i in range(5)], ref, stages(), period=PERIOD)
     assert_runs_equal(batch, kind, ref)
     assert not batch.diverged.any()
     if reference == "step":  # the step drives some runs into their limits
         assert np.sum(np.nanmax(batch.u, axis=1) >= np.array(U_MAX) - 1e-12) >= 2
+
+
+@pytest.mark.skipif("numba" not in available_backends(), reason="numba is not installed")
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_uncompiled_loop_gives_the_compiled_loops_runs(kind):
+    # backend "python": the same loop and kernels as plain Python (a machine without numba)
+    ref = StepReference(100.0, t_step=0.002, duration=0.01)  # into the limits too
+    runs = [simulate_batch([law(kind, i) for i in range(5)], ref, stages(), period=PERIOD,
+                           backend=backend) for backend in ("python", "numba")]
+    for field in ("x", "y", "u", "s"):
+        assert np.array_equal(getattr(runs[0], field), getattr(runs[1], field)), field
 
 
 def test_per_run_references_and_initial_state():
@@ -91,7 +102,7 @@ def test_per_run_references_and_initial_state():
     assert batch.xd[1, -1] == 10.0 and batch.xd[3, -1] == -5.0
 
 
-@pytest.mark.parametrize("backend", [b for b in available_backends() if b != "numba-arrays"])
+@pytest.mark.parametrize("backend", available_backends())
 def test_a_run_that_diverges_stops_alone(backend):
     # run 2's limit is crossed by the step: it is stopped and NaN from there, as the
     # single-run loop does; the other runs go on unchanged
@@ -109,26 +120,6 @@ def test_a_run_that_diverges_stops_alone(backend):
         assert np.nanmax(np.abs(run.x - single.x)) <= 1e-9
 
 
-@pytest.mark.skipif("numba" not in available_backends(), reason="numba is not installed")
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("reference", ["complex", "step"])
-def test_numba_backend_equals_single_runs(kind, reference):
-    ref = REFERENCES[reference]
-    batch = simulate_batch([law(kind, i) for i in range(5)], ref, stages(), period=PERIOD,
-                           backend="numba")
-    assert_runs_equal(batch, kind, ref)
-
-
-@pytest.mark.skipif("numba" not in available_backends(), reason="numba is not installed")
-def test_numba_arrays_backend_equals_single_runs():
-    # the array kernels compiled as they are (the benchmark's comparison); the numpy
-    # backend runs the same kernels for every law above
-    ref = REFERENCES["step"]
-    batch = simulate_batch([law("pid_ff", i) for i in range(5)], ref, stages(), period=PERIOD,
-                           backend="numba-arrays")
-    assert_runs_equal(batch, "pid_ff", ref)
-
-
 def test_inputs_are_checked():
     laws = [law("pid_ff", i) for i in range(5)]
     ref = REFERENCES["complex"]
@@ -136,20 +127,16 @@ def test_inputs_are_checked():
         simulate_batch(laws, ref, stages()[:3], period=PERIOD)
     with pytest.raises(ParameterError, match="one reference, or one per run"):
         simulate_batch(laws, [ref, ref], stages(), period=PERIOD)
-    with pytest.raises(ParameterError, match="backend.*auto or one of numpy"):
+    with pytest.raises(ParameterError, match="backend.*auto or one of numba"):
         simulate_batch(laws, ref, stages(), period=PERIOD, backend="cuda")
     with pytest.raises(ParameterError, match="period 0.001"):
         simulate_batch(laws, ref, stages(), period=1e-3)
     with pytest.raises(ParameterError, match=r"x0.*shape \(5,\)"):
         simulate_batch(laws, ref, stages(), period=PERIOD, x0=[0.0, 1.0])
-    with pytest.raises(ParameterError, match="one of RobustNtsmc"):
+    with pytest.raises(ParameterError, match="a law with a compiled kernel"):
         simulate_batch([object()] * 5, ref, stages(), period=PERIOD)
-    with pytest.raises(ParameterError, match="PositionPid objects"):
+    with pytest.raises(ParameterError, match=r"laws of one kind \(pid_ff\)"):
         simulate_batch([laws[0], law("robust_ntsmc", 0)], ref, stages()[:2], period=PERIOD)
-    with pytest.raises(ParameterError, match="numba: the quasi-static robust law"):
-        simulate_batch([RobustNtsmc(ROBUST_1KHZ, period=1e-3)], ref,
-                       [load_stage("nominal").build(period=1e-3)], period=1e-3,
-                       backend="numpy")
 
 
 def test_the_quasi_static_robust_law_runs_in_the_batch_as_in_the_single_run_loop():

@@ -16,7 +16,8 @@ from pea_stage.backends.fastloop import (C_ACTIVE, C_REF_VALID, F_FAULT, F_K, F_
                                          FAULT_ESTOP, FAULT_REFERENCE, FastLoop,
                                          bare_lateness_us)
 from pea_stage.backends.safety_config import SafetyConfig
-from pea_stage.core.batch.loop import batch_laws, simulate_batch
+from pea_stage.core.batch.loop import simulate_batch
+from pea_stage.core.kernels.step import LawTables
 from pea_stage.core.closed_loop import simulate_position_feedback
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.model import StageModel
@@ -190,7 +191,7 @@ def test_two_gain_changes_in_a_row_both_take_effect_one_after_the_other():
     loop.set_law(second)  # waits until the loop has taken the first
     assert loop.join(timeout=30) and loop.error is None
     in_use = int(loop.ctrl[C_ACTIVE])
-    expected = batch_laws([second])
-    expected.reset()
-    np.testing.assert_array_equal(loop._tables[0][in_use], expected.scalar_args()[0])
+    expected = LawTables([second])  # its limit rows narrowed to the loop's safety config
+    expected.set_limits(loop.limits.u_min, loop.limits.u_max, loop.limits.slew_rate * loop.period)
+    np.testing.assert_array_equal(loop._tables[0][in_use], expected.P)
     assert 500 <= loop.applied_at < loop.count

@@ -31,7 +31,7 @@ def test_a_change_of_any_compiled_source_moves_the_cache(tmp_path):
     assert first == jit.keyed_cache_dir()  # the same sources, the same folder
     assert first.parent == tmp_path / "pea_stage" / "__pycache__"
     assert first.name.startswith("numba-")
-    kernel = tmp_path / "pea_stage" / "core" / "robust_kernel.py"
+    kernel = tmp_path / "pea_stage" / "core" / "kernels" / "robust.py"
     kernel.write_text(kernel.read_text() + "\n# a changed kernel\n")
     changed = jit.keyed_cache_dir()
     assert changed != first  # a driver in an unchanged file no longer finds the old code

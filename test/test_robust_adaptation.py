@@ -155,9 +155,6 @@ def test_the_per_run_batch_kernel_adapts_as_the_single_run_law_does():
     batch = simulate_batch([shipped()], reference, [config.build(StageModel(), period=T)],
                            period=T, backend="numba")
     np.testing.assert_array_equal(batch.u[0], single.u)
-    with pytest.raises(ParameterError, match="backend.*gain_adaptation_s"):
-        simulate_batch([shipped()], reference, [config.build(StageModel(), period=T)],
-                       period=T, backend="numpy")
 
 
 def test_a_bad_adaptation_time_is_refused():

@@ -132,11 +132,8 @@ def test_a_bad_delay_is_a_parameter_error(value):
         build_law(config)
 
 
-def test_a_delayed_law_runs_on_the_per_run_kernel_only_and_has_no_linearisation():
+def test_a_delayed_law_has_no_linearisation():
     delayed = law(ROBUST_10KHZ, 1e4, 1.0)
-    with pytest.raises(ParameterError, match="delay_samples"):
-        simulate_batch([delayed], published_complex(0.01), [stage(1e4)], period=1e-4,
-                       backend="numpy")
     with pytest.raises(ParameterError, match="delay_samples"):
         closed_loop_matrix(delayed)
     assert build_law(defaults("controller") | {"law": "robust_ntsmc",

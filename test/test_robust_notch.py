@@ -14,7 +14,7 @@ from pea_stage.core.errors import ParameterError
 from pea_stage.core.laws import build_law
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import published_complex
-from pea_stage.core.robust_kernel import notch_rows
+from pea_stage.core.kernels.robust import notch_rows
 from pea_stage.core.robust_ntsmc import RobustNtsmc
 from pea_stage.stages import load_stage
 from pea_stage.tools.simulate import law_config
@@ -134,12 +134,7 @@ def test_a_notch_on_the_nearest_series_mode_keeps_the_shipped_law_on_track():
     assert notched < 0.05 and notched < 4.0 * reference, (notched, reference)
 
 
-def test_a_notched_law_runs_on_the_per_run_kernel_only():
-    law = shipped(notch_hz=1800.0, gain_adaptation_s=0.0)  # the notch alone
-    stage = load_stage("realistic").build(StageModel(), period=1 / RATE_HZ)
-    with pytest.raises(ParameterError, match="backend.*, a notch or"):
-        simulate_batch([law], published_complex(0.01), [stage], period=1 / RATE_HZ,
-                       backend="numpy")
+def test_a_notched_law_runs_in_the_batch_loop_as_in_the_single_run_loop():
     single = simulate_position_feedback(shipped(notch_hz=1800.0), published_complex(0.05),
                                         load_stage("realistic").build(StageModel(),
                                                                       period=1 / RATE_HZ),

@@ -15,7 +15,7 @@ from pea_stage.core.laws import build_law
 from pea_stage.core.margins import linear_loop_stable, margins
 from pea_stage.core.model import StageModel
 from pea_stage.core.reference import published_complex
-from pea_stage.core.robust_kernel import notch_rows
+from pea_stage.core.kernels.robust import notch_rows
 from pea_stage.core.robust_ntsmc import ROBUST_1KHZ, RobustDesign, RobustNtsmc
 from pea_stage.stages import load_stage
 from pea_stage.tools.simulate import law_config

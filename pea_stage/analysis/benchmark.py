@@ -53,6 +53,7 @@ from typing import Mapping, NamedTuple
 import numpy as np
 
 from ..core.baselines import BASELINE_LAWS, DEFAULT_LIMITS_V, make_baseline
+from ..core.batch import simulate_run
 from ..core.closed_loop import simulate_position_feedback
 from ..core.errors import ParameterError
 from ..core.gains import NtsmcGains
@@ -404,10 +405,15 @@ def run_reference(law_spec: LawSpec, stage_config, spec: ReferenceSpec, *, stage
     plant = stage_config.build(model, period=period)
     controller, state_feedback = build_law(known_parts(law_spec, stage_config), model)
     start = time.perf_counter()
-    run = simulate_position_feedback(controller, spec.reference, plant, period=period,
-                                     duration=spec.duration_s, x0=spec.x0, v0=spec.v0,
-                                     differentiator=TrueVelocity(plant) if state_feedback else None,
-                                     limit_um=spec.divergence_limit_um)
+    if state_feedback:  # the published law: the Python loop, with the true velocity
+        run = simulate_position_feedback(controller, spec.reference, plant, period=period,
+                                         duration=spec.duration_s, x0=spec.x0, v0=spec.v0,
+                                         differentiator=TrueVelocity(plant),
+                                         limit_um=spec.divergence_limit_um)
+    else:  # a compiled law: the compiled loop (the same samples)
+        run = simulate_run(controller, spec.reference, plant, period=period,
+                           duration=spec.duration_s, x0=spec.x0, v0=spec.v0,
+                           limit_um=spec.divergence_limit_um)
     seconds = time.perf_counter() - start
     metrics = case_metrics(run.t, run.x, run.xd, run.u, spec, period=period,
                            diverged=run.diverged)

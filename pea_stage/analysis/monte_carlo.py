@@ -55,7 +55,7 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 
 from ..core.batch import simulate_batch
-from ..core.batch.loop import batch_laws
+from ..core.kernels.step import LawTables
 from ..core.errors import ParameterError
 from ..core.model import StageModel
 from ..core.stage import StageConfig
@@ -201,7 +201,7 @@ def check_law(spec: bm.LawSpec) -> None:
         raise ParameterError("law", spec.law, f"one of {', '.join(bm.LAWS)} (the published "
                              f"{bm.REFERENCE_LAW} is state feedback on the nominal stage only)")
     controller, _ = bm.build_law(spec)
-    batch_laws([controller])
+    LawTables([controller])
 
 
 def chunk_tasks(plants: Sequence[Plant], laws: Sequence[bm.LawSpec],

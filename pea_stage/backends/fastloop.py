@@ -5,8 +5,10 @@ thread that does not hold the GIL: one numba ``njit(nogil=True)`` call runs ever
 sample of the run, paced on absolute CLOCK_MONOTONIC deadlines
 (:mod:`~pea_stage.backends.rt_clock`: an absolute sleep to ``spin_us`` before each
 deadline, chosen from the period by default, then a spin). A run is bounded (an
-experiment, then the end) or continuous (until stopped, references streamed in). The law and the stage are the batch loop's per-run
-kernels (:mod:`pea_stage.core.batch.scalar`, ``LAW_KINDS``), so the samples equal
+experiment, then the end) or continuous (until stopped, references streamed in). The
+law, the safety rule and the stage are the kernels of :mod:`pea_stage.core.kernels`
+(:func:`~pea_stage.core.kernels.step.control`, then the stage's step or the DAQ's
+write), the ones the batch loop runs, so the samples equal
 :func:`~pea_stage.core.batch.loop.simulate_batch`'s for the same law, stage and
 seed, whatever the pacing (tested).
 
@@ -71,10 +73,11 @@ import time
 
 import numpy as np
 
-from ..core.batch.loop import LAW_KINDS, NOISE_CHUNK, batch_laws
-from ..core.batch.stage import BatchStage
+from ..core.batch.loop import NOISE_CHUNK
 from ..core.errors import ParameterError
-from ..core.robust_kernel import gain_factor
+from ..core.kernels.stage import StageTables
+from ..core.kernels.step import LawTables
+from ..core.kernels.robust import QUASI_STATIC, gain_factor
 from . import daqmx_c, rt_clock
 from .safety_config import SafetyConfig
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
@@ -82,8 +85,8 @@ from .fastloop_kernels import (  # noqa: F401 - the record layout and fault code
     C_IN_USE, C_LATE, C_REF_DRY, C_REF_FROM, C_REF_GRACE, C_REF_LAST, C_REF_OPEN, C_REF_VALID,
     C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT, F_K, F_LATE,
     F_LATENCY, F_LAW, F_REF, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
-    FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, REF_DRY, REF_HOLD, REF_TRACK, _KIND_INDEX, _bare,
-    _run, _run_daq)
+    FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, REF_DRY, REF_HOLD, REF_TRACK, _bare, _run,
+    _run_daq)
 
 SLOT_WAIT_S = 1.0  # s: a second gain change waits this long at most for the loop to take the first
 RING_S = 10.0  # s of records the ring holds for a reader that stalls (rounded up to 2^n)
@@ -121,7 +124,7 @@ def bare_lateness_us(rate_hz: float, duration_s: float, *, spin_us: float | None
 
 
 class FastLoop:
-    """``law`` (a single-run position-only law: LAW_KINDS) on the simulated ``stage``
+    """``law`` (a single-run position-only law with a compiled kernel) on the simulated ``stage``
     (RealisticStage / MeasuredStage), or with ``daq`` (an open
     :class:`~pea_stage.backends.daqmx_c.HwTimedChain` at the law's rate; ``stage`` is
     then ignored) on that DAQmx device (module text).
@@ -154,7 +157,7 @@ class FastLoop:
                  ring_size: int | None = None, daq: "daqmx_c.HwTimedChain | None" = None,
                  continuous: bool = False, reference_ring: int = REFERENCE_RING,
                  grace_s: float = 0.1) -> None:
-        self.batch = batch_laws([law])
+        self.batch = LawTables([law])
         self.kind = self.batch.kind
         self.period = self.batch.period
         self.rate_hz = 1.0 / self.period
@@ -173,11 +176,9 @@ class FastLoop:
         self.noise = None
         self._noise_drawn = 0
         self.stage = None if daq is not None else self._simulated(stage, x0, v0)
-        self.batch.reset()
-        table, phi, gamma, gain, state, z, samples_ = self.batch.scalar_args()
-        self._tables = [np.stack([a, a]) for a in (table, phi, gamma, gain)]
-        self._state = (state, z, samples_)
         self._check_limits(limits, late_threshold_us)
+        self._tables = self._slots(self.batch, limits)
+        self._state = (self.batch.S, self.batch.z, self.batch.samples)
         self.limits = limits
         self.late_threshold_us = float(late_threshold_us)
         self._safety = np.array([limits.u_min, limits.u_max, limits.slew_rate * self.period,
@@ -212,10 +213,16 @@ class FastLoop:
                 not isinstance(late_threshold_us, (int, float)) or not late_threshold_us >= 0.0:
             raise ParameterError("late_threshold_us", late_threshold_us, ">= 0 µs")
 
-    def _simulated(self, stage, x0: float, v0: float) -> BatchStage:
+    def _slots(self, batch: LawTables, limits) -> list[np.ndarray]:
+        """The law's tables in both slots (P, φ, Γ, L), its limit rows narrowed to the
+        safety config's: the law's clamp is the loop's one voltage rule."""
+        batch.set_limits(limits.u_min, limits.u_max, limits.slew_rate * self.period)
+        return [np.stack([a, a]) for a in (batch.P, batch.phi, batch.gamma, batch.gain)]
+
+    def _simulated(self, stage, x0: float, v0: float) -> StageTables:
         """The simulated stage at x0, v0 and its noise (the batch loop's draws: all of
         a bounded run's, a ring of them for a continuous one)."""
-        batch_stage = BatchStage([stage])
+        batch_stage = StageTables([stage])
         if batch_stage.period != self.period:
             raise ParameterError("stage's period", batch_stage.period,
                                  f"the law's period {self.period} s")
@@ -249,8 +256,8 @@ class FastLoop:
         return _run if self.daq is None else _run_daq
 
     def _args(self):
-        s_row = LAW_KINDS[self.kind][4]
-        kind, period_ns = _KIND_INDEX[self.kind], int(round(self.period * 1e9))
+        s_row = self.batch.kernel.s_row
+        kind, period_ns = self.batch.kernel.kind, int(round(self.period * 1e9))
         if self.daq is not None:
             daq = self.daq
             return (kind, self.count, period_ns, self.ref, self.ref_index, self.point,
@@ -259,11 +266,9 @@ class FastLoop:
                     np.zeros(2, np.int64), np.array(daq.handles(), dtype=np.int64),
                     np.array([daq.timeout_s, daq.sensor_um_per_v, daq.sensor_offset_um]),
                     np.zeros(1, np.uint32), np.zeros(1), self._daq_error_text)
-        stage, s = self.stage, self.stage.state
         return (kind, self.count, period_ns, self.spin_ns, self.paced, self.ref, self.ref_index,
                 self.point, self.noise, self.period, s_row, *self._tables,
-                *self._state, stage.arrays.substeps, stage.arrays.dt, stage.table, stage.modes,
-                s.table, s.z, s.history, s.slot, self._safety, self.ctrl, self.ring,
+                *self._state, *self.stage.kernel_args(), self._safety, self.ctrl, self.ring,
                 np.zeros(2, np.int64))
 
     def _finish(self) -> None:
@@ -382,7 +387,7 @@ class FastLoop:
     def law_status(self) -> dict[str, float]:
         """The robust law's (dynamic) input gain over b0·b0_scale, as the law object's
         law_status reports it (1 until its adaptation moves it); {} for the others."""
-        if self.kind != "robust_ntsmc" or self.batch.quasi_static:
+        if self.kind != "robust_ntsmc" or self.batch.P[QUASI_STATIC, 0] != 0.0:
             return {}
         table = self._tables[0][int(self.ctrl[C_ACTIVE])]  # the parameters in use
         return {"input_gain_factor": float(gain_factor(0, table.reshape(-1, 1), self._state[0]))}
@@ -398,8 +403,7 @@ class FastLoop:
         (the offline twin of a live change). One change at a time: while the loop
         has not taken the previous one (the slot it would overwrite may still be in
         use), this waits, SLOT_WAIT_S at most (then ParameterError)."""
-        batch = batch_laws([law])
-        batch.reset()  # (its state is not used: the running law's carries over)
+        batch = LawTables([law])  # (its state is not used: the running law's carries over)
         if batch.kind != self.kind or batch.period != self.period:
             raise ParameterError("law", f"{batch.kind} at {batch.period} s",
                                  f"{self.kind} at {self.period} s (the running law)")
@@ -410,8 +414,8 @@ class FastLoop:
                                      f"taken the previous one within {SLOT_WAIT_S:g} s")
             time.sleep(self.period)
         inactive = 1 - int(self.ctrl[C_ACTIVE])
-        for slots, new in zip(self._tables, batch.scalar_args()[:4]):
-            slots[inactive] = new
+        for slots, new in zip(self._tables, self._slots(batch, self.limits)):
+            slots[inactive] = new[0]
         self._changed = True
         if at_sample is None:
             self.ctrl[C_ACTIVE] = inactive

@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import math
 
-from ..core.batch import scalar
-from ..core.batch.baselines import irc_update_run, sign_update_run
-from ..core.batch.loop import LAW_KINDS
 from ..core.jit import HAVE_NUMBA, numba_module
-from ..core.kernels.safety import limit
+from ..core.kernels.stage import MEASURED, X1, X2, stage_step
+from ..core.kernels.step import FAULT_DAQ, FAULT_ESTOP, FAULT_OUTPUT, FAULT_REFERENCE, control
 from . import daqmx_c, rt_clock
 
 numba = numba_module() if HAVE_NUMBA else None  # after the imports: their kernels registered
@@ -22,7 +20,6 @@ FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_
           "xd_dot", "ref")
 (F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT,
  F_XD_DOT, F_REF) = range(len(FIELDS))
-FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 1, 2, 3, 4
 # the ref column: the sample followed a reference point (track), held the last point's
 # position at rest between trajectories (hold), or held it because an open trajectory's
 # point was missing past the grace (dry: a reference fault, counted)
@@ -34,7 +31,6 @@ REF_TRACK, REF_HOLD, REF_DRY = 0, 1, 2
 CTRL_WORDS = 21
 # safety: the float64 words of the in-loop safety layer
 S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
-_KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
 
 
 def _njit(function):
@@ -54,17 +50,6 @@ def _wait_until(deadline, spin_ns, ts):
     while now < deadline:
         now = _now_ns(ts)
     return now
-
-
-@_njit
-def _law(kind, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ):
-    if kind == 0:
-        return scalar.robust_update(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
-    if kind == 1:
-        return scalar.pid_update(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
-    if kind == 2:
-        return irc_update_run(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
-    return sign_update_run(0, y, r0, r1, r2, t, first, LP, phi, gamma, gain, LS, LZ)
 
 
 @_njit
@@ -111,29 +96,26 @@ def _reference(k, y, ref, ref_index, point, ctrl):
 @_njit
 def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
              active, ctrl, fault, u_last, safety, ts):
-    """The sample's fault checks, law and safety layer (u clamped and slewed, or the
-    ramp to the safe voltage): (u, s, fault, the time the law returned). On a fault,
-    C_AT_SAFE tells when the output has reached the safe voltage."""
-    s = math.nan
-    u = math.nan
+    """The sample's fault checks, then law → safety (:func:`~pea_stage.core.kernels.step.
+    control`: the law's output under the voltage rule, or the ramp to the safe voltage):
+    (u, s, fault, the time the law returned). On a fault, C_AT_SAFE tells when the output
+    has reached the safe voltage."""
     if fault == 0:
         if ctrl[C_ESTOP] != 0:
             fault = FAULT_ESTOP
         elif k >= ctrl[C_REF_VALID]:
             fault = FAULT_REFERENCE
-    if fault == 0:
-        u = _law(kind, y, point[0], point[1], point[2], t, law_samples[0] == 0,
-                 LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ)
+    ran = fault == 0
+    u, fault = control(kind, 0, y, point[0], point[1], point[2], t, law_samples[0] == 0,
+                       LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ, fault,
+                       u_last, safety[S_SAFE], safety[S_U_MIN], safety[S_U_MAX],
+                       safety[S_MAX_STEP])
+    s = math.nan
+    if ran:
         law_samples[0] += 1
         s = LS[s_row, 0]
-        if not math.isfinite(u):
-            fault = FAULT_OUTPUT
     t_law = _now_ns(ts)
-    target = u if fault == 0 else safety[S_SAFE]
-    # slew from u_last, then the range: the same as the range then the slew whenever
-    # u_last is within range (every output is; the simulated run starts from 0 V)
-    u, _ = limit(target, u_last, safety[S_U_MIN], safety[S_U_MAX], safety[S_MAX_STEP])
-    if fault != 0 and u == target:
+    if fault != 0 and u == safety[S_SAFE]:
         ctrl[C_AT_SAFE] = 1
     return u, s, fault, t_law
 
@@ -180,8 +162,8 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t
             ctrl[C_LATE] += 1
         active = _boundary(k, ctrl, active)
         # read
-        y = SS[scalar.MEASURED, 0]
-        x_true = SS[scalar.X1, 0] + SS[scalar.X2, 0]
+        y = SS[MEASURED, 0]
+        x_true = SS[X1, 0] + SS[X2, 0]
         t_read = _now_ns(ts)
         ref_state = _reference(k, y, ref, ref_index, point, ctrl)
         u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2,
@@ -191,8 +173,7 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
         slot = (slot_now[0] + 1) % hist_rows
-        scalar.stage_step(0, u, noise[k % noise.size], slot, substeps, dt, SP, SM, SS, z,
-                          history)
+        stage_step(0, u, noise[k % noise.size], slot, substeps, dt, SP, SM, SS, z, history)
         slot_now[0] = slot
         _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, lateness, t_read,
                 t_law, t_write, fault)

@@ -21,7 +21,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from .errors import ParameterError
-from .model import SimulatedStage
+from .model import SimulatedStage, TrigDisturbance
 
 
 class PositionRun(NamedTuple):
@@ -78,6 +78,21 @@ class MeasuredStage:
 
     def measure(self) -> float:
         return self.stage.x
+
+    def kernel_coefficients(self) -> dict:
+        """The published model's exact ZOH form for the compiled step
+        (:func:`~pea_stage.core.kernels.stage.run_coefficients`): no part, exact sensor."""
+        s = self.stage
+        if type(s.disturbance) is not TrigDisturbance:
+            raise ParameterError("stage.disturbance", type(s.disturbance).__name__,
+                                 "a TrigDisturbance (the kernel evaluates p = a·cos x + b·sin x')")
+        return dict(p11=s._p11, p12=s._p12, p21=s._p21, p22=s._p22, gw1=s._g1, gw2=s._g2,
+                    gp1=s._g1 * s._inv_b0, gp2=s._g2 * s._inv_b0, r1=0.0, r2=0.0, modes=[],
+                    mode2=None, dac=False, dac_lo=0.0, dac_lsb=1.0, dac_max=0.0,
+                    amp_lo=-math.inf, amp_hi=math.inf, max_move=math.inf, hyst=None,
+                    sigma=0.0, adc=False, adc_lo=0.0, adc_lsb=1.0, adc_max=0.0, delay=0,
+                    seed=0, substeps=s.substeps, period=s.period, series=(0.0,) * 6, eta=None,
+                    cos_gain=s.disturbance.cos_gain, sin_gain=s.disturbance.sin_gain)
 
 
 def simulate_position_feedback(

@@ -2,7 +2,7 @@
 input gain b̂ = b0·b0_scale, fitted to the observer's disturbance while the reference
 moves (docs/robust_ntsmc.md §11; RobustDesign.gain_adaptation_s).
 
-A kernel of the robust law's compiled step (:mod:`pea_stage.core.robust_kernel`), on
+A kernel of the robust law's compiled step (:mod:`pea_stage.core.kernels.robust`), on
 GAIN_STATE_ROWS rows of its state table from a base row. Units: µm/s² (accelerations,
 the model's input b̂·u), s.
 """

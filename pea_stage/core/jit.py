@@ -1,15 +1,9 @@
-"""The compiled kernels' decorator, and the batch loop's backends.
+"""The compiled kernels' decorator and numba's keyed disk cache.
 
-* ``numpy``: the array kernels (stage.py, laws.py, baselines.py) run as numpy, a
-  Python loop over samples with every operation across all runs at once.
-* ``numba``: the per-run kernels (scalar.py, baselines.py) compiled, the loop over
-  runs inside the loop over samples (the fast one, see scripts/bench_batch.py).
-* ``numba-arrays``: the array kernels compiled as they are (for the benchmark: the
-  temporaries they write keep them several times slower than ``numba``).
-
-Kernels are decorated with :func:`kernel` (numba's register_jitable: plain Python
-when called from Python, compiled when called from a compiled driver);
-:func:`compiled` compiles a driver. numba is optional: without it only ``numpy``.
+Kernels (:mod:`pea_stage.core.kernels`) are decorated with :func:`kernel` (numba's
+register_jitable: plain Python when called from Python, compiled when called from a
+compiled driver); :func:`compiled` compiles a driver (the batch loop, a law's single-run
+step, the fast loop). numba is optional: without it every driver runs as plain Python.
 """
 
 from __future__ import annotations
@@ -20,7 +14,6 @@ import os
 import sys
 from pathlib import Path
 
-BACKENDS = ("numpy", "numba", "numba-arrays")
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 """numba is optional; it is imported only when a driver is first compiled (its import
 takes ≈ 0.25 s, a third of a node's start, and most processes never compile)."""
@@ -81,10 +74,6 @@ def numba_module():
     return numba
 
 
-def available_backends() -> tuple[str, ...]:
-    return BACKENDS if HAVE_NUMBA else BACKENDS[:1]
-
-
 class _Compiled:
     """A driver compiled at its first call (numba.njit, cached on disk)."""
 
@@ -114,5 +103,5 @@ def compiled(function):
     return _COMPILED[function]
 
 
-__all__ = ["BACKENDS", "COMPILED_SOURCES", "HAVE_NUMBA", "available_backends", "compiled",
+__all__ = ["COMPILED_SOURCES", "HAVE_NUMBA", "compiled",
            "keyed_cache_dir", "key_numba_cache", "kernel", "numba_module"]

@@ -44,7 +44,7 @@ from typing import Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from .closed_loop import simulate_position_feedback
+from .batch import simulate_run
 from .errors import ParameterError
 from .margins import margins
 from .metrics import step_metrics
@@ -136,8 +136,8 @@ def tracking_case(law, stage, reference: Reference, *, period: float, x0: float 
     if not peak_to_peak > 0.0:
         raise ParameterError("peak_to_peak", peak_to_peak, "> 0 µm")
     limit = float(np.max(np.abs(xd))) + DIVERGENCE_MARGIN * peak_to_peak + abs(x0)
-    run = simulate_position_feedback(law, reference, stage, period=period, duration=duration,
-                                     x0=x0, v0=v0, limit_um=limit)
+    run = simulate_run(law, reference, stage, period=period, duration=duration, x0=x0, v0=v0,
+                       limit_um=limit)
     window = run.t >= t_start - 1e-12
     if np.count_nonzero(window) < 3:
         raise ParameterError("t_start", t_start, "a time leaving at least 3 samples in the run")
@@ -181,8 +181,8 @@ def step_case(law, stage, *, amplitude: float = 10.0, period: float, duration: f
     Stable: not diverged (|x| beyond STEP_LIMIT × the step) and the error over the
     last 10 % of the run below half the step."""
     reference = StepReference(amplitude, t_step=0.0, duration=duration)
-    run = simulate_position_feedback(law, reference, stage, period=period, duration=duration,
-                                     limit_um=STEP_LIMIT * abs(amplitude))
+    run = simulate_run(law, reference, stage, period=period, duration=duration,
+                       limit_um=STEP_LIMIT * abs(amplitude))
     if run.diverged:
         case = StepCase(math.nan, math.nan, math.inf, math.nan, False, True)
     else:

@@ -179,7 +179,7 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     results_path = args.out_dir / "monte_carlo.json"
     refuse_overwrite(p, [results_path], args.force)
     chunk = args.chunk or mc.DEFAULT_CHUNK
-    backend = "numba" if "numba" in available_backends() else "numpy"  # the same everywhere
+    backend = available_backends()[0]  # the same everywhere
     try:
         plants = mc.draw_plants(base, args.plants, args.seed)
     except ParameterError as error:

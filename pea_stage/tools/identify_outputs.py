@@ -14,7 +14,7 @@ import yaml
 from ..analysis.identification_nonlinear import creep_shape
 from ..analysis.plots import pyplot
 from ..core.model import StageModel
-from ..core.robust_kernel import MAX_DELAY_SAMPLES
+from ..core.kernels.robust import MAX_DELAY_SAMPLES
 from ..core.robust_ntsmc import notch_for
 from ..params import check_all
 from ..recording.writer import TYPESTORE, BagWriter

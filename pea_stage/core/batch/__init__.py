@@ -2,14 +2,12 @@
 
 :func:`simulate_batch` is :func:`~pea_stage.core.closed_loop.simulate_position_feedback`
 for N runs (each its own stage preset, model error, noise seed, gains, reference,
-limits), vectorised across runs with numpy or compiled by numba (``backend``).
+limits), compiled by numba around the kernels of :mod:`pea_stage.core.kernels`.
 """
 
-from ..jit import BACKENDS, available_backends
-from .baselines import BatchIrc, BatchSign
-from .laws import BatchPid, BatchRobust
-from .loop import LAW_KINDS, BatchRun, batch_laws, simulate_batch
-from .stage import BatchStage
+from ..kernels.stage import StageTables
+from ..kernels.step import LawTables
+from .loop import BACKENDS, LAW_KINDS, BatchRun, available_backends, simulate_batch, simulate_run
 
-__all__ = ["BACKENDS", "LAW_KINDS", "BatchIrc", "BatchPid", "BatchRobust", "BatchRun",
-           "BatchSign", "BatchStage", "available_backends", "batch_laws", "simulate_batch"]
+__all__ = ["BACKENDS", "LAW_KINDS", "BatchRun", "LawTables", "StageTables",
+           "available_backends", "simulate_batch", "simulate_run"]

@@ -1,41 +1,43 @@
 """The batch closed loop: :func:`~pea_stage.core.closed_loop.simulate_position_feedback`
 for N runs at once, one step advancing every run.
 
-At each t_k = k·period, for every run i: measure y_k, update law i with its own
-reference sample, record, stop the run if its true position left ±limit_um or went
-non-finite (its record is NaN from there on, as in the single-run loop), hold u_k
-for a period. A stopped run is skipped (per-run kernels) or stepped with u = 0 and
-masked out of the laws' iterations (array kernels), so the others are not
-disturbed; when every run has stopped the loop ends.
+At each t_k = k·period, for every run i: measure y_k, run law i on its own reference
+sample (:func:`~pea_stage.core.kernels.step.control`: the law, its output through the
+voltage rule), record, stop the run if its true position left ±limit_um or went
+non-finite or the law's output did (its record is NaN from there on, as in the
+single-run loop), hold u_k for a period (:func:`~pea_stage.core.kernels.stage.
+stage_step`). A stopped run is skipped, so the others are not disturbed; when every run
+has stopped the loop ends.
 
-``backend``: "numpy" (the array kernels of stage.py, laws.py, baselines.py),
-"numba" (the per-run kernels of scalar.py and baselines.py, compiled) or
-"numba-arrays" (the array kernels compiled); see jit.py. All give the same runs to
-rounding (tested). Laws: :data:`LAW_KINDS`.
+The laws and the stage are the compiled kernels of :mod:`pea_stage.core.kernels`, the
+ones the law objects, the stage objects and the fast loop run: ``backend`` "numba"
+compiles this loop around them, "python" runs the same code uncompiled (hundreds of
+times slower: for a machine without numba). Laws: the registry's compiled laws
+(:data:`LAW_KINDS`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from ..closed_loop import PositionRun
-from ..damping import IrcPi
+from ..closed_loop import PositionRun, simulate_position_feedback
 from ..errors import ParameterError
-from ..laws import COMPILED_LAWS
-from ..position_pid import PositionPid
-from ..robust_ntsmc import RobustNtsmc
-from ..sign_smc import SignSmc
-from . import scalar
-from .baselines import (IRC_S, SG_S, BatchIrc, BatchSign, irc_update, irc_update_run,
-                        sign_update, sign_update_run)
-from ..jit import available_backends, compiled, kernel
-from .laws import BatchPid, BatchRobust, pid_update, robust_update
-from .stage import BatchStage, stage_advance
+from ..jit import HAVE_NUMBA, compiled
+from ..kernels.law import KERNELS
+from ..kernels.stage import MEASURED, X1, X2, StageTables, stage_step
+from ..kernels.step import FAULT_NONE, LawTables, control
 
 NOISE_CHUNK = 4096  # samples of sensor noise drawn per run at a time
+BACKENDS = ("numba", "python")
+LAW_KINDS = KERNELS
+"""The compiled laws: name → :class:`~pea_stage.core.kernels.law.LawKernel`."""
+
+
+def available_backends() -> tuple[str, ...]:
+    return BACKENDS if HAVE_NUMBA else BACKENDS[1:]
 
 
 class BatchRun(NamedTuple("_BatchRunFields", [(name, np.ndarray) for name in PositionRun._fields])):
@@ -51,57 +53,16 @@ class BatchRun(NamedTuple("_BatchRunFields", [(name, np.ndarray) for name in Pos
                            self.xd_dot[i], self.s[i], bool(self.diverged[i]))
 
 
-def _driver(update):
-    """The loop over ``count`` samples from k0 for the law kernel ``update``."""
-
-    def run(k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, LP, LS, SP, SS,
-            out_x, out_y, out_u, out_s, alive, stopped):
-        for j in range(count):
-            if not alive.any():
-                return
-            k = k0 + j
-            y = SS.measured.copy()
-            u = update(y, ref_pos[ref_row, k], ref_vel[ref_row, k], ref_acc[ref_row, k],
-                       alive, LP, LS)
-            x = SS.x1 + SS.x2
-            out_x[k] = x
-            out_y[k] = y
-            out_u[k] = u
-            out_s[k] = LS.s
-            dead = alive & ~(np.isfinite(x) & (np.abs(x) <= limit) & np.isfinite(u))
-            stopped[:] = np.where(dead, k, stopped)
-            alive[:] = alive & ~dead
-            stage_advance(np.where(alive, u, 0.0), noise[j], SP, SS)
-
-    return kernel(run)
-
-
-_KERNELS = {
-    "robust_ntsmc": (RobustNtsmc, BatchRobust, robust_update, scalar.robust_update,
-                     scalar.S_ROBUST),
-    "pid_ff": (PositionPid, BatchPid, pid_update, scalar.pid_update, scalar.S_PID),
-    "irc_pi": (IrcPi, BatchIrc, irc_update, irc_update_run, IRC_S),
-    "sign_smc": (SignSmc, BatchSign, sign_update, sign_update_run, SG_S),
-}
-LAW_KINDS = {name: _KERNELS[name] for name in COMPILED_LAWS}
-"""The registry's compiled laws (core.laws.COMPILED_LAWS): name → (single-run class,
-batch class, array kernel, per-run kernel, row of s)."""
-BATCH_CLASSES = tuple(entry[1] for entry in LAW_KINDS.values())
-_ARRAY_DRIVERS = {kind: _driver(entry[2]) for kind, entry in LAW_KINDS.items()}
-_KIND_INDEX = {kind: index for index, kind in enumerate(LAW_KINDS)}
-
-
-def _run_per_run(kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, t, s_row,
-                 LP, phi, gamma, gain, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z,
-                 history, slot_now, out_x, out_y, out_u, out_s, alive, stopped):
-    """The compiled loop: ``count`` samples from k0, runs inside samples, the law
-    kernel chosen by ``kind`` (its index in LAW_KINDS; one function, so numba's
-    disk cache holds it). Tables: scalar.driver_args."""
+def _run(kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, t, s_row, LP, phi,
+         gamma, gain, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history, slot_now,
+         out_x, out_y, out_u, out_s, alive, stopped):
+    """``count`` samples from k0, runs inside samples (the module's text)."""
     n = alive.shape[0]
     rows = history.shape[0]
     remaining = 0
     for i in range(n):
         remaining += alive[i]
+    inf = math.inf
     for j in range(count):
         if remaining == 0:
             return
@@ -111,40 +72,25 @@ def _run_per_run(kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noi
         for i in range(n):
             if not alive[i]:
                 continue
-            y = SS[scalar.MEASURED, i]
+            y = SS[MEASURED, i]
             r = ref_row[i]
-            args = (i, y, ref_pos[r, k], ref_vel[r, k], ref_acc[r, k], t, first, LP, phi, gamma,
-                    gain, LS, LZ)
-            if kind == 0:
-                u = scalar.robust_update(*args)
-            elif kind == 1:
-                u = scalar.pid_update(*args)
-            elif kind == 2:
-                u = irc_update_run(*args)
-            else:
-                u = sign_update_run(*args)
-            x = SS[scalar.X1, i] + SS[scalar.X2, i]
-            out_x[k, i], out_y[k, i], out_u[k, i], out_s[k, i] = x, y, u, LS[s_row, i]
-            if not (math.isfinite(x) and abs(x) <= limit[i] and math.isfinite(u)):
+            u, fault = control(kind, i, y, ref_pos[r, k], ref_vel[r, k], ref_acc[r, k], t, first,
+                               LP, phi, gamma, gain, LS, LZ, FAULT_NONE, 0.0, 0.0, -inf, inf,
+                               inf)
+            x = SS[X1, i] + SS[X2, i]
+            out_x[k, i], out_y[k, i], out_s[k, i] = x, y, LS[s_row, i]
+            out_u[k, i] = u if fault == FAULT_NONE else math.nan
+            if fault != FAULT_NONE or not (math.isfinite(x) and abs(x) <= limit[i]):
                 alive[i] = False
                 stopped[i] = k
                 remaining -= 1
                 continue
-            scalar.stage_step(i, u, noise[j, i], slot, substeps, dt, SP, SM, SS, z, history)
+            stage_step(i, u, noise[j, i], slot, substeps, dt, SP, SM, SS, z, history)
         slot_now[0] = slot
         law_samples[0] += 1
 
 
-def batch_laws(laws: Sequence):
-    """The batch form of N single-run laws of one kind (LAW_KINDS)."""
-    laws = list(laws)
-    if not laws:
-        raise ParameterError("laws", "[]", "at least one law")
-    for single, batch, *_ in LAW_KINDS.values():
-        if type(laws[0]) is single:
-            return batch(laws)
-    kinds = ", ".join(f"{entry[0].__name__} ({name})" for name, entry in LAW_KINDS.items())
-    raise ParameterError("laws", type(laws[0]).__name__, f"one of {kinds}")
+_COMPILED = compiled(_run) if HAVE_NUMBA else None
 
 
 def _per_run(name: str, value, n: int, allowed: str) -> np.ndarray:
@@ -178,29 +124,6 @@ def _references(reference, n: int):
     return [ref for _, ref in unique.values()], np.array(rows, dtype=np.int64)
 
 
-def _driver_for(backend: str, batch, stage: BatchStage, period: float):
-    """The chunk loop of ``backend``, called as the array drivers are."""
-    if backend != "numba" and (getattr(batch, "quasi_static", False)
-                               or getattr(batch, "delayed", False)):
-        raise ParameterError("backend", backend, "numba: the quasi-static robust law and a "
-                             "robust law with delay_samples, a notch or gain_adaptation_s "
-                             "have the per-run kernel only")
-    if backend == "numpy":
-        return _ARRAY_DRIVERS[batch.kind]
-    if backend == "numba-arrays":
-        return compiled(_ARRAY_DRIVERS[batch.kind])
-    per_run = compiled(_run_per_run)
-    tables = scalar.driver_args(batch, stage, LAW_KINDS[batch.kind][4])
-    kind = _KIND_INDEX[batch.kind]
-
-    def driver(k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, *_, out_x, out_y,
-               out_u, out_s, alive, stopped):
-        per_run(kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, period,
-                *tables, out_x, out_y, out_u, out_s, alive, stopped)
-
-    return driver
-
-
 def simulate_batch(
     laws,
     reference,
@@ -214,24 +137,22 @@ def simulate_batch(
     backend: str = "auto",
 ) -> BatchRun:
     """Run N closed loops together; run i equals ``simulate_position_feedback(laws[i],
-    reference[i], stages[i], ...)`` to rounding (tested to 1e-9 µm).
+    reference[i], stages[i], ...)`` to rounding.
 
-    ``laws``: N single-run laws of one kind (RobustNtsmc with the dynamic
-    discretisation, PositionPid, IrcPi, SignSmc), or their batch form (LAW_KINDS).
-    ``stages``: N RealisticStage / MeasuredStage objects, or a BatchStage.
-    ``reference``: one reference shared by all runs, or N of them.
-    ``x0`` (µm), ``v0`` (µm/s), ``limit_um``: scalars or shape (N,). ``backend``:
-    "numpy", "numba" or "numba-arrays" (module docstring); "auto": numba if it is
-    installed (≈ 20× faster per core at N = 100, scripts/bench_batch.py), else numpy.
-    The single-run objects are not modified.
+    ``laws``: N single-run laws of one kind (:data:`LAW_KINDS`), or their
+    :class:`~pea_stage.core.kernels.step.LawTables`. ``stages``: N RealisticStage /
+    MeasuredStage objects, or their StageTables. ``reference``: one reference shared by
+    all runs, or N of them. ``x0`` (µm), ``v0`` (µm/s), ``limit_um``: scalars or shape
+    (N,). ``backend``: "numba", "python" (module text); "auto": numba if it is
+    installed. The single-run objects are not modified.
     """
     if backend == "auto":
-        backend = "numba" if "numba" in available_backends() else "numpy"
+        backend = available_backends()[0]
     if backend not in available_backends():
         raise ParameterError("backend", backend,
                              f"auto or one of {', '.join(available_backends())}")
-    batch = laws if isinstance(laws, BATCH_CLASSES) else batch_laws(laws)
-    stage = stages if isinstance(stages, BatchStage) else BatchStage(stages)
+    batch = laws if isinstance(laws, LawTables) else LawTables(laws)
+    stage = stages if isinstance(stages, StageTables) else StageTables(stages)
     n = batch.n
     if stage.n != n:
         raise ParameterError("stages", f"{stage.n} stages", f"one per law ({n})")
@@ -262,14 +183,16 @@ def simulate_batch(
     out = np.empty((4, steps + 1, n))  # every entry is written, or masked below
     alive = np.ones(n, dtype=bool)
     stopped = np.full(n, steps + 1, dtype=np.int64)
-    driver = _driver_for(backend, batch, stage, period)
+    loop = _COMPILED if backend == "numba" else _run
+    law = batch.kernel
     for k0 in range(0, steps + 1, NOISE_CHUNK):
         count = min(NOISE_CHUNK, steps + 1 - k0)
         noise = np.ascontiguousarray(stage.draw_noise(count).T)
         with np.errstate(all="ignore"):  # only stopped runs produce NaN/inf
-            driver(k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, batch.arrays,
-                   batch.state, stage.arrays, stage.state, out_x=out[0], out_y=out[1],
-                   out_u=out[2], out_s=out[3], alive=alive, stopped=stopped)
+            loop(law.kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, period,
+                 law.s_row, batch.P, batch.phi, batch.gamma, batch.gain, batch.S, batch.z,
+                 batch.samples, *stage.kernel_args(), out[0], out[1], out[2], out[3], alive,
+                 stopped)
         if not alive.any():
             break
     x, y, u, s = out.transpose(0, 2, 1)  # (N, n+1) views of the time-major record
@@ -281,4 +204,19 @@ def simulate_batch(
     return BatchRun(t, x, y, u, xd, xd_dot, s, stopped <= steps)
 
 
-__all__ = ["BatchRun", "LAW_KINDS", "NOISE_CHUNK", "batch_laws", "simulate_batch"]
+def simulate_run(law, reference, stage, *, period: float, duration: float | None = None,
+                 x0: float = 0.0, v0: float = 0.0, limit_um: float = 1e4) -> PositionRun:
+    """:func:`~pea_stage.core.closed_loop.simulate_position_feedback` of one run, on the
+    compiled loop when numba is installed and both the law and the stage have kernels
+    (the same samples: the same kernels, the same noise stream; the objects are then
+    not modified), else on the Python loop."""
+    if HAVE_NUMBA and getattr(law, "KERNEL", None) in KERNELS.values() \
+            and hasattr(stage, "kernel_coefficients"):
+        return simulate_batch([law], reference, [stage], period=period, duration=duration,
+                              x0=x0, v0=v0, limit_um=limit_um).run(0)
+    return simulate_position_feedback(law, reference, stage, period=period, duration=duration,
+                                      x0=x0, v0=v0, limit_um=limit_um)
+
+
+__all__ = ["BACKENDS", "BatchRun", "LAW_KINDS", "NOISE_CHUNK", "available_backends",
+           "simulate_batch", "simulate_run"]
