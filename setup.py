@@ -2,7 +2,9 @@
 
 install_requires names only plain Python packages (numpy, PyYAML, and rosbags, mcap,
 matplotlib for recording and analysis, tqdm for progress displays, scipy and control,
-python-control, for identification, margins and discretisation); rclpy and the
+python-control, for identification, margins and discretisation, numba, which compiles
+the laws' and the stage's kernels: without it they run as plain Python, hundreds of
+times slower); rclpy and the
 message packages come from the ROS 2 installation (package.xml exec_depends) or, in
 the project's virtual environment, from requirements.txt. setup.py never requires
 the PyPI ROS wheels.
@@ -28,7 +30,7 @@ setup(
         ("share/" + package_name + "/config/tuned", glob("config/tuned/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "rosbags", "mcap", "matplotlib",
-                      "tqdm", "scipy", "control"],
+                      "tqdm", "scipy", "control", "numba"],
     zip_safe=True,
     maintainer="pea_stage maintainers",
     maintainer_email="maintainers@pea-stage.org",
@@ -61,6 +63,6 @@ setup(
             "nidaqmx = pea_stage.backends.nidaqmx_backend:NidaqmxBackend",
         ],
     },
-    extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"], "batch": ["numba"], "tune": ["optuna"],
+    extras_require={"pi_gcs": ["pipython"], "nidaqmx": ["nidaqmx"], "tune": ["optuna"],
                     "dask": ["dask[distributed]", "distributed"], "live": ["foxglove-sdk"]},
 )
