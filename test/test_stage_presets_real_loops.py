@@ -144,14 +144,12 @@ def test_stage_tables_equal_single_stages_on_the_new_parts():
 
 
 def _law(kind: str, backend: str = "numba"):
-    if kind == "robust_ntsmc":  # the array kernels (numpy) have no gain adaptation
-        design = ROBUST_10KHZ if backend == "numba" else replace(ROBUST_10KHZ,
-                                                                 gain_adaptation_s=0.0)
-        return RobustNtsmc(design, period=PERIOD, u_min=-4.0, u_max=20.0, slew_rate=1e4)
+    if kind == "robust_ntsmc":  # every backend runs the same kernel, adaptation included
+        return RobustNtsmc(ROBUST_10KHZ, period=PERIOD, u_min=-4.0, u_max=20.0, slew_rate=1e4)
     return make_baseline(kind, {}, period=PERIOD, u_max=20.0, slew_rate=1e4)
 
 
-@pytest.mark.parametrize("backend", [b for b in available_backends() if b != "numba-arrays"])
+@pytest.mark.parametrize("backend", available_backends())
 @pytest.mark.parametrize("kind", ["robust_ntsmc", "pid_ff"])
 def test_batch_loop_equals_single_runs_on_the_new_presets(backend, kind):
     names = ("realistic_delay_1p5", "realistic_mode2_series_2p5k", "realistic_payload",
