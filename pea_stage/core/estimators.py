@@ -35,6 +35,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .errors import ParameterError
+from .kernels.observer import observer_step
 
 # Levant's gains for the non-recursive form, λ_0 … λ_n (λ_i multiplies L^((i+1)/(n+1))
 # in the equation of z_i). Levant 2003 (IJC 76), as tabulated for the non-recursive
@@ -316,9 +317,12 @@ class ExtendedStateObserver:
         self.phi, self.gamma = discretise_zoh(a, b, self.period)
         self.pole = math.exp(-2.0 * math.pi * self.bandwidth_hz * self.period)
         self.gain = current_estimator_gain(self.phi, [self.pole] * n)
-        self._phi = self.phi.tolist()
-        self._gamma = self.gamma.tolist()
-        self._gain = self.gain.tolist()
+        self._table = np.zeros((4, 4, 1))  # φ, Γ, L zero-padded to 4 states: the kernel's
+        self._table[:n, :n, 0] = self.phi
+        self._gamma = np.zeros((4, 1))
+        self._gamma[:n, 0] = self.gamma
+        self._gain = np.zeros((4, 1))
+        self._gain[:n, 0] = self.gain
         self.reset()
 
     @property
@@ -329,11 +333,11 @@ class ExtendedStateObserver:
               disturbance: float = 0.0) -> None:
         """Forget the past. With ``position`` None the first sample sets x̂."""
         self._u = 0.0
-        if position is None:
-            self._z: list[float] | None = None
-        else:
-            self._z = [_finite("position", position), _finite("velocity", velocity),
-                       _finite("disturbance", disturbance)] + [0.0] * (self.extended_states - 1)
+        self._z = np.zeros((4, 1))
+        self._started = position is not None
+        if self._started:
+            self._z[:3, 0] = (_finite("position", position), _finite("velocity", velocity),
+                              _finite("disturbance", disturbance))
 
     def hold(self, u: float) -> None:
         """The voltage applied from the last sample to the next one."""
@@ -341,43 +345,20 @@ class ExtendedStateObserver:
 
     @property
     def estimate(self) -> EsoEstimate:
-        z = self._z
-        if z is None:
+        if not self._started:
             return EsoEstimate(math.nan, math.nan, math.nan, math.nan)
-        return EsoEstimate(z[0], z[1], z[2], z[3] if len(z) > 3 else 0.0)
+        return EsoEstimate(*(float(value) for value in self._z[:, 0]))
 
     def update(self, measurement: float) -> EsoEstimate:
+        """The estimate at this sample: one step of the laws' observer kernel
+        (:func:`~pea_stage.core.kernels.observer.observer_step`, run as plain Python)."""
         y = float(measurement)
         if not math.isfinite(y):
             raise ParameterError("measurement", measurement, "a finite number")
-        z = self._z
-        if z is None:
-            self._z = [y, 0.0, 0.0] + [0.0] * (self.extended_states - 1)
-            return self.estimate
-        u = self._u
-        (g0, g1, g2, *g3), (l0, l1, l2, *l3) = self._gamma, self._gain
-        if len(z) == 3:
-            (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._phi
-            z0, z1, z2 = z
-            p0 = a00 * z0 + a01 * z1 + a02 * z2 + g0 * u
-            p1 = a10 * z0 + a11 * z1 + a12 * z2 + g1 * u
-            p2 = a20 * z0 + a21 * z1 + a22 * z2 + g2 * u
-            innovation = y - p0
-            self._z = [p0 + l0 * innovation, p1 + l1 * innovation, p2 + l2 * innovation]
-            self.innovation = innovation
-            return EsoEstimate(*self._z, 0.0)
-        (a00, a01, a02, a03), (a10, a11, a12, a13), (a20, a21, a22, a23), \
-            (a30, a31, a32, a33) = self._phi
-        z0, z1, z2, z3 = z
-        p0 = a00 * z0 + a01 * z1 + a02 * z2 + a03 * z3 + g0 * u
-        p1 = a10 * z0 + a11 * z1 + a12 * z2 + a13 * z3 + g1 * u
-        p2 = a20 * z0 + a21 * z1 + a22 * z2 + a23 * z3 + g2 * u
-        p3 = a30 * z0 + a31 * z1 + a32 * z2 + a33 * z3 + g3[0] * u
-        innovation = y - p0
-        self.innovation = innovation
-        z = self._z = [p0 + l0 * innovation, p1 + l1 * innovation, p2 + l2 * innovation,
-                       p3 + l3[0] * innovation]
-        return EsoEstimate(z[0], z[1], z[2], z[3])
+        observer_step(0, y, self._u, not self._started, self._table, self._gamma, self._gain,
+                      self._z)
+        self._started = True
+        return self.estimate
 
 
 __all__ = [

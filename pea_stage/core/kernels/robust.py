@@ -16,6 +16,7 @@ from ..estimators import discretise_zoh
 from ..gain_adaptation import GAIN_STATE_ROWS, THETA, adaptation_rows, adapt_input_gain
 from ..jit import kernel
 from .layout import parameter_column as _column
+from .observer import observer_step
 from .safety import limit
 
 ROBUST_FIELDS = ("c1", "c2", "alpha1", "alpha2", "k1", "k2", "beta1", "beta2", "eta2",
@@ -142,24 +143,6 @@ def implicit_reaching_step(s, t, k1, b1, k2, b2, eta):
             break
         m = m_new
     return math.copysign(m, s)
-
-
-@kernel
-def observer_step(i, y, u, first, phi, gamma, gain, z):
-    """One sample of a 4-state current estimator (the ESO, zero-padded for 3 states) for
-    run i: predict with the held input u, correct with the measured y; the first sample
-    sets x̂ = y and the rest 0."""
-    if first:
-        z[0, i], z[1, i], z[2, i], z[3, i] = y, 0.0, 0.0, 0.0
-        return
-    z0, z1, z2, z3 = z[0, i], z[1, i], z[2, i], z[3, i]
-    p0 = phi[0, 0, i] * z0 + phi[0, 1, i] * z1 + phi[0, 2, i] * z2 + phi[0, 3, i] * z3 \
-        + gamma[0, i] * u
-    innovation = y - p0
-    for r in range(1, 4):
-        z[r, i] = (phi[r, 0, i] * z0 + phi[r, 1, i] * z1 + phi[r, 2, i] * z2
-                   + phi[r, 3, i] * z3 + gamma[r, i] * u) + gain[r, i] * innovation
-    z[0, i] = p0 + gain[0, i] * innovation
 
 
 @kernel

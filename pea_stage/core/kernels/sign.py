@@ -2,7 +2,7 @@
 column and a state column (:mod:`.layout`): the single source of the law that
 :class:`~pea_stage.core.sign_smc.SignSmc`, the batch loop and the fast loop call.
 
-x̂, x̂′ from the ESO (:func:`.robust.observer_step`, one extended state, told the applied
+x̂, x̂′ from the ESO (:func:`.observer.observer_step`, one extended state, told the applied
 voltage), e = x̂ − xd, s = e′ + λe,
 
     u = u_eq − K·sgn(s),   u_eq = (a0·p + a1·p′ + xd″ − λe′)/b0
@@ -14,7 +14,7 @@ with p = xd (``state_form`` 0) or x̂ (1); the output passes the one voltage rul
 from __future__ import annotations
 
 from ..jit import kernel
-from .robust import observer_step
+from .observer import observer_step
 from .safety import limit
 
 FIELDS = ("lam", "k_switch", "a0", "a1", "b0", "state_form", "u_min", "u_max", "max_step")
