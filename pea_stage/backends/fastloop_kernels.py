@@ -121,6 +121,18 @@ def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_
 
 
 @_njit
+def _update(kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+            law_samples, active, ctrl, fault, u_last, safety, ts):
+    """Sample k between its read and its write, whatever the clock: its reference point,
+    then the fault checks, the law and the safety rule: (ref state, u, s, fault, the
+    time the law returned)."""
+    ref_state = _reference(k, y, ref, ref_index, point, ctrl)
+    u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS,
+                                  LZ, law_samples, active, ctrl, fault, u_last, safety, ts)
+    return ref_state, u, s, fault, t_law
+
+
+@_njit
 def _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, lateness_ns, t_read,
             t_law, t_write, fault):
     row = ring[k % ring.shape[0]]
@@ -165,10 +177,9 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t
         y = SS[MEASURED, 0]
         x_true = SS[X1, 0] + SS[X2, 0]
         t_read = _now_ns(ts)
-        ref_state = _reference(k, y, ref, ref_index, point, ctrl)
-        u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2,
-                                      LS, LZ, law_samples, active, ctrl, fault, u_last,
-                                      safety, ts)
+        ref_state, u, s, fault, t_law = _update(kind, k, y, ref, ref_index, point, t, s_row,
+                                                LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
+                                                active, ctrl, fault, u_last, safety, ts)
         u_last = u
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
@@ -237,10 +248,9 @@ def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2,
             break
         else:
             y = offset_um + um_per_v * value[0]
-        ref_state = _reference(k, y, ref, ref_index, point, ctrl)
-        u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2,
-                                      LS, LZ, law_samples, active, ctrl, fault, u_last,
-                                      safety, ts)
+        ref_state, u, s, fault, t_law = _update(kind, k, y, ref, ref_index, point, t, s_row,
+                                                LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
+                                                active, ctrl, fault, u_last, safety, ts)
         u_last = u
         t_write = _now_ns(ts)
         status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)
