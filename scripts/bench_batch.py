@@ -83,6 +83,8 @@ def single_rate(kind: str, samples: int) -> float:
     """Samples per CPU second of the single-run loop."""
     reference = published_complex(samples * PERIOD)
     law, stage = laws(kind, 1)[0], stages(1)[0]
+    # warm: the stage's compiled step is loaded (or compiled) at its first advance
+    simulate_position_feedback(law, published_complex(10 * PERIOD), stage, period=PERIOD)
     seconds = cpu(lambda: simulate_position_feedback(law, reference, stage, period=PERIOD))
     return (samples + 1) / seconds
 
