@@ -179,7 +179,8 @@ def test_a_chunk_equals_the_suites_single_run_case(laws):
             assert [r["plant"] for r in rows] == [0, 1, 2]
             single = bm.run_reference(spec, plants[1].config,
                                       bm.reference_spec(reference, SHORT)).row
-            for key in mc.ROW_KEYS[1:]:
+            assert rows[1]["in_reach"] is True
+            for key in mc.ROW_KEYS[1:-1]:  # all but in_reach, which the suite has not
                 expected, found = single[key], rows[1][key]
                 if isinstance(expected, float):
                     assert found == pytest.approx(expected, rel=1e-9, abs=1e-12), (spec.law, key)

@@ -58,6 +58,7 @@ from ..core.batch import simulate_batch
 from ..core.kernels.step import LawTables
 from ..core.errors import ParameterError
 from ..core.model import StageModel
+from ..core.reference import ShiftedReference
 from ..core.stage import StageConfig
 from . import benchmark as bm
 
@@ -72,7 +73,7 @@ FIGURES = {  # figure -> families it is computed for
     "overshoot_pct": ("step",),
     "tv_u_per_s": ("complex", "step", "sine", "triangle"),
 }
-ROW_KEYS = ("plant", *(k for k in bm.ROW_KEYS if k not in ("stage", "seconds")))
+ROW_KEYS = ("plant", *(k for k in bm.ROW_KEYS if k not in ("stage", "seconds")), "in_reach")
 
 
 @dataclass(frozen=True)
@@ -224,18 +225,46 @@ def chunk_tasks(plants: Sequence[Plant], laws: Sequence[bm.LawSpec],
             for start in range(0, len(pairs), chunk)]
 
 
+def reference_range(spec: bm.ReferenceSpec) -> tuple[float, float]:
+    """(lowest, highest) of the reference (sampled every 0.1 ms) and its initial position,
+    as :func:`~pea_stage.analysis.benchmark.within_travel` sees it."""
+    t = np.arange(int(spec.duration_s * 1e4) + 1) * 1e-4
+    xd = [spec.reference.sample(tk).position for tk in t]
+    return min(*xd, spec.x0), max(*xd, spec.x0)
+
+
+def reach_offset(span: tuple[float, float], travel_um) -> float | None:
+    """The least offset that keeps ``span`` inside ``travel_um`` (0.0 without a travel;
+    None when the span is longer than the travel): :func:`~pea_stage.analysis.
+    benchmark.within_travel`'s offset."""
+    if travel_um is None:
+        return 0.0
+    low, high = span
+    if high - low > travel_um[1] - travel_um[0]:
+        return None
+    return max(travel_um[0] - low, 0.0) + min(travel_um[1] - high, 0.0)
+
+
 def run_chunk(task: ChunkTask) -> list[dict]:
-    """The rows (:data:`ROW_KEYS`) of one chunk, plant by plant."""
+    """The rows (:data:`ROW_KEYS`) of one chunk, plant by plant. Each plant's reference
+    is moved into its own ``travel_um`` (a family's plants each have their reach; the
+    plants of a preset share its travel); ``in_reach`` is false for a plant whose travel
+    is shorter than the reference (run as it is, counted as failed by
+    :func:`distribution`)."""
     spec = bm.reference_spec(task.reference, task.settings)
-    if task.plants:  # one reference for the chunk: the plants share their base's travel
-        spec = bm.within_travel(spec, task.plants[0][1].travel_um)
+    travels = [config.travel_um for _, config in task.plants]
+    span = reference_range(spec) if any(t is not None for t in travels) else (0.0, 0.0)
+    offsets = [reach_offset(span, travel) for travel in travels]
+    references = [spec.reference if not offset else ShiftedReference(spec.reference, offset)
+                  for offset in offsets]
+    x0 = np.array([spec.x0 + (offset or 0.0) for offset in offsets])
     rate = float(task.law.rate_hz)
     period = 1.0 / rate
     model = StageModel()
     stages = [config.build(model, period=period) for _, config in task.plants]
     laws = [bm.build_law(task.law, model)[0] for _ in task.plants]
-    run = simulate_batch(laws, spec.reference, stages, period=period, duration=spec.duration_s,
-                         x0=spec.x0, v0=spec.v0, limit_um=spec.divergence_limit_um,
+    run = simulate_batch(laws, references, stages, period=period, duration=spec.duration_s,
+                         x0=x0, v0=spec.v0, limit_um=spec.divergence_limit_um,
                          backend=task.backend)
     rows = []
     for i, (index, _) in enumerate(task.plants):
@@ -245,7 +274,8 @@ def run_chunk(task: ChunkTask) -> list[dict]:
         row = dict(plant=index, law=task.law.law, reference=spec.name, family=spec.family,
                    rate_hz=rate, **metrics, window_start_s=spec.window_start_s,
                    duration_s=spec.duration_s, peak_to_peak_um=spec.peak_to_peak_um,
-                   reference_offset_um=spec.offset_um, samples=int(run.t.size))
+                   reference_offset_um=offsets[i], samples=int(run.t.size),
+                   in_reach=offsets[i] is not None)
         rows.append({key: row[key] for key in ROW_KEYS})
     return rows
 
@@ -272,7 +302,8 @@ def percentile(values: Sequence, q: float) -> float | None:
 def distribution(rows: Sequence[dict], figure: str) -> dict:
     """p50 ... p99, worst and worst_plant, missing (plants without the figure) of
     ``figure`` over ``rows`` (see the module text)."""
-    values = [row[figure] if row["stable"] else None for row in rows]
+    values = [row[figure] if row["stable"] and row.get("in_reach", True) else None
+              for row in rows]
     out = {f"p{q:g}": percentile(values, q) for q in PERCENTILES}
     missing = [row["plant"] for row, v in zip(rows, values) if v is None]
     if missing:
@@ -294,8 +325,12 @@ def distributions(rows: Sequence[dict]) -> dict:
     for law, by_reference in groups.items():
         for reference, group in by_reference.items():
             unstable = [r["plant"] for r in group if not r["stable"]]
+            moved = [r for r in group if r.get("reference_offset_um")]
+            outside = [r["plant"] for r in group if not r.get("in_reach", True)]
             entry = {"n": len(group), "unstable_fraction": len(unstable) / len(group),
-                     "unstable_plants": unstable}
+                     "unstable_plants": unstable,
+                     "moved_fraction": len(moved) / len(group),  # reference moved into reach
+                     "outside_reach_plants": outside}  # could not be: counted as failed
             for figure, families in FIGURES.items():
                 if group[0]["family"] in families:
                     entry[figure] = distribution(group, figure)
@@ -313,11 +348,15 @@ class MonteCarloResult:
     rows: list
     distributions: dict
     uncertainty: tuple = UNCERTAINTY
+    family: dict | None = None  # a plant family's description (analysis.families)
 
     def document(self) -> dict:
         """The JSON-able results (no timings: equal for equal inputs)."""
-        return {"uncertainty": [{"fields": list(u.fields), "low": u.low, "high": u.high}
-                                for u in self.uncertainty],
+        drawn = {"uncertainty": [] if self.family is not None else [
+            {"fields": list(u.fields), "low": u.low, "high": u.high} for u in self.uncertainty]}
+        if self.family is not None:
+            drawn["family"] = self.family
+        return {**drawn,
                 "plants": [p.to_dict() for p in self.plants],
                 "distributions": self.distributions, "rows": self.rows}
 
@@ -326,17 +365,19 @@ def monte_carlo(base: StageConfig, laws: Sequence[bm.LawSpec], n: int, *, seed: 
                 references: Sequence[str] = DEFAULT_REFERENCES,
                 settings: bm.Settings = bm.Settings(), chunk: int = DEFAULT_CHUNK,
                 uncertainty: Sequence[Uncertainty] = UNCERTAINTY, backend: str = "auto",
-                executor=None, on_chunk: Callable[[ChunkTask], None] | None = None
+                executor=None, on_chunk: Callable[[ChunkTask], None] | None = None,
+                plants: Sequence[Plant] | None = None, family: dict | None = None
                 ) -> MonteCarloResult:
     """Draw N plants around ``base`` and run every law on each on every reference.
 
     ``executor``: None (in this process) or an object whose ``submit(fn, task)``
     returns a future with ``result()`` (``concurrent.futures`` pools,
     ``distributed.Client``); the chunks are submitted at once and collected in order.
-    ``on_chunk(task)`` is called as each chunk's rows arrive.
+    ``on_chunk(task)`` is called as each chunk's rows arrive. ``plants``: run these
+    instead of drawing N around ``base`` (a family's draw; ``family`` its description).
     """
     uncertainty = tuple(uncertainty)
-    plants = draw_plants(base, n, seed, uncertainty)
+    plants = draw_plants(base, n, seed, uncertainty) if plants is None else list(plants)
     tasks = chunk_tasks(plants, laws, references, settings, chunk=chunk, backend=backend)
     if executor is None:
         results = (run_chunk(task) for task in tasks)
@@ -348,10 +389,10 @@ def monte_carlo(base: StageConfig, laws: Sequence[bm.LawSpec], n: int, *, seed: 
         rows.extend(chunk_rows)
         if on_chunk is not None:
             on_chunk(task)
-    return MonteCarloResult(plants, rows, distributions(rows), uncertainty)
+    return MonteCarloResult(plants, rows, distributions(rows), uncertainty, family)
 
 
 __all__ = ["ChunkTask", "DEFAULT_CHUNK", "DEFAULT_REFERENCES", "FIGURES", "MonteCarloResult",
            "PERCENTILES", "Plant", "ROW_KEYS", "UNCERTAINTY", "Uncertainty", "check_law",
            "chunk_tasks", "distribution", "distributions", "draw_plants", "monte_carlo",
-           "percentile", "run_chunk"]
+           "percentile", "reach_offset", "reference_range", "run_chunk"]

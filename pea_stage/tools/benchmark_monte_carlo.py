@@ -2,7 +2,10 @@
 every law of the suite on each, through the batch loop.
 
 The plants are drawn around ``--stage`` (default realistic; seeded by ``--seed``, the
-ranges in :mod:`pea_stage.analysis.monte_carlo`); every law of the suite (``--laws``;
+ranges in :mod:`pea_stage.analysis.monte_carlo`), or from the plant family
+``--family NAME`` (config/families/, :mod:`pea_stage.analysis.families`: a base preset and
+distributions for its parts, at the family's rate; each plant's reference moved into its
+own reach, the share moved and the plants it could not be moved for reported); every law of the suite (``--laws``;
 the published ntsmc excluded) runs at one rate (``--rates``, default 10000) on the
 complex signal and the 10 µm step (``--references``), in chunks of ``--chunk`` plants:
 in this process, in ``--workers`` local processes, or with ``--dask ADDRESS`` on a Dask
@@ -30,6 +33,7 @@ from pathlib import Path
 from ..analysis import benchmark as bm
 from ..analysis import monte_carlo as mc
 from ..analysis import monte_carlo_report as mc_report
+from ..analysis import families
 from ..core.errors import ParameterError
 from ..progress import Progress
 from .argtypes import positive_int, refuse_overwrite, stage_config
@@ -104,8 +108,12 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
     """The options only ``benchmark monte-carlo`` has."""
     sub.add_argument("plants", type=positive_int, metavar="N",
                      help="draw N plants from the --stage preset's uncertainty and run every law")
-    sub.add_argument("--stage", default="realistic", metavar="STAGE",
+    sub.add_argument("--stage", default=None, metavar="STAGE",
                      help="the preset the plants are drawn around (realistic)")
+    sub.add_argument("--family", default=None, metavar="FAMILY",
+                     help="draw the plants from a plant family instead (config/families/: "
+                          f"{', '.join(families.family_names())}; or a YAML path); the rate "
+                          "is the family's")
     sub.add_argument("--dask", metavar="ADDRESS",
                      help="run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)")
     sub.add_argument("--chunk", type=positive_int, metavar="K",
@@ -141,7 +149,21 @@ def _selection(args, p):
     if bm.REFERENCE_LAW in laws:
         p.error(f"--laws: expected laws of the suite ({', '.join(bm.LAWS)}), found "
                 f"{bm.REFERENCE_LAW} (the published law runs on the nominal stage only)")
-    rates = tuple(dict.fromkeys(args.rates)) if args.rates else (10_000.0,)
+    family = None
+    if args.family is not None:
+        if args.stage is not None:
+            p.error("--stage: a family names its base preset: expected one of --stage NAME or "
+                    "--family NAME")
+        try:
+            family = families.load_family(args.family)
+        except ParameterError as error:
+            p.error(f"--family: {error}")
+    default_rate = family.rate_hz if family is not None else 10_000.0
+    rates = tuple(dict.fromkeys(args.rates)) if args.rates else (default_rate,)
+    if family is not None and rates != (family.rate_hz,):
+        p.error(f"--rates: family {family.name} is seen at {family.rate_hz:g} Hz: expected "
+                f"no --rates or --rates {family.rate_hz:g}, found "
+                f"{', '.join(f'{r:g}' for r in rates)}")
     if len(rates) != 1:
         p.error(f"--rates: a Monte Carlo run is at one rate: expected one of "
                 f"{', '.join(f'{r:g}' for r in bm.RATES_HZ)}, found {len(rates)} rates")
@@ -149,11 +171,12 @@ def _selection(args, p):
     references = tuple(dict.fromkeys(args.references)) if args.references else \
         mc.DEFAULT_REFERENCES
     check_references(p, references, run_settings)
-    base = stage_config(p, args.stage)
-    return base, _law_specs(p, laws, rates[0]), references, run_settings, rates[0]
+    base = family.base if family is not None else stage_config(p, args.stage or "realistic")
+    return base, _law_specs(p, laws, rates[0]), references, run_settings, rates[0], family
 
 
-def _run_chunks(base, specs, references, run_settings, plants, executor, args, chunk, backend):
+def _run_chunks(base, specs, references, run_settings, plants, executor, args, chunk, backend,
+                family=None):
     """The Monte Carlo result, with the progress of its chunks on stderr."""
     tasks = mc.chunk_tasks(plants, specs, references, run_settings, chunk=chunk, backend=backend)
     with Progress("monte carlo", total=sum(t.samples for t in tasks),
@@ -167,7 +190,9 @@ def _run_chunks(base, specs, references, run_settings, plants, executor, args, c
 
         result = mc.monte_carlo(base, specs, args.plants, seed=args.seed,
                                 references=references, settings=run_settings, chunk=chunk,
-                                backend=backend, executor=executor, on_chunk=on_chunk)
+                                backend=backend, executor=executor, on_chunk=on_chunk,
+                                plants=plants,
+                                family=None if family is None else family.to_dict())
     return result, len(tasks)
 
 
@@ -175,20 +200,22 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     """``benchmark monte-carlo N`` (see the module text)."""
     from ..core.batch import available_backends
 
-    base, specs, references, run_settings, rate = _selection(args, p)
+    base, specs, references, run_settings, rate, family = _selection(args, p)
     results_path = args.out_dir / "monte_carlo.json"
     refuse_overwrite(p, [results_path], args.force)
     chunk = args.chunk or mc.DEFAULT_CHUNK
     backend = available_backends()[0]  # the same everywhere
     try:
-        plants = mc.draw_plants(base, args.plants, args.seed)
+        plants = mc.draw_plants(base, args.plants, args.seed) if family is None else \
+            families.draw_family(family, args.plants, args.seed)
     except ParameterError as error:
-        p.error(f"--stage {args.stage}: {error}")
+        p.error(f"--{'stage' if family is None else 'family'} "
+                f"{args.stage if family is None else args.family}: {error}")
     executor, owner, where = open_executor(p, args.workers, args.dask)
     started, started_utc = time.perf_counter(), utc_stamp()
     try:
         result, chunks = _run_chunks(base, specs, references, run_settings, plants, executor,
-                                     args, chunk, backend)
+                                     args, chunk, backend, family)
     except Exception as error:  # noqa: BLE001 - a chunk failed: say which error, exit 1
         print(f"benchmark: a Monte Carlo chunk failed: {type(error).__name__}: {error}",
               file=sys.stderr)
@@ -198,7 +225,9 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     wall = time.perf_counter() - started
     header = {
         "command": command_line("benchmark", argv), "versions": versions(), "seed": args.seed,
-        "plants": args.plants, "stage": args.stage, "rate_hz": rate,
+        "plants": args.plants, "rate_hz": rate,
+        "stage": args.stage or "realistic" if family is None else family.base_name,
+        "family": None if family is None else family.name,
         "laws": [s.law for s in specs], "references": list(references),
         "settings": dataclasses.asdict(run_settings), "chunk": chunk, "chunks": chunks,
         "backend": backend, "executor": where,
@@ -211,7 +240,10 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     args.out_dir.mkdir(parents=True, exist_ok=True)
     plots = [] if args.no_plots else mc_report.write_plots(document, args.out_dir)
     results_path.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
-    (args.out_dir / "monte_carlo.md").write_text(mc_report.markdown_section(document, plots))
+    markdown = mc_report.markdown_section(document, plots)
+    if family is not None:
+        markdown += families.markdown_section(document)
+    (args.out_dir / "monte_carlo.md").write_text(markdown)
     if args.html:
         from ..analysis.monte_carlo_html import render_monte_carlo_html
 
@@ -219,6 +251,8 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
         args.html.write_text(render_monte_carlo_html(document), encoding="utf-8")
         print(f"html: {args.html}", file=sys.stderr)
     print(mc_report.summary_text(document))
+    if family is not None:
+        print(families.summary_text(document))
     print(f"benchmark: Monte Carlo, {args.plants} plants x {len(specs)} law(s) x "
           f"{len(references)} reference(s) in {wall:.1f} s on {where}; wrote {results_path}, "
           f"{args.out_dir / 'monte_carlo.md'} and {len(plots)} plot(s)")
