@@ -8,7 +8,7 @@ LawSpec`, built as the benchmark builds them) and the stage configurations.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 from ..core import margins as mg
 from ..core.model import StageModel
@@ -121,4 +121,143 @@ def margins_section(rows) -> str:
     return "\n".join(parts)
 
 
-__all__ = ["MARGIN_KEYS", "law_margins", "margin_rows", "margins_section", "margins_table"]
+# -- over a family's draw ---------------------------------------------------------------
+
+FAMILY_FIGURES = ("gain_margin_db", "phase_margin_deg", "delay_margin_samples",
+                  "delay_tolerated_samples")
+FAMILY_QUANTILES = (5.0, 50.0, 95.0)
+
+
+class FamilyMarginsTask(NamedTuple):
+    """One law on a chunk of a family's plants ((index, StageConfig), ...)."""
+
+    spec: LawSpec
+    plants: tuple
+
+
+def family_margin_rows(task: FamilyMarginsTask, model: StageModel = StageModel()) -> list[dict]:
+    """The margins of the law on each plant as it is drawn: the law is told nothing of the
+    plant (no delay, no notch: not :func:`~pea_stage.analysis.benchmark.known_parts`).
+    Row: plant, law, rate_hz, MARGIN_KEYS and ``delay_tolerated_samples``, the plant's
+    own sensor delay plus the delay margin (the loop delay this law stands on it)."""
+    spec = task.spec
+    period = 1.0 / float(spec.rate_hz)
+    found = None
+    controller = law = None
+    if spec.law == REFERENCE_LAW:
+        found = mg.unavailable(STATE_FEEDBACK)
+    elif spec.law in mg.NONLINEAR_LAWS:
+        found = mg.unavailable(mg.NONLINEAR_LAWS[spec.law])
+    else:
+        law, _ = build_law(spec, model)
+        try:
+            controller = mg.identify_controller(law, model, period=period)
+        except ValueError as error:
+            found = mg.unavailable(f"no linearisation: {error}")
+    rows = []
+    for index, config in task.plants:
+        margins = found if found is not None else mg.margins(
+            law, config, model, period=period, name=spec.law, controller=controller)
+        if margins.stable is False and margins.reason is None:
+            margins = margins._replace(reason="the linearised closed loop is unstable")
+        values = {k: _clean(v) for k, v in margins.as_dict().items() if k in MARGIN_KEYS}
+        dm = values["delay_margin_samples"]
+        tolerated = None if dm is None or not values["stable"] else \
+            float(config.sensor.delay_samples) + dm
+        rows.append(dict(plant=index, law=spec.law, rate_hz=float(spec.rate_hz), **values,
+                         delay_tolerated_samples=tolerated))
+    return rows
+
+
+def _ranked(rows, figure: str) -> list[float]:
+    """The figure per plant for ranking from the worst: an unstable loop -inf, no phase
+    crossover (gain margin None on a stable loop) +inf."""
+    out = []
+    for row in rows:
+        value = row[figure]
+        if not row["stable"]:
+            out.append(-math.inf)
+        elif value is None:
+            out.append(math.inf if figure == "gain_margin_db" else -math.inf)
+        else:
+            out.append(float(value))
+    return sorted(out)
+
+
+def _quantile(ranked: list[float], q: float) -> float:
+    """Linear between order statistics; next to an unstable loop (-inf) the quantile is
+    -inf, next to an infinite gain margin it is the finite neighbour (the lower one)."""
+    h = (len(ranked) - 1) * q / 100.0
+    lo, hi = math.floor(h), math.ceil(h)
+    a, b = ranked[lo], ranked[hi]
+    if lo == hi or a == b or a == -math.inf:
+        return a
+    if b == math.inf:
+        return a
+    return a + (h - lo) * (b - a)
+
+
+def family_margin_distribution(rows) -> dict:
+    """{law: {"n", "unstable", figure: {"min", "p5", "p50", "p95"}}}: -inf is an
+    unstable loop (it ranks under every margin), +inf a gain margin without a phase
+    crossover."""
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault(row["law"], []).append(row)
+    out: dict = {}
+    for law, group in groups.items():
+        entry = {"n": len(group), "unstable": sum(1 for r in group if r["stable"] is False),
+                 "unavailable": sum(1 for r in group if r["stable"] is None)}
+        if entry["unavailable"] == len(group):
+            entry["reason"] = group[0]["reason"]
+            out[law] = entry
+            continue
+        for figure in FAMILY_FIGURES:
+            ranked = _ranked(group, figure)
+            entry[figure] = {"min": ranked[0], **{f"p{q:g}": _quantile(ranked, q)
+                                                  for q in FAMILY_QUANTILES}}
+        out[law] = entry
+    return out
+
+
+def _value(v: float, digits: str = ".3g") -> str:
+    if v == -math.inf:
+        return "unstable"
+    if v == math.inf:
+        return "∞"
+    return format(v, digits)
+
+
+def family_margins_table(distribution: dict) -> str:
+    """A markdown table: a law per line, p5 / p50 / p95 and the min of each figure."""
+    names = {"gain_margin_db": "gain margin dB", "phase_margin_deg": "phase margin °",
+             "delay_margin_samples": "delay margin (samples)",
+             "delay_tolerated_samples": "delay tolerated (samples)"}
+    lines = ["| law | unstable | " + " | ".join(f"{names[f]} min / p5 / p50 / p95"
+                                                for f in FAMILY_FIGURES) + " |",
+             "|---|---|" + "---|" * len(FAMILY_FIGURES)]
+    for law, entry in distribution.items():
+        if "reason" in entry:
+            lines.append(f"| {law} | n/a | " + " | ".join("n/a" for _ in FAMILY_FIGURES)
+                         + " |")
+            continue
+        cells = [" / ".join(_value(entry[f][k]) for k in ("min", "p5", "p50", "p95"))
+                 for f in FAMILY_FIGURES]
+        lines.append(f"| {law} | {entry['unstable']}/{entry['n']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def json_safe(distribution: dict) -> dict:
+    """The distribution with ±inf as the strings "inf" / "-inf" (JSON has neither)."""
+    def clean(v):
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, float) and not math.isfinite(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    return clean(distribution)
+
+
+__all__ = ["FAMILY_FIGURES", "FamilyMarginsTask", "MARGIN_KEYS", "family_margin_distribution",
+           "family_margin_rows", "family_margins_table", "json_safe", "law_margins",
+           "margin_rows", "margins_section", "margins_table"]

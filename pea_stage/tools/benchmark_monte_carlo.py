@@ -34,6 +34,7 @@ from ..analysis import benchmark as bm
 from ..analysis import monte_carlo as mc
 from ..analysis import monte_carlo_report as mc_report
 from ..analysis import families
+from ..analysis import margins_report
 from ..core.errors import ParameterError
 from ..progress import Progress
 from .argtypes import positive_int, refuse_overwrite, stage_config
@@ -114,6 +115,9 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
                      help="draw the plants from a plant family instead (config/families/: "
                           f"{', '.join(families.family_names())}; or a YAML path); the rate "
                           "is the family's")
+    sub.add_argument("--margins", action="store_true",
+                     help="with --family: also the distribution of each law's gain, phase and "
+                          "delay margins over the plants drawn (the law told nothing of them)")
     sub.add_argument("--dask", metavar="ADDRESS",
                      help="run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)")
     sub.add_argument("--chunk", type=positive_int, metavar="K",
@@ -160,6 +164,9 @@ def _selection(args, p):
             p.error(f"--family: {error}")
     default_rate = family.rate_hz if family is not None else 10_000.0
     rates = tuple(dict.fromkeys(args.rates)) if args.rates else (default_rate,)
+    if args.margins and family is None:
+        p.error("--margins: the margins' distribution is over a family's draw: expected "
+                "--family NAME with it")
     if family is not None and rates != (family.rate_hz,):
         p.error(f"--rates: family {family.name} is seen at {family.rate_hz:g} Hz: expected "
                 f"no --rates or --rates {family.rate_hz:g}, found "
@@ -196,6 +203,29 @@ def _run_chunks(base, specs, references, run_settings, plants, executor, args, c
     return result, len(tasks)
 
 
+MARGINS_TEXT = (
+    "\n### Margins over the draw\n\n"
+    "Each law's linearised loop on each plant as drawn (pea_stage.core.margins; the law "
+    "told nothing of the plant): min / p5 / p50 / p95 over the plants, an unstable loop "
+    "ranked under every margin (*unstable*), ∞ a gain margin without a phase crossover. "
+    "*delay tolerated*: the plant's own loop delay plus the delay margin.\n\n")
+
+
+def family_margins(specs, plants, executor, chunk: int) -> tuple[list, dict]:
+    """(rows, distribution) of every law's margins over ``plants``, chunk by chunk on
+    ``executor`` (None: this process)."""
+    pairs = tuple((p.index, p.config) for p in plants)
+    tasks = [margins_report.FamilyMarginsTask(spec, pairs[start:start + chunk])
+             for spec in specs for start in range(0, len(pairs), chunk)]
+    if executor is None:
+        results = [margins_report.family_margin_rows(task) for task in tasks]
+    else:
+        futures = [executor.submit(margins_report.family_margin_rows, task) for task in tasks]
+        results = [future.result() for future in futures]
+    rows = [row for chunk_rows in results for row in chunk_rows]
+    return rows, margins_report.family_margin_distribution(rows)
+
+
 def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     """``benchmark monte-carlo N`` (see the module text)."""
     from ..core.batch import available_backends
@@ -216,6 +246,7 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     try:
         result, chunks = _run_chunks(base, specs, references, run_settings, plants, executor,
                                      args, chunk, backend, family)
+        margins = family_margins(specs, plants, executor, chunk) if args.margins else None
     except Exception as error:  # noqa: BLE001 - a chunk failed: say which error, exit 1
         print(f"benchmark: a Monte Carlo chunk failed: {type(error).__name__}: {error}",
               file=sys.stderr)
@@ -225,7 +256,7 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     wall = time.perf_counter() - started
     header = {
         "command": command_line("benchmark", argv), "versions": versions(), "seed": args.seed,
-        "plants": args.plants, "rate_hz": rate,
+        "plants": args.plants, "rate_hz": rate, "margins": bool(args.margins),
         "stage": args.stage or "realistic" if family is None else family.base_name,
         "family": None if family is None else family.name,
         "laws": [s.law for s in specs], "references": list(references),
@@ -237,12 +268,17 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
         "law_gains": {s.law: dict(s.gains) for s in specs},
     }
     document = {"header": header, **result.document()}
+    if margins is not None:
+        document["margins"] = {"distribution": margins_report.json_safe(margins[1]),
+                               "rows": margins[0]}
     args.out_dir.mkdir(parents=True, exist_ok=True)
     plots = [] if args.no_plots else mc_report.write_plots(document, args.out_dir)
     results_path.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     markdown = mc_report.markdown_section(document, plots)
     if family is not None:
         markdown += families.markdown_section(document)
+    if margins is not None:
+        markdown += MARGINS_TEXT + margins_report.family_margins_table(margins[1])
     (args.out_dir / "monte_carlo.md").write_text(markdown)
     if args.html:
         from ..analysis.monte_carlo_html import render_monte_carlo_html
@@ -253,6 +289,8 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     print(mc_report.summary_text(document))
     if family is not None:
         print(families.summary_text(document))
+    if margins is not None:
+        print(margins_report.family_margins_table(margins[1]))
     print(f"benchmark: Monte Carlo, {args.plants} plants x {len(specs)} law(s) x "
           f"{len(references)} reference(s) in {wall:.1f} s on {where}; wrote {results_path}, "
           f"{args.out_dir / 'monte_carlo.md'} and {len(plots)} plot(s)")
