@@ -4,6 +4,7 @@ refusals, the seeded draws, each plant's reach, and ``benchmark monte-carlo --fa
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -66,8 +67,33 @@ def test_set_and_scale_draws_reach_the_stage_config():
     assert me.b0 == pytest.approx(f["payload"] * f["b0"])
     assert me.a1 == pytest.approx(f["a1"])
     assert plant.config.hysteresis.A == pytest.approx(0.406 * f["hysteresis_A"])
+    c = (1 - 1 / 1.43) / 0.406  # keep_hysteresis_chord: d (1 - A c) stays realistic's 1
+    assert plant.config.hysteresis.d * (1 - plant.config.hysteresis.A * c) == pytest.approx(1.0)
     assert plant.config.sensor.delay_samples == pytest.approx(f["delay_samples"])
     assert plant.config.second_mode.topology == "parallel"
+
+
+def test_keeping_the_chord_keeps_the_loops_mean_gain_as_the_width_moves():
+    from pea_stage.core.kernels.hysteresis import bouc_wen_increment as bw
+    from pea_stage.stages import load_stage
+
+    base = load_stage("realistic")
+
+    def chord(h_part, low=-2.97, high=15.35):  # the 0-100 um loop of realistic's text
+        h = bw(0.0, low, h_part.A, h_part.beta, h_part.gamma, h_part.d)
+        for _ in range(4):
+            h = bw(h, high - low, h_part.A, h_part.beta, h_part.gamma, h_part.d)
+            top = h_part.d * high - h
+            h = bw(h, low - high, h_part.A, h_part.beta, h_part.gamma, h_part.d)
+            bottom = h_part.d * low - h
+        return (top - bottom) / (high - low)
+
+    nominal = chord(base.hysteresis)
+    for factor in (0.379, 1.515):
+        wide = base.with_parts(hysteresis=replace(base.hysteresis, A=0.406 * factor))
+        kept = families.keep_chord(base, wide)
+        assert abs(chord(kept.hysteresis) / nominal - 1) < 0.03
+        assert abs(chord(wide.hysteresis) / nominal - 1) > 0.2  # what it corrects
 
 
 def test_the_gap_of_the_series_preset_is_its_documented_12_6_db():
@@ -116,6 +142,8 @@ def _draw(**entry):
      "second_mode is off in the base"),
     (dict(base="realistic", second_mode_below_first_db=[8, 25]),
      "only with a base that has a second mode"),
+    (dict(keep_hysteresis_chord="yes"), "keep_hysteresis_chord = 'yes' is invalid"),
+    (dict(base="nominal", keep_hysteresis_chord=True), "a base that has hysteresis"),
 ])
 def test_bad_files_are_refused_with_the_file_the_key_and_what_is_allowed(tmp_path, changes,
                                                                          message):

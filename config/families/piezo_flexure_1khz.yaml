@@ -19,6 +19,10 @@ second_mode_below_first_db: [8.0, 25.0]  # the series mode's peak under the firs
                                #   12.6 dB on realistic_mode2_series; 12-25 dB for flexure
                                #   stages with a non-collocated sensor (the preset's text),
                                #   widened to 8 dB for a mode close to the first
+keep_hysteresis_chord: true    # a wider loop is not a weaker drive: each plant's
+                               #   hysteresis.d keeps the loop's chord at the base's gain
+                               #   (the data sheets' gain is the chord; b0 varies the gain).
+                               #   Without it A x 0.38-1.5 alone moves the chord 1.26-0.75
 draws:
   - name: a0                   # stiffness / mass: the first mode 467-572 Hz. P-62x / P-733
     fields: [model_error.a0]   #   data sheets state the resonant frequency to +-20 %

@@ -13,6 +13,10 @@ rate_hz: 10000
 reach_um: [-20.0, 100.0]       # as piezo_flexure_10khz: the reach at the model's static
                                #   gain; a plant's is this times its b0/a0 factor (a payload
                                #   leaves the static gain as it is)
+keep_hysteresis_chord: true    # a wider loop is not a weaker drive: each plant's
+                               #   hysteresis.d keeps the loop's chord at the base's gain
+                               #   (the data sheets' gain is the chord; b0 varies the gain).
+                               #   Without it A x 0.38-1.5 alone moves the chord 1.26-0.75
 draws:
   - name: payload              # m/(m + dm): 0.5-1 (none up to a payload equal to the moving
     fields: [model_error.a0, model_error.b0]  # mass); both coefficients together

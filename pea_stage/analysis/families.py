@@ -19,8 +19,10 @@ A family file is a YAML mapping::
 **The draws** (:func:`draw_family`): ``numpy.random.default_rng(seed).spawn(n)`` gives
 plant i its own generator; from it, one number per entry in file order, then a check of
 ``second_mode_below_first_db`` (the whole plant drawn again from the same generator
-until it holds, at most MAX_REDRAWS times), then the sensor-noise seed. Plant i is the
-same for every N ≥ i + 1 and whatever runs the chunks (as in :mod:`.monte_carlo`). The
+until it holds, at most MAX_REDRAWS times), then the sensor-noise seed. With
+``keep_hysteresis_chord: true`` each plant's hysteresis.d is set so that its loop's chord
+keeps the base's gain (:func:`keep_chord`: the width varies, not the drive's gain, which
+model_error.b0 varies). Plant i is the same for every N ≥ i + 1 and whatever runs the chunks (as in :mod:`.monte_carlo`). The
 controllers keep the nominal model and are told nothing of the draws (no delay, no
 notch). Each plant's ``travel_um`` is its reach (``reach_um`` × b0f/a0f, the drive's
 stroke scales with the static gain), so the Monte Carlo keeps its reference inside it.
@@ -48,7 +50,7 @@ from ..stages import StageError, load_stage
 from .monte_carlo import SEED_BOUND, Plant
 
 TOP_KEYS = ("description", "base", "rate_hz", "reach_um", "second_mode_below_first_db",
-            "draws")
+            "keep_hysteresis_chord", "draws")
 DRAW_KEYS = ("name", "fields", "uniform", "log_uniform", "mode")
 MODES = ("set", "scale")
 MAX_REDRAWS = 1000
@@ -89,6 +91,7 @@ class Family:
     reach_um: tuple[float, float] | None = None
     below_first_db: tuple[float, float] | None = None
     description: str = ""
+    keep_chord: bool = False
 
     def to_dict(self) -> dict:
         return {"name": self.name, "base": self.base_name, "rate_hz": self.rate_hz,
@@ -96,6 +99,7 @@ class Family:
                 "reach_um": None if self.reach_um is None else list(self.reach_um),
                 "second_mode_below_first_db": None if self.below_first_db is None
                 else list(self.below_first_db),
+                "keep_hysteresis_chord": self.keep_chord,
                 "draws": [d.to_dict() for d in self.draws]}
 
 
@@ -256,9 +260,19 @@ def _family(path: Path, document) -> Family:
         raise ParameterError("draws", entries, "a list of draws")
     seen: set = set()
     draws = tuple(_draw(base, f"draws[{i}]", entry, seen) for i, entry in enumerate(entries))
+    keep = document.get("keep_hysteresis_chord", False)
+    if not isinstance(keep, bool):
+        raise ParameterError("keep_hysteresis_chord", keep, "true or false")
+    if keep and base.hysteresis is None:
+        raise ParameterError("keep_hysteresis_chord", keep, "only with a base that has "
+                                                            "hysteresis")
+    if keep and not base.hysteresis.d > 1.0:
+        raise ParameterError("keep_hysteresis_chord", keep,
+                             f"a base whose hysteresis.d > 1 (found {base.hysteresis.d:g}): "
+                             "its chord is the model's gain")
     description = document.get("description") or ""
     return Family(path.stem, base, base_name, draws, float(rate), reach, below,
-                  str(description))
+                  str(description), keep)
 
 
 # -- the draws ------------------------------------------------------------------------------
@@ -282,6 +296,21 @@ def resonance_gap_db(config: StageConfig, model: StageModel = StageModel()) -> f
     return float(20 * math.log10(first / second))
 
 
+def keep_chord(base: StageConfig, config: StageConfig) -> StageConfig:
+    """``config`` with hysteresis.d set so that the loop's chord keeps the base's gain.
+
+    Bouc-Wen (n = 1) is linear in A·d: h = A·d·k(u) with k independent of A and d, so the
+    chord of W = d·u − h is d·(1 − A·c), c the chord slope of k over the loop. The base's
+    chord is the model's gain (realistic's d is chosen so: d_b (1 − A_b c) = 1), so
+    c = (1 − 1/d_b)/A_b and d = 1/(1 − A·c): a wider loop, not a weaker drive."""
+    h0, h = base.hysteresis, config.hysteresis
+    c = (1.0 - 1.0 / h0.d) / h0.A
+    if not h.A * c < 1.0:
+        raise ParameterError("hysteresis.A", h.A, f"< {1.0 / c:.4g} (keep_hysteresis_chord: "
+                                                  "the chord must stay positive)")
+    return config.with_parts(hysteresis=replace(h, d=1.0 / (1.0 - h.A * c)))
+
+
 def plant_reach(family: Family, config: StageConfig,
                 model: StageModel = StageModel()) -> tuple[float, float] | None:
     """``reach_um`` × the plant's static gain factor (b0f / a0f), or None."""
@@ -302,6 +331,8 @@ def draw_family(family: Family, n: int, seed: int) -> list[Plant]:
         for attempt in range(MAX_REDRAWS + 1):
             values = [(draw, draw.sample(rng)) for draw in family.draws]
             config = _apply(family.base, values)
+            if family.keep_chord:
+                config = keep_chord(family.base, config)
             gap = resonance_gap_db(config) if family.below_first_db else None
             if gap is None or family.below_first_db[0] <= gap <= family.below_first_db[1]:
                 break
