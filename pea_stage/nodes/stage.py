@@ -55,6 +55,7 @@ from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S, 
                                  F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY, FastLoop)
 from ..backends.safety_config import SafetyConfig
 from ..backends.reference_stream import ReferenceStream
+from ..core.errors import ParameterError
 from ..core.laws import build_law
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
                      reliable_qos, rt_request, run_node, stamp_ns)
@@ -73,6 +74,10 @@ _SI_SCALE[[F_Y, F_X, F_XD, F_S, F_XD_DOT]] = 1e-6
 _SI_SCALE[[F_LATE, F_LATENCY, F_LAW]] = 1e-6
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 FAULTS = "1 e-stop, 2 reference missing, 3 non-finite law output, 4 DAQ error"
+# a gain change rebuilds the law in the executor's thread (15-20 ms, more on a loaded
+# machine): a flood of them (1000 sets/s) stalled the node's publishing for 30 s, its
+# records overran the loop's ring (lost) and every reference chunk came late
+MIN_GAIN_CHANGE_S = 0.1
 
 
 class StageNode(Node):
@@ -82,6 +87,7 @@ class StageNode(Node):
         self.device = None
         self._law = None
         self._change_from: int | None = None  # the sample count when gains were changed
+        self._changed_at = -math.inf  # monotonic time of the last gain change taken
         self._guard = ParameterGuard(self, "stage", self._configure)
         c = self._guard.config
         rt_request(c)  # a malformed rt.* value stops the node (exit 2)
@@ -146,10 +152,16 @@ class StageNode(Node):
 
     # -- configuration ----------------------------------------------------------
     def _configure(self, c: dict) -> None:
+        if self.loop is not None and time.monotonic() - self._changed_at < MIN_GAIN_CHANGE_S:
+            name = next((k for k, v in c.items() if v != self._guard.config[k]), "law")
+            raise ParameterError(name, c.get(name), f"at most one gain change per "
+                                 f"{MIN_GAIN_CHANGE_S:g} s (each rebuilds the law): "
+                                 "retry later")
         law = build_law(c)  # raises ParameterError naming the parameter
         if self.loop is not None:
             self._change_from = self.loop.written  # whole, at the next sample boundary
             self.loop.set_law(law)
+            self._changed_at = time.monotonic()
         self._law = law
 
     def _on_estop(self, request, response):  # noqa: ARG002
