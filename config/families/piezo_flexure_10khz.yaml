@@ -9,11 +9,13 @@ description: flexure piezo stage, series second mode, unknown delay, gains, damp
 base: realistic_mode2_series   # realistic (hysteresis, creep, 16-bit ADC/DAC, amplifier
                                #   -4 ... 20 V, slew 10 kV/s) with a 1.8 kHz series mode
 rate_hz: 10000
-reach_um: [-20.0, 100.0]       # at the model's static gain 5.46 um/V: -4 V (the amplifier's
-                               #   low limit) gives -21.8 um static, the complex signal's
-                               #   -19 um takes -3.7 V on realistic; +100 um the stroke at
-                               #   about 18 V of the 20 V. A plant's reach is this times its
-                               #   static gain factor b0/a0 (the stroke scales with it)
+reach_um: [-15.7, 100.0]       # at the model's static gain 5.46 um/V, scaled from
+                               #   realistic_drive_gain_minus30's travel [-11, 70] um at 0.7 x
+                               #   that gain (-11 um of its -15.3 um static at -4 V: 1.1 V of
+                               #   the amplifier's -4 V left for the loop's dynamics and the
+                               #   hysteresis loop). A plant's reach is this times its static
+                               #   gain factor b0/a0 (the stroke scales with it); the complex
+                               #   signal (-19 ... 19 um) moves up on most plants
 second_mode_below_first_db: [8.0, 25.0]  # the series mode's peak under the first mode's:
                                #   12.6 dB on realistic_mode2_series; 12-25 dB for flexure
                                #   stages with a non-collocated sensor (the preset's text),

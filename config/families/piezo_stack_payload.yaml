@@ -10,7 +10,7 @@
 description: stack stage with an unknown payload (a0, b0 x 0.5-1), parallel second mode
 base: realistic_mode2          # realistic with a parallel 2 kHz mode (zeta 0.02, 5 %)
 rate_hz: 10000
-reach_um: [-20.0, 100.0]       # as piezo_flexure_10khz: the reach at the model's static
+reach_um: [-15.7, 100.0]       # as piezo_flexure_10khz: the reach at the model's static
                                #   gain; a plant's is this times its b0/a0 factor (a payload
                                #   leaves the static gain as it is)
 keep_hysteresis_chord: true    # a wider loop is not a weaker drive: each plant's
