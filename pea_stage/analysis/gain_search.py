@@ -15,7 +15,8 @@ peak-to-peak) of a gain set on the N plants of the set (drawn once, by
     + CHATTER_WEIGHT × max(0, p95(TV(u)) / TV(feedforward) − CHATTER_FREE_RATIO)
     + STEP_WEIGHT × (max(0, p95(overshoot) / 2 % − 1) + max(0, p95(settling) / 20 ms − 1))
 
-over the complex signal (``settings.complex_duration_s``, errors after the suite's
+(+ ``worst_weight`` × the worst complex RMSE, 0 by default) over the complex signal
+(``settings.complex_duration_s``, errors after the suite's
 window) and the 10 µm step from rest (``settings.step_duration_s``, ±2 % settling),
 with the constants of :mod:`pea_stage.core.tuning` (the same chattering penalty and
 step specification as the 9-stage objective of scripts/tune_baselines.py, here on
@@ -24,6 +25,12 @@ total variation per second of xd / (b0/a0) over the same window: the least varia
 that tracks the reference. A gain set with a run that is not stable, or a step that
 does not settle, on a fraction f > 0 of the runs costs UNSTABLE_COST + UNSTABLE_SPAN ×
 f: worse than every gain set that is stable on every plant, and graded.
+
+**Over a family** (``family``, :mod:`.families`): the N plants are the family's draw
+with ``seed`` (drawn once), each reference moved into its plant's reach. With
+``delay_margin_bound`` B, a trial whose linearised delay margin on ``margin_stage``
+(:mod:`pea_stage.core.margins`, the law told nothing) is m < B costs UNSTABLE_COST +
+UNSTABLE_SPAN × (1 + (B − m)/B) without running the plants.
 
 **The search.** optuna's TPESampler seeded with ``seed``, one trial at a time, so the
 trials, and the best, are the same for the same seed whatever runs the chunks (the Monte
@@ -129,6 +136,8 @@ class Figures(NamedTuple):
     overshoot_p95_pct: float | None
     settling_p95_s: float | None
     unstable_fraction: float
+    rmse_worst_pct: float | None = None
+    delay_margin_samples: float | None = None  # on the margin stage (when bounded)
 
 
 @dataclass
@@ -149,15 +158,29 @@ class MonteCarloObjective:
     chunk: int = mc.DEFAULT_CHUNK
     backend: str = "auto"
     executor: object = None
+    family: object = None  # a plant family (analysis.families.Family): its draws, not base's
+    worst_weight: float = 0.0  # × the worst complex RMSE, added to the p95
+    margin_stage: StageConfig | None = None  # with delay_margin_bound: the stage on which
+    delay_margin_bound: float | None = None  # the linearised delay margin must reach it
     tv_feedforward: float = field(init=False)
+    drawn: list | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         if self.law not in bm.LAWS:
             raise ParameterError("law", self.law, f"one of {', '.join(bm.LAWS)}")
         if int(self.plants) != self.plants or self.plants < 1:
             raise ParameterError("plants", self.plants, "an integer >= 1")
+        if not (np.isfinite(self.worst_weight) and self.worst_weight >= 0):
+            raise ParameterError("worst_weight", self.worst_weight, "a finite weight >= 0")
+        if (self.margin_stage is None) != (self.delay_margin_bound is None):
+            raise ParameterError("delay_margin_bound", self.delay_margin_bound,
+                                 "given together with margin_stage")
         self.tv_feedforward = feedforward_tv(self.settings, self.rate_hz)
         mc.check_law(self.spec({}))
+        if self.family is not None:  # drawn once: every trial on the same plants
+            from .families import draw_family
+
+            self.drawn = draw_family(self.family, self.plants, self.seed)
 
     def spec(self, params: Mapping[str, float]) -> bm.LawSpec:
         return bm.LawSpec(self.law, float(self.rate_hz), {**self.base_gains, **params},
@@ -166,7 +189,24 @@ class MonteCarloObjective:
     def run(self, params: Mapping[str, float]) -> mc.MonteCarloResult:
         return mc.monte_carlo(self.base, [self.spec(params)], self.plants, seed=self.seed,
                               references=REFERENCES, settings=self.settings, chunk=self.chunk,
-                              backend=self.backend, executor=self.executor)
+                              backend=self.backend, executor=self.executor, plants=self.drawn)
+
+    def delay_margin(self, params: Mapping[str, float]) -> float | None:
+        """The linearised delay margin (samples) of the trial's law on ``margin_stage``
+        (0.0 if that loop is unstable; None without a bound)."""
+        if self.margin_stage is None:
+            return None
+        from ..core import margins as mg
+
+        law, _ = bm.build_law(self.spec(params))
+        try:
+            found = mg.margins(law, self.margin_stage, period=1.0 / float(self.rate_hz),
+                               name=self.law)
+        except ParameterError:
+            return 0.0
+        if not found.stable or found.delay_margin_samples is None:
+            return 0.0
+        return float(found.delay_margin_samples)
 
     def figures(self, result: mc.MonteCarloResult) -> Figures:
         by_reference = result.distributions[self.law]
@@ -179,10 +219,15 @@ class MonteCarloObjective:
         unstable = (complex_["unstable_fraction"] * complex_["n"]
                     + step["unstable_fraction"] * step["n"] + unsettled) / runs
         return Figures(complex_["rmse_pct"][q], complex_["tv_u_per_s"][q],
-                       step["overshoot_pct"][q], step["settling_s"][q], unstable)
+                       step["overshoot_pct"][q], step["settling_s"][q], unstable,
+                       complex_["rmse_pct"]["worst"])
 
     def value(self, figures: Figures) -> float:
         """The objective of a set's figures (module text)."""
+        bound = self.delay_margin_bound
+        if bound is not None and (figures.delay_margin_samples or 0.0) < bound:
+            short = (bound - (figures.delay_margin_samples or 0.0)) / bound
+            return UNSTABLE_COST + UNSTABLE_SPAN * (1.0 + short)
         if figures.unstable_fraction > 0.0:
             return UNSTABLE_COST + UNSTABLE_SPAN * figures.unstable_fraction
         if None in figures[:4]:  # a percentile on an unstable plant: cannot happen above
@@ -191,10 +236,15 @@ class MonteCarloObjective:
                                        - CHATTER_FREE_RATIO)
         step = STEP_WEIGHT * (max(0.0, figures.overshoot_p95_pct / STEP_OVERSHOOT_BOUND_PCT - 1)
                               + max(0.0, figures.settling_p95_s / STEP_SETTLING_BOUND_S - 1))
-        return figures.rmse_p95_pct + chatter + step
+        worst = self.worst_weight * (figures.rmse_worst_pct or 0.0)
+        return figures.rmse_p95_pct + worst + chatter + step
 
     def __call__(self, params: Mapping[str, float]) -> tuple[float, Figures]:
-        figures = self.figures(self.run(params))
+        margin = self.delay_margin(params)
+        if margin is not None and margin < self.delay_margin_bound:  # no runs needed
+            figures = Figures(None, None, None, None, 1.0, None, margin)
+            return self.value(figures), figures
+        figures = self.figures(self.run(params))._replace(delay_margin_samples=margin)
         return self.value(figures), figures
 
 

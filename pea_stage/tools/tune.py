@@ -1,7 +1,8 @@
 """tune: search a law's gains on a Monte Carlo set of plants, write a controller
 parameter file, and compare it with the starting gains on a fresh Monte Carlo set.
 
-    tune LAW [--rate 10000] [--stage realistic] [--plants 32] [--plant-seed 1]
+    tune LAW [--rate 10000] [--stage realistic | --family NAME] [--plants 32] [--plant-seed 1]
+         [--worst-weight W] [--delay-margin-bound SAMPLES [--margin-stage realistic]]
          [--budget 60] [--seed 7] [--workers N | --dask ADDRESS]
          [--evaluate 200] [--evaluate-seed 2] [--out FILE.yaml] [--force]
 
@@ -12,7 +13,10 @@ trial the shipped gains (config/controller/<law>_<rate>.yaml); each trial runs t
 the same ``--plants`` plants drawn around ``--stage`` with ``--plant-seed``, on the
 complex signal (3 s) and the 10 µm step (0.5 s); objective: p95 of the complex-signal
 RMSE (% of p-p) + chattering penalty + step-specification penalty, unstable runs worse
-than anything stable. The same budget, plants and seeds for every law make their
+than anything stable. With ``--family`` the plants are the family's draw (each reference
+in its plant's reach), ``--worst-weight W`` adds W × the worst complex RMSE, and
+``--delay-margin-bound`` makes a linearised delay margin under it on ``--margin-stage``
+cost as unstable. The same budget, plants and seeds for every law make their
 results comparable.
 
 Writes ``--out`` (default ``runs/tune/<law>_<rate>hz.yaml``), a parameter file the
@@ -34,6 +38,7 @@ import time
 from pathlib import Path
 
 from ..analysis import benchmark as bm
+from ..analysis import families
 from ..analysis import gain_search as gs
 from ..analysis import monte_carlo as mc
 from ..analysis.monte_carlo_report import distribution_table
@@ -51,7 +56,18 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="tune", description=__doc__.split("\n\n")[0])
     p.add_argument("law", choices=bm.LAWS, help="the law whose gains are searched")
     p.add_argument("--rate", type=control_rate, default=10_000.0, help="control rate, Hz")
-    p.add_argument("--stage", default="realistic", help="stage preset the plants are drawn around")
+    p.add_argument("--stage", default=None, help="stage preset the plants are drawn around "
+                   "(realistic)")
+    p.add_argument("--family", default=None, metavar="FAMILY",
+                   help="draw the plants from a plant family instead (config/families/); its "
+                        "rate must be --rate")
+    p.add_argument("--worst-weight", type=float, default=0.0, metavar="W",
+                   help="add W x the worst complex RMSE to the objective's p95 (0)")
+    p.add_argument("--delay-margin-bound", type=float, default=None, metavar="SAMPLES",
+                   help="trials whose linearised delay margin on --margin-stage is under "
+                        "this cost as unstable")
+    p.add_argument("--margin-stage", default="realistic",
+                   help="the stage of --delay-margin-bound (realistic)")
     p.add_argument("--plants", type=positive_int, default=32, help="plants of the tuning set")
     p.add_argument("--plant-seed", type=non_negative_int, default=1,
                    help="seed of the tuning set's draws")
@@ -74,14 +90,15 @@ def parser() -> argparse.ArgumentParser:
 
 
 def evaluation(base, start_gains: dict, tuned_gains: dict, law: str, rate: float, n: int,
-               seed: int, *, chunk: int, executor, on_chunk=None) -> dict:
+               seed: int, *, chunk: int, executor, on_chunk=None, family=None) -> dict:
     """The starting and the tuned gains on one fresh Monte Carlo set (full durations),
-    labelled ``<law> (start)`` and ``<law> (tuned)``."""
+    labelled ``<law> (start)`` and ``<law> (tuned)``; with ``family``, its draw."""
     specs = [bm.LawSpec(law, rate, start_gains, "start"), bm.LawSpec(law, rate, tuned_gains, "tuned")]
+    plants = None if family is None else families.draw_family(family, n, seed)
     rows = []
     for spec in specs:
         result = mc.monte_carlo(base, [spec], n, seed=seed, chunk=chunk, executor=executor,
-                                on_chunk=on_chunk)
+                                on_chunk=on_chunk, plants=plants)
         rows += [{**row, "law": f"{law} ({spec.source})"} for row in result.rows]
     return {"plants": n, "seed": seed, "settings": bm.Settings().__dict__,
             "distributions": mc.distributions(rows)}
@@ -91,12 +108,17 @@ def _table_text(document: dict, *, markdown: bool) -> str:
     ev = document["evaluation"]
     out = []
     for reference in ("complex", "step_10um"):
-        title = (f"{reference.replace('_', ' ')}: {ev['plants']} plants around "
-                 f"{document['stage']} (seed {ev['seed']}, not the tuning set), "
+        title = (f"{reference.replace('_', ' ')}: {ev['plants']} plants "
+                 f"{_drawn(document)} (seed {ev['seed']}, not the tuning set), "
                  f"{document['rate_hz'] / 1000:g} kHz")
         table = distribution_table(ev["distributions"], reference, title)
         out.append(table.markdown() if markdown else table.text())
     return "\n".join(out)
+
+
+def _drawn(document: dict) -> str:
+    family = document.get("family")
+    return f"of the family {family}" if family else f"around {document['stage']}"
 
 
 def _outputs(args, p) -> tuple[Path, Path, Path]:
@@ -109,15 +131,26 @@ def _outputs(args, p) -> tuple[Path, Path, Path]:
     return outputs
 
 
-def _objective(args, p, base):
+def _objective(args, p, base, family=None):
     """(the starting spec, the search space, the objective), or exit 2."""
+    margin_stage = None
+    if args.delay_margin_bound is not None:
+        if not args.delay_margin_bound > 0:
+            p.error(f"--delay-margin-bound: expected samples > 0, found "
+                    f"{args.delay_margin_bound:g}")
+        margin_stage = stage_config(p, args.margin_stage, "--margin-stage")
+    if not (args.worst_weight >= 0 and args.worst_weight < float("inf")):
+        p.error(f"--worst-weight: expected a finite weight >= 0, found {args.worst_weight:g}")
     try:
         start = law_spec(args.law, args.rate)
         space = gs.search_space(args.law, args.rate)
         workers = 1 if args.dask else args.workers
         chunk = args.chunk or min(mc.DEFAULT_CHUNK, -(-args.plants // workers))
         objective = gs.MonteCarloObjective(args.law, args.rate, start.gains, base,
-                                           plants=args.plants, seed=args.plant_seed, chunk=chunk)
+                                           plants=args.plants, seed=args.plant_seed, chunk=chunk,
+                                           family=family, worst_weight=args.worst_weight,
+                                           margin_stage=margin_stage,
+                                           delay_margin_bound=args.delay_margin_bound)
     except BenchmarkError as error:
         p.error(str(error))
     except ParameterError as error:
@@ -125,7 +158,7 @@ def _objective(args, p, base):
     return start, space, objective
 
 
-def _search(args, base, start, space, objective, executor) -> tuple:
+def _search(args, base, start, space, objective, executor, family=None) -> tuple:
     """(search result, search seconds, evaluation or {}), progress on stderr."""
     started = time.perf_counter()
     with Progress("tune", total=args.budget, unit="trials") as progress:
@@ -147,7 +180,8 @@ def _search(args, base, start, space, objective, executor) -> tuple:
         with Progress("evaluate", total=chunks, unit="chunks") as progress:
             evaluated = evaluation(base, dict(start.gains), result.gains, args.law, args.rate,
                                    args.evaluate, args.evaluate_seed, chunk=chunk,
-                                   executor=executor, on_chunk=lambda _: progress.update(1))
+                                   executor=executor, on_chunk=lambda _: progress.update(1),
+                                   family=family)
     return result, search_s, evaluated
 
 
@@ -155,10 +189,13 @@ def _document(args, command, where, start, space, result, search_s, wall, evalua
     """FILE.json: the run, every trial, the best, the evaluation."""
     document = {
         "command": command, "versions": versions(), "law": args.law, "rate_hz": args.rate,
-        "stage": args.stage, "plants": args.plants, "plant_seed": args.plant_seed,
+        "stage": _stage(args), "family": args.family, "plants": args.plants,
+        "plant_seed": args.plant_seed, "worst_weight": args.worst_weight,
+        "delay_margin_bound": args.delay_margin_bound,
+        "margin_stage": args.margin_stage if args.delay_margin_bound is not None else None,
         "budget": args.budget, "seed": args.seed, "executor": where,
-        "objective": (f"p{gs.QUANTILE:g} complex RMSE % + chattering + step penalties "
-                      "(pea_stage.analysis.gain_search)"),
+        "objective": (f"p{gs.QUANTILE:g} complex RMSE % + {args.worst_weight:g} x worst + "
+                      "chattering + step penalties (pea_stage.analysis.gain_search)"),
         "tuning_settings": gs.TUNING_SETTINGS.__dict__,
         "start": {"source": start.source, "value": result.start.value,
                   "figures": result.start.figures._asdict()},
@@ -175,6 +212,11 @@ def _document(args, command, where, start, space, result, search_s, wall, evalua
     return document
 
 
+def _stage(args) -> str:
+    """The stage the plants are drawn around (a family's base preset)."""
+    return getattr(args, "base_name", None) or args.stage or "realistic"
+
+
 def _searched(result, space) -> dict:
     return {q.name: result.gains[q.name] for q in space}
 
@@ -184,8 +226,13 @@ def _write(args, outputs, command, where, start, space, result, search_s, wall, 
     out = outputs[0]
     document = _document(args, command, where, start, space, result, search_s, wall, evaluated)
     searched = _searched(result, space)
+    drawn = (f"plants of the family {args.family}" if args.family else
+             f"plants around {_stage(args)}")
+    bound = "" if args.delay_margin_bound is None else \
+        f", delay margin >= {args.delay_margin_bound:g} samples on {args.margin_stage}"
+    worst = f" + {args.worst_weight:g} x worst" if args.worst_weight else ""
     source = (f"tune (optuna TPE, {args.budget} trials, seed {args.seed}) on {args.plants} "
-              f"plants around {args.stage} (seed {args.plant_seed}): objective "
+              f"{drawn} (seed {args.plant_seed}; p95{worst}{bound}): objective "
               f"{result.best.value:.6g} at trial {result.best.number}, start "
               f"{result.start.value:.6g} ({start.source})")
     text = render_parameters(args.law, args.rate, result.gains, source=source, use=str(out),
@@ -217,16 +264,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.evaluate < 0:
         p.error(f"--evaluate: expected an integer >= 0 (plants), found {args.evaluate}")
     outputs = _outputs(args, p)
-    base = stage_config(p, args.stage)
-    start, space, objective = _objective(args, p, base)
+    family = None
+    if args.family is not None:
+        if args.stage is not None:
+            p.error("--stage: a family names its base preset: expected one of --stage NAME or "
+                    "--family NAME")
+        try:
+            family = families.load_family(args.family)
+        except ParameterError as error:
+            p.error(f"--family: {error}")
+        if family.rate_hz != args.rate:
+            p.error(f"--rate: family {family.name} is seen at {family.rate_hz:g} Hz: expected "
+                    f"--rate {family.rate_hz:g}, found {args.rate:g}")
+    if family is not None:
+        args.base_name = family.base_name
+    base = family.base if family is not None else stage_config(p, _stage(args))
+    start, space, objective = _objective(args, p, base, family)
     executor, owner, where = open_executor(p, args.workers, args.dask)
     objective.executor = executor
+    drawn = f"of {args.family}" if args.family else f"around {_stage(args)}"
     print(f"tune: {args.law} at {args.rate:g} Hz, {args.budget} trials on {args.plants} plants "
-          f"around {args.stage} (seed {args.plant_seed}), sampler seed {args.seed}, on {where}; "
+          f"{drawn} (seed {args.plant_seed}), sampler seed {args.seed}, on {where}; "
           f"start: {start.source}", file=sys.stderr, flush=True)
     started = time.perf_counter()
     try:
-        result, search_s, evaluated = _search(args, base, start, space, objective, executor)
+        result, search_s, evaluated = _search(args, base, start, space, objective, executor,
+                                              family)
     except Exception as error:  # noqa: BLE001 - a run failed: say which, exit 1
         print(f"tune: a run failed: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
