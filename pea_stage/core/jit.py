@@ -53,11 +53,15 @@ _registered = 0
 _COMPILED: dict = {}
 
 
-def kernel(function):
+def kernel(function=None, *, inline: bool = False):
     """A kernel: plain Python when called from Python; registered with numba
     (``register_jitable``, which returns the function itself) before the next driver is
-    compiled, so that a compiled driver calls it compiled."""
-    _KERNELS.append(function)
+    compiled, so that a compiled driver calls it compiled. ``inline``: numba inlines it
+    into its caller (a dispatcher on a law's kind: each branch then calls its law as
+    directly as the caller would, measured in scripts/bench_batch_vs.py)."""
+    if function is None:
+        return lambda f: kernel(f, inline=inline)
+    _KERNELS.append((function, inline))
     return function
 
 
@@ -68,8 +72,8 @@ def numba_module():
     import numba
     from numba.extending import register_jitable
 
-    for function in _KERNELS[_registered:]:
-        register_jitable(function)
+    for function, inline in _KERNELS[_registered:]:
+        register_jitable(inline="always" if inline else "never")(function)
     _registered = len(_KERNELS)
     return numba
 

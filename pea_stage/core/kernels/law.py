@@ -59,7 +59,7 @@ KERNELS = {kernel_.name: kernel_ for kernel_ in (
 """law name → :class:`LawKernel` (the registry's compiled laws, pea_stage.core.laws)."""
 
 
-@kernel
+@kernel(inline=True)
 def law_update(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S,
                z):
     """u (V) of run i of a law of ``kind`` for the measured position y (µm) and the

@@ -31,7 +31,7 @@ FAULT_NONE, FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 0, 1, 2, 3, 
 a device error."""
 
 
-@kernel
+@kernel(inline=True)
 def control(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z,
             fault, u_last, safe, u_min, u_max, max_step):
     """Sample i's (u, fault): without a fault the law's output (a non-finite one is the
