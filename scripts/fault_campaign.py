@@ -16,13 +16,22 @@ restart. Groups (scripts/fault_ros.py, fault_inputs.py, fault_hw.py; this file):
   gcs        plant on backend pi_gcs: late, garbled, truncated replies, a server that
              closes mid-reply
   stage      the fast-loop stage process: SIGSTOP 50 ms / 2 s, SIGKILL
+  stagenode  the stage node on the fake DAQ (scripts/fault_stage.py), tracking streamed
+             references, recorded: the reference publisher stalled and killed, a
+             parameter flood, a CPU and a memory hog, the recorder on a full disk, DAQ
+             late reads and a read error, SIGSTOP 2 s and SIGKILL with the DAQ's watchdog
+             armed, a second stage node on the same device; each case checked: the
+             voltage within limits, its expected safe state, the samples before the
+             fault in the bag (a case that fails says FAILED, and the exit code is 1)
   daq        errors of the fake DAQmx library, late samples, a killed process
   recording  disk full (ENOSPC from a patched writer file, in-process), bags
              truncated at random offsets (package reader and rosbags)
 
 Usage: scripts/fault_campaign.py [--cases REGEX] [--quick] [--out docs/reliability.md]
 [--json PATH] (default: the --out path with .json). --quick: only the cheap cases
-(daq, recording). Prints one line per case.
+(daq, recording, stagenode). Prints one line per case. --keep-rows: the table's rows of
+the cases not run are kept from the --out file (a subset regenerated, e.g. --cases
+'^stage node' --keep-rows).
 """
 
 from __future__ import annotations
@@ -265,7 +274,7 @@ def _rig_steps(rig: Rig, quick: bool):
     first, the kills last."""
     import fault_inputs
 
-    steps = [("baseline (no fault, 5 s)", rig.baseline)]
+    steps = [("baseline (no fault, 5 s)", lambda: rig.baseline())]
     steps += [(f"{how} {node}", lambda node=node, how=how: rig.signal_case(node, how))
              for node in ("trajectory", "recorder", "controller", "plant")
              for how in ("stop50ms", "stop2s")]
@@ -290,6 +299,8 @@ def _attempt(name: str, step) -> dict:
 
 def rig_cases(out: Path, wanted, quick: bool) -> list[dict]:
     """The main real-time run (see the module's doc): one run, the faults in turn."""
+    if not any(wanted(name) for name, _ in _rig_steps(None, quick)):
+        return []  # no rig for a subset without its cases
     rig, results, tmpfs, killed_recorder = Rig(out), [], None, None
     try:
         rig.start()
@@ -361,6 +372,8 @@ GROUPS = {
     "rig": lambda out, wanted, quick: rig_cases(out, wanted, quick),
     "gcs": lambda out, wanted, quick: _hw("gcs_cases")(out, wanted),
     "stage": lambda out, wanted, quick: _hw("stage_cases")(out, wanted),
+    "stagenode": lambda out, wanted, quick: [
+        _logged(r) for r in _stage_node("stage_node_cases")(out, wanted, quick)],
     "daq": lambda out, wanted, quick: _hw("daq_cases")(out, wanted),
     "recording": lambda out, wanted, quick: [
         r for name, make in (
@@ -369,7 +382,13 @@ GROUPS = {
                 out, None if quick else out.parent / "rig" / "bag", cuts=8 if quick else 16)))
         if wanted(name) for r in [_logged(make())]],
 }
-QUICK = ("daq", "recording")
+QUICK = ("daq", "recording", "stagenode")
+
+
+def _stage_node(name):
+    import fault_stage
+
+    return getattr(fault_stage, name)
 
 
 def run(pattern: str, quick: bool, work: Path) -> list[dict]:
@@ -427,11 +446,57 @@ listener received that the bag lacks, in the case's window.
 """
 
 
-def write_outputs(results: list[dict], out: Path, json_path: Path, meta: dict) -> None:
-    body = (f"{BEGIN}\n\nRun {meta['finished']} in {meta['wall_s']:.0f} s; load average "
-            f"{meta['load_before']} before, {meta['load_after']} after (a shared 2-core "
-            f"machine); cases `{meta['cases']}`{' (--quick)' if meta['quick'] else ''}.\n\n"
-            f"{table(results)}\n\n{END}")
+def _row_case(line: str) -> str:
+    return line.strip().strip("|").split("|")[0].strip()
+
+
+def kept_rows(results: list[dict], out: Path, json_path: Path):
+    """The table of ``results`` merged into the rows of the run in ``out`` (and its
+    JSON): each old row kept as it is unless its case ran now, the new rows in their
+    group's place (GROUPS order); returns (table, cases for the JSON, the old run's
+    line)."""
+    text = out.read_text()
+    inner = text[text.index(BEGIN) + len(BEGIN):text.index(END)]
+    lines = inner.strip().splitlines()
+    old_run = next((line for line in lines if line.startswith("Run ")), "")
+    old_rows = [line for line in lines if line.startswith("| ") and
+                _row_case(line) not in ("case",) and not line.startswith("|---")]
+    old_cases = json.loads(json_path.read_text())["cases"] if json_path.exists() else []
+    group_of = {c["case"]: c.get("group") for c in old_cases}
+    new_rows = {r["case"]: line for r, line in
+                zip(results, table(results).splitlines()[2:])}
+    new_group = {r["case"]: r.get("group") for r in results}
+    rows, cases, done = [], [], set()
+    by_case = {c["case"]: c for c in old_cases}
+    for group in GROUPS:
+        for line in old_rows:
+            case = _row_case(line)
+            if group_of.get(case) != group or case in new_rows:
+                continue
+            rows.append(line)
+            if case in by_case:
+                cases.append(by_case[case])
+        for r in results:
+            if new_group[r["case"]] == group and r["case"] not in done:
+                rows.append(new_rows[r["case"]])
+                cases.append(r)
+                done.add(r["case"])
+    head = table([]).splitlines()
+    return "\n".join(head + rows), cases, old_run
+
+
+def write_outputs(results: list[dict], out: Path, json_path: Path, meta: dict,
+                  keep_rows: bool = False) -> None:
+    run_line = (f"Run {meta['finished']} in {meta['wall_s']:.0f} s; load average "
+                f"{meta['load_before']} before, {meta['load_after']} after (a shared 2-core "
+                f"machine); cases `{meta['cases']}`{' (--quick)' if meta['quick'] else ''}.")
+    rendered, cases = table(results), results
+    if keep_rows and out.exists() and BEGIN in out.read_text():
+        rendered, cases, old_run = kept_rows(results, out, json_path)
+        run_line += (" The other rows are kept as they were, from the earlier run: "
+                     + old_run.removeprefix("Run "))
+        meta = meta | {"kept_rows_from": old_run}
+    body = f"{BEGIN}\n\n{run_line}\n\n{rendered}\n\n{END}"
     text = out.read_text() if out.exists() else HEADER.format(lo=U_MIN, hi=U_MAX)
     if BEGIN in text and END in text:
         text = text[:text.index(BEGIN)] + body + text[text.index(END) + len(END):]
@@ -439,7 +504,7 @@ def write_outputs(results: list[dict], out: Path, json_path: Path, meta: dict) -
         text = text.rstrip() + "\n\n" + body + "\n"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
-    json_path.write_text(json.dumps({"meta": meta, "cases": results}, indent=1,
+    json_path.write_text(json.dumps({"meta": meta, "cases": cases}, indent=1,
                                     default=str) + "\n")
 
 
@@ -450,6 +515,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "reliability.md")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--keep", type=Path, default=None, help="work directory to keep")
+    parser.add_argument("--keep-rows", action="store_true",
+                        help="keep the --out table's rows of the cases not run now")
     args = parser.parse_args(argv)
     load_before = " ".join(f"{v:.2f}" for v in os.getloadavg())
     begin = time.monotonic()
@@ -464,10 +531,13 @@ def main(argv=None) -> int:
             "wall_s": time.monotonic() - begin, "load_before": load_before,
             "load_after": " ".join(f"{v:.2f}" for v in os.getloadavg()),
             "cases": args.cases, "quick": args.quick, "cpus": os.cpu_count()}
-    write_outputs(results, args.out, args.json or args.out.with_suffix(".json"), meta)
+    write_outputs(results, args.out, args.json or args.out.with_suffix(".json"), meta,
+                  keep_rows=args.keep_rows)
     bad = [r["case"] for r in results if r.get("voltage_ok") is False]
-    print(f"{len(results)} cases, voltage out of limits in {len(bad)}: {bad}; table: {args.out}")
-    return 1 if bad else 0
+    failed = [r["case"] for r in results if r.get("passed") is False]
+    print(f"{len(results)} cases, voltage out of limits in {len(bad)}: {bad}; checks failed "
+          f"in {len(failed)}: {failed}; table: {args.out}")
+    return 1 if bad or failed else 0
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
-"""scripts/fault_campaign.py --quick on three cheap cases: a DAQ write error and late
-DAQ samples (the fast loop on the fake DAQmx library) and a bag truncated at random
-offsets. The generated table has their rows, the voltage within limits for the DAQ
-ones (the run that ends on the error ends at the safe voltage, in the period of the
-error), and the JSON's figures agree with the table."""
+"""scripts/fault_campaign.py --quick on four cheap cases: a DAQ write error and late
+DAQ samples (the fast loop on the fake DAQmx library), a bag truncated at random
+offsets, and the stage node killed with the fake DAQ's watchdog armed (its AO at the
+safe voltage, the samples before the kill in the recorder's bag). The generated table
+has their rows, the voltage within limits for the DAQ ones (the run that ends on the
+error ends at the safe voltage, in the period of the error), the stage node's checks
+passed, and the JSON's figures agree with the table."""
 
 from __future__ import annotations
 
@@ -36,15 +38,17 @@ def test_the_quick_campaign_writes_the_rows_with_the_voltage_within_limits(tmp_p
     (tmp_path / "reliability.md").write_text("# kept text\n\nabove the table\n")
     done = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "fault_campaign.py"), "--quick",
-         "--cases", "daq write error|daq late samples|bag truncated", "--out", str(out)],
+         "--cases", "daq write error|daq late samples|bag truncated|stage node: SIGKILL",
+         "--out", str(out)],
         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     text = out.read_text()
     assert text.startswith("# kept text\n\nabove the table\n")  # outside the markers: kept
     assert "<!-- fault-campaign:begin -->" in text and "load average" in text
     table = rows(text)
+    kill = "stage node: SIGKILL (DAQ watchdog armed)"
     assert set(table) == {"daq write error", "daq late samples",
-                          "bag truncated at random offsets"}, table
+                          "bag truncated at random offsets", kill}, table
     for case in ("daq write error", "daq late samples"):
         assert table[case][0] == "yes", table[case]
     assert table["daq write error"][2] == "0"  # safe voltage in the error's period
@@ -58,3 +62,13 @@ def test_the_quick_campaign_writes_the_rows_with_the_voltage_within_limits(tmp_p
     assert -4.0 <= write["u_lo"] <= write["u_hi"] <= 20.0
     truncated = figures["bag truncated at random offsets"]
     assert truncated["crashes"] == [] and truncated["opened"] == truncated["cuts"]
+    # the stage node's row: checked by the campaign (voltage, the AO at the safe voltage
+    # by the watchdog, every sample before the kill in the bag), not only printed
+    assert table[kill][0] == "yes" and table[kill][3].startswith("0 of "), table[kill]
+    assert not table[kill][5].startswith("**FAILED**"), table[kill]
+    killed = figures[kill]
+    assert killed["passed"] and killed["state_ok"] and killed["bag_ok"], killed
+    # the AO safe within 3 watchdog timeouts + 50 ms (the fake's watchdog, an ordinary
+    # process, polls every 5 ms: 20-50 ms here at load 8-11); over 1 s of samples bagged
+    assert killed["t_safe_ms"] <= 3 * 20.0 + 50.0, killed
+    assert int(table[kill][3].split()[2]) > 10_000, table[kill]
