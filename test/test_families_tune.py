@@ -93,3 +93,40 @@ def test_bad_family_arguments_exit_2(tmp_path, capsys, args, message):
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_blind_notch_adds_the_notchs_centre_and_width_to_the_robust_space():
+    plain = gs.search_space("robust_ntsmc", 10_000.0)
+    blind = gs.search_space("robust_ntsmc", 10_000.0, blind_notch=True)
+    assert blind[:len(plain)] == plain
+    notch, width = blind[len(plain):]
+    assert (notch.name, notch.low, notch.high) == ("notch_hz", gs.BLIND_NOTCH_LOW_HZ, 4400.0)
+    assert (width.name, width.low, width.high) == ("notch_damping", 0.3, 3.0)
+    spec = law_presets.law_spec("robust_ntsmc", 10_000.0)
+    bm.build_law(bm.LawSpec("robust_ntsmc", 1e4, {**spec.gains, "notch_hz": notch.high,
+                                                  "notch_damping": width.high}, "edge"))
+    for law, rate in (("pid_ff", 10_000.0), ("robust_ntsmc", 1000.0)):
+        with pytest.raises(ParameterError, match="blind_notch"):
+            gs.search_space(law, rate, blind_notch=True)
+
+
+def test_start_set_overrides_the_first_trial(tmp_path):
+    assert _tune(tmp_path, "--family", "piezo_flexure_10khz", "--start-set", "kp=0.002",
+                 "ki=20") == 0
+    record = json.loads((tmp_path / "out" / "pid.json").read_text())
+    assert record["trials"][0]["params"]["kp"] == 0.002
+    assert record["trials"][0]["params"]["ki"] == 20.0
+    assert record["start_set"] == ["kp=0.002", "ki=20"]
+    assert "with kp=0.002 ki=20" in record["start"]["source"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--start-set", "kq=1"), "--start-set: expected NAME=VALUE with NAME one of kp"),
+    (("--start-set", "kp=x"), "expected a number after kp="),
+    (("--blind-notch",), "--blind-notch: blind_notch = True is invalid: allowed only for"),
+])
+def test_bad_start_sets_and_a_notch_for_another_law_exit_2(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as stop:
+        _tune(tmp_path, *args)
+    assert stop.value.code == 2
+    assert message in capsys.readouterr().err

@@ -63,10 +63,17 @@ TUNING_SETTINGS = bm.Settings(complex_duration_s=3.0, step_duration_s=0.5)
 G = StageModel().static_gain
 
 
-def search_space(law: str, rate_hz: float) -> tuple[Parameter, ...]:
+BLIND_NOTCH_LOW_HZ = 800.0  # a blind notch's lowest centre (the first mode is at 522 Hz)
+
+
+def search_space(law: str, rate_hz: float, *, blind_notch: bool = False
+                 ) -> tuple[Parameter, ...]:
     """The declared search ranges of ``law`` at ``rate_hz`` (log-uniform unless said).
     Frequencies that must stay below Nyquist are capped at 0.4·fs (derivative filter)
-    or 0.3·fs (observer)."""
+    or 0.3·fs (observer). ``blind_notch`` (the robust law at 10 kHz and above): also the
+    measurement notch's centre, BLIND_NOTCH_LOW_HZ ... 0.44·fs, and its width
+    notch_damping 0.3 ... 3: a wide notch over the band a family's second mode is drawn
+    in, where no ``identify`` has told the law where the mode is."""
     fs = float(rate_hz)
     spaces = {
         "pid_ff": (
@@ -113,6 +120,12 @@ def search_space(law: str, rate_hz: float) -> tuple[Parameter, ...]:
     }
     if law not in spaces:
         raise ParameterError("law", law, f"one of {', '.join(spaces)}")
+    if blind_notch:
+        if law != "robust_ntsmc" or fs < 5000.0:
+            raise ParameterError("blind_notch", True, "only for robust_ntsmc at 5 kHz and above "
+                                 "(the dynamic discretisation's measurement notch)")
+        return (*spaces[law], Parameter("notch_hz", BLIND_NOTCH_LOW_HZ, 0.44 * fs),
+                Parameter("notch_damping", 0.3, 3.0))
     return spaces[law]
 
 

@@ -66,6 +66,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--delay-margin-bound", type=float, default=None, metavar="SAMPLES",
                    help="trials whose linearised delay margin on --margin-stage is under "
                         "this cost as unstable")
+    p.add_argument("--blind-notch", action="store_true",
+                   help="robust_ntsmc: also search the measurement notch's centre and width "
+                        "(a wide notch over a family's second-mode band)")
+    p.add_argument("--start-set", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override starting gains of the shipped file (the first trial)")
     p.add_argument("--margin-stage", default="realistic",
                    help="the stage of --delay-margin-bound (realistic)")
     p.add_argument("--plants", type=positive_int, default=32, help="plants of the tuning set")
@@ -131,6 +136,21 @@ def _outputs(args, p) -> tuple[Path, Path, Path]:
     return outputs
 
 
+def _overrides(p, args, start) -> dict:
+    """--start-set NAME=VALUE ... as {name: float}, names of the law's gains; or exit 2."""
+    out = {}
+    for item in args.start_set:
+        name, _, value = item.partition("=")
+        if name not in start.gains:
+            p.error(f"--start-set: expected NAME=VALUE with NAME one of "
+                    f"{', '.join(start.gains)}, found {item!r}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            p.error(f"--start-set: expected a number after {name}=, found {value!r}")
+    return out
+
+
 def _objective(args, p, base, family=None):
     """(the starting spec, the search space, the objective), or exit 2."""
     margin_stage = None
@@ -143,7 +163,14 @@ def _objective(args, p, base, family=None):
         p.error(f"--worst-weight: expected a finite weight >= 0, found {args.worst_weight:g}")
     try:
         start = law_spec(args.law, args.rate)
-        space = gs.search_space(args.law, args.rate)
+        if args.start_set:
+            start = bm.LawSpec(start.law, start.rate_hz, {**start.gains, **_overrides(p, args,
+                                                                                   start)},
+                               f"{start.source} with {' '.join(args.start_set)}")
+        try:
+            space = gs.search_space(args.law, args.rate, blind_notch=args.blind_notch)
+        except ParameterError as error:
+            p.error(f"--blind-notch: {error}")
         workers = 1 if args.dask else args.workers
         chunk = args.chunk or min(mc.DEFAULT_CHUNK, -(-args.plants // workers))
         objective = gs.MonteCarloObjective(args.law, args.rate, start.gains, base,
@@ -194,6 +221,7 @@ def _document(args, command, where, start, space, result, search_s, wall, evalua
         "delay_margin_bound": args.delay_margin_bound,
         "margin_stage": args.margin_stage if args.delay_margin_bound is not None else None,
         "budget": args.budget, "seed": args.seed, "executor": where,
+        "blind_notch": args.blind_notch, "start_set": list(args.start_set),
         "objective": (f"p{gs.QUANTILE:g} complex RMSE % + {args.worst_weight:g} x worst + "
                       "chattering + step penalties (pea_stage.analysis.gain_search)"),
         "tuning_settings": gs.TUNING_SETTINGS.__dict__,
