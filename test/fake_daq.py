@@ -57,10 +57,13 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import importlib.util
 import math
 import os
+import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
@@ -102,12 +105,42 @@ class FakeDaqBuildError(RuntimeError):
     """The fake library could not be built (no C compiler, or it failed)."""
 
 
-def _compiler() -> str:
-    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if name and shutil.which(name):
-            return name
-    raise FakeDaqBuildError("no C compiler (CC, cc, gcc or clang) on PATH: the fake DAQmx "
-                            "library (test/fake_daqmx) cannot be built, and these tests need it")
+def compiler_command(which=shutil.which) -> list[str]:
+    """The C compiler the fake library is built with: ``$CC``, else ``cc``, ``gcc`` or
+    ``clang`` found on PATH (``which``), else Zig's C compiler from the Python package
+    ``ziglang`` that requirements.txt pins (``python -m ziglang cc``), so a machine set up
+    by the README's commands always has one. None of them: FakeDaqBuildError."""
+    wanted = shlex.split(os.environ.get("CC", ""))
+    if wanted and which(wanted[0]):
+        return wanted
+    for name in ("cc", "gcc", "clang"):
+        if which(name):
+            return [name]
+    if importlib.util.find_spec("ziglang") is not None:
+        return [sys.executable, "-m", "ziglang", "cc"]
+    raise FakeDaqBuildError("no C compiler (CC, cc, gcc or clang on PATH, or the Python "
+                            "package ziglang of requirements.txt): the fake DAQmx library "
+                            "(test/fake_daqmx) cannot be built, and these tests need it; "
+                            "`make test` installs requirements.txt")
+
+
+def compile_library(directory: Path, compiler: list[str] | None = None) -> Path:
+    """Compile every C file of test/fake_daqmx with ``compiler`` (default
+    :func:`compiler_command`) into ``directory``/libnidaqmx.so and check its layout."""
+    sources = sorted(SOURCE_DIR.glob("*.c"))
+    directory.mkdir(parents=True, exist_ok=True)
+    library = directory / LIBRARY_NAME
+    partial = directory / f".{LIBRARY_NAME}.{os.getpid()}"
+    # the SONAME: Python 3.11's find_library returns a library's SONAME (None without
+    # one), which nidaqmx-python then loads by that name through LD_LIBRARY_PATH
+    command = [*(compiler or compiler_command()), "-shared", "-fPIC", "-O2", "-Wall",
+               f"-Wl,-soname,{LIBRARY_NAME}", "-o", str(partial), *map(str, sources), "-lm"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    if done.returncode != 0:
+        raise FakeDaqBuildError(f"{' '.join(command)} failed:\n{done.stderr}")
+    os.replace(partial, library)  # atomic: a concurrent build finds a whole file
+    _check_layout(library)
+    return library
 
 
 @lru_cache(maxsize=None)
@@ -115,23 +148,13 @@ def build_library() -> Path:
     """The fake library, compiled once per content of test/fake_daqmx (cached in the
     temporary directory under that hash: a session, or the next one, reuses it). Its
     directory holds nothing else, so it can go first on LD_LIBRARY_PATH."""
-    sources = sorted(SOURCE_DIR.glob("*.c"))
     digest = hashlib.sha256(BUILD_FLAGS_VERSION)
     for path in sorted(SOURCE_DIR.glob("*.[ch]")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     directory = Path(tempfile.gettempdir()) / f"pea_stage_fake_daqmx_{digest.hexdigest()[:16]}"
     library = directory / LIBRARY_NAME
     if not library.exists():
-        directory.mkdir(parents=True, exist_ok=True)
-        partial = directory / f".{LIBRARY_NAME}.{os.getpid()}"
-        # the SONAME: Python 3.11's find_library returns a library's SONAME (None without
-        # one), which nidaqmx-python then loads by that name through LD_LIBRARY_PATH
-        command = [_compiler(), "-shared", "-fPIC", "-O2", "-Wall",
-                   f"-Wl,-soname,{LIBRARY_NAME}", "-o", str(partial), *map(str, sources), "-lm"]
-        done = subprocess.run(command, capture_output=True, text=True, timeout=120)
-        if done.returncode != 0:
-            raise FakeDaqBuildError(f"{' '.join(command)} failed:\n{done.stderr}")
-        os.replace(partial, library)  # atomic: a concurrent build finds a whole file
+        return compile_library(directory)
     _check_layout(library)
     return library
 

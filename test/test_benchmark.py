@@ -235,15 +235,44 @@ def test_the_same_seed_gives_the_same_numbers_and_another_seed_others():
     assert first["rmse_pct"] != other["rmse_pct"]
 
 
-def test_the_published_row_is_the_published_reproduction():
-    """ntsmc with state feedback on nominal: the README's sampled 10 kHz complex-signal
-    RMSE over the whole 15.5 s (0.2242 µm)."""
+# the published complex-signal figures (pea_stage/data/complex.json: RMSE 0.2208 µm, MAE
+# 0.0624 µm over the whole run) against the benchmark's ntsmc row, sampled at 10 kHz,
+# measured here: RMSE 0.22421 µm (+1.5 %), MAE 0.0607 µm (−2.7 %; docs/reproduction.md).
+# The tolerances are 2.6× those deviations; simulate --check's reproduction tolerance
+# (15 %) is for the reproduction tables, not this row.
+PUBLISHED_RMSE_REL = 0.04
+PUBLISHED_MAE_REL = 0.07
+
+
+@pytest.fixture(scope="module")
+def ntsmc_row():
+    """ntsmc with state feedback on nominal, the thesis gains, the complex signal at
+    10 kHz over the whole 15.5 s: the benchmark's published row (its trace kept)."""
     spec = bm.LawSpec("ntsmc", 10_000.0, preset_gains("thesis").__dict__, "thesis")
     result = bm.run_case(bm.Case("ntsmc", "nominal", "complex", 10_000.0), load_stage("nominal"),
                          spec, bm.Settings(), keep_trace=True)
-    error = result.trace["x"] - result.trace["xd"]
-    assert float(np.sqrt(np.mean(error**2))) == pytest.approx(0.2242, abs=5e-5)
     assert result.row["stable"] is True
+    assert (result.trace["t"][0], result.trace["t"][-1]) == (0.0, pytest.approx(15.5))
+    return result
+
+
+def test_the_ntsmc_rows_rmse_and_mae_are_within_4_and_7_percent_of_the_published_ones(ntsmc_row):
+    from pea_stage.published import published_complex_metrics
+
+    published = published_complex_metrics()
+    error = ntsmc_row.trace["x"] - ntsmc_row.trace["xd"]
+    assert published["rmse_um"] == 0.2208 and published["mae_um"] == 0.0624
+    assert float(np.sqrt(np.mean(error**2))) == pytest.approx(published["rmse_um"],
+                                                              rel=PUBLISHED_RMSE_REL)
+    assert float(np.mean(np.abs(error))) == pytest.approx(published["mae_um"],
+                                                          rel=PUBLISHED_MAE_REL)
+
+
+def test_regression_pin_the_ntsmc_row_keeps_this_codes_own_rmse_0_2242_um(ntsmc_row):
+    """Not the published figure (above): this code's own sampled reproduction
+    (docs/reproduction.md, "sampled 10 kHz"), so that a change of it is seen."""
+    error = ntsmc_row.trace["x"] - ntsmc_row.trace["xd"]
+    assert float(np.sqrt(np.mean(error**2))) == pytest.approx(0.2242, abs=5e-5)
 
 
 # -- helpers ---------------------------------------------------------------------------

@@ -5,7 +5,6 @@ No wall-clock speed is asserted (scripts/bench_fastloop.py measures it)."""
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import replace
 
@@ -44,6 +43,26 @@ def robust(**changes):
 
 def limits(**changes):
     return SafetyConfig(**({"period": PERIOD} | LIMITS | {"slew_rate": SLEW} | changes))
+
+
+WAIT_S = 60.0  # a 0.3–0.6 s run on a loaded machine takes well under this
+
+
+def wait_until(loop, condition, what: str, timeout: float = WAIT_S, each=None) -> None:
+    """Poll ``condition()`` (calling ``each()`` between polls) until it holds; fail with
+    ``what`` and the loop's state after ``timeout`` s, or at once when the loop's thread
+    has ended (a dead loop never hangs the suite)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        alive = loop._thread is not None and loop._thread.is_alive()  # before the look
+        if condition():
+            return
+        assert alive and time.monotonic() < deadline, (
+            f"{what}: not after {timeout:g} s (written {loop.written}, done {loop.done}, "
+            f"thread alive {alive}, error {loop.error!r})")
+        if each is not None:
+            each()
+        time.sleep(0.005)
 
 
 @pytest.mark.parametrize("make_law", [robust, lambda: PositionPid(period=PERIOD, **LIMITS)],
@@ -87,13 +106,10 @@ def test_a_live_gain_change_takes_effect_whole_at_the_sample_it_states():
     new = robust(control_bandwidth_hz=150.0, observer_bandwidth_hz=300.0)
     loop = FastLoop(robust(), stage(), reference, limits=limits(), x0=5.0, v0=-2.0).start()
     drained = []
-    while loop.written < 1000:  # change it while the loop runs
-        time.sleep(0.005)
+    wait_until(loop, lambda: loop.written >= 1000, "1000 samples written")  # change it live
     loop.set_law(new)
-    while not loop.done:
-        drained.append(loop.drain())
-        time.sleep(0.01)
-    loop.join(timeout=10)
+    wait_until(loop, lambda: loop.done, "the run's end", each=lambda: drained.append(loop.drain()))
+    assert loop.join(timeout=10), "the loop's thread did not end after its run"
     drained.append(loop.drain())
     records = np.concatenate(drained)
     at = loop.applied_at
@@ -163,9 +179,20 @@ def test_limits_are_checked_with_expected_and_found():
 
 
 def test_the_bare_loop_reports_the_lateness_of_every_deadline():
+    begin = time.perf_counter()
     lateness = bare_lateness_us(10_000.0, 0.05)
-    assert lateness.shape == (500,) and np.all(lateness >= 0.0)
-    assert math.isfinite(float(lateness.max()))
+    elapsed_us = (time.perf_counter() - begin) * 1e6
+    assert lateness.shape == (500,) and np.all(np.isfinite(lateness))
+    assert np.all(lateness >= 0.0)  # a wait never returns before its deadline
+    # each value is a clock read after the deadline, so almost never 0 ns exactly:
+    # measured here 0–2 of 500 at 0 (min 0.003 µs, median 29–34 µs, max 110–608 µs on
+    # a shared, loaded machine); an array of zeros, or one never written, fails
+    assert np.count_nonzero(lateness > 0.0) >= 450, np.count_nonzero(lateness > 0.0)
+    # the wake-ups (deadline k·100 µs + lateness) come in order, and the last one
+    # within the call's own wall time: not numbers from elsewhere
+    wake_us = np.arange(500) * 100.0 + lateness
+    assert np.all(np.diff(wake_us) >= 0.0)
+    assert wake_us[-1] < elapsed_us, (wake_us[-1], elapsed_us)
 
 
 def test_the_law_object_the_batch_loop_and_the_fast_loop_give_the_same_voltages():
@@ -185,8 +212,7 @@ def test_two_gain_changes_in_a_row_both_take_effect_one_after_the_other():
     first, second = robust(control_bandwidth_hz=200.0), robust(control_bandwidth_hz=150.0)
     loop = FastLoop(robust(), stage(), published_complex(0.3), limits=limits(), x0=5.0, v0=-2.0)
     loop.start()
-    while loop.written < 500:
-        time.sleep(0.005)
+    wait_until(loop, lambda: loop.written >= 500, "500 samples written")
     loop.set_law(first)
     loop.set_law(second)  # waits until the loop has taken the first
     assert loop.join(timeout=30) and loop.error is None

@@ -1,9 +1,10 @@
 """The fast loop on an NI-DAQmx device, against a fake DAQmx C library that this test
-builds with the machine's C compiler (test/fake_daqmx, through test/fake_daq.py; no
-compiler is a failure): a late sample is counted and the loop goes on; an
-error from a call ends the run with the output at the safe voltage and the driver's
-text recorded; a process killed with SIGKILL while the hardware watchdog is armed
-leaves the AO at the watchdog's expiration state. No NI hardware or driver is used."""
+builds with the machine's C compiler, or without one with requirements.txt's ziglang
+(test/fake_daqmx, through test/fake_daq.py; no compiler is a failure, not a skip): a
+late sample is counted and the loop goes on; an error from a call ends the run with the
+output at the safe voltage and the driver's text recorded; a process killed with SIGKILL
+while the hardware watchdog is armed leaves the AO at the watchdog's expiration state;
+the library built by ziglang runs the loop. No NI hardware or driver is used."""
 
 from __future__ import annotations
 
@@ -177,3 +178,34 @@ def test_a_killed_loop_leaves_the_output_at_the_watchdogs_safe_voltage(fake):
         assert time.monotonic() < deadline, "the watchdog did not expire"
         time.sleep(0.01)
     assert fake.floats[AO_VALUE] == SAFE
+
+
+ZIG_CHILD = """
+import sys
+sys.path.insert(0, {test!r})
+from test_fastloop_daq import LIMITS, Constant, chain, law
+from pea_stage.backends.fastloop import FastLoop
+daq = chain()
+loop = FastLoop(law(), None, Constant(30.0, 0.05), limits=LIMITS, daq=daq)
+loop.run()
+assert loop.error is None and daq.close() == [], loop.error
+print(loop.count)
+"""
+
+
+def test_without_a_c_compiler_on_path_the_fake_library_builds_with_ziglang(tmp_path):
+    """A machine with no cc, gcc or clang: the compiler is requirements.txt's ziglang
+    (``python -m ziglang cc``), and the library it builds runs the loop (in a child: this
+    process has the library of build_library() loaded already)."""
+    import fake_daq
+
+    command = fake_daq.compiler_command(which=lambda name: None)
+    assert command == [sys.executable, "-m", "ziglang", "cc"]
+    library = fake_daq.compile_library(tmp_path / "zig", command)  # checks the layout too
+    state = FakeState(tmp_path / "fake_daqmx.state")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), FAKE_DAQMX_STATE=str(state.path),
+               **{daqmx_c.LIBRARY_ENV: str(library)})
+    done = subprocess.run([sys.executable, "-c", ZIG_CHILD.format(test=str(ROOT / "test"))],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert int(done.stdout.split()[-1]) == 501 == state.words[SAMPLE]  # t = 0 … 0.05 s, 10 kHz

@@ -9,12 +9,14 @@ passed, and the JSON's figures agree with the table."""
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fake_daq import build_library  # noqa: E402
 
 pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
@@ -32,8 +34,10 @@ def rows(markdown: str) -> dict[str, list[str]]:
 
 
 def test_the_quick_campaign_writes_the_rows_with_the_voltage_within_limits(tmp_path):
-    if not any(shutil.which(c) for c in ("cc", "gcc", "clang")):
-        pytest.skip("no C compiler to build the fake DAQmx library")
+    # the fake DAQmx library first: no C compiler (cc, gcc, clang, or requirements.txt's
+    # ziglang) is a failure here, not a skip, and the campaign's DAQ rows would say
+    # "skipped" (fake_daq.FakeDaqBuildError says what to install)
+    build_library()
     out = tmp_path / "reliability.md"
     (tmp_path / "reliability.md").write_text("# kept text\n\nabove the table\n")
     done = subprocess.run(

@@ -5,7 +5,6 @@ message) to a real-time controller and watches its commands and /diagnostics.
 """
 
 import math
-import time
 
 import pytest
 
@@ -105,26 +104,49 @@ def test_bad_or_missing_measurements_give_the_safe_output_and_recover(rig):
 
 
 def test_an_implausible_reference_is_dropped_and_the_controller_goes_on(rig):
+    """One reference message: two points the controller must drop (|x| = 1e300 m, and an
+    infinite velocity) and, after them, a plausible one at 4 µm. The controller's
+    reference (controller_state) reaching 4 µm shows the message arrived; its never
+    leaving [2, 4] µm, and a finite velocity, that the two were dropped."""
+    from builtin_interfaces.msg import Duration
+    from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from pea_stage.nodes.common import LATCHED_QOS
+    from pea_stage.nodes.common import LATCHED_QOS, SAMPLE_QOS
 
     listener, mode, commands, diagnostics, log = rig
-    assert listener.wait(lambda: len(commands) > 20, 15)
-    huge = JointTrajectory(joint_names=["stage_x"])
-    huge.header.stamp = listener.node.get_clock().now().to_msg()
-    huge.points = [JointTrajectoryPoint(positions=[1e300], velocities=[0.0],
-                                        accelerations=[0.0]),
-                   JointTrajectoryPoint(positions=[3e-6], velocities=[math.inf],
-                                        accelerations=[0.0])]
+    states = listener.collect(JointState, f"{NS}/controller_state", SAMPLE_QOS)
+    # holding the first reference (2 µm), the controller's state says so
+    assert listener.wait(lambda: len(commands) > 20 and any(
+        abs(s.position[0] - 2e-6) < 1e-12 for s in states[-5:]), 15), \
+        ([c.effort[0] for c in commands[-5:]], [s.position[0] for s in states[-5:]])
+    with listener.lock:
+        first = len(states)
+    mixed = JointTrajectory(joint_names=["stage_x"])
+    mixed.header.stamp = listener.node.get_clock().now().to_msg()
+    mixed.points = [JointTrajectoryPoint(positions=[1e300], velocities=[0.0],
+                                         accelerations=[0.0]),
+                    JointTrajectoryPoint(positions=[3e-6], velocities=[math.inf],
+                                         accelerations=[0.0],
+                                         time_from_start=Duration(nanosec=20_000_000)),
+                    JointTrajectoryPoint(positions=[4e-6], velocities=[0.0],
+                                         accelerations=[0.0],
+                                         time_from_start=Duration(nanosec=40_000_000))]
     pub = listener.node.create_publisher(JointTrajectory, f"{NS}/reference", LATCHED_QOS)
-    pub.publish(huge)
-    time.sleep(1.0)
+    pub.publish(mixed)
+    arrived = listener.wait(lambda: any(abs(s.position[0] - 4e-6) < 1e-12
+                                        for s in states[first:]), 15)
+    assert arrived, ("the reference message did not reach the controller",
+                     [s.position[0] for s in states[-5:]])
     with listener.lock:
         start = len(commands)
     assert listener.wait(lambda: len(commands) > start + 20, 10)  # still controlling
     values = [c.effort[0] for c in commands[start:]]
     assert all(math.isfinite(u) and u != SAFE for u in values), values[:10]
+    with listener.lock:
+        seen = [(s.position[0], s.velocity[0]) for s in states[first:]]
+    assert all(2e-6 - 1e-12 <= x <= 4e-6 + 1e-12 and math.isfinite(v) for x, v in seen), \
+        [p for p in seen if not (2e-6 - 1e-12 <= p[0] <= 4e-6 + 1e-12 and math.isfinite(p[1]))][:5]
 
 
 def test_a_law_that_raises_or_gives_nan_is_a_fault_and_restarts():

@@ -1,5 +1,6 @@
 """The controller killed with SIGKILL mid-run: the plant ramps to the safe voltage
-within the watchdog time, and the bag shows it.
+within the watchdog time and the ramp's, counted in the plant's periods, and the bag
+shows it.
 
 Plant (backend sim, nominal stage, timing realtime at 1 kHz, safety.watchdog_periods
 20, a slew limit that makes the ramp last about 15 periods), the real controller node
@@ -7,24 +8,38 @@ Plant (backend sim, nominal stage, timing realtime at 1 kHz, safety.watchdog_per
 the stage at ≈ 3.7 V, far from the 0 V safe voltage) and the recorder, all real time,
 recording to an MCAP bag. Once the stage has settled on the step (a condition on the
 live measurements, not a sleep), the controller is killed with SIGKILL; once the plant
-reports state safe in /diagnostics and its measurements show the safe voltage, the
-recorder is stopped with SIGINT and the bag is read with the package's reader.
+reports state safe in /diagnostics and its measurements show the safe voltage, and the
+bag holds the last of those, the recorder is stopped with SIGINT and the bag is read
+with the package's reader.
 
-Asserted from the BAG alone (the plant's measured_state carries the voltage it
-applied in effort; stamps, not wall clocks): t_kill is the stamp of the last recorded
-command; the applied voltage stays at that command's value until t_kill + the watchdog
-time (the watchdog counts periods of the plant's loop time, which runs no faster than
-the wall clock, so the ramp may start later on a loaded machine, never earlier); from
-the last measurement at that level it falls monotonically by at most slew × period per
-measurement, in at least the periods the slew limit needs, to the safe voltage, reached
-no later than t_kill + watchdog + ramp time + MARGIN_S, and stays there; it never
-leaves [u_min, u_max]; the bag's /diagnostics holds the plant's safety status "safe"
-with the watchdog's reason; while the loop ran, load_run gives the applied voltage
-equal to the commanded one. SLACK_PERIODS: the command stamps and the plant's stamps
-are both the system clock, but a last command the recorder got and the plant lost
-would start the watchdog a period earlier. The other way round, a recorder lagging on
+Asserted from the BAG (the plant's measured_state carries the voltage it applied in
+effort; stamps, not wall clocks; the upper bound also from the test's SIGKILL time):
+t_kill is the stamp of the last recorded command; the applied voltage stays at that
+command's value until t_kill + the watchdog time (the watchdog counts periods of the
+plant's loop time, which runs no faster than the wall clock, so the ramp may start later
+on a loaded machine, never earlier); from the last measurement at that level it falls
+monotonically by at most slew × period per measurement, in at least the periods the slew
+limit needs and at most RAMP_ALLOWANCE_TICKS more, to the safe voltage, and stays there;
+the safe voltage comes within WATCHDOG + the ramp's periods + ALLOWANCE_PERIODS periods
+of the plant's loop after the SIGKILL (below); it never leaves [u_min, u_max]; the bag's
+/diagnostics holds the plant's safety status "safe" with the watchdog's reason; while
+the loop ran, load_run gives the applied voltage equal to the commanded one.
+SLACK_PERIODS: the command stamps and the plant's stamps are both the system clock, but
+a last command the recorder got and the plant lost would start the watchdog a period
+earlier. The other way round, a recorder lagging on
 a loaded machine can lose the controller's last commands (they die unacknowledged with
 it): t_kill is then earlier than the real one, which only lengthens the hold.
+
+The upper bound is in periods of the plant's loop, as its watchdog counts them (each
+tick adds the wall time since the one before, a stall STALL_PERIODS at most: a plant
+stalled for a second is not late), computed from the bag's measurement stamps, from the
+test's SIGKILL (read after the signal is sent: never before the real one; the same
+system clock as the stamps): the loop time to the tick before the watchdog's (which had
+not fired: less than the watchdog's periods after the last command arrived, at most the
+command's latency after the kill), plus the ticks from there to the first at the safe
+voltage (one slew step each, or less after a short tick). Before stopping the recorder
+the test waits until the bag holds the last measurement it saw (a recorder behind the
+stream on a loaded machine would otherwise end the bag before the kill).
 """
 
 from __future__ import annotations
@@ -36,6 +51,8 @@ import numpy as np
 import pytest
 
 from nodes_support import Listener, namespaced_params, start_node, stop, wait_for_line
+from pea_stage.nodes.plant_drivers import STALL_PERIODS
+from pea_stage.recording.errors import BagError
 from pea_stage.recording.reader import open_bag
 from pea_stage.recording.runs import commands, load_run, measured_states
 
@@ -51,11 +68,20 @@ U_MIN, U_MAX = -5.0, 20.0
 STEP_UM = 20.0
 TOLERANCE_V = 0.02  # the commands of a settled loop change by far less
 SLACK_PERIODS = 2
-MARGIN_S = 5.0  # for a loaded machine: the plant's own stalls slow its loop time
+# From the SIGKILL to the safe voltage, in periods of the plant's loop (module text): at
+# most WATCHDOG + the ramp's periods + ALLOWANCE_PERIODS. Measured here, in 26 runs (the
+# nodes at nice 0 and −10, quiet and beside a CPU hog, the machine's load average 4–10
+# from its other users): at most 5.9 periods over WATCHDOG + the ramp's periods (the
+# watchdog's own tick, a last command arriving after the kill, short ticks of the ramp;
+# the hold alone at most 23.2 periods to the tick before the watchdog's), so 2.5× that;
+# the ramp alone took at most 4 ticks more than its periods (19 for 15), so 2.5× that.
+ALLOWANCE_PERIODS = 15
+RAMP_ALLOWANCE_TICKS = 10
+BAG_WAIT_S = 30.0
 WAIT_S = 120.0
 # The real-time nodes ahead of the machine's other work, as a real loop is run (README):
 # the test is of the watchdog, not of a 1 kHz loop starved by whatever else runs.
-# Without root the raise is refused and they run at nice 0.
+# Without root the raise is refused and they run at nice 0 (the bounds above hold there too).
 NICE = -10
 
 
@@ -68,6 +94,20 @@ def safety_states(arrays, name):
     """(state, message) of every safety status of plant ``name`` in these arrays."""
     return [({kv.key: kv.value for kv in s.values}.get("state"), s.message, level_of(s))
             for a in arrays for s in a.status if s.name == name]
+
+
+def wait_bag_has(bag, stamp_ns: int, timeout: float) -> bool:
+    """Until the bag the recorder is writing (read as it is, flushed every flush_period)
+    holds a measurement stamped ``stamp_ns`` or later."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if measured_states(open_bag(bag), namespace=f"/{NS}").stamp_ns.max() >= stamp_ns:
+                return True
+        except (BagError, KeyError, ValueError):  # not written yet, or mid-flush
+            pass
+        time.sleep(0.2)
+    return False
 
 
 def test_a_killed_controller_leaves_a_bag_that_shows_the_ramp_to_the_safe_voltage(tmp_path):
@@ -109,6 +149,7 @@ def test_a_killed_controller_leaves_a_bag_that_shows_the_ramp_to_the_safe_voltag
         assert nodes["controller"].poll() is None
         killed = time.time_ns()
         nodes["controller"].send_signal(signal.SIGKILL)
+        killed_after = time.time_ns()  # the kill was no later (module text)
         codes["controller"] = nodes["controller"].wait(10)
 
         def safe_and_held():  # state safe, and 100 measurements at the safe voltage
@@ -119,7 +160,11 @@ def test_a_killed_controller_leaves_a_bag_that_shows_the_ramp_to_the_safe_voltag
                 all(m.effort[0] == SAFE for m in last)
         assert listener.wait(safe_and_held, timeout=WAIT_S), \
             (safety_states(diagnostics, safety_name)[-3:], logs["plant"].read_text()[-2000:])
-        time.sleep(0.6)  # longer than the recorder's flush period: the tail is in the bag
+        with listener.lock:
+            last_seen = max(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                            for m in states[-100:])
+        assert wait_bag_has(bag, last_seen, BAG_WAIT_S), \
+            f"the bag holds no measurement stamped {last_seen} after {BAG_WAIT_S:g} s"
         codes["recorder"] = stop(nodes["recorder"], signal.SIGINT, timeout=30)
     finally:
         for name, process in nodes.items():
@@ -171,14 +216,23 @@ def test_a_killed_controller_leaves_a_bag_that_shows_the_ramp_to_the_safe_voltag
     assert stamp.size - reached >= 100  # (the test waited for 100 measurements there)
     ramp_periods = int(np.ceil((u[start] - SAFE) / (SLEW * PERIOD) - 1e-9))
     assert reached - start >= ramp_periods  # ramped (at most a slew step a period), no jump
-    ramp_ns = (u[start] - SAFE) / SLEW * 1e9
-    late_s = (stamp[reached] - (t_kill + watchdog_ns + ramp_ns)) / 1e9
-    assert late_s <= MARGIN_S, late_s
+    # the bound, in periods of the plant's loop from the SIGKILL (module text)
+    loop_s = np.concatenate([[0.0], np.cumsum(np.minimum(np.diff(stamp) / 1e9,
+                                                         STALL_PERIODS * PERIOD))])
+    before = int(np.flatnonzero(stamp <= killed_after)[-1])
+    at_kill = loop_s[before] + min((killed_after - stamp[before]) / 1e9, STALL_PERIODS * PERIOD)
+    hold_periods = (loop_s[start - 1] - at_kill) / PERIOD
+    periods = hold_periods + (reached - (start - 1))
+    assert reached - start <= ramp_periods + RAMP_ALLOWANCE_TICKS, (reached - start, ramp_periods)
+    assert periods <= WATCHDOG + ramp_periods + ALLOWANCE_PERIODS, \
+        (periods, hold_periods, reached - start, ramp_periods)
     print(f"\nlast command {u_last:.4f} V (recorded {(killed - t_kill) / 1e6:.1f} ms before "
           f"the test's SIGKILL); held {(stamp[start] - t_kill) / 1e6:.1f} ms (watchdog "
           f"{watchdog_ns / 1e6:g} ms); safe voltage {(stamp[reached] - t_kill) / 1e6:.1f} ms "
           f"after the last command ({reached - start} measurements of ramp, "
-          f"{ramp_periods} periods at the slew limit; {late_s * 1e3:+.1f} ms from the ideal)")
+          f"{ramp_periods} periods at the slew limit); from the kill "
+          f"{periods:.1f} periods of the plant's loop ({hold_periods:.1f} to the tick before "
+          f"the watchdog's): {periods - WATCHDOG - ramp_periods:+.1f} over watchdog + ramp")
 
     # the bag's diagnostics say why
     topic = next(t for t in recorded.topics if t.endswith("/diagnostics"))

@@ -327,11 +327,16 @@ def tracking_pct(run, t0):
             100 * float(np.max(np.abs(error))) / 38.0)
 
 
+# The bounds below are 2–3× the figures measured with this code (RMSE and peak of the
+# error from t = 1 s, % of the 38 µm peak-to-peak), written beside each: the law's
+# error grown 3× fails here, where the documented targets let a tenfold one pass.
+
 def test_complex_signal_on_the_realistic_stage_and_against_pi_feedforward():
     reference = published_complex(2.5)
     robust = realistic_run("realistic", reference, x0=5.0, v0=-2.0)
     rmse, peak = tracking_pct(robust, 1.0)
-    assert rmse <= 0.2 and peak <= 1.0  # the targets (measured ≈ 0.014 %, 0.04 %)
+    assert rmse <= 0.2 and peak <= 1.0  # the targets (docs/robust_ntsmc.md)
+    assert rmse <= 0.025 and peak <= 0.075  # measured 0.0103 %, 0.0300 %
     pi = realistic_run("realistic", reference, law="pi", x0=5.0, v0=-2.0)
     pi_rmse, _ = tracking_pct(pi, 1.0)
     assert rmse < pi_rmse / 5.0  # measured ≈ 0.14 % for the tuned PI + feedforward
@@ -342,19 +347,27 @@ def with_amplifier(config, low):
         config.drive, amplifier_limits_v=(low, config.drive.amplifier_limits_v[1])))
 
 
-@pytest.mark.parametrize("stage_name", [
-    "realistic_a0_minus10", "realistic_a1_plus10", "realistic_a1_minus10",
-    "realistic_b0_plus10", "realistic_delay", "realistic_mode2",
+@pytest.mark.parametrize("stage_name, rmse_bound", [  # RMSE measured (%):
+    ("realistic_a0_minus10", 0.025),  # 0.0104
+    ("realistic_a1_plus10", 0.025),   # 0.0105
+    ("realistic_a1_minus10", 0.025),  # 0.0105
+    ("realistic_b0_plus10", 0.025),   # 0.0103
+    ("realistic_delay", 0.075),       # 0.0299
+    ("realistic_mode2", 0.025),       # 0.0105
 ])
-def test_complex_signal_on_every_uncertainty_corner(stage_name):
+def test_complex_signal_on_every_uncertainty_corner(stage_name, rmse_bound):
     run = realistic_run(stage_name, published_complex(2.0), x0=5.0, v0=-2.0)
     assert not run.diverged
     rmse, _ = tracking_pct(run, 1.0)
-    assert rmse <= 0.4  # measured 0.015–0.035 %
+    assert rmse <= rmse_bound, rmse
 
 
-@pytest.mark.parametrize("stage_name", ["realistic_a0_plus10", "realistic_b0_minus10"])
-def test_the_stiffer_and_weaker_corners_need_more_than_the_presets_minus_4_volts(stage_name):
+@pytest.mark.parametrize("stage_name, saturated_bounds", [  # saturated RMSE, peak measured:
+    ("realistic_a0_plus10", (0.65, 4.0)),   # 0.259 %, 1.655 %
+    ("realistic_b0_minus10", (0.9, 5.0)),   # 0.356 %, 2.132 %
+])
+def test_the_stiffer_and_weaker_corners_need_more_than_the_presets_minus_4_volts(
+        stage_name, saturated_bounds):
     # a0 +10 % or b0 −10 % asks for ≈ −4.15 … −4.2 V at the complex signal's minimum
     # (−19 µm on the falling branch of the hysteresis): the preset's amplifier stops
     # at −4 V, so any law saturates there. With the amplifier at −5 V (the DAC's
@@ -362,16 +375,18 @@ def test_the_stiffer_and_weaker_corners_need_more_than_the_presets_minus_4_volts
     config = with_amplifier(load_stage(stage_name), -5.0)
     run = realistic_run(stage_name, published_complex(2.0), x0=5.0, v0=-2.0, config=config)
     rmse, _ = tracking_pct(run, 1.0)
-    assert rmse <= 0.4 and np.min(run.u[run.t >= 1.0]) < -4.05
+    # at −5 V: measured 0.0105 % on both, the lowest command −4.11 V and −4.15 V
+    assert rmse <= 0.025 and np.min(run.u[run.t >= 1.0]) < -4.05
     saturated = realistic_run(stage_name, published_complex(2.0), x0=5.0, v0=-2.0)
     rmse, peak = tracking_pct(saturated, 1.0)
-    assert np.min(saturated.u) == -4.0 and rmse < 1.0 and peak < 5.0
+    rmse_bound, peak_bound = saturated_bounds
+    assert np.min(saturated.u) == -4.0 and rmse < rmse_bound and peak < peak_bound, (rmse, peak)
 
 
 def test_triangle_at_10hz():
     run = realistic_run("realistic", TriangleReference(-19.0, 19.0, 10.0, duration=1.0), x0=-19.0)
     rmse, _ = tracking_pct(run, 0.5)
-    assert rmse <= 1.0  # measured ≈ 0.43 % (from 0.5 s, as the study)
+    assert rmse <= 0.5, rmse  # measured 0.194 % (from 0.5 s, as the study)
 
 
 @pytest.mark.parametrize("amplitude", [1.0, 10.0, 100.0])
@@ -382,13 +397,18 @@ def test_steps_settle_within_20_ms_with_at_most_2_percent_overshoot(amplitude):
     assert metrics.overshoot_pct <= 2.0
 
 
-@pytest.mark.parametrize("stage_name", ["realistic", "realistic_delay", "realistic_mode2",
-                                        "realistic_a0_minus10", "realistic_b0_minus10"])
-def test_at_1khz_the_law_stays_stable(stage_name):
+@pytest.mark.parametrize("stage_name, rmse_bound, peak_bound", [  # measured RMSE, peak (%):
+    ("realistic", 1.1, 2.8),               # 0.445, 1.125
+    ("realistic_delay", 0.8, 1.9),         # 0.319, 0.772
+    ("realistic_mode2", 1.1, 2.8),         # 0.449, 1.138
+    ("realistic_a0_minus10", 0.6, 1.6),    # 0.230, 0.643
+    ("realistic_b0_minus10", 2.2, 5.0),    # 0.900, 2.738 (the peak's earlier bound, 1.8×)
+])
+def test_at_1khz_the_law_stays_stable(stage_name, rmse_bound, peak_bound):
     run = realistic_run(stage_name, published_complex(3.0), rate_hz=1000.0, x0=5.0, v0=-2.0)
     assert not run.diverged
     rmse, peak = tracking_pct(run, 1.0)
-    assert peak < 5.0 and rmse < 2.0  # stable, no limit cycle (measured 0.35–1.3 % RMSE)
+    assert rmse < rmse_bound and peak < peak_bound, (rmse, peak)  # stable, no limit cycle
 
 
 def test_the_linearisation_refuses_a_filter_it_does_not_model():
