@@ -231,3 +231,26 @@ def test_bad_family_arguments_exit_2(tmp_path, capsys, args, message):
                    "--no-plots"])
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_telling_the_robust_law_each_plants_delay_is_identifys_configuration():
+    plants = families.draw_family(families.load_family("piezo_flexure_10khz"), 2, seed=2)
+    spec = law_presets.law_spec("robust_ntsmc", 10_000.0)
+    told = mc.told_spec(spec, plants[0].config, ("delay",))
+    assert told.gains["delay_samples"] == pytest.approx(plants[0].config.sensor.delay_samples)
+    assert mc.told_spec(spec, plants[0].config, ()) is spec
+    pid = law_presets.law_spec("pid_ff", 10_000.0)
+    assert mc.told_spec(pid, plants[0].config, ("delay",)) is pid
+    rows = mc.run_chunk(mc.ChunkTask(spec, "step_10um", SHORT,
+                                     tuple((p.index, p.config) for p in plants), told=("delay",)))
+    for plant, row in zip(plants, rows):  # each plant's law its own, batched or alone
+        alone = mc.run_chunk(mc.ChunkTask(spec, "step_10um", SHORT,
+                                          ((plant.index, plant.config),), told=("delay",)))[0]
+        untold = mc.run_chunk(mc.ChunkTask(spec, "step_10um", SHORT,
+                                           ((plant.index, plant.config),)))[0]
+        assert row["rmse_pct"] == pytest.approx(alone["rmse_pct"], rel=1e-9)
+        assert row["rmse_pct"] != untold["rmse_pct"]
+    both = mc.told_spec(spec, plants[0].config, ("delay", "notch"))
+    assert both == bm.known_parts(spec, plants[0].config)  # identify's configuration
+    with pytest.raises(ParameterError, match="told = 'mass' is invalid"):
+        mc.chunk_tasks(plants, [spec], told=("mass",))

@@ -59,6 +59,7 @@ from ..core.kernels.step import LawTables
 from ..core.errors import ParameterError
 from ..core.model import StageModel
 from ..core.reference import ShiftedReference
+from ..core.robust_ntsmc import notch_for
 from ..core.stage import StageConfig
 from . import benchmark as bm
 
@@ -188,11 +189,36 @@ class ChunkTask(NamedTuple):
     settings: bm.Settings
     plants: tuple  # ((index, StageConfig), ...)
     backend: str = "auto"
+    told: tuple = ()  # what the robust law is told of each plant (TELLABLE), as identify would
 
     @property
     def samples(self) -> int:
         duration = bm.reference_spec(self.reference, self.settings).duration_s
         return (int(round(duration * self.law.rate_hz)) + 1) * len(self.plants)
+
+
+TELLABLE = ("delay", "notch")  # the plant's sensor delay (the robust law's delay_samples),
+# its second mode (a notch on it, as identify places one: benchmark.known_parts)
+
+
+def told_spec(spec: bm.LawSpec, config: StageConfig, told: Sequence[str]) -> bm.LawSpec:
+    """``spec`` as ``identify`` would configure it on ``config`` for the parts in
+    ``told``: the robust law predicts across the plant's own delay ("delay"), a notch
+    sits on its second mode ("notch", where :func:`~pea_stage.analysis.benchmark.
+    known_parts` puts it). Any other law, or nothing told: ``spec``."""
+    if spec.law != bm.ROBUST_LAW or not told:
+        return spec
+    changes = {}
+    delay = float(config.sensor.delay_samples)
+    if "delay" in told and delay:
+        changes["delay_samples"] = delay
+    mode = config.second_mode
+    if "notch" in told and mode is not None:
+        notch = notch_for(mode.frequency_hz, float(spec.rate_hz),
+                          dict(spec.gains).get("discretisation", "dynamic"))
+        if notch:
+            changes["notch_hz"] = notch
+    return bm.robust_variant(spec, **changes) if changes else spec
 
 
 def check_law(spec: bm.LawSpec) -> None:
@@ -208,9 +234,12 @@ def check_law(spec: bm.LawSpec) -> None:
 def chunk_tasks(plants: Sequence[Plant], laws: Sequence[bm.LawSpec],
                 references: Sequence[str] = DEFAULT_REFERENCES,
                 settings: bm.Settings = bm.Settings(), *, chunk: int = DEFAULT_CHUNK,
-                backend: str = "auto") -> list[ChunkTask]:
+                backend: str = "auto", told: Sequence[str] = ()) -> list[ChunkTask]:
     """The work, law by law, reference by reference, ``chunk`` plants at a time."""
     chunk = _check_count("chunk", chunk, 1)
+    unknown = [t for t in told if t not in TELLABLE]
+    if unknown:
+        raise ParameterError("told", unknown[0], f"one of {', '.join(TELLABLE)}")
     if not laws:
         raise ParameterError("laws", list(laws), "at least one law")
     if not references:
@@ -220,7 +249,8 @@ def chunk_tasks(plants: Sequence[Plant], laws: Sequence[bm.LawSpec],
     for spec in laws:
         check_law(spec)
     pairs = tuple((p.index, p.config) for p in plants)
-    return [ChunkTask(spec, reference, settings, pairs[start:start + chunk], backend)
+    return [ChunkTask(spec, reference, settings, pairs[start:start + chunk], backend,
+                      tuple(told))
             for spec in laws for reference in references
             for start in range(0, len(pairs), chunk)]
 
@@ -262,7 +292,8 @@ def run_chunk(task: ChunkTask) -> list[dict]:
     period = 1.0 / rate
     model = StageModel()
     stages = [config.build(model, period=period) for _, config in task.plants]
-    laws = [bm.build_law(task.law, model)[0] for _ in task.plants]
+    laws = [bm.build_law(told_spec(task.law, config, task.told), model)[0]
+            for _, config in task.plants]
     run = simulate_batch(laws, references, stages, period=period, duration=spec.duration_s,
                          x0=x0, v0=spec.v0, limit_um=spec.divergence_limit_um,
                          backend=task.backend)
@@ -366,8 +397,8 @@ def monte_carlo(base: StageConfig, laws: Sequence[bm.LawSpec], n: int, *, seed: 
                 settings: bm.Settings = bm.Settings(), chunk: int = DEFAULT_CHUNK,
                 uncertainty: Sequence[Uncertainty] = UNCERTAINTY, backend: str = "auto",
                 executor=None, on_chunk: Callable[[ChunkTask], None] | None = None,
-                plants: Sequence[Plant] | None = None, family: dict | None = None
-                ) -> MonteCarloResult:
+                plants: Sequence[Plant] | None = None, family: dict | None = None,
+                told: Sequence[str] = ()) -> MonteCarloResult:
     """Draw N plants around ``base`` and run every law on each on every reference.
 
     ``executor``: None (in this process) or an object whose ``submit(fn, task)``
@@ -375,10 +406,12 @@ def monte_carlo(base: StageConfig, laws: Sequence[bm.LawSpec], n: int, *, seed: 
     ``distributed.Client``); the chunks are submitted at once and collected in order.
     ``on_chunk(task)`` is called as each chunk's rows arrive. ``plants``: run these
     instead of drawing N around ``base`` (a family's draw; ``family`` its description).
+    ``told``: what the robust law is told of each plant (:func:`told_spec`).
     """
     uncertainty = tuple(uncertainty)
     plants = draw_plants(base, n, seed, uncertainty) if plants is None else list(plants)
-    tasks = chunk_tasks(plants, laws, references, settings, chunk=chunk, backend=backend)
+    tasks = chunk_tasks(plants, laws, references, settings, chunk=chunk, backend=backend,
+                        told=told)
     if executor is None:
         results = (run_chunk(task) for task in tasks)
     else:
@@ -395,4 +428,4 @@ def monte_carlo(base: StageConfig, laws: Sequence[bm.LawSpec], n: int, *, seed: 
 __all__ = ["ChunkTask", "DEFAULT_CHUNK", "DEFAULT_REFERENCES", "FIGURES", "MonteCarloResult",
            "PERCENTILES", "Plant", "ROW_KEYS", "UNCERTAINTY", "Uncertainty", "check_law",
            "chunk_tasks", "distribution", "distributions", "draw_plants", "monte_carlo",
-           "percentile", "reach_offset", "reference_range", "run_chunk"]
+           "percentile", "TELLABLE", "told_spec", "reach_offset", "reference_range", "run_chunk"]

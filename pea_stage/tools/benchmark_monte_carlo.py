@@ -118,6 +118,9 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
     sub.add_argument("--margins", action="store_true",
                      help="with --family: also the distribution of each law's gain, phase and "
                           "delay margins over the plants drawn (the law told nothing of them)")
+    sub.add_argument("--tell", nargs="+", choices=mc.TELLABLE, default=[], metavar="PART",
+                     help="tell the robust law each plant's PART as identify would (delay: "
+                          "its delay_samples is the plant's sensor delay)")
     sub.add_argument("--dask", metavar="ADDRESS",
                      help="run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)")
     sub.add_argument("--chunk", type=positive_int, metavar="K",
@@ -185,7 +188,8 @@ def _selection(args, p):
 def _run_chunks(base, specs, references, run_settings, plants, executor, args, chunk, backend,
                 family=None):
     """The Monte Carlo result, with the progress of its chunks on stderr."""
-    tasks = mc.chunk_tasks(plants, specs, references, run_settings, chunk=chunk, backend=backend)
+    tasks = mc.chunk_tasks(plants, specs, references, run_settings, chunk=chunk, backend=backend,
+                           told=args.tell)
     with Progress("monte carlo", total=sum(t.samples for t in tasks),
                   unit="run samples") as progress:
         done = [0]
@@ -198,7 +202,7 @@ def _run_chunks(base, specs, references, run_settings, plants, executor, args, c
         result = mc.monte_carlo(base, specs, args.plants, seed=args.seed,
                                 references=references, settings=run_settings, chunk=chunk,
                                 backend=backend, executor=executor, on_chunk=on_chunk,
-                                plants=plants,
+                                plants=plants, told=args.tell,
                                 family=None if family is None else family.to_dict())
     return result, len(tasks)
 
@@ -257,6 +261,7 @@ def run(args, p: argparse.ArgumentParser, argv: list[str]) -> int:
     header = {
         "command": command_line("benchmark", argv), "versions": versions(), "seed": args.seed,
         "plants": args.plants, "rate_hz": rate, "margins": bool(args.margins),
+        "told": list(args.tell),
         "stage": args.stage or "realistic" if family is None else family.base_name,
         "family": None if family is None else family.name,
         "laws": [s.law for s in specs], "references": list(references),
