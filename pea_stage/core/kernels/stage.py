@@ -183,10 +183,11 @@ advance_one = compiled(_advance_one) if HAVE_NUMBA else _advance_one
 
 
 _OLD_MODE_ORDER = ("cx", "cv", "ez", "fz", "rz", "dx", "dv")
+_MODE_ORDER = [_OLD_MODE_ORDER.index(f) for f in MODE_FIELDS]
 
 
 def run_coefficients(parts: dict) -> dict:
-    """One run's FIELDS (and "modes" in MODE_FIELDS order, "period", "substeps", "seed")
+    """One run's FIELDS (and "modes", "period", "substeps", "seed")
     from a stage's ``kernel_coefficients()``: its matrices by name, ``modes`` as (cx, cv,
     ez, fz, rz, dx, dv) per creep mode, ``mode2`` (q11 … hr2) or None, ``hyst`` (A, β, γ,
     d) or None, ``series`` (k11 … hp2), ``eta`` (the all-pass) or None."""
@@ -202,8 +203,7 @@ def run_coefficients(parts: dict) -> dict:
                           (1.0, 0.0, 0.0, 1.0) if hyst is None else hyst)))
     out.update(zip(FIELDS[K11:HP2 + 1], parts["series"]))
     out.update(allpass=parts["eta"] is not None, ap_eta=parts["eta"] or 0.0)
-    out["modes"] = [tuple(dict(zip(_OLD_MODE_ORDER, mode))[f] for f in MODE_FIELDS)
-                    for mode in parts["modes"]]
+    out["modes"] = parts["modes"]
     return out
 
 
@@ -236,8 +236,9 @@ class StageTables:
         m = max(len(r["modes"]) for r in runs)
         self.modes = np.zeros((len(MODE_FIELDS), m, self.n))
         for i, r in enumerate(runs):
-            for j, coefficients in enumerate(r["modes"]):
-                self.modes[:, j, i] = coefficients
+            if r["modes"]:
+                modes = np.asarray(r["modes"], dtype=float)[:, _MODE_ORDER]  # MODE_FIELDS'
+                self.modes[:, :len(modes), i] = modes.T
         self.rows = int(self.table[DELAY].max()) + 1
 
     @property
