@@ -57,9 +57,10 @@ def wait_until(loop, condition, what: str, timeout: float = WAIT_S, each=None) -
         alive = loop._thread is not None and loop._thread.is_alive()  # before the look
         if condition():
             return
-        assert alive and time.monotonic() < deadline, (
-            f"{what}: not after {timeout:g} s (written {loop.written}, done {loop.done}, "
-            f"thread alive {alive}, error {loop.error!r})")
+        if not alive or time.monotonic() >= deadline:
+            why = f"timed out after {timeout:g} s" if alive else "the loop's thread ended"
+            raise AssertionError(f"{what}: {why} (written {loop.written}, done {loop.done}, "
+                                 f"error {loop.error!r})")
         if each is not None:
             each()
         time.sleep(0.005)
