@@ -254,3 +254,15 @@ def test_telling_the_robust_law_each_plants_delay_is_identifys_configuration():
     assert both == bm.known_parts(spec, plants[0].config)  # identify's configuration
     with pytest.raises(ParameterError, match="told = 'mass' is invalid"):
         mc.chunk_tasks(plants, [spec], told=("mass",))
+
+
+def test_the_family_design_file_is_a_robust_law_parameter_file_that_names_its_family():
+    from pea_stage.presets import read_law_gains
+
+    path = ROOT / "config" / "families" / "designs" / "robust_ntsmc_10khz_piezo_flexure_10khz.yaml"
+    gains = read_law_gains(path, "robust_ntsmc", 10_000.0)
+    assert gains["notch_hz"] > 0 and gains["delay_samples"] == 0.0
+    assert "of the family piezo_flexure_10khz (seed 1;" in path.read_text()
+    assert "robust_ntsmc_10khz_piezo_flexure_10khz" not in families.family_names()
+    spec = bm.LawSpec("robust_ntsmc", 10_000.0, gains, "design")
+    mc.check_law(spec)
