@@ -5,10 +5,11 @@ A family file is a YAML mapping::
     description: free text
     base: realistic_mode2_series   # a stage preset (name or path): the plant before the draws
     rate_hz: 10000                 # the control rate the family is seen at
-    reach_um: [-21.0, 100.0]       # the closed-loop reach at the model's static gain b0/a0;
+    reach_um: [-15.7, 100.0]       # the closed-loop reach at the model's static gain b0/a0;
                                    #   a plant's is this times its static gain factor b0f/a0f
     second_mode_below_first_db: [8, 25]   # optional: plants whose second resonance peak is
                                    #   not this far under the first are drawn again
+    keep_hysteresis_chord: true    # optional: hysteresis.d keeps the loop's chord gain
     draws:                         # in order; each one number per plant
       - name: a0                   # a label (unique), the factor's key in the results
         fields: [model_error.a0]   # "part.field" of the stage config (one or more)
@@ -22,10 +23,12 @@ plant i its own generator; from it, one number per entry in file order, then a c
 until it holds, at most MAX_REDRAWS times), then the sensor-noise seed. With
 ``keep_hysteresis_chord: true`` each plant's hysteresis.d is set so that its loop's chord
 keeps the base's gain (:func:`keep_chord`: the width varies, not the drive's gain, which
-model_error.b0 varies). Plant i is the same for every N ≥ i + 1 and whatever runs the chunks (as in :mod:`.monte_carlo`). The
-controllers keep the nominal model and are told nothing of the draws (no delay, no
-notch). Each plant's ``travel_um`` is its reach (``reach_um`` × b0f/a0f, the drive's
-stroke scales with the static gain), so the Monte Carlo keeps its reference inside it.
+model_error.b0 varies). Plant i is the same for every N ≥ i + 1 and whatever runs the
+chunks (as in :mod:`.monte_carlo`). The controllers keep the nominal model and are told
+nothing of the draws (no delay, no notch; ``benchmark monte-carlo --tell`` tells the robust
+law, :func:`~pea_stage.analysis.monte_carlo.told_spec`). Each plant's ``travel_um`` is
+its reach (``reach_um`` × b0f/a0f, the drive's stroke scales with the static gain), so
+the Monte Carlo keeps its reference inside it.
 
 Errors (:class:`~pea_stage.core.errors.ParameterError`) name the file, the key, what
 is allowed and what was found: unknown keys, an unknown or absent part's field, a
@@ -426,5 +429,6 @@ def markdown_section(document: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["markdown_section", "result_rows", "summary_text", "Draw", "Family", "MAX_REDRAWS", "draw_family", "family_dirs", "family_names",
-           "find_family", "load_family", "plant_reach", "resonance_gap_db", "summary_rows"]
+__all__ = ["Draw", "Family", "MAX_REDRAWS", "draw_family", "family_dirs", "family_names",
+           "find_family", "keep_chord", "load_family", "markdown_section", "plant_reach",
+           "resonance_gap_db", "result_rows", "summary_rows", "summary_text"]

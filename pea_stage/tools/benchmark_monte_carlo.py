@@ -5,9 +5,12 @@ The plants are drawn around ``--stage`` (default realistic; seeded by ``--seed``
 ranges in :mod:`pea_stage.analysis.monte_carlo`), or from the plant family
 ``--family NAME`` (config/families/, :mod:`pea_stage.analysis.families`: a base preset and
 distributions for its parts, at the family's rate; each plant's reference moved into its
-own reach, the share moved and the plants it could not be moved for reported); every law of the suite (``--laws``;
-the published ntsmc excluded) runs at one rate (``--rates``, default 10000) on the
-complex signal and the 10 µm step (``--references``), in chunks of ``--chunk`` plants:
+own reach, the share moved and the plants it could not be moved for reported; with
+``--margins`` also each law's gain, phase and delay margins over the draw; ``--tell delay
+notch`` tells the robust law each plant's delay and second mode as identify would);
+every law of the suite (``--laws``; the published ntsmc excluded) runs at one rate
+(``--rates``, default 10000) on the complex signal and the 10 µm step (``--references``),
+in chunks of ``--chunk`` plants:
 in this process, in ``--workers`` local processes, or with ``--dask ADDRESS`` on a Dask
 distributed cluster (the optional dependency ``distributed``, imported only then; its
 workers need this pea_stage installed). The results are the same whatever runs them.
