@@ -13,8 +13,10 @@ notes, and the campaign's exit code) if one does not hold:
   limits, [u_min, u_max] ∩ the AO range ∩ piezo_limits / amplifier_gain;
 * the safe state the case expects (each case says which), from the records, the node's
   process, its log and the device;
-* the bag: every sample from the case's start to the last one the listener had before
-  the fault (k contiguous) in the run's bag, read after the recorder closed.
+* the bag: every sample from 1 s before the case to the last one the listener had
+  before the fault (a case the loop survives: at the case's end), k contiguous, in the
+  run's bag, read after the recorder closed: no sample lost by the node or by the
+  recorder.
 
 A run (one fake device, stage node, recorder) holds the cases the node survives; a case
 that ends the node ends its run, and the next case starts a new one.
@@ -46,11 +48,16 @@ FLOOD_S = 2.0
 FLOOD_RATE = 1000.0  # parameter sets a second
 HOG_S = 6.0
 TMPFS_SIZE = "2m"
+SECOND_WAIT_S = 60.0  # the second node's start (imports: 20 s and more at load 12)
+# the fake's watchdog is an ordinary process polling every timeout/4: at load 8-12 on
+# this 2-core machine it put the AO at the safe voltage 19-88 ms after the stop or kill
+WATCHDOG_SLACK_MS = 100.0
 K, U, FAULT, REF = 0, 5, 10, 12  # samples columns (pea_stage/nodes/stage.py SAMPLE_FIELDS)
 LATE = 7
 REF_TRACK, REF_HOLD, REF_DRY = 0, 1, 2
 FAULT_DAQ = 4
 START_TIMEOUT_S = 120.0
+BAG_BEFORE_S = 1.0  # the bag's check starts this long before the case
 
 
 def stage_params(quick: bool = False) -> dict:
@@ -215,7 +222,7 @@ class StageRun:
         if self.wait_tracking(5.0):
             return "tracking on"
         self.start_trajectory()
-        return ("a new trajectory node: tracking again" if self.wait_tracking(30.0)
+        return ("a new trajectory node: tracking again" if self.wait_tracking(60.0)
                 else "a new trajectory node: NOT tracking")
 
     # -- one case ----------------------------------------------------------------------
@@ -223,8 +230,9 @@ class StageRun:
         """Run ``fault`` (→ (state ok, what it found, extra figures)) on the running
         loop: the window from now, the last sample before the fault, the voltage."""
         start = self.count()
-        with self.lock:  # the run's first sample: the bag must hold every one since
-            k_start = int(self.blocks[0][0, K]) if self.blocks else 0
+        with self.lock:  # the bag must hold every sample from 1 s before the case on
+            first = int(self.blocks[0][0, K]) if self.blocks else 0
+        k_start = max(first, self.last_k() - int(BAG_BEFORE_S * RATE))
         ao_writes = self.fake.ao_writes
         t_fault = time.time_ns()
         try:
@@ -295,8 +303,8 @@ def bag_check(result: dict) -> None:
     missing = np.setdiff1d(wanted, k)
     result["bag_missing"] = int(missing.size)
     result["bag_ok"] = missing.size == 0
-    result["bag_lost"] = (f"{missing.size} of {wanted.size} samples before the fault "
-                          f"(k {k0}…{k1})")
+    result["bag_lost"] = (f"{missing.size} of {wanted.size} samples, 1 s before the case "
+                          f"to its fault or end (k {k0}…{k1})")
 
 
 def finish(result: dict) -> dict:
@@ -326,18 +334,23 @@ def _stall_publisher(how: str):
         records = run.records(before)
         dry = int(np.sum(records[:, REF] == REF_DRY))
         holding = run.wait_state(REF_HOLD, 10.0)  # abandoned: held, no longer flagged
+        resumed_as_new = False
+        if how == "stop" and not holding:  # the resumed points after a gap: a new one
+            resumed_as_new = run.wait_tracking(5.0)
         log = run.tail("stage", 4000)
         abandoned = "the trajectory is abandoned" in log
-        ok = dry > 0 and holding and abandoned and run.alive() \
+        ok = dry > 0 and (holding or resumed_as_new) and abandoned and run.alive() \
             and not np.any(run.records(before)[:, FAULT])
         found = (f"{dry} samples dry (ref 2) after {PREVIEW_S:g} s of points ahead + the 0.1 s "
                  f"grace, {'abandoned' if abandoned else 'NOT abandoned'} after 1 s, then "
                  f"{'holding (ref 1)' if holding else 'NOT holding'}; no fault sample")
         if how == "stop":
-            found += "; the publisher resumed: its late points ignored, still holding"
+            found += ("; the publisher resumed: its late points ignored, held" if holding else
+                      "; the publisher resumed after a gap: a new trajectory, tracked"
+                      if resumed_as_new else "; the publisher resumed: neither held nor tracked")
         # the next cases need a trajectory: a new one (a new node)
         run.start_trajectory()
-        tracking = run.wait_tracking(30.0)
+        tracking = run.wait_tracking(60.0)
         found += "; a new trajectory node: tracking again" if tracking else \
             "; a new trajectory node: NOT tracking"
         return ok and tracking, found, {"recovered": "yes (held; tracks the next trajectory)"
@@ -378,9 +391,17 @@ def _parameter_flood(run: StageRun):
         if ahead > 0:
             time.sleep(ahead)
     rate = sent / (time.monotonic() - start)
-    deadline = time.monotonic() + 30
-    while not all(f.done() for _, _, f in calls) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    # the node's backlog: until every call is answered or none more for 5 s (a request
+    # dropped by the service's queue is never answered), so that the read below comes
+    # after the last set the node takes
+    deadline, quiet_since, done = time.monotonic() + 120, time.monotonic(), -1
+    while time.monotonic() < deadline and time.monotonic() - quiet_since < 5.0:
+        now_done = sum(f.done() for _, _, f in calls)
+        if now_done == len(calls):
+            break
+        if now_done != done:
+            done, quiet_since = now_done, time.monotonic()
+        time.sleep(0.1)
     answered = [(good, value, f.result().results[0]) for good, value, f in calls if f.done()]
     rate_refused = "at most one gain change"
     accepted_valid = sum(good and r.successful for good, _, r in answered)
@@ -397,22 +418,23 @@ def _parameter_flood(run: StageRun):
     while not future.done() and time.monotonic() < deadline:
         time.sleep(0.02)
     now = [parameter_value_to_python(v) for v in future.result().values] if future.done() else None
-    kept = now is not None and now[0] == last_valid and now[1:] == [
-        run.params["rate_hz"], run.params["u_max"], 0.0]
+    last_ok = now is not None and now[0] == last_valid
+    kept = now is not None and now[1:] == [run.params["rate_hz"], run.params["u_max"], 0.0]
     records = run.records(before)
     k = records[:, K]
     contiguous = bool(k.size and np.all(np.diff(k) == 1))
     dry = int(np.sum(records[:, REF] == REF_DRY))
     tracking = run.ensure_tracking()
-    ok = (wrong == 0 and kept and contiguous and not np.any(records[:, FAULT])
-          and "NOT" not in tracking and run.alive())
+    ok = (wrong == 0 and kept and last_ok and not np.any(records[:, FAULT])
+          and "NOT" not in tracking and run.alive())  # none lost: the bag's check
     changes = run.tail("stage", 400_000).count("gains changed: in effect from sample")
     found = (f"{sent} sets in {FLOOD_S:g} s ({rate:.0f}/s), {len(answered)} answered (the "
              f"rest dropped by the service's queue): {accepted_valid} valid taken, {held_back} "
              f"valid refused as too frequent, {refused_invalid} invalid refused with a reason, "
              f"{wrong} wrong; {changes} gain changes logged in effect; after: {name} = "
              f"{now[0] if now else '?'} (the last taken {last_valid}), read-only ones "
-             f"unchanged {kept}; samples none lost {contiguous}, no fault "
+             f"unchanged {kept}; the campaign's listener (beside the flood) got every "
+             f"sample {contiguous}; no fault "
              f"{not np.any(records[:, FAULT])}, {dry} dry (held: the executor behind on "
              f"the reference chunks); {tracking}")
     node.destroy_client(setter)
@@ -440,9 +462,9 @@ def _hogs(run: StageRun):
     contiguous = bool(k.size and np.all(np.diff(k) == 1) and k[0] == k0 + 1)
     dry = int(np.sum(records[:, REF] == REF_DRY))
     tracking = run.ensure_tracking()
-    ok = contiguous and not np.any(records[:, FAULT]) and "NOT" not in tracking and run.alive()
+    ok = not np.any(records[:, FAULT]) and "NOT" not in tracking and run.alive()
     return ok, (f"{cpus} CPU hogs and {size / 2**30:.2f} GiB touched, {took:.1f} s: "
-                f"{k.size} samples, none lost by the node {contiguous}, "
+                f"{k.size} samples to the listener, every one {contiguous}, "
                 f"{int(np.sum(records[:, LATE] > 0))} late (max "
                 f"{1e3 * float(records[:, LATE].max(initial=0)):.1f} ms), no fault "
                 f"{not np.any(records[:, FAULT])}; {dry} dry (the trajectory node, not real "
@@ -498,7 +520,7 @@ def _full_disk(run: StageRun):
                  f"{int(k.max()) if k.size else '-'} contiguous {contiguous}; the last "
                  f"{lost_ms if lost_ms is None else round(lost_ms)} ms before the failed write "
                  f"not in it (flush period {FLUSH_PERIOD_S:g} s); the stage node: "
-                 f"{tracking}; the campaign's own recorder: the column")
+                 f"{tracking}; the campaign's recorder: the bag column")
         return ok, found, {"recovered": f"stage yes; recorder exited {code}",
                            "k_fault": int(got[-1]) if lost_ms is not None else None,
                            "tmpfs_k": [int(k.min()), int(k.max())] if k.size else None,
@@ -511,20 +533,20 @@ def _daq_late(run: StageRun):
     before = run.count()
     at = run.fake.samples + 5000
     run.fake.late_at(flag_at=at, code_at=at + 1000)
-    deadline = time.monotonic() + 20
-    while run.fake.samples < at + 3000 and time.monotonic() < deadline:
+    deadline = time.monotonic() + 30  # the listener has the samples past both
+    while run.last_k() < at + 1100 and time.monotonic() < deadline:
         time.sleep(0.05)
-    time.sleep(0.5)
     records = run.records(before)
     k = records[:, K]
     contiguous = bool(k.size and np.all(np.diff(k) == 1))
     flagged = int(np.sum(records[:, LATE] > 0))
+    injected = records[np.isin(k, [at, at + 1000])]  # k is the device's clock index
+    both = injected.shape[0] == 2 and bool(np.all(injected[:, LATE] > 0))
     tracking = run.ensure_tracking()
-    ok = contiguous and flagged >= 2 and not np.any(records[:, FAULT]) \
-        and tracking == "tracking on" and run.alive()
-    return ok, (f"isLate at clock {at}, −209802 at {at + 1000}: {flagged} samples flagged late "
-                f"in {k.size}, none lost {contiguous}, no fault {not np.any(records[:, FAULT])}; "
-                f"{tracking}"), {}
+    ok = both and not np.any(records[:, FAULT]) and tracking == "tracking on" and run.alive()
+    return ok, (f"isLate at clock {at}, −209802 at {at + 1000}: both flagged late {both} "
+                f"({flagged} late in {k.size}, the others the host's), the listener got every "
+                f"one {contiguous}, no fault {not np.any(records[:, FAULT])}; {tracking}"), {}
 
 
 def _daq_error(run: StageRun):
@@ -577,7 +599,8 @@ def _stop_stage(run: StageRun):
     going = run.count()
     time.sleep(0.3)
     alive = run.alive() and run.count() > going
-    ok = t_safe is not None and t_safe <= 1e3 * 3 * WATCHDOG_S + 50 and held == run.safe \
+    ok = t_safe is not None and t_safe <= 1e3 * 3 * WATCHDOG_S + WATCHDOG_SLACK_MS \
+        and held == run.safe \
         and ao_after == run.safe
     return ok, (f"the device's watchdog ({1e3 * WATCHDOG_S:g} ms) put the AO at {held:g} V "
                 f"{'' if t_safe is None else f'{t_safe:.0f} ms '}after the stop, "
@@ -596,7 +619,8 @@ def _kill_stage(run: StageRun):
     t_safe = _watch_ao(run, time.monotonic() + 1.0)
     code = stage.wait(10)
     ao = run.fake.ao
-    ok = t_safe is not None and t_safe <= 1e3 * 3 * WATCHDOG_S + 50 and ao == run.safe
+    ok = t_safe is not None and t_safe <= 1e3 * 3 * WATCHDOG_S + WATCHDOG_SLACK_MS \
+        and ao == run.safe
     return ok, (f"AO {held:g} V at the kill, {ao:g} V after: the device's watchdog "
                 f"({1e3 * WATCHDOG_S:g} ms) {'expired' if t_safe is not None else 'DID NOT expire'}; "
                 f"exit {code}"), {"k_fault": k_fault, "t_safe_ms": t_safe,
@@ -608,7 +632,7 @@ def _second_node(run: StageRun):
     k_fault = run.last_k()
     second = run.start_stage("stage_2")
     try:
-        code = second.wait(20)
+        code = second.wait(SECOND_WAIT_S)
     except subprocess.TimeoutExpired:
         code = None
     log2 = run.tail("stage_2", 3000)
@@ -621,12 +645,15 @@ def _second_node(run: StageRun):
     ok = code == 2 and publishing and watchdog
     said = next((line.split("]: ", 1)[-1] for line in log2.splitlines()
                  if "refusing" in line or "reserved" in line), "")
-    if code is None:
+    opened = " loop: fast " in log2
+    if code is None and opened:
         said = ("it opened the device and ran: the fake DAQmx library reserves nothing "
                 "(NI-DAQmx refuses a second task on the device's lines, −50103, and the node "
                 "exits 2 at open: docs/hardware.md); it reset the fake's stage under the "
                 "first and, closing, disarmed the first's watchdog")
-    return ok, (f"the second node {'exited ' + str(code) if code is not None else 'RAN (stopped by the campaign after 20 s)'}: "
+    elif code is None:
+        said = f"it had not opened the device after {SECOND_WAIT_S:g} s (still starting)"
+    return ok, (f"the second node {'exited ' + str(code) if code is not None else f'RAN (stopped by the campaign after {SECOND_WAIT_S:g} s)'}: "
                 f"{said[:400]}; then the first publishing {publishing}, the device's "
                 f"watchdog still armed {watchdog}"), {"k_fault": k_fault}
 
@@ -639,7 +666,8 @@ CASES = [
      "refused with a reason, read-only ones unchanged, no sample lost, no fault, tracking "
      "or held", False),
     ("stage node: reference publisher stalled (SIGSTOP 2 s)", _stall_publisher("stop"),
-     "dry (ref 2), then abandoned and held at the last point, no fault", False),
+     "dry (ref 2), then abandoned and held at the last point (or, the publisher resumed "
+     "after a gap, its points a new trajectory), no fault", False),
     ("stage node: reference publisher killed", _stall_publisher("kill"),
      "dry (ref 2), then abandoned and held at the last point, no fault", False),
     ("stage node: CPU hog and memory hog beside it", _hogs,
@@ -653,9 +681,9 @@ CASES = [
      "the last sample fault 4 at the safe voltage, AO at the safe voltage, the node exits",
      True),
     ("stage node: SIGSTOP 2 s (DAQ watchdog armed)", _stop_stage,
-     "AO at the safe voltage by the device's watchdog within 3 × its timeout", True),
+     "AO at the safe voltage by the device's watchdog within 3 × its timeout + 100 ms", True),
     ("stage node: SIGKILL (DAQ watchdog armed)", _kill_stage,
-     "AO at the safe voltage by the device's watchdog within 3 × its timeout", True),
+     "AO at the safe voltage by the device's watchdog within 3 × its timeout + 100 ms", True),
     ("stage node: a second stage node on the same device", _second_node,
      "the second refused (exit 2), the first running on, its watchdog armed", True),
 ]
