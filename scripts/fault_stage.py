@@ -644,7 +644,7 @@ def _second_node(run: StageRun):
     publishing = first.poll() is None and run.count() > going
     ok = code == 2 and publishing and watchdog
     said = next((line.split("]: ", 1)[-1] for line in log2.splitlines()
-                 if "refusing" in line or "reserved" in line), "")
+                 if "refusing" in line or "reserved" in line or "in use by" in line), "")
     opened = " loop: fast " in log2
     if code is None and opened:
         said = ("it opened the device and ran: the fake DAQmx library reserves nothing "

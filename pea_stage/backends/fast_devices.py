@@ -21,6 +21,7 @@ from ..core.errors import ParameterError
 from ..core.model import StageModel
 from ..stages import StageError, load_stage
 from . import registry
+from .device_claim import DeviceClaim
 from .errors import BackendError, BackendRefused
 
 FAST_BACKENDS = ("sim", "nidaqmx")
@@ -57,12 +58,16 @@ class FastDevice:
     chain: object | None
     u_limits: tuple[float, float]
     description: str
+    claim: DeviceClaim | None = None
 
     def close(self) -> list:
-        """The DAQ chain's safe voltage and tasks cleared (its errors, in order)."""
+        """The DAQ chain's safe voltage and tasks cleared (its errors, in order), then the
+        device's claim released."""
         if self.chain is None:
             return []
         errors, self.chain = self.chain.close(), None
+        if self.claim is not None:
+            self.claim.release()
         return errors
 
 
@@ -97,8 +102,10 @@ def open_device(c: dict, period: float) -> FastDevice:
                              f"[{lo:g}, {hi:g}] V (AO range ∩ piezo limits / gain)")
     watchdog = (options.device, c["nidaqmx.watchdog_s"]) if c["nidaqmx.watchdog_s"] > 0 \
         else None
+    claim = None
     try:
         daqmx = daqmx_c.Daqmx()
+        claim = DeviceClaim(name, options.device, daqmx.path)  # before the device is touched
         chain = daqmx_c.HwTimedChain.open(
             daqmx, ai_channel=options.ai_channel, ao_channel=options.ao_channel,
             rate_hz=c["rate_hz"], ai_range_v=options.ai_range_v, ao_range_v=options.ao_range_v,
@@ -106,12 +113,16 @@ def open_device(c: dict, period: float) -> FastDevice:
             sensor_um_per_v=options.sensor_um_per_v, sensor_offset_um=options.sensor_offset_um,
             safe_voltage=c["safe_voltage"], timeout_s=options.timeout_s,
             ao_clock_source=options.ao_clock_source, watchdog=watchdog)
-    except BackendError as error:
-        raise BackendRefused(name, str(error)) from None
+    except BaseException as error:
+        if claim is not None:
+            claim.release()
+        if isinstance(error, BackendError):
+            raise BackendRefused(name, str(error)) from None
+        raise
     return FastDevice(None, chain, u_limits,
                       f"NI-DAQmx {options.ao_channel} → {options.ai_channel} "
                       f"({daqmx.path}), watchdog "
-                      + (f"{watchdog[1]:g} s" if watchdog else "off"))
+                      + (f"{watchdog[1]:g} s" if watchdog else "off"), claim)
 
 
 __all__ = ["FAST_BACKENDS", "FastDevice", "check_backend", "daq_options", "open_device"]
