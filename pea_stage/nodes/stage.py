@@ -377,6 +377,12 @@ class StageNode(Node):
         diagnostics.header.stamp = self.get_clock().now().to_msg()
         self._published_ok(self.diag_pub, diagnostics)
 
+    @property
+    def exit_code(self) -> int:
+        """1 when the loop failed (a DAQ error ended it at the safe voltage), so that a
+        supervisor can tell; else 0."""
+        return 1 if self.loop is not None and self.loop.error is not None else 0
+
     def close(self) -> None:
         """The output ramped to the safe voltage (a running loop), the loop stopped, the
         device closed (a DAQ: its safe voltage written, its tasks cleared)."""
