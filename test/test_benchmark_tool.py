@@ -133,7 +133,9 @@ def test_suite_is_the_subcommand_by_default_and_monte_carlo_n_its_old_option(cap
     assert options(bare) == options(explicit) and bare_parser.prog == "benchmark suite"
     assert bare.run is tool.run_suite and bare.quick and bare.seed == 3
     monte_carlo, mc_parser = tool.parse(["monte-carlo", "5", "--chunk", "2"])
-    assert (monte_carlo.plants, monte_carlo.chunk, monte_carlo.stage) == (5, 2, "realistic")
+    # no --stage and no --family: the draw is around "realistic" (resolved when it runs)
+    assert (monte_carlo.plants, monte_carlo.chunk, monte_carlo.stage, monte_carlo.family) == \
+        (5, 2, None, None)
     assert mc_parser.prog == "benchmark monte-carlo"
     with pytest.raises(SystemExit) as stop:
         tool.main(["--help"])

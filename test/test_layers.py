@@ -13,9 +13,11 @@ PACKAGE = Path(__file__).resolve().parents[1] / "pea_stage"
 # what each layer may import from the package (besides itself)
 ALLOWED = {
     "core": set(),
-    "analysis": {"core"},
+    "analysis": {"core", "stages", "presets"},  # the config readers (they import core only)
     "recording": {"core", "analysis"},
     "progress": set(),
+    "stages": {"core", "presets"},  # the config readers, below analysis and backends
+    "presets": {"core"},
     "backends": {"core", "stages"},  # the simulated stage, from its presets
 }
 
@@ -47,7 +49,8 @@ def imported_subpackages(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("layer", sorted(ALLOWED))
 def test_no_import_runs_up_the_layers(layer):
-    files = [PACKAGE / "progress.py"] if layer == "progress" else sorted((PACKAGE / layer).rglob("*.py"))
+    module = PACKAGE / f"{layer}.py"
+    files = [module] if module.is_file() else sorted((PACKAGE / layer).rglob("*.py"))
     assert files
     for path in files:
         extra = imported_subpackages(path) - ALLOWED[layer] - {layer}
