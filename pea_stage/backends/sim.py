@@ -102,6 +102,7 @@ class SimBackend:
                 raise BackendUnavailable(f"sim: {error}") from None
             self._stage = config.build(self.model, period=self.period, substeps=self.substeps,
                                        disturbance=self.disturbance, x0=self.x0, v0=self.v0)
+            self._stage.prepare()  # its compiled step loaded now, not in the first period
             drive, sensor = config.drive, config.sensor
             u_lo, u_hi = drive.amplifier_limits_v or (-math.inf, math.inf)
             if drive.dac_bits is not None:

@@ -293,6 +293,13 @@ class RealisticStage:
         """The sensor chain's output for the current sample, µm (position only)."""
         return float(self._state[MEASURED, 0])
 
+    def prepare(self) -> None:
+        """Compile the compiled step (or load it from numba's cache) now, not at the first
+        advance: a real-time loop's first period is not late by it (0.3 s from the cache,
+        seconds cold). On scratch copies: the stage's state is not touched."""
+        substeps, dt, *tables = self._args
+        advance_one(0.0, 0.0, substeps, dt, *(np.array(t, copy=True) for t in tables))
+
     # -- one period ------------------------------------------------------------------
     def advance(self, u: float) -> tuple[float, float]:
         """Hold the command ``u`` (V) for one period; the true (x, v) at its end."""
