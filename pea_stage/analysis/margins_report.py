@@ -27,22 +27,25 @@ def _clean(value):
     return value if math.isfinite(value) else None
 
 
+def linearised_law(spec: LawSpec, model: StageModel, period: float):
+    """(the law, its identified C(z) or None, the margins row of why there is none or
+    None): C(z) identified once for a law's rows."""
+    if spec.law == REFERENCE_LAW:
+        return None, None, mg.unavailable(STATE_FEEDBACK)
+    if spec.law in mg.NONLINEAR_LAWS:
+        return None, None, mg.unavailable(mg.NONLINEAR_LAWS[spec.law])
+    law, _ = build_law(spec, model)
+    try:
+        return law, mg.identify_controller(law, model, period=period), None
+    except ValueError as error:
+        return law, None, mg.unavailable(f"no linearisation: {error}")
+
+
 def law_margins(spec: LawSpec, configs: Mapping, model: StageModel = StageModel()) -> list[dict]:
     """One row per stage of ``configs`` ({name: StageConfig}) for the law of ``spec``:
     law, stage, rate_hz and MARGIN_KEYS (C(z) identified once for the law)."""
     period = 1.0 / float(spec.rate_hz)
-    controller = None
-    found = None
-    if spec.law == REFERENCE_LAW:
-        found = mg.unavailable(STATE_FEEDBACK)
-    elif spec.law in mg.NONLINEAR_LAWS:
-        found = mg.unavailable(mg.NONLINEAR_LAWS[spec.law])
-    else:
-        law, _ = build_law(spec, model)
-        try:
-            controller = mg.identify_controller(law, model, period=period)
-        except ValueError as error:
-            found = mg.unavailable(f"no linearisation: {error}")
+    law, controller, found = linearised_law(spec, model, period)
     rows = []
     for stage, config in configs.items():
         staged = known_parts(spec, config)  # the robust law as identify configures it there
@@ -142,18 +145,7 @@ def family_margin_rows(task: FamilyMarginsTask, model: StageModel = StageModel()
     own sensor delay plus the delay margin (the loop delay this law stands on it)."""
     spec = task.spec
     period = 1.0 / float(spec.rate_hz)
-    found = None
-    controller = law = None
-    if spec.law == REFERENCE_LAW:
-        found = mg.unavailable(STATE_FEEDBACK)
-    elif spec.law in mg.NONLINEAR_LAWS:
-        found = mg.unavailable(mg.NONLINEAR_LAWS[spec.law])
-    else:
-        law, _ = build_law(spec, model)
-        try:
-            controller = mg.identify_controller(law, model, period=period)
-        except ValueError as error:
-            found = mg.unavailable(f"no linearisation: {error}")
+    law, controller, found = linearised_law(spec, model, period)
     rows = []
     for index, config in task.plants:
         margins = found if found is not None else mg.margins(

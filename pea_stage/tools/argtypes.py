@@ -93,3 +93,19 @@ def stage_config(parser: argparse.ArgumentParser, name: str, flag: str = "--stag
         return load_stage(name)
     except StageError as error:
         parser.error(f"{flag}: {error}")
+
+
+def family_of(parser: argparse.ArgumentParser, args):
+    """The plant family of ``--family`` (None without it), refused beside ``--stage`` (a
+    family names its base preset) or when it does not load."""
+    if args.family is None:
+        return None
+    if args.stage is not None:
+        parser.error("--stage: a family names its base preset: expected one of --stage NAME "
+                     "or --family NAME")
+    from ..analysis import families
+    from ..core.errors import ParameterError
+    try:
+        return families.load_family(args.family)
+    except ParameterError as error:
+        parser.error(f"--family: {error}")

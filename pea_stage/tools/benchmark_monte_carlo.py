@@ -40,7 +40,7 @@ from ..analysis import families
 from ..analysis import margins_report
 from ..core.errors import ParameterError
 from ..progress import Progress
-from .argtypes import positive_int, refuse_overwrite, stage_config
+from .argtypes import family_of, positive_int, refuse_overwrite, stage_config
 from .benchmark_args import check_references, hide_options, refuse_options, settings
 from .law_presets import BenchmarkError, law_spec
 from .provenance import command_line, utc_stamp, versions
@@ -159,15 +159,7 @@ def _selection(args, p):
     if bm.REFERENCE_LAW in laws:
         p.error(f"--laws: expected laws of the suite ({', '.join(bm.LAWS)}), found "
                 f"{bm.REFERENCE_LAW} (the published law runs on the nominal stage only)")
-    family = None
-    if args.family is not None:
-        if args.stage is not None:
-            p.error("--stage: a family names its base preset: expected one of --stage NAME or "
-                    "--family NAME")
-        try:
-            family = families.load_family(args.family)
-        except ParameterError as error:
-            p.error(f"--family: {error}")
+    family = family_of(p, args)
     default_rate = family.rate_hz if family is not None else 10_000.0
     rates = tuple(dict.fromkeys(args.rates)) if args.rates else (default_rate,)
     if args.margins and family is None:

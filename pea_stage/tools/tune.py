@@ -44,8 +44,8 @@ from ..analysis import monte_carlo as mc
 from ..analysis.monte_carlo_report import distribution_table
 from ..core.errors import ParameterError
 from ..progress import Progress
-from .argtypes import (control_rate, non_negative_int, positive_int, refuse_overwrite,
-                       stage_config)
+from .argtypes import (control_rate, family_of, non_negative_int, positive_int,
+                       refuse_overwrite, stage_config)
 from .benchmark_monte_carlo import close_executor, open_executor
 from .law_presets import BenchmarkError, law_spec
 from .provenance import command_line, versions
@@ -292,19 +292,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.evaluate < 0:
         p.error(f"--evaluate: expected an integer >= 0 (plants), found {args.evaluate}")
     outputs = _outputs(args, p)
-    family = None
-    if args.family is not None:
-        if args.stage is not None:
-            p.error("--stage: a family names its base preset: expected one of --stage NAME or "
-                    "--family NAME")
-        try:
-            family = families.load_family(args.family)
-        except ParameterError as error:
-            p.error(f"--family: {error}")
+    family = family_of(p, args)
+    if family is not None:
         if family.rate_hz != args.rate:
             p.error(f"--rate: family {family.name} is seen at {family.rate_hz:g} Hz: expected "
                     f"--rate {family.rate_hz:g}, found {args.rate:g}")
-    if family is not None:
         args.base_name = family.base_name
     base = family.base if family is not None else stage_config(p, _stage(args))
     start, space, objective = _objective(args, p, base, family)
