@@ -333,7 +333,7 @@ def _stall_publisher(how: str):
         time.sleep(0.5)
         records = run.records(before)
         dry = int(np.sum(records[:, REF] == REF_DRY))
-        holding = run.wait_state(REF_HOLD, 10.0)  # abandoned: held, no longer flagged
+        holding = run.wait_state(REF_HOLD, 10.0)  # abandoned: held at rest, ref 1 (not dry)
         resumed_as_new = False
         if how == "stop" and not holding:  # the resumed points after a gap: a new one
             resumed_as_new = run.wait_tracking(5.0)

@@ -175,7 +175,9 @@ class FastLoop:
         self.point = np.full(3, np.nan)  # the reference point in use (the hold)
         self.noise = None
         self._noise_drawn = 0
-        self.stage = None if daq is not None else self._simulated(stage, x0, v0)
+        self.stage = None
+        if daq is None:
+            self._simulate(stage, x0, v0)
         self._check_limits(limits, late_threshold_us)
         self._tables = self._slots(self.batch, limits)
         self._state = (self.batch.S, self.batch.z, self.batch.samples)
@@ -219,18 +221,17 @@ class FastLoop:
         batch.set_limits(limits.u_min, limits.u_max, limits.slew_rate * self.period)
         return [np.stack([a, a]) for a in (batch.P, batch.phi, batch.gamma, batch.gain)]
 
-    def _simulated(self, stage, x0: float, v0: float) -> StageTables:
-        """The simulated stage at x0, v0 and its noise (the batch loop's draws: all of
-        a bounded run's, a ring of them for a continuous one)."""
-        batch_stage = StageTables([stage])
-        if batch_stage.period != self.period:
-            raise ParameterError("stage's period", batch_stage.period,
+    def _simulate(self, stage, x0: float, v0: float) -> None:
+        """The simulated stage (its tables) at x0, v0, and its noise (the batch loop's
+        draws: all of a bounded run's, a ring of them for a continuous one)."""
+        tables = StageTables([stage])
+        if tables.period != self.period:
+            raise ParameterError("stage's period", tables.period,
                                  f"the law's period {self.period} s")
-        batch_stage.reset(np.array([x0]), np.array([v0]))
+        tables.reset(np.array([x0]), np.array([v0]))
+        self.stage = tables
         self.noise = np.zeros(NOISE_RING if self.continuous else max(self.count, 1))
-        self._noise_stage = batch_stage
         self._draw_noise(self.noise.size)
-        return batch_stage
 
     def _draw_noise(self, upto: int) -> None:
         """Draw the noise of samples [drawn, upto) into its ring (NOISE_CHUNK at a time,
@@ -239,7 +240,7 @@ class FastLoop:
         while self._noise_drawn < upto:
             n = min(NOISE_CHUNK, upto - self._noise_drawn)
             k = np.arange(self._noise_drawn, self._noise_drawn + n) % size
-            self.noise[k] = self._noise_stage.draw_noise(n)[0]
+            self.noise[k] = self.stage.draw_noise(n)[0]
             self._noise_drawn += n
 
     def _compile(self) -> None:

@@ -26,7 +26,6 @@ STATE_ROWS = ("z", "integral", "e", "d", "s", "saturated")
 xd − y (µm), whether a limit acted (1/0)."""
 KP, KI, STEP, SCALE, HK, DEN, KEEP, U_MIN, U_MAX, MAX_STEP = range(len(FIELDS))
 Z, INTEGRAL, E, D, S, SATURATED = range(len(STATE_ROWS))
-LAST = Z
 
 
 @kernel

@@ -21,20 +21,18 @@ import numpy as np
 from ..errors import ParameterError
 from ..jit import HAVE_NUMBA, compiled, kernel
 from . import irc, pid, robust, sign
-from .layout import columns, parameter_size, state_size
+from .layout import Z_WORDS, columns, parameter_size, state_size
 
 
 class LawKernel(NamedTuple):
     """A compiled law: its name, kind, P rows, S rows, and the rows of s (the recorded
-    sliding variable or error), the last output, the saturation flag, and u_min, u_max,
-    max_step in P."""
+    sliding variable or error), the saturation flag, and u_min, u_max, max_step in P."""
 
     name: str
     kind: int
     p_rows: int
     s_rows: int
     s_row: int
-    last_row: int
     saturated_row: int
     limit_rows: tuple[int, int, int]
 
@@ -49,11 +47,11 @@ class LawKernel(NamedTuple):
 
 def _simple(name, kind, module) -> LawKernel:
     return LawKernel(name, kind, len(module.FIELDS), len(module.STATE_ROWS), module.S,
-                     module.LAST, module.SATURATED, (module.U_MIN, module.U_MAX, module.MAX_STEP))
+                     module.SATURATED, (module.U_MIN, module.U_MAX, module.MAX_STEP))
 
 
 KERNELS = {kernel_.name: kernel_ for kernel_ in (
-    LawKernel("robust_ntsmc", 0, robust.P_ROWS, robust.S_ROWS, robust.S_ROBUST, robust.LAST,
+    LawKernel("robust_ntsmc", 0, robust.P_ROWS, robust.S_ROWS, robust.S_ROBUST,
               robust.SATURATED, (robust.U_MIN, robust.U_MAX, robust.MAX_STEP)),
     _simple("pid_ff", 1, pid), _simple("irc_pi", 2, irc), _simple("sign_smc", 3, sign))}
 """law name → :class:`LawKernel` (the registry's compiled laws, pea_stage.core.laws)."""
@@ -118,12 +116,7 @@ class KernelLaw:
         k = self.KERNEL
         self._flat_state = np.zeros(k.state_size)
         self._state = self._flat_state[:k.s_rows].reshape(-1, 1)
-        self._z = self._flat_state[k.s_rows:k.s_rows + 4].reshape(4, 1)
-
-    @property
-    def samples(self) -> int:
-        """Samples since reset."""
-        return int(self._flat_state[-1])
+        self._z = self._flat_state[k.s_rows:k.s_rows + Z_WORDS].reshape(Z_WORDS, 1)
 
     def parameter_column(self) -> np.ndarray:
         """A copy of the flat parameters (the batch and fast loops stack them)."""

@@ -182,14 +182,10 @@ def _advance_one(u, noise, substeps, dt, P, M, S, z, history, slot):
 advance_one = compiled(_advance_one) if HAVE_NUMBA else _advance_one
 
 
-_OLD_MODE_ORDER = ("cx", "cv", "ez", "fz", "rz", "dx", "dv")
-_MODE_ORDER = [_OLD_MODE_ORDER.index(f) for f in MODE_FIELDS]
-
-
 def run_coefficients(parts: dict) -> dict:
     """One run's FIELDS (and "modes", "period", "substeps", "seed")
     from a stage's ``kernel_coefficients()``: its matrices by name, ``modes`` as (cx, cv,
-    ez, fz, rz, dx, dv) per creep mode, ``mode2`` (q11 … hr2) or None, ``hyst`` (A, β, γ,
+    dx, dv, ez, fz, rz: MODE_FIELDS) per creep mode, ``mode2`` (q11 … hr2) or None, ``hyst`` (A, β, γ,
     d) or None, ``series`` (k11 … hp2), ``eta`` (the all-pass) or None."""
     out = {k: parts[k] for k in ("p11", "p12", "p21", "p22", "gw1", "gw2", "gp1", "gp2",
                                   "r1", "r2", "dac", "dac_lo", "dac_lsb", "dac_max", "amp_lo",
@@ -237,8 +233,7 @@ class StageTables:
         self.modes = np.zeros((len(MODE_FIELDS), m, self.n))
         for i, r in enumerate(runs):
             if r["modes"]:
-                modes = np.asarray(r["modes"], dtype=float)[:, _MODE_ORDER]  # MODE_FIELDS'
-                self.modes[:, :len(modes), i] = modes.T
+                self.modes[:, :len(r["modes"]), i] = np.asarray(r["modes"], dtype=float).T
         self.rows = int(self.table[DELAY].max()) + 1
 
     @property

@@ -324,9 +324,8 @@ class RealisticStage:
         else:
             gw1, gw2, gp1, gp2 = self._gw1, self._gw2, self._gp1, self._gp2
             zeros = [0.0] * self._n_creep
-            modes = list(zip(self._cx, self._cv, self._ez, self._fz, self._rz,
-                             self._dx if self._mode2 else zeros,
-                             self._dv if self._mode2 else zeros))
+            modes = list(zip(self._cx, self._cv, self._dx if self._mode2 else zeros,
+                             self._dv if self._mode2 else zeros, self._ez, self._fz, self._rz))
             mode2 = (self._q11, self._q12, self._q21, self._q22, self._hw1, self._hw2,
                      self._hr1, self._hr2) if self._mode2 else None
         series = (self._k11, self._k12, self._k21, self._k22, self._hp1, self._hp2) \
