@@ -13,7 +13,6 @@ from pea_stage.analysis import benchmark as bm
 from pea_stage.tools import benchmark as tool
 from pea_stage.tools import law_presets
 
-pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
 
 TINY = ["--laws", "robust_ntsmc", "pid_ff", "--stages", "realistic", "--references", "complex",
         "step_10um", "--rates", "1000", "--complex-duration", "1.5", "--step-duration", "0.3"]
@@ -84,6 +83,7 @@ def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys, args, message):
     assert not (tmp_path / "bad" / "results.json").exists()
 
 
+@pytest.mark.wall_clock  # two busy worker processes of its own (conftest.py)
 def test_two_workers_give_the_numbers_of_one(tmp_path):
     assert _run(tmp_path, "--no-plots", name="one") == 0
     assert _run(tmp_path, "--no-plots", "--workers", "2", name="two") == 0

@@ -31,7 +31,8 @@ from pea_stage.params import defaults
 from pea_stage.recording.writer import TYPESTORE, BagWriter
 from pea_stage.stages import load_stage
 
-pytestmark = pytest.mark.wall_clock  # never beside another wall-clock test (conftest.py)
+# Not wall_clock: no bound on wall time (its waits are generous timeouts); headless
+# Chromium renders one page at a time, about one core, as any other test keeps busy.
 
 CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

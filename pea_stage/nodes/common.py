@@ -318,6 +318,8 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
     def request_stop(signum, frame):  # noqa: ARG001
         stopping.append(signum)
 
+    from .discovery import prompt_announcements
+    prompt_announcements()  # before init: a new participant sees the node within 0.25 s
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -17,6 +17,15 @@ After init the plant checks the backend it really got (:func:`unlimited_hardware
 and refuses to start if the range was still not set, so a backend set in a way this
 parser does not see (none known) stops the node rather than run discoverable.
 
+Announcements (:func:`prompt_announcements`, every node's ``run_node`` before
+``rclpy.init``): Fast DDS announces a participant every 3 s by default, and a new
+participant (``ros2 node list --no-daemon``, a recorder, a viewer) often learned of a
+running node only from that periodic announcement: later than 2 s after its own node
+was created (up to 3.2 s) in 4 of 20 tries with the lockstep loop running and 6 of 20
+with it idle (docs/ros_interface.md, "Discovery by a new participant"). Unless the user chose a Fast DDS profile, the nodes get one that
+announces every ``ANNOUNCE_S`` (a datagram of about half a kilobyte per node and
+period); the lease (20 s) is Fast DDS' default.
+
 No ROS imports: it runs before rclpy.init.
 """
 
@@ -24,6 +33,8 @@ from __future__ import annotations
 
 import os
 import re
+import tempfile
+from pathlib import Path
 from typing import NamedTuple
 
 import yaml
@@ -194,3 +205,47 @@ def unlimited_hardware(backend: str, environ=None) -> str:
     return (f"{RANGE_VAR} set before rclpy.init (LOCALHOST: this host only; SUBNET: "
             "other hosts may command it); the command line did not show this backend "
             "before init")
+
+
+PROFILES_VAR = "FASTDDS_DEFAULT_PROFILES_FILE"
+# what else chooses a Fast DDS profile: the old variable, a file in the working directory
+_CHOSEN = (PROFILES_VAR, "FASTRTPS_DEFAULT_PROFILES_FILE")
+_CWD_PROFILES = "DEFAULT_FASTDDS_PROFILES.xml"
+_FASTDDS_RMW = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+ANNOUNCE_S = 0.25  # s between two announcements of a participant (Fast DDS: 3 s)
+ANNOUNCE_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<!-- pea_stage: participants announce every {ANNOUNCE_S:g} s, so that a new participant
+     sees the nodes within one period (pea_stage/nodes/discovery.py) -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="pea_stage_prompt_announcements" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseAnnouncement><sec>0</sec><nanosec>{round(ANNOUNCE_S * 1e9)}</nanosec></leaseAnnouncement>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+
+
+def prompt_announcements(environ=None, directory=None) -> str:
+    """Before rclpy.init: point ``FASTDDS_DEFAULT_PROFILES_FILE`` at a profile that
+    announces the participant every ``ANNOUNCE_S`` (written to ``directory``, default
+    the temp directory, once per user); the path, or "" when left alone: a profile
+    the user chose (either variable, or ``DEFAULT_FASTDDS_PROFILES.xml`` in the working
+    directory), or an RMW other than Fast DDS."""
+    environ = os.environ if environ is None else environ
+    if any(environ.get(var) for var in _CHOSEN) or Path(_CWD_PROFILES).exists():
+        return ""
+    if environ.get("RMW_IMPLEMENTATION", "") not in _FASTDDS_RMW:
+        return ""
+    folder = Path(directory or tempfile.gettempdir())
+    path = folder / f"pea_stage_fastdds_{os.getuid()}.xml"
+    try:
+        if not path.is_file() or path.read_text() != ANNOUNCE_PROFILE:
+            handle, temporary = tempfile.mkstemp(dir=folder, suffix=".xml")
+            with os.fdopen(handle, "w") as out:
+                out.write(ANNOUNCE_PROFILE)
+            os.replace(temporary, path)
+    except OSError:
+        return ""  # no profile: Fast DDS' defaults (slower discovery, nothing worse)
+    environ[PROFILES_VAR] = str(path)
+    return str(path)
