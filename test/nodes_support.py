@@ -174,8 +174,22 @@ def run_experiment(out: Path, preset: str, *params: str, experiment: str | None 
     env = dict(node_env(), PYTHON=sys.executable)
     # ``timeout`` is the script's: seconds without progress (a slow run on a loaded
     # machine goes on, a stuck one stops). The bound here only catches a hung script.
-    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=max(timeout + 30, SCRIPT_HANG_S))
+    result = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                            timeout=max(timeout + 30, SCRIPT_HANG_S))
+    if result.returncode != 0:  # the nodes' logs end in the temp dir: keep their tails
+        result.stderr += logs_tail(out)
+    return result
+
+
+def logs_tail(directory: Path, lines: int = 60) -> str:
+    """The last ``lines`` of each ``*.log`` in ``directory``: what a failed run's nodes
+    printed (an exit bound's thread stacks among them), for an assertion message that
+    outlives the test's temp dir."""
+    parts = []
+    for log in sorted(Path(directory).glob("*.log")):
+        text = log.read_text(errors="replace").splitlines()[-lines:]
+        parts.append(f"\n--- {log.name} (last {len(text)} lines)\n" + "\n".join(text))
+    return "".join(parts)
 
 
 def load_samples(path: Path) -> dict[str, np.ndarray]:
