@@ -42,7 +42,7 @@ def imported_subpackages(path: Path) -> set[str]:
             parts = name.split(".")
             if parts[0] == "pea_stage" and len(parts) > 1:
                 found.add(parts[1])
-            elif parts[0] in ("rclpy", "tqdm") and path.parent.name == "core":
+            elif parts[0] in ("rclpy", "tqdm") and path.relative_to(PACKAGE).parts[0] == "core":
                 found.add(parts[0])
     return found
 
