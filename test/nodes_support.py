@@ -45,16 +45,6 @@ _DOMAIN, _DOMAIN_LOCK = _claim_domain()
 os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
-# This process's participants (a Listener) announce as often as the nodes do (every
-# 0.25 s: pea_stage.nodes.discovery). A Fast DDS participant learns of another from
-# that one's announcements: the nodes now find each other and start the loop within
-# about 0.25 s, and a listener left on the default 3 s was matched by the plant up to
-# 1.7 s into the loop in CI (test_nodes_defaults), missing its first samples. The
-# nodes the tests start inherit the same profile; the discovery test's fresh
-# participants run on Fast DDS' defaults in a process of their own.
-from pea_stage.nodes.discovery import prompt_announcements  # noqa: E402
-
-prompt_announcements()
 
 
 PERIOD = 1e-4  # s, the 10 kHz lockstep presets

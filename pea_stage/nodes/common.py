@@ -319,7 +319,7 @@ def run_node(factory: Callable[[], object], args=None, *, executor: str = "event
         stopping.append(signum)
 
     from .discovery import prompt_announcements
-    prompt_announcements()  # before init: a new participant sees the node within 0.25 s
+    prompt_announcements()  # before init; opt-in (discovery.OPT_IN_VAR): Fast DDS deadlock
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):

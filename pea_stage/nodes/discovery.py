@@ -18,7 +18,7 @@ and refuses to start if the range was still not set, so a backend set in a way t
 parser does not see (none known) stops the node rather than run discoverable.
 
 Announcements (:func:`prompt_announcements`, every node's ``run_node`` before
-``rclpy.init``): Fast DDS announces a participant every 3 s by default, and a new
+``rclpy.init``; only with ``PEA_STAGE_PROMPT_ANNOUNCEMENTS=1``, see ``OPT_IN_VAR``): Fast DDS announces a participant every 3 s by default, and a new
 participant (``ros2 node list --no-daemon``, a recorder, a viewer) often learned of a
 running node only from that periodic announcement: later than 2 s after its own node
 was created (up to 3.2 s) in 4 of 20 tries with the lockstep loop running and 6 of 20
@@ -213,6 +213,13 @@ _CHOSEN = (PROFILES_VAR, "FASTRTPS_DEFAULT_PROFILES_FILE")
 _CWD_PROFILES = "DEFAULT_FASTDDS_PROFILES.xml"
 _FASTDDS_RMW = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
 ANNOUNCE_S = 0.25  # s between two announcements of a participant (Fast DDS: 3 s)
+# Opt-in (=1), off by default: Fast DDS 3.2.2 (the wheels') can deadlock a participant when
+# its announcement timer fires while a receive thread removes a remote endpoint (the event
+# thread waits for the PDP mutex, the receive thread holds it and waits for the event
+# thread); announcing 12 times as often made that 12 times as likely: 2 node hangs in 388
+# runs of a 3-node experiment beside a CPU hog, and one failed CI run in 9
+# (docs/ros_interface.md, "Discovery by a new participant").
+OPT_IN_VAR = "PEA_STAGE_PROMPT_ANNOUNCEMENTS"
 ANNOUNCE_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- pea_stage: participants announce every {ANNOUNCE_S:g} s, so that a new participant
      sees the nodes within one period (pea_stage/nodes/discovery.py) -->
@@ -233,6 +240,8 @@ def prompt_announcements(environ=None, directory=None) -> str:
     the user chose (either variable, or ``DEFAULT_FASTDDS_PROFILES.xml`` in the working
     directory), or an RMW other than Fast DDS."""
     environ = os.environ if environ is None else environ
+    if environ.get(OPT_IN_VAR, "") != "1":
+        return ""  # off by default: see OPT_IN_VAR
     if any(environ.get(var) for var in _CHOSEN) or Path(_CWD_PROFILES).exists():
         return ""
     if environ.get("RMW_IMPLEMENTATION", "") not in _FASTDDS_RMW:
