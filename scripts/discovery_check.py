@@ -13,8 +13,9 @@ on a loaded machine; the summary gives both counts).
 
   --paused        the loop never starts (the plant holds its first sample for 9
                   subscribers): the same nodes, idle
-  --env K=V       for the three nodes only (e.g. PEA_STAGE_EXECUTOR=single,
-                  FASTDDS_BUILTIN_TRANSPORTS=UDPv4); repeatable
+  --env K=V       for the three nodes only (e.g. PEA_STAGE_PROMPT_ANNOUNCEMENTS=1,
+                  PEA_STAGE_EXECUTOR=single, FASTDDS_BUILTIN_TRANSPORTS=UDPv4);
+                  repeatable. The probes always run on Fast DDS' defaults
   --domain N      ROS_DOMAIN_ID for all (default: one from the pid, 100..199)
 
 The discovery range is the environment's (unset: ROS' default); a test sets LOCALHOST.

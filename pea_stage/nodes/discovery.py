@@ -18,13 +18,15 @@ and refuses to start if the range was still not set, so a backend set in a way t
 parser does not see (none known) stops the node rather than run discoverable.
 
 Announcements (:func:`prompt_announcements`, every node's ``run_node`` before
-``rclpy.init``; only with ``PEA_STAGE_PROMPT_ANNOUNCEMENTS=1``, see ``OPT_IN_VAR``): Fast DDS announces a participant every 3 s by default, and a new
-participant (``ros2 node list --no-daemon``, a recorder, a viewer) often learned of a
-running node only from that periodic announcement: later than 2 s after its own node
-was created (up to 3.2 s) in 4 of 20 tries with the lockstep loop running and 6 of 20
-with it idle (docs/ros_interface.md, "Discovery by a new participant"). Unless the user chose a Fast DDS profile, the nodes get one that
-announces every ``ANNOUNCE_S`` (a datagram of about half a kilobyte per node and
-period); the lease (20 s) is Fast DDS' default.
+``rclpy.init``), opt-in with ``PEA_STAGE_PROMPT_ANNOUNCEMENTS=1`` (``OPT_IN_VAR``):
+Fast DDS announces a participant every 3 s by default, and a new participant (``ros2
+node list --no-daemon``, a recorder, a viewer) often learned of a running node only
+from that periodic announcement: later than 2 s after its own node was created (up to
+3.2 s) in 4 of 20 tries with the lockstep loop running and 6 of 20 with it idle
+(docs/ros_interface.md, "Discovery by a new participant"). Opted in, and unless the
+user chose a Fast DDS profile, the nodes get one that announces every ``ANNOUNCE_S``
+(a datagram of about half a kilobyte per node and period); the lease (20 s) is Fast
+DDS' default.
 
 No ROS imports: it runs before rclpy.init.
 """
@@ -216,9 +218,10 @@ ANNOUNCE_S = 0.25  # s between two announcements of a participant (Fast DDS: 3 s
 # Opt-in (=1), off by default: Fast DDS 3.2.2 (the wheels') can deadlock a participant when
 # its announcement timer fires while a receive thread removes a remote endpoint (the event
 # thread waits for the PDP mutex, the receive thread holds it and waits for the event
-# thread); announcing 12 times as often made that 12 times as likely: 2 node hangs in 388
-# runs of a 3-node experiment beside a CPU hog, and one failed CI run in 9
-# (docs/ros_interface.md, "Discovery by a new participant").
+# thread: gdb on a hung node). With announcements every 0.25 s (the timer firing 12 times
+# as often): 2 node hangs in 388 runs of a 3-node experiment beside a CPU hog, and one
+# failed CI run in 9; the rate without them was not measured (docs/ros_interface.md,
+# "Discovery by a new participant").
 OPT_IN_VAR = "PEA_STAGE_PROMPT_ANNOUNCEMENTS"
 ANNOUNCE_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- pea_stage: participants announce every {ANNOUNCE_S:g} s, so that a new participant
