@@ -57,6 +57,7 @@ setup(
             "benchmark = pea_stage.tools.benchmark:main",
             "tune = pea_stage.tools.tune:main",
             "identify = pea_stage.tools.identify:main",
+            "learn = pea_stage.tools.learn:main",
             "live = pea_stage.nodes.live:main",
         ],
         # stage backends of the plant, by name; a lab adds its own in its package

@@ -48,7 +48,7 @@ def compiled_calls(inputs) -> tuple[float, list[float]]:
 def python_calls(inputs) -> tuple[float, list[float]]:
     law = _law()
     step, period, k = kernel_law._law_step, law.period, law.KERNEL  # the uncompiled step
-    args = (law._parameters, law._flat_state, k.p_rows, k.s_rows)
+    args = (law._parameters, law._flat_state, k.p_rows, k.s_rows, 0.0)
     start = time.perf_counter()
     out = [step(k.kind, y, ref.position, ref.velocity, ref.acceleration, period, *args)
            for y, ref in inputs]

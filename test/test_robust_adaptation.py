@@ -79,8 +79,8 @@ def test_turned_off_live_the_law_assumes_b0_b0_scale_again(weak_triangle):
     assert carried[GAIN_ERROR] < -0.2
     k = law.KERNEL
     assert law_step(k.kind, 20.0, 20.5, 0.0, 0.0, T, parameters, carried, k.p_rows,
-                    k.s_rows) == \
-        law_step(k.kind, 20.0, 20.5, 0.0, 0.0, T, parameters, cleared, k.p_rows, k.s_rows)
+                    k.s_rows, 0.0) == \
+        law_step(k.kind, 20.0, 20.5, 0.0, 0.0, T, parameters, cleared, k.p_rows, k.s_rows, 0.0)
 
 
 def test_the_adaptation_holds_the_triangle_on_the_weak_drive(weak_triangle):

@@ -73,6 +73,15 @@ def moved_references(rows) -> str:
                    + "\n" for stage, found in sorted(moved.items()))
 
 
+SCANS_TEXT = (
+    "The triangles above are tracked by feedback alone. Repeated, they are learned: "
+    "[../learning/scan.md](../learning/scan.md) has, for every real-loop preset, 38 µm p-p "
+    "triangles at 10, 50, 100 and 200 Hz placed where the drive reaches them (10 … 48 µm) "
+    "and a 50 Hz raster line, with robust_ntsmc after 10 learning passes beside "
+    "robust_ntsmc, pid_ff and irc_pi without learning (`scripts/scan_study.py --out "
+    "docs/learning`; the method: [../learning.md](../learning.md)).\n")
+
+
 def markdown_report(rows, header: dict, *, decay_runs=(), robust_trace=None, loop=None,
                     plots=()) -> str:
     rates = sorted({r["rate_hz"] for r in rows}, reverse=True)
@@ -106,6 +115,8 @@ def markdown_report(rows, header: dict, *, decay_runs=(), robust_trace=None, loo
         chattering_section(rows),
         "### Non-singular\n",
         nonsingular_section(rows, robust_trace, header.get("robust_trace_period_s")),
+        "## Scans with learning\n",
+        SCANS_TEXT,
     ]
     if plots or loop is not None:
         parts.append("## Plots\n")

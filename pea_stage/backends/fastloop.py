@@ -75,6 +75,7 @@ import numpy as np
 
 from ..core.batch.loop import NOISE_CHUNK
 from ..core.errors import ParameterError
+from ..core.kernels.learning import LearningTables
 from ..core.kernels.stage import StageTables
 from ..core.kernels.step import LawTables
 from ..core.kernels.robust import QUASI_STATIC, gain_factor
@@ -148,7 +149,9 @@ class FastLoop:
     ``limits`` (a :class:`~.safety_config.SafetyConfig` at the law's period, checked
     when made) gives the in-loop safety layer its range, slew rate and safe voltage
     (the plant's other checks do not apply here); a sample woken more than
-    ``late_threshold_us`` (µs) after its deadline counts as late.
+    ``late_threshold_us`` (µs) after its deadline counts as late. ``learning``: one
+    run's learned feedforward (:class:`~pea_stage.core.kernels.learning.LearningTables`,
+    the batch loop's; it learns in place as the loop runs).
     """
 
     def __init__(self, law, stage, reference=None, *, limits: SafetyConfig,
@@ -156,8 +159,11 @@ class FastLoop:
                  v0: float = 0.0, spin_us: float | None = None, paced: bool = True,
                  ring_size: int | None = None, daq: "daqmx_c.HwTimedChain | None" = None,
                  continuous: bool = False, reference_ring: int = REFERENCE_RING,
-                 grace_s: float = 0.1) -> None:
+                 grace_s: float = 0.1, learning: LearningTables | None = None) -> None:
         self.batch = LawTables([law])
+        self.learning = LearningTables.off(1) if learning is None else learning
+        if self.learning.n != 1:
+            raise ParameterError("learning", f"{self.learning.n} runs", "one run's tables")
         self.kind = self.batch.kind
         self.period = self.batch.period
         self.rate_hz = 1.0 / self.period
@@ -266,11 +272,15 @@ class FastLoop:
                     self.ring,
                     np.zeros(2, np.int64), np.array(daq.handles(), dtype=np.int64),
                     np.array([daq.timeout_s, daq.sensor_um_per_v, daq.sensor_offset_um]),
-                    np.zeros(1, np.uint32), np.zeros(1), self._daq_error_text)
+                    np.zeros(1, np.uint32), np.zeros(1), self._daq_error_text,
+                    *self._learning_args())
         return (kind, self.count, period_ns, self.spin_ns, self.paced, self.ref, self.ref_index,
                 self.point, self.noise, self.period, s_row, *self._tables,
                 *self._state, *self.stage.kernel_args(), self._safety, self.ctrl, self.ring,
-                np.zeros(2, np.int64))
+                np.zeros(2, np.int64), *self._learning_args())
+
+    def _learning_args(self):
+        return self.learning.LP, self.learning.LS, self.learning.LM
 
     def _finish(self) -> None:
         """A DAQmx error that ended the run becomes :attr:`error` (a DaqmxError)."""

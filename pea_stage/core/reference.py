@@ -127,6 +127,13 @@ def sine(amplitude: float, frequency_hz: float, offset: float = 0.0, duration: f
     return SineSumReference((amplitude,), (frequency_hz,), offset=offset, duration=duration)
 
 
+def _check_wave(low: float, high: float, frequency_hz: float) -> None:
+    if not high > low:
+        raise ParameterError("high", high, f"a level above low = {low}")
+    if not (math.isfinite(frequency_hz) and frequency_hz > 0.0):
+        raise ParameterError("frequency_hz", frequency_hz, "a frequency > 0 Hz")
+
+
 @dataclass(frozen=True)
 class TriangleReference:
     """Symmetric triangle between ``low`` and ``high`` µm with ``frequency_hz``.
@@ -141,10 +148,7 @@ class TriangleReference:
     duration: float = 10.0
 
     def __post_init__(self) -> None:
-        if not self.high > self.low:
-            raise ParameterError("high", self.high, f"a level above low = {self.low}")
-        if not (math.isfinite(self.frequency_hz) and self.frequency_hz > 0.0):
-            raise ParameterError("frequency_hz", self.frequency_hz, "a frequency > 0 Hz")
+        _check_wave(self.low, self.high, self.frequency_hz)
 
     def sample(self, t: float) -> ReferenceSample:
         span = self.high - self.low
@@ -153,6 +157,40 @@ class TriangleReference:
         if phase < 0.5:
             return ReferenceSample(self.low + 2.0 * span * phase, slope, 0.0)
         return ReferenceSample(self.high - 2.0 * span * (phase - 0.5), -slope, 0.0)
+
+
+@dataclass(frozen=True)
+class SawtoothReference:
+    """The fast axis of a raster: a linear rise from ``low`` to ``high`` µm over
+    ``rise`` of each period (1/``frequency_hz``), then a smooth flyback: the ramp's line
+    plus Δ·(10σ³ − 15σ⁴ + 6σ⁵) over the rest (σ from 0 to 1), which returns to ``low``
+    with the ramp's velocity and zero acceleration, so x, x' and x'' are continuous."""
+
+    low: float
+    high: float
+    frequency_hz: float
+    rise: float = 0.9
+    duration: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_wave(self.low, self.high, self.frequency_hz)
+        if not 0.5 <= self.rise < 1.0:
+            raise ParameterError("rise", self.rise, "a share of the period in [0.5, 1)")
+
+    def sample(self, t: float) -> ReferenceSample:
+        period = 1.0 / self.frequency_hz
+        s = (t * self.frequency_hz) % 1.0 * period
+        up = self.rise * period
+        slope = (self.high - self.low) / up
+        if s < up:
+            return ReferenceSample(self.low + slope * s, slope, 0.0)
+        h = period - up
+        delta = self.low - self.high - slope * h
+        q = (s - up) / h
+        return ReferenceSample(
+            self.high + slope * (s - up) + delta * q ** 3 * (10.0 - 15.0 * q + 6.0 * q * q),
+            slope + delta * 30.0 * q * q * (1.0 - q) ** 2 / h,
+            delta * 60.0 * q * (1.0 - q) * (1.0 - 2.0 * q) / (h * h))
 
 
 @dataclass(frozen=True)
@@ -187,6 +225,7 @@ __all__ = [
     "PUBLISHED_STEPS_UM",
     "Reference",
     "ReferenceSample",
+    "SawtoothReference",
     "ShiftedReference",
     "SineSumReference",
     "StepReference",

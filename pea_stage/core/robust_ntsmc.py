@@ -358,11 +358,12 @@ class RobustNtsmc(KernelLaw):
             return EsoEstimate(math.nan, math.nan, math.nan, math.nan)
         return EsoEstimate(*(float(v) for v in self._z[:, 0]))
 
-    def update(self, x: float, v: float, reference: ReferenceSample) -> float:
-        """u (V) for the measured position ``x`` (µm); ``v`` is not used."""
+    def update(self, x: float, v: float, reference: ReferenceSample, ff: float = 0.0) -> float:
+        """u (V) for the measured position ``x`` (µm); ``v`` is not used; ``ff`` (V): a
+        feedforward inside the voltage rule."""
         if self.quasi_static and not math.isfinite(float(x)):
             raise ParameterError("x", x, "a finite measured position (µm)")
-        return super().update(x, v, reference)
+        return super().update(x, v, reference, ff)
 
 
 ROBUST_10KHZ = RobustDesign(gain_adaptation_s=0.25)

@@ -59,16 +59,18 @@ KERNELS = {kernel_.name: kernel_ for kernel_ in (
 
 @kernel(inline=True)
 def law_update(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S,
-               z):
+               z, ff=0.0):
     """u (V) of run i of a law of ``kind`` for the measured position y (µm) and the
     reference point (µm, µm/s, µm/s²), one period t (s) after the last; ``first``: no
-    sample since reset. P, φ, Γ, L: its parameter tables; S, z: its state."""
+    sample since reset. P, φ, Γ, L: its parameter tables; S, z: its state. ``ff``: a
+    feedforward (V) added inside the voltage rule (robust_ntsmc and pid_ff; irc_pi and
+    sign_smc ignore it: :data:`LEARNING_KINDS`)."""
     if kind == 0:
         return robust.robust_update(i, y, position, velocity, acceleration, t, first, P, phi,
-                                    gamma, gain, S, z)
+                                    gamma, gain, S, z, ff)
     if kind == 1:
         return pid.update(i, y, position, velocity, acceleration, t, first, P, phi, gamma,
-                          gain, S, z)
+                          gain, S, z, ff)
     if kind == 2:
         return irc.update(i, y, position, velocity, acceleration, t, first, P, phi, gamma,
                           gain, S, z)
@@ -76,18 +78,47 @@ def law_update(kind, i, y, position, velocity, acceleration, t, first, P, phi, g
                        S, z)
 
 
-def _law_step(kind, y, position, velocity, acceleration, t, parameters, state, p_rows, s_rows):
+@kernel(inline=True)
+def law_saturated(kind, i, S):
+    """Whether run i's last output hit a limit (range or slew)."""
+    if kind == 0:
+        return S[robust.SATURATED, i] != 0.0
+    if kind == 1:
+        return S[pid.SATURATED, i] != 0.0
+    if kind == 2:
+        return S[irc.SATURATED, i] != 0.0
+    return S[sign.SATURATED, i] != 0.0
+
+
+@kernel(inline=True)
+def law_at_range(kind, i, P, u):
+    """Whether run i's output u sits at its range limit (u_min or u_max)."""
+    if kind == 0:
+        return u <= P[robust.U_MIN, i] or u >= P[robust.U_MAX, i]
+    if kind == 1:
+        return u <= P[pid.U_MIN, i] or u >= P[pid.U_MAX, i]
+    if kind == 2:
+        return u <= P[irc.U_MIN, i] or u >= P[irc.U_MAX, i]
+    return u <= P[sign.U_MIN, i] or u >= P[sign.U_MAX, i]
+
+
+LEARNING_KINDS = ("robust_ntsmc", "pid_ff")
+"""The laws that take a learned feedforward: irc_pi's output is its integrator's state
+and sign_smc is a relay, so neither has an input a feedforward adds to."""
+
+def _law_step(kind, y, position, velocity, acceleration, t, parameters, state, p_rows, s_rows,
+              ff):
     P, phi, gamma, gain, S, z = columns(parameters, state, p_rows, s_rows)
     n = state.size - 1
     u = law_update(kind, 0, y, position, velocity, acceleration, t, state[n] == 0.0, P, phi,
-                   gamma, gain, S, z)
+                   gamma, gain, S, z, ff)
     state[n] += 1.0
     return u
 
 
 law_step = compiled(_law_step) if HAVE_NUMBA else _law_step
-"""One sample of one run: (kind, y, xd, xd', xd'', T, parameters, state, P rows, S rows)
--> u (V), on flat columns (:mod:`.layout`; the state's last word counts the samples since
+"""One sample of one run: (kind, y, xd, xd', xd'', T, parameters, state, P rows, S rows,
+u_ff) -> u (V), on flat columns (:mod:`.layout`; the state's last word counts the samples since
 reset, updated in place)."""
 
 
@@ -110,7 +141,7 @@ class KernelLaw:
         self._parameters = parameters
         self.reset()
         law_step(self.KERNEL.kind, 0.0, 0.0, 0.0, 0.0, self.period, parameters,
-                 np.zeros(self.KERNEL.state_size), self.KERNEL.p_rows, self.KERNEL.s_rows)
+                 np.zeros(self.KERNEL.state_size), self.KERNEL.p_rows, self.KERNEL.s_rows, 0.0)
 
     def reset(self) -> None:
         k = self.KERNEL
@@ -158,15 +189,17 @@ class KernelLaw:
         """Whether the last output was at a limit (range or slew)."""
         return bool(self._state[self.KERNEL.saturated_row, 0])
 
-    def update(self, x: float, v: float, reference) -> float:
-        """u (V) for the measured position ``x`` (µm); ``v`` is not used (it may be NaN)."""
+    def update(self, x: float, v: float, reference, ff: float = 0.0) -> float:
+        """u (V) for the measured position ``x`` (µm); ``v`` is not used (it may be NaN);
+        ``ff`` (V): a feedforward added inside the law's voltage rule."""
         y = float(x)
         if self.FINITE_ONLY and not math.isfinite(y):
             raise ParameterError("x", x, "a finite measured position (µm)")
         k = self.KERNEL
         return law_step(k.kind, y, reference.position, reference.velocity,
                         reference.acceleration, self.period, self._parameters,
-                        self._flat_state, k.p_rows, k.s_rows)
+                        self._flat_state, k.p_rows, k.s_rows, float(ff))
 
 
-__all__ = ["KERNELS", "KernelLaw", "LawKernel", "law_step", "law_update"]
+__all__ = ["KERNELS", "KernelLaw", "LEARNING_KINDS", "LawKernel", "law_at_range", "law_saturated",
+           "law_step", "law_update"]

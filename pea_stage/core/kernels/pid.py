@@ -26,9 +26,10 @@ INTEGRAL, VELOCITY, Y_LAST, S, LAST, SATURATED = range(len(STATE_ROWS))
 
 
 @kernel
-def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S_, z):
-    """u (V) of run i for the measured position y (µm); phi … z: unused (the kernels'
-    shared signature)."""
+def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S_, z,
+           ff=0.0):
+    """u (V) of run i for the measured position y (µm), ``ff`` (V) added inside the
+    voltage rule; phi … z: unused (the kernels' shared signature)."""
     if not first:
         a = P[POLE, i]
         S_[VELOCITY, i] = a * S_[VELOCITY, i] + (1.0 - a) * (y - S_[Y_LAST, i]) / t
@@ -37,7 +38,7 @@ def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain
     S_[S, i] = e
     candidate = S_[INTEGRAL, i] + t * e
     raw = P[FEEDFORWARD, i] * position + P[KP, i] * e + P[KD, i] * (velocity - S_[VELOCITY, i]) \
-        + P[KI, i] * candidate
+        + P[KI, i] * candidate + ff
     u, saturated = limit(raw, S_[LAST, i], P[U_MIN, i], P[U_MAX, i], P[MAX_STEP, i])
     if not saturated or (u < raw and e < 0.0) or (u > raw and e > 0.0):
         S_[INTEGRAL, i] = candidate

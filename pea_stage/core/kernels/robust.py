@@ -146,8 +146,11 @@ def implicit_reaching_step(s, t, k1, b1, k2, b2, eta):
 
 
 @kernel
-def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z):
-    """One sample of the robust NTSMC for run (column) i: u (V).
+def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z,
+                  ff=0.0):
+    """One sample of the robust NTSMC for run (column) i: u (V). ``ff``: a feedforward
+    (V) added inside the voltage rule (learned, :mod:`.learning`); the ESO is told the
+    sum applied.
 
     P: the parameters (rows ROBUST_FIELDS); phi (4, 4, N), gamma, gain (4, N): the
     observer, zero-padded for one extended state; S: the state (rows
@@ -155,7 +158,8 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     ``first``: no sample since reset."""
     y = notch_step(i, y, first, P, S)
     if P[QUASI_STATIC, i] != 0.0:
-        return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z)
+        return _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z,
+                                    ff)
     scale = gain_factor(i, P, S)
     if P[DELAY, i] == 0.0:
         observer_step(i, y, scale * S[U_HELD, i], first, phi, gamma, gain, z)
@@ -181,7 +185,7 @@ def robust_update(i, y, position, velocity, acceleration, t, first, P, phi, gamm
     commanded = reference_acceleration - feedback + u_r
     u = (commanded + P[A0, i] * (xh + half * vh) + P[A1, i] * vh - (fh + half * dfh)) \
         / (scale * P[B0, i])
-    u = _limit(i, u, P, S)
+    u = _limit(i, u + ff, P, S)
     if S[SATURATED, i] == 0.0:
         S[U_R, i] = u_r
     S[U_HELD, i] = u
@@ -298,7 +302,7 @@ def _delayed_command(i, x_c, first, P, S):
 
 
 @kernel
-def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z):
+def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S, z, ff):
     """The quasi-static discretisation (RobustNtsmc's text): an NTSMC command (x_c, v_c)
     started at the measured position, the static inverse of the model along it at the
     middle of the hold, a one-state observer f̂ of the disturbance; s is y − x_c."""
@@ -317,7 +321,8 @@ def _quasi_static_update(i, y, position, velocity, acceleration, t, first, P, S,
     half = 0.5 * t
     x_mid = x_c + half * v_c + 0.25 * half * t * a_c
     v_mid = v_c + half * a_c
-    u = _limit(i, (P[A0, i] * x_mid + P[A1, i] * v_mid + a_c - disturbance) / P[B0, i], P, S)
+    u = _limit(i, (P[A0, i] * x_mid + P[A1, i] * v_mid + a_c - disturbance) / P[B0, i] + ff,
+               P, S)
     if S[SATURATED, i] == 0.0:  # anti-windup: hold the integral while saturated
         z[3, i] = disturbance
     if P[REACHING, i] != 0.0:  # the command's sliding variable is u_r: driven to 0

@@ -22,8 +22,9 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..jit import kernel
-from .law import KERNELS, law_update
+from .law import KERNELS, law_at_range, law_saturated, law_update
 from .layout import Z_WORDS, stack
+from .learning import correction, learn
 from .safety import limit
 
 FAULT_NONE, FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 0, 1, 2, 3, 4
@@ -33,14 +34,19 @@ a device error."""
 
 @kernel(inline=True)
 def control(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z,
-            fault, u_last, safe, u_min, u_max, max_step):
-    """Sample i's (u, fault): without a fault the law's output (a non-finite one is the
-    fault FAULT_OUTPUT); with one, ``safe`` approached from ``u_last`` under the voltage
-    rule (the law is not run)."""
+            fault, u_last, safe, u_min, u_max, max_step, LP, LS, LM):
+    """Sample i's (u, fault): without a fault the law's output with run i's learned
+    feedforward inside its voltage rule (LP, LS, LM: :mod:`.learning`'s tables; mode 0:
+    none), then one step of the learning (a non-finite output is the fault
+    FAULT_OUTPUT); with one, ``safe`` approached from ``u_last`` under the voltage rule
+    (the law and the learning are not run)."""
     if fault == FAULT_NONE:
-        u = law_update(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamma,
-                       gain, S, z)
+        ff, dx, dv, da = correction(i, t, LP, LS, LM)
+        u = law_update(kind, i, y, position + dx, velocity + dv, acceleration + da, t, first,
+                       P, phi, gamma, gain, S, z, ff)
         if math.isfinite(u):
+            learn(i, y, position, law_saturated(kind, i, S), law_at_range(kind, i, P, u), LP,
+                  LS, LM)
             return u, fault
         fault = FAULT_OUTPUT
     u, _ = limit(safe, u_last, u_min, u_max, max_step)

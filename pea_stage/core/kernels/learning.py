@@ -1,0 +1,257 @@
+"""Learned feedforward for a reference that repeats: the compiled memory of iterative
+learning control (ILC) over contiguous passes, which is repetitive control (RC) with a
+delay line of one period. One step function on a parameter column and a state block per
+run, called by every loop through :func:`.step.control` (the batch loop, the fast loop).
+
+The law runs unchanged; its output gets ``u_ff`` added inside its one voltage rule
+(the law's clamp, so range and slew act once on the total, and the robust law's ESO is
+told the voltage applied). Per pass of N samples (p: the pass, n: the sample in it)::
+
+    u_ff[p+1](n) = Σ_j q_j·u_ff[p](n+j) + Σ_j f_j·e[p](n+j)      f = q ⊛ L
+
+that is u_ff ← Q(u_ff + L·e), with Q a zero-phase low-pass FIR and L a non-causal FIR
+inverse of the closed loop's process sensitivity T = ∂y/∂u_ff
+(:mod:`pea_stage.core.learning.design`). e(n) = xd(n) − y(n + d_w): the measured
+position aligned by the sensor's whole-sample delay d_w, so that the stage (not its
+delayed measurement) learns to be on the reference.
+
+In absolute samples k since learning started, sample m = k − D of the last pass (D:
+far enough back that every e(m + j) it needs is measured) gives u_ff at m + N, so the
+update runs as a sliding FIR, one sample per sample (no work at a pass boundary, and
+the same samples offline and in the fast loop). The rings hold M > 2N + taps samples:
+the pass being applied, the next one being computed, and the latest whole pass (what
+:meth:`LearningTables.learned_pass` reads) never overwritten.
+
+Safety: the law's clamp after the sum keeps every output within the voltage and slew
+limits whatever is learned; the learned value is held within ``ff_limit``. The samples
+at the range limit and at the slew limit are counted per pass. The learning freezes
+(the learned pass then repeats unchanged) when more than ``max_saturated`` of a pass's
+samples sit at the range limit (a reference the drive cannot reach: more learning would
+wind up), or when the RMS error of GROWN_PASSES passes in a row exceeds ``growth`` × the
+best pass's (and the noise ``floor``) from the third learning pass on: it then reverts
+to the best pass's values, which repeat from the next pass on. The state reports which
+(:data:`FREEZE_REASONS`) and at which pass. Units: V, µm.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..jit import kernel
+
+FIELDS = ("mode", "period", "lead", "align", "q_half", "f_low", "f_high", "ring", "growth",
+          "max_saturated", "ff_limit", "settle", "floor")
+"""mode (0 off, 1 on), N (samples a pass), D (samples back the update runs), d_w (the
+sensor's whole-sample delay), the half-width of Q's taps, the first and last index of
+f's taps (f_j for j in f_low … f_high), the rings' length M, the growth that freezes, the
+share of saturated samples in a pass that freezes, the bound on |u_ff| (V), the passes
+that only settle (the first pass starts from rest: its transient is not the reference's
+and is not learned), the RMS error (µm) below which no growth freezes (the noise's)."""
+(MODE, PERIOD, LEAD, ALIGN, Q_HALF, F_LOW, F_HIGH, RING, GROWTH, MAX_SATURATED,
+ FF_LIMIT, SETTLE, FLOOR) = range(len(FIELDS))
+TAPS = len(FIELDS)
+"""Q's 2·q_half + 1 taps follow the fields, then f's f_high − f_low + 1."""
+STATE_ROWS = ("count", "passes", "sum_squares", "saturated", "best", "last", "first",
+              "frozen", "reason", "frozen_at", "slewed", "saturated_last", "slewed_last",
+              "bank", "best_bank", "reverted", "grown")
+"""samples since learning started, whole passes since, Σe² and the samples at the range
+limit of the pass so far, the best, last and first pass's RMS error (µm), frozen (1/0),
+why (:data:`FREEZE_REASONS`), the pass it froze after, the samples of the pass so far
+at the slew limit only, the last pass's samples at the range and at the slew limit, the
+pass bank the applied values go to (0/1), the bank that holds the best pass's, whether
+the learning reverted to it (1/0), the passes in a row whose error grew."""
+(COUNT, PASSES, SUM_SQUARES, SATURATED, BEST, LAST, FIRST, FROZEN, REASON,
+ FROZEN_AT, SLEWED, SATURATED_LAST, SLEWED_LAST, BANK, BEST_BANK,
+ REVERTED, GROWN) = range(len(STATE_ROWS))
+FREEZE_REASONS = ("", "saturated", "error grew")
+GROWN_PASSES = 2
+"""Passes in a row over the growth bound that freeze (one alone is a transient: the
+first learning passes, at µm errors, do not fall monotonically on every stage)."""
+INPUT, REFERENCE = 1.0, 2.0
+"""The modes: the learned value is a feedforward voltage added inside the law's voltage
+rule, or a correction of the reference the law is given (with its derivatives)."""
+U, E, R, PASS_BANKS = 0, 1, 2, 3
+"""The rings: the learned value by absolute sample, the aligned error, the reference's
+position; then two banks of one pass each (by sample in the pass): the values applied
+in the pass now, and in the best pass so far (what a growth freeze reverts to)."""
+MEMORY_ROWS = 5
+
+
+@kernel
+def correction(i, t, LP, LS, LM):
+    """(u_ff V, Δxd µm, Δxd' µm/s, Δxd'' µm/s²) of run i's next sample: all 0 with
+    learning off; mode INPUT: the learned value is u_ff; mode REFERENCE: it is Δxd, its
+    derivatives by central differences (the next sample's is computed by then)."""
+    mode = LP[MODE, i]
+    if mode == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    k = int(LS[COUNT, i])
+    if LS[REVERTED, i] != 0.0:  # the best pass, again and again
+        n = int(LP[PERIOD, i])
+        row = PASS_BANKS + int(LS[BEST_BANK, i])
+        now = LM[row, k % n, i]
+        after, before = LM[row, (k + 1) % n, i], LM[row, (k - 1) % n, i]
+    else:
+        ring = int(LP[RING, i])
+        now = LM[U, k % ring, i]
+        after = LM[U, (k + 1) % ring, i]
+        before = LM[U, (k - 1) % ring, i] if k > 0 else now
+    if mode == INPUT:
+        return now, 0.0, 0.0, 0.0
+    return 0.0, now, (after - before) / (2.0 * t), (after - 2.0 * now + before) / (t * t)
+
+
+@kernel
+def learn(i, y, position, saturated, at_range, LP, LS, LM):
+    """After run i's sample (``saturated``: its output hit a limit; ``at_range``: the
+    range's): store its aligned error, compute one sample of the next pass, close a
+    pass (its RMS error, the freeze rules), count the sample."""
+    if LP[MODE, i] == 0.0:
+        return
+    k = int(LS[COUNT, i])
+    ring = int(LP[RING, i])
+    n = int(LP[PERIOD, i])
+    align = int(LP[ALIGN, i])
+    LM[R, k % ring, i] = position
+    if LS[REVERTED, i] == 0.0:
+        LM[PASS_BANKS + int(LS[BANK, i]), k % n, i] = LM[U, k % ring, i]  # applied now
+    if k >= align:
+        p = k - align
+        e = LM[R, p % ring, i] - y
+        LM[E, p % ring, i] = e
+        LS[SUM_SQUARES, i] += e * e
+    if at_range:
+        LS[SATURATED, i] += 1.0
+    elif saturated:
+        LS[SLEWED, i] += 1.0
+    m = k - int(LP[LEAD, i])
+    if m >= 0:
+        target = (m + n) % ring
+        if LS[FROZEN, i] != 0.0 or m < LP[SETTLE, i] * n:
+            value = LM[U, m % ring, i]
+        else:
+            value = 0.0
+            half = int(LP[Q_HALF, i])
+            for j in range(-half, half + 1):
+                value += LP[TAPS + half + j, i] * LM[U, (m + j) % ring, i]
+            base = TAPS + 2 * half + 1
+            low = int(LP[F_LOW, i])
+            for j in range(low, int(LP[F_HIGH, i]) + 1):
+                if m + j >= 0:
+                    value += LP[base + j - low, i] * LM[E, (m + j) % ring, i]
+            bound = LP[FF_LIMIT, i]
+            value = min(max(value, -bound), bound)
+        LM[U, target, i] = value
+    k += 1
+    LS[COUNT, i] = k
+    if k % n == 0:
+        _close_pass(i, n, LP, LS)
+
+
+@kernel
+def _close_pass(i, n, LP, LS):
+    """The end of a pass: its RMS error, and the freeze rules."""
+    passes = LS[PASSES, i] + 1.0
+    LS[PASSES, i] = passes
+    rms = math.sqrt(LS[SUM_SQUARES, i] / n)
+    LS[LAST, i] = rms
+    if passes == 1.0:
+        LS[FIRST, i] = rms
+    if passes <= LP[SETTLE, i] + 1.0 or rms < LS[BEST, i]:
+        LS[BEST, i] = rms
+        if LS[REVERTED, i] == 0.0:  # keep the best; the next pass fills the other bank
+            LS[BEST_BANK, i] = LS[BANK, i]
+            LS[BANK, i] = 1.0 - LS[BANK, i]
+    if LS[FROZEN, i] == 0.0:
+        if passes > LP[SETTLE, i] and LS[SATURATED, i] > LP[MAX_SATURATED, i] * n:
+            LS[FROZEN, i], LS[REASON, i], LS[FROZEN_AT, i] = 1.0, 1.0, passes
+        elif passes >= LP[SETTLE, i] + 3.0 and \
+                rms > LP[GROWTH, i] * max(LS[BEST, i], LP[FLOOR, i]):
+            LS[GROWN, i] += 1.0
+            if LS[GROWN, i] >= GROWN_PASSES:
+                LS[FROZEN, i], LS[REASON, i], LS[FROZEN_AT, i] = 1.0, 2.0, passes
+                LS[REVERTED, i] = 1.0
+        else:
+            LS[GROWN, i] = 0.0
+    LS[SATURATED_LAST, i], LS[SLEWED_LAST, i] = LS[SATURATED, i], LS[SLEWED, i]
+    LS[SUM_SQUARES, i] = LS[SATURATED, i] = LS[SLEWED, i] = 0.0
+
+
+def parameter_column(*, period: int, lead: int, align: int, q_taps, f_taps, f_low: int,
+                     growth: float = 2.0, max_saturated: float = 0.01,
+                     ff_limit: float = 10.0, settle: int = 1, floor: float = 0.0,
+                     mode: float = REFERENCE) -> np.ndarray:
+    """One run's learning parameters (FIELDS, then Q's and f's taps): ``period`` N,
+    ``lead`` D, ``align`` d_w (samples), ``q_taps`` (odd count, centred), ``f_taps``
+    (f_j for j = f_low …)."""
+    q_taps = np.asarray(q_taps, dtype=float).ravel()
+    f_taps = np.asarray(f_taps, dtype=float).ravel()
+    half = (q_taps.size - 1) // 2
+    f_high = f_low + f_taps.size - 1
+    ring = 2 * period + max(half, f_high, 0) + lead + 2  # a whole learned pass stays readable
+    values = (mode, period, lead, align, half, f_low, f_high, ring, growth, max_saturated,
+              ff_limit, settle, floor)
+    return np.concatenate([np.array(values, dtype=float), q_taps, f_taps])
+
+
+class LearningTables:
+    """N runs' learning: ``LP`` (rows, N) from their parameter columns (None: off for that
+    run), ``LS`` (STATE_ROWS, N), ``LM`` (3, M, N); :meth:`reset` clears the memory."""
+
+    def __init__(self, columns) -> None:
+        columns = list(columns)
+        rows = max([TAPS] + [c.size for c in columns if c is not None])
+        self.n = len(columns)
+        self.LP = np.zeros((rows, self.n))
+        for i, column in enumerate(columns):
+            if column is not None:
+                self.LP[:column.size, i] = column
+        self.ring = int(max(1.0, self.LP[RING].max()))
+        self.reset()
+
+    @classmethod
+    def off(cls, n: int) -> "LearningTables":
+        return cls([None] * n)
+
+    def reset(self) -> None:
+        self.LS = np.zeros((len(STATE_ROWS), self.n))
+        self.LM = np.zeros((MEMORY_ROWS, self.ring, self.n))
+
+    def load(self, u_ff: np.ndarray, i: int = 0) -> None:
+        """Start run i from a learned pass ``u_ff`` (N,) V (a file's: its first pass
+        applies it; the memory is otherwise empty)."""
+        n = int(self.LP[PERIOD, i])
+        values = np.asarray(u_ff, dtype=float)
+        if values.shape != (n,):
+            from ..errors import ParameterError
+            raise ParameterError("u_ff", values.shape, f"({n},): one pass of the period")
+        self.LM[U, :n, i] = values
+        half = int(self.LP[Q_HALF, i])
+        if half:  # the pass before it, as the FIR's left edge sees it: the same pass
+            self.LM[U, self.ring - half:, i] = values[n - half:]
+
+    def status(self, i: int = 0) -> dict:
+        s = self.LS[:, i]
+        return {"passes": int(s[PASSES]), "first_rmse_um": float(s[FIRST]),
+                "last_rmse_um": float(s[LAST]), "best_rmse_um": float(s[BEST]),
+                "frozen": bool(s[FROZEN]), "freeze_reason": FREEZE_REASONS[int(s[REASON])],
+                "frozen_at_pass": int(s[FROZEN_AT]), "reverted": bool(s[REVERTED]),
+                "range_samples": int(s[SATURATED_LAST]), "slew_samples": int(s[SLEWED_LAST])}
+
+    def learned_pass(self, i: int = 0) -> np.ndarray:
+        """The learned values (N,) of the latest pass whose every sample is computed
+        (sample s of pass p is computed at p·N + s − N + D), or after a revert the best
+        pass's: what a file keeps, and what :meth:`load` starts the next run from."""
+        n = int(self.LP[PERIOD, i])
+        if self.LS[REVERTED, i] != 0.0:
+            return self.LM[PASS_BANKS + int(self.LS[BEST_BANK, i]), :n, i].copy()
+        count = int(self.LS[COUNT, i])
+        start = max(0, (count - int(self.LP[LEAD, i])) // n) * n
+        idx = (start + np.arange(n)) % self.ring
+        return self.LM[U, idx, i].copy()
+
+
+__all__ = ["FIELDS", "FREEZE_REASONS", "INPUT", "LearningTables", "REFERENCE", "STATE_ROWS",
+           "correction", "learn", "parameter_column"]
