@@ -33,6 +33,7 @@ from pea_stage.core.kernels.learning import LearningTables  # noqa: E402
 from pea_stage.core.learning.design import design  # noqa: E402
 from pea_stage.core.learning.run import learn_offline, pass_metrics  # noqa: E402
 from pea_stage.core.reference import TriangleReference  # noqa: E402
+from pea_stage.nodes.rt_options import apply_options, tight_timer_slack  # noqa: E402
 from pea_stage.stages import load_stage  # noqa: E402
 from pea_stage.tools.learn import build_law  # noqa: E402
 
@@ -48,6 +49,8 @@ def main(argv=None) -> int:
     parser.add_argument("--frequency", type=float, default=50.0)
     parser.add_argument("--rate", type=float, default=10_000.0)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--priority", type=int, default=80,
+                        help="SCHED_FIFO priority of every loop (0: off; refused: reported)")
     args = parser.parse_args(argv)
     period = 1.0 / args.rate
     config = load_stage("realistic")
@@ -61,13 +64,20 @@ def main(argv=None) -> int:
                           slew_rate=law.max_step / period)
     out = {"rate_hz": args.rate, "samples": passes * n, "cutoff_hz": learning.cutoff_hz,
            "taps": int(learning.f_taps.size + learning.q_taps.size)}
-    out["bare_lateness_us"] = figures(bare_lateness_us(args.rate, passes * n * period))
+    outcomes: list[str] = []
+
+    def setup():  # the stage node's real-time options, in each loop's thread
+        tight_timer_slack()
+        outcomes.extend(o.line() for o in apply_options(sched_fifo_priority=args.priority))
+
+    out["bare_lateness_us"] = figures(bare_lateness_us(args.rate, passes * n * period,
+                                                       thread_setup=setup))
     records = {}
     for name, tables in (("without", None),
                          ("with", LearningTables([learning.parameter_column(n)]))):
         loop = FastLoop(law, config.build(period=period), reference, limits=limits, x0=10.0,
                         learning=tables)
-        loop.start().join()
+        loop.start(thread_setup=setup).join()
         rec = loop.drain()
         records[name] = rec
         out[name] = {"lateness_us": figures(rec[:, F_LATE]), "law_us": figures(rec[:, F_LAW]),
@@ -79,6 +89,7 @@ def main(argv=None) -> int:
                          max_step=law.max_step)
     out["last_pass_rmse_pct"] = {"paced": paced[-1].rmse_pct,
                                  "offline": offline.passes[-1].rmse_pct}
+    out["rt_outcomes"] = sorted(set(outcomes))
     out["same_samples"] = bool(np.array_equal(records["with"][:, F_U], offline.record.u[0]))
     out["law_us_ratio_p50"] = out["with"]["law_us"]["p50"] / out["without"]["law_us"]["p50"]
     out["lateness_us_ratio_p99"] = (out["with"]["lateness_us"]["p99"]

@@ -12,8 +12,9 @@ and second mode). The learning is designed (:mod:`pea_stage.core.learning.design
 along the scan, and runs on ``--stage`` offline (the batch loop) or, with
 ``--fast-loop``, in the compiled loop paced at the rate by the wall clock: the same
 samples. The file (default ``learned/<stage>_<law>_<rate>hz_<hash12>.npz``) is reloaded
-when it exists and is for this scan, stage, rate and channel; one that is not is
-refused (exit 2) unless ``--fresh`` (then learning starts from zero and overwrites it).
+when it exists and is for this scan, stage, rate and channel, with the design it keeps
+(no new design); one that is not is refused (exit 2) unless ``--fresh`` (then the
+learning is designed again, starts from zero and overwrites it).
 Exit status 0; 2 for bad arguments, a refused design or a refused file.
 """
 
@@ -28,13 +29,13 @@ from pathlib import Path
 
 from ..core.errors import ParameterError
 from ..core.learning import store
-from ..core.learning.design import design
+from ..core.learning.design import LearningDesign, design
 from ..core.learning.run import learn_offline, pass_metrics
 from ..core.reference import SawtoothReference, TriangleReference
 from ..stages import StageError, load_stage
 
 RATE_HZ = 10_000.0
-CHANNELS = {1.0: "input", 2.0: "reference"}
+CHANNEL = "reference"  # the learned value corrects the law's reference (design's default)
 
 
 def build_law(name: str, config):
@@ -86,27 +87,30 @@ def main(argv=None) -> int:
             if args.triangle else SawtoothReference(low, high, hz, rise=args.rise,
                                                     duration=args.passes / hz)
         law = build_law(args.law, config)
+        n = int(round(1.0 / (hz * period)))
+        pass_reference = store.reference_pass(reference, n, period)
+        path = args.file or Path("learned") / (
+            f"{args.stage}_{args.law}_{RATE_HZ:.0f}hz_"
+            f"{store.trajectory_hash(pass_reference)[:12]}.npz")
         started = time.perf_counter()
-        learning = design(law, model_config, reference, period=period)
-    except (ParameterError, StageError, ValueError) as error:
+        learned = learning = None
+        if path.exists() and not args.fresh:  # the file's design, if it is this scan's
+            learned, meta = store.load(path, reference=pass_reference, rate_hz=RATE_HZ,
+                                       stage_config=config, channel=CHANNEL)
+            learning = LearningDesign.from_summary(meta["design"], meta["filters"]["q_taps"],
+                                                   meta["filters"]["f_taps"])
+            print(f"learn: starting from {path} ({meta['passes']} passes, {meta['date']})")
+        if learning is None:
+            learning = design(law, model_config, reference, period=period)
+    except store.LearnedFileRefused as error:
+        print(f"learn: {error} (--fresh starts from zero)", file=sys.stderr)
+        return 2
+    except (ParameterError, StageError, ValueError, KeyError) as error:
         print(f"learn: {error}", file=sys.stderr)
         return 2
-    n = int(round(1.0 / (hz * period)))
-    pass_reference = store.reference_pass(reference, n, period)
-    path = args.file or Path("learned") / (
-        f"{args.stage}_{args.law}_{RATE_HZ:.0f}hz_"
-        f"{store.trajectory_hash(pass_reference)[:12]}.npz")
-    channel = CHANNELS[learning.mode]
-    learned = None
-    if path.exists() and not args.fresh:
-        try:
-            learned, meta = store.load(path, reference=pass_reference, rate_hz=RATE_HZ,
-                                       stage_config=config, channel=channel)
-        except store.LearnedFileRefused as error:
-            print(f"learn: {error} (--fresh starts from zero)", file=sys.stderr)
-            return 2
-        print(f"learn: starting from {path} ({meta['passes']} passes, {meta['date']})")
-    print(f"learn: designed in {time.perf_counter() - started:.1f} s: f_Q "
+    how = "the file's design" if learned is not None else \
+        f"designed in {time.perf_counter() - started:.1f} s"
+    print(f"learn: {how}: f_Q "
           f"{learning.cutoff_hz:.0f} Hz ({learning.limited_by}), gain {learning.gain:.2f}, "
           f"rho {learning.rho:.2f}, {learning.f_taps.size} taps, lead {learning.lead}")
     stage = config.build(period=period)
@@ -135,10 +139,9 @@ def main(argv=None) -> int:
     if late is not None:
         print(f"learn: fast loop at {RATE_HZ:.0f} Hz, {late} late samples")
     store.save(path, learned_now, reference=pass_reference, rate_hz=RATE_HZ,
-               stage_config=config, channel=channel, law=args.law,
-               design={"cutoff_hz": learning.cutoff_hz, "gain": learning.gain,
-                       "lead": learning.lead, "limited_by": learning.limited_by},
-               rmse_per_pass=[p.rmse_um for p in passes], status=status)
+               stage_config=config, channel=CHANNEL, law=args.law, design=learning.summary(),
+               rmse_per_pass=[p.rmse_um for p in passes], status=status,
+               filters={"q_taps": learning.q_taps, "f_taps": learning.f_taps})
     print(f"learn: kept in {path}")
     if args.json is not None:
         args.json.write_text(json.dumps({"passes": [p.as_dict() for p in passes],

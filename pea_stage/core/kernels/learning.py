@@ -1,26 +1,27 @@
-"""Learned feedforward for a reference that repeats: the compiled memory of iterative
-learning control (ILC) over contiguous passes, which is repetitive control (RC) with a
-delay line of one period. One step function on a parameter column and a state block per
-run, called by every loop through :func:`.step.control` (the batch loop, the fast loop).
+"""A learned correction for a reference that repeats: the compiled memory of iterative
+learning control over contiguous passes, that is repetitive control with a delay line of
+one period. One step on a parameter column and a state block per run, called by every
+loop through :func:`.step.control` (the batch loop, the fast loop): the same samples
+offline and on the wall clock.
 
-The law runs unchanged; its output gets ``u_ff`` added inside its one voltage rule
-(the law's clamp, so range and slew act once on the total, and the robust law's ESO is
-told the voltage applied). Per pass of N samples (p: the pass, n: the sample in it)::
+The law runs unchanged. The learned value is, by ``mode``, a correction Δr of the
+reference it is given (REFERENCE: xd + Δr, xd' + Δr', xd'' + Δr'', the derivatives by
+central differences of the learned pass) or a voltage u_ff added inside its one voltage
+rule (INPUT). Per pass of N samples (p: the pass, n: the sample in it)::
 
-    u_ff[p+1](n) = Σ_j q_j·u_ff[p](n+j) + Σ_j f_j·e[p](n+j)      f = q ⊛ L
+    v[p+1](n) = Σ_j q_j·v[p](n+j) + Σ_j f_j·e[p](n+j)      f = q ⊛ L
 
-that is u_ff ← Q(u_ff + L·e), with Q a zero-phase low-pass FIR and L a non-causal FIR
-inverse of the closed loop's process sensitivity T = ∂y/∂u_ff
-(:mod:`pea_stage.core.learning.design`). e(n) = xd(n) − y(n + d_w): the measured
-position aligned by the sensor's whole-sample delay d_w, so that the stage (not its
-delayed measurement) learns to be on the reference.
+that is v ← Q(v + L·e), with Q a zero-phase low-pass FIR and L a non-causal FIR inverse
+of the loop's response from v to y (:mod:`pea_stage.core.learning.design`).
+e(n) = xd(n) − y(n + d_w): the measured position aligned by the sensor's whole-sample
+delay d_w, so that the stage (not its delayed measurement) learns to be on the reference.
 
 In absolute samples k since learning started, sample m = k − D of the last pass (D:
-far enough back that every e(m + j) it needs is measured) gives u_ff at m + N, so the
-update runs as a sliding FIR, one sample per sample (no work at a pass boundary, and
-the same samples offline and in the fast loop). The rings hold M > 2N + taps samples:
-the pass being applied, the next one being computed, and the latest whole pass (what
-:meth:`LearningTables.learned_pass` reads) never overwritten.
+far enough back that every e(m + j) it needs is measured) gives v at m + N, so the
+update runs as a sliding FIR, one sample per sample (no work at a pass boundary). The
+rings hold M > 2N + taps samples: the pass being applied, the next one being computed,
+and the latest whole pass (what :meth:`LearningTables.learned_pass` reads) never
+overwritten.
 
 Safety: the law's clamp after the sum keeps every output within the voltage and slew
 limits whatever is learned; the learned value is held within ``ff_limit``. The samples
@@ -30,7 +31,7 @@ samples sit at the range limit (a reference the drive cannot reach: more learnin
 wind up), or when the RMS error of GROWN_PASSES passes in a row exceeds ``growth`` × the
 best pass's (and the noise ``floor``) from the third learning pass on: it then reverts
 to the best pass's values, which repeat from the next pass on. The state reports which
-(:data:`FREEZE_REASONS`) and at which pass. Units: V, µm.
+(:data:`FREEZE_REASONS`) and at which pass. Units: µm (V for INPUT).
 """
 
 from __future__ import annotations
@@ -180,7 +181,7 @@ def _close_pass(i, n, LP, LS):
 
 
 def parameter_column(*, period: int, lead: int, align: int, q_taps, f_taps, f_low: int,
-                     growth: float = 2.0, max_saturated: float = 0.01,
+                     growth: float = 1.5, max_saturated: float = 0.01,
                      ff_limit: float = 10.0, settle: int = 1, floor: float = 0.0,
                      mode: float = REFERENCE) -> np.ndarray:
     """One run's learning parameters (FIELDS, then Q's and f's taps): ``period`` N,

@@ -1,30 +1,28 @@
-"""The design of a learned feedforward (:mod:`pea_stage.core.kernels.learning`) from a
-stage file and a law: the closed loop's process sensitivity, the learning filter L,
-the robustness filter Q, and the check that the learning converges.
+"""The design of a learned reference (:mod:`pea_stage.core.kernels.learning`) from a stage
+file, a law and the scan: the loop's response, the learning filter L, the robustness
+filter Q, and the check that the learning converges (docs/learning.md).
 
-1. **T̂ = ∂y/∂u_ff**, the closed loop's response from the feedforward to the measured
-   position, is identified from the law's own step function closing the loop on the
-   stage file's linear part (:func:`~pea_stage.core.margins.linear_stage`: its model,
-   creep, second mode and sensor delay), driven by a random binary feedforward of
-   ``amplitude`` V: the H1 estimate S_yu/S_uu (Welch, scipy.signal). The robust law is
-   not linear (sig^α's gain rises as the error falls), so T̂ is its linearisation at
-   errors of a few nm, the learning's operating point; the check below varies it.
-2. **L = γ·T̂*/(|T̂|² + ε²)**, the regularised inverse of T̂: it carries T̂'s delay as a
-   lead, so only the model's error in phase remains. ε = ``regularisation``·max|T̂|
-   keeps L finite where |T̂| → 0 (at DC, where the law's integral action rejects a
-   constant u_ff and the feedback does the work; near the ZOH's zero at Nyquist). As
-   an FIR: the inverse FFT of L, windowed over n = −H … H + lead around its centre.
-3. **Q**, a zero-phase (symmetric) low-pass FIR (scipy.signal.firwin) at f_Q: the
-   learning bandwidth. Per pass, in the frequency domain,
-   u_ff ← Q(1 − L·T)·u_ff + Q·L·e₀, so the learning converges (to a fixed point, at
-   every frequency) when ρ(ω) = |Q(ω)·(1 − L(ω)·T(ω))| < 1 for the true T.
-4. **The check.** T is not T̂: the same identification on a family of stages around
-   the file's (gain b0 and a0 ±``spread``, the delay ± ``delay_spread`` samples, the
-   feedforward's amplitude × 0.2 and × 5, the hysteresis's incremental gain). f_Q is
-   the highest frequency (capped at ``max_fraction``·rate) at which max over the family
-   of ρ stays ≤ ``rho_max`` at every ω; the design is refused below ``min_cutoff_hz``.
+1. **T̂ = ∂y/∂Δr** (the learned channel: a correction of the law's reference, or a voltage
+   inside its voltage rule) along the scan itself, on the stage the file describes (its
+   model, hysteresis, creep, second mode, delay, drive): per frequency a run with a sine
+   of ``amplitude`` and one with its negative, T̂ the spectrum of their difference at
+   that line over the sine's (:func:`process_sensitivity`). The robust law is not
+   linear, so T̂ is its response where it runs: along this scan, at this amplitude.
+2. **L = γ·T̂*/(|T̂|² + ε²)**, ε = ``regularisation``·max|T̂|: T̂'s regularised inverse,
+   whose phase carries the loop's delay as a lead; as an FIR of 2·``l_half`` + 1 taps
+   around its peak (:func:`learning_filter`).
+3. **Q**: a zero-phase low-pass FIR at f_Q (scipy.signal.firwin), with a stop band around
+   a second mode under f_Q. f_Q is at most ``max_fraction`` × the rate, and lower where
+   the drive's slew would not follow the scan band-limited to it (:func:`_slew_cutoff`).
+   One pass maps Δr to Q(1 − L·T)·Δr + Q·L·e₀: the learning converges at every frequency
+   where ρ = |Q(1 − L·T)| < 1 for the true T.
+4. **The check**: T̂ of a family around the file's stage (:data:`IDENTIFY_TOLERANCE`, one
+   part at a time, and the sine at other amplitudes). Where L learns (|L·T̂| ≥ ACTIVE)
+   every member's ρ must be ≤ ``rho_max``, elsewhere ≤ 1; f_Q falls by 5 % until it
+   holds, and a design that needs f_Q < ``min_cutoff_hz`` is refused (ParameterError).
+5. **γ**: :func:`default_gain`, less for a noisy sensor.
 
-Units: V, µm, Hz, s.
+Units: µm (or V), Hz, s.
 """
 
 from __future__ import annotations
@@ -89,6 +87,23 @@ class LearningDesign:
     floor: float = 0.0
     """µm: the pass RMS error under which no growth freezes (FLOOR_NOISE × the sensor's
     noise: a pass's RMS at the noise floor moves by that much from pass to pass)."""
+
+    def summary(self) -> dict:
+        """The design's scalars (JSON): with :attr:`q_taps` and :attr:`f_taps`, what
+        :meth:`from_summary` rebuilds it from (a learned file keeps them)."""
+        return {"period": self.period, "f_low": self.f_low, "lead": self.lead,
+                "align": self.align, "cutoff_hz": self.cutoff_hz, "gain": self.gain,
+                "rho": self.rho, "limited_by": self.limited_by, "mode": self.mode,
+                "floor": self.floor}
+
+    @classmethod
+    def from_summary(cls, summary: dict, q_taps, f_taps) -> "LearningDesign":
+        """The design a learned file kept (its filters; T̂ is not kept)."""
+        fields = {name: summary[name] for name in ("period", "f_low", "lead", "align",
+                                                   "cutoff_hz", "gain", "rho",
+                                                   "limited_by", "mode", "floor")}
+        return cls(q_taps=np.asarray(q_taps, dtype=float), f_taps=np.asarray(f_taps, dtype=float),
+                   frequency_hz=np.empty(0), t_hat=np.empty(0, dtype=complex), **fields)
 
     def parameter_column(self, period_samples: int, **options) -> np.ndarray:
         """The kernel's parameters for a pass of ``period_samples`` (refused unless the

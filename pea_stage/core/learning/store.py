@@ -9,7 +9,8 @@ channel (the learned value is a reference correction in µm, or a voltage), the 
 the design (f_Q, γ, lead), the passes, the status, the date. :func:`load` refuses a
 file (:class:`LearnedFileRefused`, a ParameterError that names what differs) whose
 format, trajectory, rate, stage or channel is not the run's; another law is accepted
-(the learned pass is mostly the stage's inverse, not the law's).
+(the learned pass is mostly the stage's inverse, not the law's). ``filter_*`` arrays
+beside them keep the design's taps (meta["filters"] on load).
 """
 
 from __future__ import annotations
@@ -55,8 +56,9 @@ def reference_pass(reference, pass_samples: int, period: float) -> np.ndarray:
 
 def save(path: Path, learned: np.ndarray, *, reference: np.ndarray, rate_hz: float,
          stage_config, channel: str, law: str, design: dict, rmse_per_pass,
-         status: dict) -> Path:
-    """Write the learned file (module text); returns its path."""
+         status: dict, filters: dict | None = None) -> Path:
+    """Write the learned file (module text); returns its path. ``filters``: arrays kept
+    beside (the design's taps, so that the next run need not design again)."""
     learned = np.asarray(learned, dtype=float)
     reference = np.asarray(reference, dtype=float)
     if reference.shape != (3, learned.size):
@@ -71,7 +73,8 @@ def save(path: Path, learned: np.ndarray, *, reference: np.ndarray, rate_hz: flo
     with open(path, "wb") as handle:  # np.savez on a name would add .npz
         np.savez(handle, learned=learned, reference=reference,
                  rmse_per_pass=np.asarray(list(rmse_per_pass), dtype=float),
-                 meta=np.array(json.dumps(meta)))
+                 meta=np.array(json.dumps(meta)),
+                 **{f"filter_{k}": np.asarray(v, dtype=float) for k, v in (filters or {}).items()})
     return path
 
 
@@ -83,6 +86,8 @@ def load(path: Path, *, reference: np.ndarray, rate_hz: float, stage_config,
         with np.load(Path(path), allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
             learned, stored = data["learned"], data["reference"]
+            meta["filters"] = {name[len("filter_"):]: np.array(data[name])
+                               for name in data.files if name.startswith("filter_")}
     except (OSError, KeyError, ValueError) as error:
         raise LearnedFileRefused("learned file", str(path),
                                  f"a {FORMAT} file ({error})") from None
