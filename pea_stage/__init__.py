@@ -33,6 +33,7 @@ API: dict[str, tuple[str, str]] = {
     "published_complex": ("pea_stage.core.reference", "published_complex"),
     "StepReference": ("pea_stage.core.reference", "StepReference"),
     "TriangleReference": ("pea_stage.core.reference", "TriangleReference"),
+    "SawtoothReference": ("pea_stage.core.reference", "SawtoothReference"),
     "sine": ("pea_stage.core.reference", "sine"),
     # offline closed loop: one run (what `simulate --law` runs), N runs at once
     "simulate_position_feedback": ("pea_stage.core.closed_loop", "simulate_position_feedback"),
@@ -51,6 +52,9 @@ API: dict[str, tuple[str, str]] = {
     "benchmark_grid": ("pea_stage.analysis.benchmark", "grid"),
     "run_case": ("pea_stage.analysis.benchmark", "run_case"),
     "law_spec": ("pea_stage.tools.law_presets", "law_spec"),
+    # learned references for repeated scans (what `learn` runs)
+    "design_learning": ("pea_stage.core.learning.design", "design"),
+    "learn_offline": ("pea_stage.core.learning.run", "learn_offline"),
     # identification: the open-loop experiment and its fits (what `identify` runs)
     "identify": ("pea_stage.tools.identify", "identify"),
     "IdentifyOptions": ("pea_stage.tools.identify_experiment", "Options"),

@@ -128,6 +128,20 @@ def markdown(results: list[dict], command: str) -> str:
                          f"{linear[1]:.4f} | {max(linear[9:]):.4f} | "
                          f"{float(np.median(linear[9:])):.4f} | "
                          f"{r['status']['freeze_reason'] or 'no'} |")
+    lines += ["", "Convergence (triangles): the first learning pass from which every pass is "
+              "within 2× of pass 12's error, and how many of the 10 learning passes were "
+              "worse than the one before:", "",
+              "| stage | f (Hz) | within 2× of the final from pass | rises in passes 3-12 |",
+              "|---|---|---|---|"]
+    for r in results:
+        if "refused" in r or r.get("shape") == "raster":
+            continue
+        pct = [q["rmse_pct"] for q in r["passes"][:SETTLE + LEARNED]]
+        final = pct[-1]
+        settled = next(k for k in range(SETTLE, len(pct))
+                       if all(v <= 2.0 * final for v in pct[k:]))
+        rises = sum(b > a for a, b in zip(pct[SETTLE:], pct[SETTLE + 1:]))
+        lines.append(f"| {r['stage']} | {r['frequency_hz']:g} | {settled + 1} | {rises} |")
     lines.append("")
     lines.append("RMS error of each pass in % of p-p (pass 1 starts from rest; the law alone "
                  "runs passes 1 and 2, its first learned correction applies in pass 3):")
@@ -152,7 +166,13 @@ def main(argv=None) -> int:
                         help="PRESET=PATH: design the learning from this stage file")
     parser.add_argument("--out", type=Path, default=Path("runs/scan"))
     parser.add_argument("--name", default="scan", help="OUT/NAME.md and OUT/NAME.json")
+    parser.add_argument("--from-json", action="store_true",
+                        help="only write OUT/NAME.md again from OUT/NAME.json")
     args = parser.parse_args(argv)
+    if args.from_json:
+        saved = json.loads((args.out / f"{args.name}.json").read_text())
+        (args.out / f"{args.name}.md").write_text(markdown(saved["results"], saved["command"]))
+        return 0
     files = dict(item.split("=", 1) for item in args.stage_file)
     results = []
     for stage_name in args.stages:
