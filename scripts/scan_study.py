@@ -23,13 +23,12 @@ from pathlib import Path
 import numpy as np
 
 import pea_stage as ps
-from pea_stage.analysis import benchmark as bm
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.learning.design import design
 from pea_stage.core.batch import simulate_batch
 from pea_stage.core.learning.run import learn_offline, pass_metrics
 from pea_stage.core.reference import SawtoothReference, TriangleReference
-from pea_stage.tools.law_presets import law_spec
+from pea_stage.tools.learn import build_law
 
 STAGES = ("realistic", "realistic_delay_3", "realistic_mode2_series",
           "realistic_mode2_series_1p5k", "realistic_drive_gain_minus30",
@@ -52,7 +51,7 @@ def case(stage_name: str, frequency: float, *, passes: int, law_name: str,
         low, high = travel[1] - (HIGH - LOW) - 2.0, travel[1] - 2.0
     reference = SawtoothReference(low, high, frequency, duration=passes / frequency) \
         if raster else TriangleReference(low, high, frequency, duration=passes / frequency)
-    law, _ = bm.build_law(bm.known_parts(law_spec(law_name, RATE), config))  # the benchmark's
+    law = build_law(law_name, config)
     started = time.perf_counter()
     model_config = ps.load_stage(design_file) if design_file else config
     try:
@@ -79,7 +78,7 @@ def case(stage_name: str, frequency: float, *, passes: int, law_name: str,
 def baseline(name: str, config, reference, period: float) -> dict:
     """The second pass (settled) of a baseline law without learning: RMSE whole and
     linear, % of p-p."""
-    law, _ = bm.build_law(bm.known_parts(law_spec(name, RATE), config))
+    law = build_law(name, config)
     n = int(round(1.0 / (reference.frequency_hz * period)))
     run = simulate_batch([law], reference, [config.build(ps.StageModel(), period=period)],
                          period=period, duration=(2 * n - 1) * period,

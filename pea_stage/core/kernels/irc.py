@@ -37,8 +37,7 @@ def _integrate(i, P, S_, integral, e, y, r, first):
 
 
 @kernel
-def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S_, z,
-           ff=0.0):
+def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S_, z):
     """u (V) of run i for the measured position y (µm); velocity … z: unused."""
     r = position
     e = r - y

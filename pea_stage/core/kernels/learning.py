@@ -199,7 +199,8 @@ def parameter_column(*, period: int, lead: int, align: int, q_taps, f_taps, f_lo
 
 class LearningTables:
     """N runs' learning: ``LP`` (rows, N) from their parameter columns (None: off for that
-    run), ``LS`` (STATE_ROWS, N), ``LM`` (3, M, N); :meth:`reset` clears the memory."""
+    run), ``LS`` (STATE_ROWS, N), ``LM`` (MEMORY_ROWS, M, N); :meth:`reset` clears the
+    memory."""
 
     def __init__(self, columns) -> None:
         columns = list(columns)
@@ -220,14 +221,14 @@ class LearningTables:
         self.LS = np.zeros((len(STATE_ROWS), self.n))
         self.LM = np.zeros((MEMORY_ROWS, self.ring, self.n))
 
-    def load(self, u_ff: np.ndarray, i: int = 0) -> None:
-        """Start run i from a learned pass ``u_ff`` (N,) V (a file's: its first pass
-        applies it; the memory is otherwise empty)."""
+    def load(self, learned: np.ndarray, i: int = 0) -> None:
+        """Start run i from a learned pass (N,) (µm, V for INPUT; a file's: its first
+        pass applies it; the memory is otherwise empty)."""
         n = int(self.LP[PERIOD, i])
-        values = np.asarray(u_ff, dtype=float)
+        values = np.asarray(learned, dtype=float)
         if values.shape != (n,):
             from ..errors import ParameterError
-            raise ParameterError("u_ff", values.shape, f"({n},): one pass of the period")
+            raise ParameterError("learned", values.shape, f"({n},): one pass of the period")
         self.LM[U, :n, i] = values
         half = int(self.LP[Q_HALF, i])
         if half:  # the pass before it, as the FIR's left edge sees it: the same pass
@@ -254,5 +255,5 @@ class LearningTables:
         return self.LM[U, idx, i].copy()
 
 
-__all__ = ["FIELDS", "FREEZE_REASONS", "INPUT", "LearningTables", "REFERENCE", "STATE_ROWS",
-           "correction", "learn", "parameter_column"]
+__all__ = ["FIELDS", "FREEZE_REASONS", "INPUT", "LearningTables", "MODE", "REFERENCE",
+           "STATE_ROWS", "correction", "learn", "parameter_column"]

@@ -28,8 +28,7 @@ U_HELD, S, LAST, SATURATED = range(len(STATE_ROWS))
 
 
 @kernel
-def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S_, z,
-           ff=0.0):
+def update(i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S_, z):
     """u (V) of run i for the measured position y (µm); phi, gamma, gain: the ESO; z its
     estimate."""
     observer_step(i, y, S_[U_HELD, i], first, phi, gamma, gain, z)

@@ -24,7 +24,7 @@ from ..errors import ParameterError
 from ..jit import kernel
 from .law import KERNELS, law_at_range, law_saturated, law_update
 from .layout import Z_WORDS, stack
-from .learning import correction, learn
+from .learning import MODE, correction, learn
 from .safety import limit
 
 FAULT_NONE, FAULT_ESTOP, FAULT_REFERENCE, FAULT_OUTPUT, FAULT_DAQ = 0, 1, 2, 3, 4
@@ -45,8 +45,9 @@ def control(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamm
         u = law_update(kind, i, y, position + dx, velocity + dv, acceleration + da, t, first,
                        P, phi, gamma, gain, S, z, ff)
         if math.isfinite(u):
-            learn(i, y, position, law_saturated(kind, i, S), law_at_range(kind, i, P, u), LP,
-                  LS, LM)
+            if LP[MODE, i] != 0.0:
+                learn(i, y, position, law_saturated(kind, i, S), law_at_range(kind, i, P, u),
+                      LP, LS, LM)
             return u, fault
         fault = FAULT_OUTPUT
     u, _ = limit(safe, u_last, u_min, u_max, max_step)

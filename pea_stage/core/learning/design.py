@@ -35,17 +35,14 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ParameterError
-from ..kernels.learning import INPUT, REFERENCE, parameter_column
+from ..kernels.learning import REFERENCE, parameter_column
 from ..kernels.law import LEARNING_KINDS
-from ..margins import linear_stage
 from ..model import StageModel
-from ..reference import ReferenceSample
 from ..stage import StageConfig
 
 GRID = 4096          # FFT length of the FIRs' design (frequency step rate/GRID)
 WINDOW = 4096        # samples of the identification's analysis window (at least)
 LINES = 32           # the identification's frequencies, spaced logarithmically
-WARM_UP = 256        # samples at rest before the excitation
 HYSTERESIS_GAIN = 1.43  # the realistic drive's largest incremental gain over its chord
 MIN_SLEW_CUTOFF_HZ = 50.0
 AMPLITUDE = 2e-3      # µm (REFERENCE) or V (INPUT): the identification's sine
