@@ -264,7 +264,8 @@ TRAJECTORY: tuple[ParamSpec, ...] = (
             "switched on unless set; use_sim_time:=false is refused); realtime: wall clock "
             "(use_sim_time:=true is refused)"),
     ParamSpec("experiment", STRING, "step", "-", "reference to publish",
-              choices=("step", "step_series", "complex", "sine", "triangle"), read_only=True),
+              choices=("step", "step_series", "complex", "sine", "triangle", "sawtooth"),
+              read_only=True),
     _d("sample_rate_hz", 10000.0, "Hz", "spacing of the published reference points (equal "
        "to the controller's rate_hz, so every sample has its point)", 1.0, 100000.0, ro=True),
     _d("start_time", 1.0, "s", "ROS time of the experiment's t = 0; if already past when "
@@ -299,6 +300,14 @@ TRAJECTORY: tuple[ParamSpec, ...] = (
     _d("triangle.high_um", 20.0, "µm", "triangle high level", -1e4, 1e4, ro=True),
     _d("triangle.frequency_hz", 1.0, "Hz", "triangle frequency", 0.0, 1e4, gt=True, ro=True),
     _d("triangle.duration", 10.0, "s", "experiment length", 0.0, 1e6, gt=True, ro=True),
+    _d("sawtooth.low_um", 0.0, "µm", "sawtooth (a raster's fast axis) low level", -1e4, 1e4,
+       ro=True),
+    _d("sawtooth.high_um", 20.0, "µm", "sawtooth high level", -1e4, 1e4, ro=True),
+    _d("sawtooth.frequency_hz", 1.0, "Hz", "sawtooth lines per second", 0.0, 1e4, gt=True,
+       ro=True),
+    _d("sawtooth.rise", 0.9, "-", "the share of each line rising linearly (the rest: a "
+       "smooth flyback)", 0.5, 0.99, ro=True),
+    _d("sawtooth.duration", 10.0, "s", "experiment length", 0.0, 1e6, gt=True, ro=True),
     JOINT,
 )
 
@@ -347,7 +356,8 @@ def _named(table: tuple[ParamSpec, ...], keep) -> tuple[ParamSpec, ...]:
     return tuple(spec for spec in table if keep(spec.name))
 
 
-_EXPERIMENT_PREFIXES = ("step.", "step_series.", "complex.", "sine.", "triangle.")
+_EXPERIMENT_PREFIXES = ("step.", "step_series.", "complex.", "sine.", "triangle.",
+                        "sawtooth.")
 _LIVE_LAW_PREFIXES = tuple(f"{prefix}." for prefix in LAW_PREFIXES.values())
 # The in-process fast loop (nodes/stage.py): the controller's position-only laws and
 # limits, the trajectory's experiments and the plant's initial state, declared there
@@ -407,6 +417,13 @@ STAGE: tuple[ParamSpec, ...] = (
     ParamSpec("state_decimation", INTEGER, 10, "-", "measured_state carries every n-th "
               "sample (10 at 10 kHz: 1 kHz for live viewers; samples carries all)", 1,
               100000, read_only=True),
+    _s("learning.file", "", "a learned file (the learn tool's: a scan, its design, the pass "
+       "learned so far) for this rate and `stage` (on a DAQ: the stage file it was made "
+       "for); the streamed trajectories (or the experiment) that repeat its scan learn "
+       "pass by pass (docs/learning.md); a file for another rate or stage stops the node "
+       "(exit 2); \"\": no learning", unit="path"),
+    ParamSpec("learning.save", BOOL, True, "-", "write the learned pass back to "
+              "learning.file when a learned trajectory ends (and at exit)", read_only=True),
     ParamSpec("start_subscribers", INTEGER, 0, "-", "start the loop only once samples "
               "has this many matched subscribers (and 0.5 s more), so that a recorder "
               "misses nothing", 0, 100, read_only=True),

@@ -197,3 +197,23 @@ def phase_figure(item) -> list[tuple[str, str]]:
 
 __all__ = ["error_figure", "lateness_figures", "phase_figure", "safety_figure",
            "spectrum_figure", "tracking_figure", "voltage_figure"]
+
+
+def passes_figure(items) -> list[tuple[str, str]]:
+    """The RMS error of each learning pass (log scale), per run and trajectory: [] when
+    no run learned."""
+    learned = [(i, item) for i, item in enumerate(items) if item.report.get("learning_passes")]
+    if not learned:
+        return []
+    figure, ax = axes("pass", "RMSE (% of p-p)")
+    many = len(items) > 1
+    for i, item in learned:
+        rows = item.report["learning_passes"]
+        for number in sorted({r["trajectory"] for r in rows}):
+            mine = [r for r in rows if r["trajectory"] == number and r["whole"]]
+            ax.plot([r["pass"] for r in mine], [r["rmse_pct"] for r in mine], "o-", ms=3,
+                    lw=0.9, color=COLOURS[(i + number - 1) % 8],
+                    label=_label(item, many, f"trajectory {number}"))
+    ax.set_yscale("log")
+    return [("learning: the RMS error of each whole pass", finish(figure, ax))]
+

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .html_figures import (error_figure, lateness_figures, phase_figure, safety_figure,
-                           spectrum_figure, tracking_figure, voltage_figure)
+from .html_figures import (error_figure, lateness_figures, passes_figure, phase_figure,
+                           safety_figure, spectrum_figure, tracking_figure, voltage_figure)
 from .run import RecordedRun
 from .tables import CONTROL_ROWS, STEP_COLUMNS, _fmt, incomplete_note
 
@@ -264,6 +264,7 @@ def _figures(items: list[ReportRun], threshold_us: float) -> tuple[list[tuple[st
         caption, image, spectra = spectrum_figure(items)
         figures.append((caption, image))
     figures.append(voltage_figure(items))
+    figures += passes_figure(items)
     figures += lateness_figures(items, threshold_us)
     if len(items) == 1:
         figures += phase_figure(items[0])

@@ -14,6 +14,7 @@ import numpy as np
 from ..core.experiments import complex_metrics
 from ..core.metrics import step_metrics
 from ..core.simulate import Run
+from .learning_passes import pass_rows
 from .run import RecordedRun
 from .steady import tracking_windows
 
@@ -114,4 +115,7 @@ def report(run: RecordedRun, *, steady_from_s: float | None = None,
             experiment=(run.experiment or {}).get("experiment"),
             position="true" if true else "measured", steady_from_s=steady_from_s,
             noise_rms_nm=noise_rms_nm)
+    passes = pass_rows(run)
+    if passes:
+        out["learning_passes"] = passes
     return out

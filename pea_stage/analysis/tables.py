@@ -52,6 +52,13 @@ CONTROL_ROWS = [("u_rms_V", "u RMS V"), ("u_peak_V", "u peak V"),
                 ("effort_integral_V2s", "∫u² dt V²s")]
 
 
+PASS_COLUMNS = (("trajectory", "trajectory", "{:d}"), ("pass", "pass", "{:d}"),
+                ("samples", "samples", "{:d}"), ("rmse_nm", "RMSE nm", "{:.2f}"),
+                ("rmse_pct", "RMSE % p-p", "{:.4f}"),
+                ("rmse_linear_pct", "linear 80 % RMSE % p-p", "{:.4f}"),
+                ("max_nm", "max |e| nm", "{:.1f}"))
+
+
 def tracking_rows(report: dict) -> list[tuple[str, str, str]]:
     """TRACKING_ROWS without the last-5-s row when the run is no longer than 5 s (its
     window would be the whole run's, the same number under another name)."""
@@ -133,6 +140,11 @@ def render_one(report: dict, fmt: str) -> str:
     for key, label in CONTROL_ROWS:
         control.add([label, _fmt(report["control"][key])])
     parts.append(control)
+    if report.get("learning_passes"):
+        passes = Table("learning: RMS error per pass", [label for _, label, _ in PASS_COLUMNS])
+        for row in report["learning_passes"]:
+            passes.add([_fmt(row[key], pattern) for key, _, pattern in PASS_COLUMNS])
+        parts.append(passes)
     if report.get("timing"):
         timing = Table("loop timing (last diagnostics)", ["key", "value"])
         for key, value in sorted(report["timing"].items()):

@@ -41,8 +41,9 @@ layer's slew limit bounds the output's step.
 Records (the ring's columns, :data:`FIELDS`): k; t (s from the first deadline);
 y (µm, measured); x (µm, the simulated true position); xd (µm); u (V, written);
 s (the law's sliding variable or error); lateness, latency (read → write) and the
-law's execution time (µs); xd_dot (µm/s, last); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
-non-finite law output). The ring holds ``ring_size`` samples (default: RING_S of them,
+law's execution time (µs); xd_dot (µm/s); fault (0 ok, 1 e-stop, 2 reference missing, 3 a
+non-finite law output); ref (0 tracking, 1 holding, 2 dry); pass (the learning's pass of
+the sample, -1 where it does not run). The ring holds ``ring_size`` samples (default: RING_S of them,
 at least 2^16); :meth:`drain` hands
 out the new ones (a reader that falls behind by more than the ring loses the
 oldest, and :attr:`lost` counts them).
@@ -83,9 +84,9 @@ from . import daqmx_c, rt_clock
 from .safety_config import SafetyConfig
 from .fastloop_kernels import (  # noqa: F401 - the record layout and fault codes, public here
     C_ACTIVE, C_APPLIED_AT, C_AT_SAFE, C_DONE, C_ERROR, C_ERROR_AT, C_ERROR_CALL, C_ESTOP,
-    C_IN_USE, C_LATE, C_REF_DRY, C_REF_FROM, C_REF_GRACE, C_REF_LAST, C_REF_OPEN, C_REF_VALID,
+    C_IN_USE, C_LATE, C_LEARN_FROM, C_REF_DRY, C_REF_FROM, C_REF_GRACE, C_REF_LAST, C_REF_OPEN, C_REF_VALID,
     C_SAFE_STATUS, C_STOP, C_SWITCH_AT, C_T0, C_WRITTEN, CTRL_WORDS, F_FAULT, F_K, F_LATE,
-    F_LATENCY, F_LAW, F_REF, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
+    F_LATENCY, F_LAW, F_PASS, F_REF, F_S, F_T, F_U, F_X, F_XD, F_XD_DOT, F_Y, FAULT_DAQ, FAULT_ESTOP,
     FAULT_OUTPUT, FAULT_REFERENCE, FIELDS, REF_DRY, REF_HOLD, REF_TRACK, _bare, _run,
     _run_daq)
 
@@ -151,7 +152,9 @@ class FastLoop:
     (the plant's other checks do not apply here); a sample woken more than
     ``late_threshold_us`` (µs) after its deadline counts as late. ``learning``: one
     run's learned feedforward (:class:`~pea_stage.core.kernels.learning.LearningTables`,
-    the batch loop's; it learns in place as the loop runs).
+    the batch loop's; it learns in place as the loop runs) on the samples that follow a
+    reference point: from sample 0 in a bounded run, from the sample :meth:`learn_from`
+    arms in a continuous one (a streamed trajectory's pass).
     """
 
     def __init__(self, law, stage, reference=None, *, limits: SafetyConfig,
@@ -196,6 +199,8 @@ class FastLoop:
         self.ctrl[C_SWITCH_AT] = -1
         self.ctrl[C_REF_LAST] = -1
         self.ctrl[C_REF_GRACE] = max(1, int(round(grace_s / self.period)))
+        self.ctrl[C_LEARN_FROM] = -1 if self.continuous else 0
+        self._learning_off = LearningTables.off(1).LP
         if ring_size is None:  # RING_S of records, whatever the rate
             ring_size = max(1 << 16, int(2 ** math.ceil(math.log2(RING_S * self.rate_hz))))
         self.ring = np.full((int(ring_size), len(FIELDS)), np.nan)
@@ -280,7 +285,47 @@ class FastLoop:
                 np.zeros(2, np.int64), *self._learning_args())
 
     def _learning_args(self):
-        return self.learning.LP, self.learning.LS, self.learning.LM
+        return self.learning.LP, self.learning.LS, self.learning.LM, self._learning_off
+
+    # -- learning on streamed trajectories ----------------------------------------
+    def stop_learning(self) -> None:
+        """The learning runs no more (its tables keep what it learned) from the next
+        sample, and a sample being computed has finished with them when this returns."""
+        self.ctrl[C_LEARN_FROM] = -1
+        self._wait_samples(2)
+
+    def learn_from(self, k0: int, learned: np.ndarray | None = None) -> None:
+        """Learn from sample ``k0`` on (a pass starts there): the learning's memory
+        cleared, then started from ``learned`` (one pass, a file's) if given. ``k0``
+        must be ahead of the loop (ParameterError otherwise: the memory would be
+        cleared under a running pass)."""
+        self.stop_learning()
+        if k0 < self.next_free_sample:
+            raise ParameterError("learning from sample", k0,
+                                 f"a sample ahead of the loop (from {self.next_free_sample})")
+        self.learning.reset()
+        if learned is not None:
+            self.learning.load(learned)
+        self.ctrl[C_LEARN_FROM] = int(k0)
+
+    @property
+    def next_free_sample(self) -> int:
+        """The first sample the running loop cannot be computing yet (0 before the
+        start)."""
+        return 0 if self._thread is None else self.written + 1
+
+    @property
+    def learning_from(self) -> int:
+        """The sample the learning runs from (-1: off)."""
+        return int(self.ctrl[C_LEARN_FROM])
+
+    def _wait_samples(self, n: int, timeout_s: float = 0.5) -> None:
+        """Return once the running loop has written n more samples (or timeout_s)."""
+        if not self.running:
+            return
+        target, deadline = self.written + n, time.monotonic() + timeout_s
+        while self.running and self.written < target and time.monotonic() < deadline:
+            time.sleep(self.period)
 
     def _finish(self) -> None:
         """A DAQmx error that ended the run becomes :attr:`error` (a DaqmxError)."""

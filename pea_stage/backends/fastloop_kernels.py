@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from ..core.jit import HAVE_NUMBA, numba_module
+from ..core.kernels.learning import COUNT, PERIOD
 from ..core.kernels.stage import MEASURED, X1, X2, stage_step
 from ..core.kernels.step import FAULT_DAQ, FAULT_ESTOP, FAULT_OUTPUT, FAULT_REFERENCE, control
 from . import daqmx_c, rt_clock
@@ -17,9 +18,10 @@ from . import daqmx_c, rt_clock
 numba = numba_module() if HAVE_NUMBA else None  # after the imports: their kernels registered
 
 FIELDS = ("k", "t", "y", "x", "xd", "u", "s", "lateness_us", "latency_us", "law_us", "fault",
-          "xd_dot", "ref")
+          "xd_dot", "ref", "pass")
 (F_K, F_T, F_Y, F_X, F_XD, F_U, F_S, F_LATE, F_LATENCY, F_LAW, F_FAULT,
- F_XD_DOT, F_REF) = range(len(FIELDS))
+ F_XD_DOT, F_REF, F_PASS) = range(len(FIELDS))
+# the pass column: the learning's pass the sample is in (0 the first), -1 without learning
 # the ref column: the sample followed a reference point (track), held the last point's
 # position at rest between trajectories (hold), or held it because an open trajectory's
 # point was missing past the grace (dry: a reference fault, counted)
@@ -27,8 +29,10 @@ REF_TRACK, REF_HOLD, REF_DRY = 0, 1, 2
 # ctrl: the int64 words the loop and Python share
 (C_WRITTEN, C_STOP, C_ESTOP, C_ACTIVE, C_APPLIED_AT, C_LATE, C_REF_VALID, C_SWITCH_AT,
  C_DONE, C_T0, C_ERROR, C_ERROR_CALL, C_ERROR_AT, C_SAFE_STATUS, C_IN_USE, C_REF_OPEN,
- C_REF_LAST, C_REF_GRACE, C_REF_DRY, C_AT_SAFE, C_REF_FROM) = range(21)
-CTRL_WORDS = 21
+ C_REF_LAST, C_REF_GRACE, C_REF_DRY, C_AT_SAFE, C_REF_FROM, C_LEARN_FROM) = range(22)
+CTRL_WORDS = 22
+# C_LEARN_FROM: the learning runs on the samples from this one on that follow a reference
+# point (REF_TRACK); -1: not at all (a continuous loop until a trajectory is armed)
 # safety: the float64 words of the in-loop safety layer
 S_U_MIN, S_U_MAX, S_MAX_STEP, S_SAFE, S_LATE_NS = range(5)
 
@@ -94,12 +98,23 @@ def _reference(k, y, ref, ref_index, point, ctrl):
 
 
 @_njit
+def _learning_pass(k, ref_state, ctrl, QP, QS):
+    """The learning's pass of sample k (-1: the learning does not run for it: before
+    C_LEARN_FROM, or off the reference)."""
+    start = ctrl[C_LEARN_FROM]
+    if start < 0 or k < start or ref_state != REF_TRACK or QP[PERIOD, 0] <= 0.0:
+        return -1
+    return int(QS[COUNT, 0] // QP[PERIOD, 0])
+
+
+@_njit
 def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
              active, ctrl, fault, u_last, safety, ts, QP, QS, QM):
     """The sample's fault checks, then law → safety (:func:`~pea_stage.core.kernels.step.
     control`: the law's output under the voltage rule, or the ramp to the safe voltage):
     (u, s, fault, the time the law returned). On a fault, C_AT_SAFE tells when the output
-    has reached the safe voltage."""
+    has reached the safe voltage. QP: the learning's parameters for this sample (the
+    loop passes a column of zeros, learning off, where it does not run)."""
     if fault == 0:
         if ctrl[C_ESTOP] != 0:
             fault = FAULT_ESTOP
@@ -122,21 +137,24 @@ def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_
 
 @_njit
 def _update(kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM):
+            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF):
     """Sample k between its read and its write, whatever the clock: its reference point,
-    then the fault checks, the law and the safety rule: (ref state, u, s, fault, the
-    time the law returned)."""
+    then the fault checks, the law (with the learning where it runs: QOFF, learning off,
+    elsewhere) and the safety rule: (ref state, u, s, fault, the time the law returned,
+    the learning's pass)."""
     ref_state = _reference(k, y, ref, ref_index, point, ctrl)
+    learning_pass = _learning_pass(k, ref_state, ctrl, QP, QS)
     u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS,
                                   LZ, law_samples, active, ctrl, fault, u_last, safety, ts,
-                                  QP, QS, QM)
-    return ref_state, u, s, fault, t_law
+                                  QP if learning_pass >= 0 else QOFF, QS, QM)
+    return ref_state, u, s, fault, t_law, learning_pass
 
 
 @_njit
 def _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, lateness_ns, t_read,
-            t_law, t_write, fault):
+            t_law, t_write, fault, learning_pass):
     row = ring[k % ring.shape[0]]
+    row[F_PASS] = learning_pass
     row[F_K] = k
     row[F_T] = k * period_ns * 1e-9
     row[F_Y] = y
@@ -156,7 +174,7 @@ def _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, latenes
 @_njit
 def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t, s_row, LP2,
          phi2, gamma2, gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history,
-         slot_now, safety, ctrl, ring, ts, QP, QS, QM):
+         slot_now, safety, ctrl, ring, ts, QP, QS, QM, QOFF):
     """Every sample of the run (count < 0: until told to stop; module text)."""
     hist_rows = history.shape[0]
     u_last = 0.0
@@ -178,10 +196,9 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t
         y = SS[MEASURED, 0]
         x_true = SS[X1, 0] + SS[X2, 0]
         t_read = _now_ns(ts)
-        ref_state, u, s, fault, t_law = _update(kind, k, y, ref, ref_index, point, t, s_row,
-                                                LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
-                                                active, ctrl, fault, u_last, safety, ts,
-                                                QP, QS, QM)
+        ref_state, u, s, fault, t_law, learning_pass = _update(
+            kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF)
         u_last = u
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
@@ -189,7 +206,7 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t
         stage_step(0, u, noise[k % noise.size], slot, substeps, dt, SP, SM, SS, z, history)
         slot_now[0] = slot
         _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, lateness, t_read,
-                t_law, t_write, fault)
+                t_law, t_write, fault, learning_pass)
         k += 1
     ctrl[C_DONE] = 1
 
@@ -213,13 +230,13 @@ def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, 
     daqmx_c.extended_error_info(err, err.size)
     ctrl[C_SAFE_STATUS] = daqmx_c.write_analog_scalar(ao, 0, timeout, safety[S_SAFE])
     _record(ring, ctrl, k, period_ns, y, math.nan, point, REF_HOLD, safety[S_SAFE], s, 0,
-            t_read, t_law, t_write, FAULT_DAQ)
+            t_read, t_law, t_write, FAULT_DAQ, -1)
 
 
 @_njit
 def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2,
              LS, LZ, law_samples, safety, ctrl, ring, ts, handles, io, is_late, value, err, QP,
-             QS, QM):
+             QS, QM, QOFF):
     """Every sample of the run on a DAQmx device (count < 0: until told to stop;
     FastLoop's text); returns when done, told to stop, or on a DAQmx error."""
     ai, ao, watchdog = handles[0], handles[1], handles[2]
@@ -251,10 +268,9 @@ def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2,
             break
         else:
             y = offset_um + um_per_v * value[0]
-        ref_state, u, s, fault, t_law = _update(kind, k, y, ref, ref_index, point, t, s_row,
-                                                LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
-                                                active, ctrl, fault, u_last, safety, ts,
-                                                QP, QS, QM)
+        ref_state, u, s, fault, t_law, learning_pass = _update(
+            kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
+            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF)
         u_last = u
         t_write = _now_ns(ts)
         status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)
@@ -273,7 +289,7 @@ def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2,
         if late:
             ctrl[C_LATE] += 1
         _record(ring, ctrl, k, period_ns, y, math.nan, point, ref_state, u, s,
-                period_ns if late else 0, t_read, t_law, t_write, fault)
+                period_ns if late else 0, t_read, t_law, t_write, fault, learning_pass)
         k += 1
     ctrl[C_DONE] = 1
 

@@ -20,6 +20,10 @@ The rules, as the loop and :class:`ReferenceStream` apply them:
   to.
 * **between trajectories** the loop holds the last point's position at rest
   (REF_HOLD); before any, the first measured position.
+* **a watch** (:attr:`ReferenceStream.watch`, e.g. a
+  :class:`~.streamed_learning.StreamedLearning`) is told of each trajectory's start
+  (the sample of its first point), of every point interpolated onto the grid (late ones
+  too) and of its end.
 * **a buffer that runs dry** (an open trajectory with no point for the sample, longer
   than the loop's grace, ``grace_s``) holds the last point too and is a reference
   fault: each such sample is flagged REF_DRY in the records and counted. The
@@ -77,6 +81,8 @@ class ReferenceStream:
         self._dry_before = 0  # the loop's dry count when the open trajectory started
         self.ended_at_k: int | None = None  # the sample the last closed trajectory ended at
         self.started_at: int | None = None  # the open trajectory's first sample written
+        self.origin: int | None = None  # the open trajectory's first point's sample
+        self.watch = None  # told of each trajectory and its points (a StreamedLearning)
 
     # -- time base -------------------------------------------------------------
     def bind(self, epoch_ns: int) -> None:
@@ -123,10 +129,16 @@ class ReferenceStream:
         self._last = (int(times[-1]), *map(float, array[-1, 1:]))
         f = (times - self.epoch_ns) / self.period_ns
         first, last = math.ceil(f[0] - 1e-9), math.floor(f[-1] + 1e-9)
+        if event == "new":
+            self.origin = int(first)
+            if self.watch is not None:
+                self.watch.started(self.origin)
         if last < first:
             return event
         ks = np.arange(first, last + 1)
         values = np.column_stack([np.interp(ks, f, array[:, c]) for c in (1, 2, 3)])
+        if self.watch is not None:  # every point of the trajectory, late ones too
+            self.watch.points(int(first), values)
         start = self._write(int(first), values)
         if start > last:  # every point late: nothing to follow yet
             return event
@@ -146,6 +158,8 @@ class ReferenceStream:
         self._last = None
         if self.epoch_ns is not None:
             self.ended_at_k = max(self.last_k, int(round(self.sample_of(stamp_ns))))
+        if self.watch is not None:
+            self.watch.ended()
 
     def _check_broken(self) -> None:
         """An open trajectory that ran dry is broken: what continues it is ignored."""
@@ -197,6 +211,8 @@ class ReferenceStream:
             if self._last is not None:
                 self._abandoned_last_ns = self._last[0]
             self._last = None
+            if self.watch is not None:
+                self.watch.ended()
             return "abandoned"
         return None
 

@@ -84,6 +84,8 @@ class RecordedRun:
     follows, a bag recorded before the plant published it, or a run not from a bag.
     ``x_true``: µm, like t: the simulated stage's true position where the bag has it
     (the fast loop's x_m on its simulated stage), else None (``x`` is what was measured).
+    ``learning_pass``: like t, the learning's pass of each sample (from 0; -1 where it
+    did not run) where the bag has it (the fast loop's pass column), else None.
     """
 
     t: np.ndarray
@@ -99,6 +101,7 @@ class RecordedRun:
     completeness: Completeness | None = None
     u_applied: np.ndarray | None = None
     x_true: np.ndarray | None = None
+    learning_pass: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = np.shape(self.t)[0]
@@ -106,7 +109,8 @@ class RecordedRun:
             self.u_applied = np.full(n, np.nan)
         for name in ("x", "v", "xd", "xd_dot", "u", "u_applied") + \
                 (("s",) if self.s is not None else ()) + \
-                (("x_true",) if self.x_true is not None else ()):
+                (("x_true",) if self.x_true is not None else ()) + \
+                (("learning_pass",) if self.learning_pass is not None else ()):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (n,):
                 raise ValueError(f"{name}: expected shape ({n},) like t, found {value.shape}")

@@ -48,6 +48,12 @@ SAFETY = _object("pea_stage.live.Safety", {
     "timestamp": TIME, "level": {"type": "integer"}, "state": {"type": "string"},
     "name": {"type": "string"}, "message": {"type": "string"},
     **_numbers("u_min_v", "u_max_v")})
+LEARNING_NUMBERS = ("passes", "last_rmse_um", "best_rmse_um", "first_rmse_um",
+                    "last_rmse_pct", "best_rmse_pct", "range_samples", "slew_samples")
+LEARNING = _object("pea_stage.live.Learning", {
+    "timestamp": TIME, "name": {"type": "string"}, "state": {"type": "string"},
+    "detail": {"type": "string"}, "frozen": {"type": "boolean"},
+    "freeze_reason": {"type": "string"}, **_numbers(*LEARNING_NUMBERS)})
 PARAMETERS = _object("pea_stage.live.Parameters", {
     "timestamp": TIME, "node": {"type": "string"}, "parameters": {"type": "object"}})
 
@@ -62,6 +68,8 @@ CHANNELS = {
     "/live/safety": (SAFETY, "level 0 ok / 1 warn / 2 error (safe voltage) and the "
                              "voltage limits, from /diagnostics"),
     "/live/parameters": (PARAMETERS, "the stage's parameters (read-only), on change"),
+    "/live/learning": (LEARNING, "the learning's state, passes and pass RMS error, from "
+                                 "/diagnostics (a stage node with learning.file)"),
 }
 LEVELS = {0: "ok", 1: "warn", 2: "error", 3: "stale"}
 
@@ -84,13 +92,29 @@ def timing_of(status: dict, ns: int) -> dict | None:
     if not status["name"].endswith(("fast loop", "loop timing")):
         return None
     values = {kv["key"]: kv["value"] for kv in status["values"]}
-    out = {"timestamp": stamp(ns), "name": status["name"]}
-    for name in TIMING_FIELDS:
+    return {"timestamp": stamp(ns), "name": status["name"], **_floats(values, TIMING_FIELDS)}
+
+
+def _floats(values: dict, names) -> dict:
+    """name → float(values[name]) for the names present as numbers."""
+    out = {}
+    for name in names:
         try:
             out[name] = float(values[name])
         except (KeyError, ValueError):
             pass
     return out
+
+
+def learning_of(status: dict, ns: int) -> dict | None:
+    """The learning message of a diagnostics status (the stage node's "…: learning")."""
+    if not status["name"].endswith(": learning"):
+        return None
+    values = {kv["key"].removeprefix("learning."): kv["value"] for kv in status["values"]}
+    return {"timestamp": stamp(ns), "name": status["name"], "state": values.get("state", ""),
+            "detail": values.get("detail", ""), "frozen": values.get("frozen") == "True",
+            "freeze_reason": values.get("freeze_reason", ""),
+            **_floats(values, LEARNING_NUMBERS)}
 
 
 def safety_of(statuses: list[dict], ns: int, limits: tuple[float, float] | None) -> dict | None:

@@ -21,7 +21,8 @@ import time
 
 import numpy as np
 
-from .schemas import CHANNELS, joint_state, safety_of, schema_bytes, stamp, timing_of
+from .schemas import (CHANNELS, joint_state, learning_of, safety_of, schema_bytes, stamp,
+                      timing_of)
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -151,6 +152,9 @@ class LiveServer:
             timing = timing_of(status, ns)
             if timing is not None:
                 self._log("/live/timing", timing, ns)
+            learning = learning_of(status, ns)
+            if learning is not None:
+                self._log("/live/learning", learning, ns)
         safety = safety_of(array["status"], ns, self._limits)
         if safety is not None:
             self._log("/live/safety", safety, ns)

@@ -24,9 +24,16 @@ Publishes, every 10 ms (wall), what the loop recorded since: ``samples``
 every sample exactly once, dim[0] = ("samples", n, n·F), dim[1] = (SAMPLE_FIELDS, F,
 F): k, t_s, y_m, x_m, xd_m, u_v, s, lateness_s, latency_s, law_s, fault, xd_dot_m_s,
 ref (SI; t_s from the first deadline; x_m the simulated true position, NaN on a DAQ;
-ref 0 tracking, 1 holding, 2 dry); ``measured_state`` (sensor_msgs/JointState,
+ref 0 tracking, 1 holding, 2 dry; pass the learning's pass of the sample from 0, -1
+without); ``measured_state`` (sensor_msgs/JointState,
 every state_decimation-th sample); ``/diagnostics``; with reference_source
 parameters, ``experiment_done`` (std_msgs/Header, latched) after the last sample.
+
+Learning (``learning.file``: a learned file, the ``learn`` tool's): the streamed
+trajectories that repeat the file's scan, the raster lines of a scan, learn pass by pass
+in the loop (:class:`~pea_stage.backends.streamed_learning.StreamedLearning`: the match,
+the arming at a pass boundary, the save); its state, passes and pass RMS error are a
+second ``/diagnostics`` status ("…: learning"), and every change of state a log line.
 
 Live parameter changes: the gains of the running law (robust.*, pid_ff.*, irc_pi.*,
 sign_smc.*) are validated by building the new law, then applied whole at a sample
@@ -40,6 +47,7 @@ import array
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -55,8 +63,10 @@ from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S, 
                                  F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY, FastLoop)
 from ..backends.safety_config import SafetyConfig
 from ..backends.reference_stream import ReferenceStream
+from ..backends.streamed_learning import StreamedLearning
 from ..core.errors import ParameterError
 from ..core.laws import build_law
+from ..stages import StageError, load_stage
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
                      reliable_qos, rt_request, run_node, stamp_ns)
 from .reference_cdr import ChunkCodec, chunk_points
@@ -67,7 +77,7 @@ WALL = Clock(clock_type=ClockType.STEADY_TIME)
 PUBLISH_PERIOD_S = 0.01
 START_SETTLE_S = 0.5
 SAMPLE_FIELDS = ("k", "t_s", "y_m", "x_m", "xd_m", "u_v", "s", "lateness_s", "latency_s",
-                 "law_s", "fault", "xd_dot_m_s", "ref")
+                 "law_s", "fault", "xd_dot_m_s", "ref", "pass")
 # record columns → SI: µm → m, µs → s
 _SI_SCALE = np.ones(len(FIELDS))
 _SI_SCALE[[F_Y, F_X, F_XD, F_S, F_XD_DOT]] = 1e-6
@@ -96,6 +106,7 @@ class StageNode(Node):
         period = 1.0 / c["rate_hz"]
         reference = None if self.streamed else build_reference(c)
         self.device = open_device(c, period)  # ParameterError / BackendRefused: exit 2
+        self.learning = open_learning(c)  # LearnedFileRefused (a ParameterError): exit 2
         u_min, u_max = self.device.u_limits
         # slew_rate 0: no slew limit, as the largest finite rate (no step reaches it)
         slew = c["slew_rate"] if c["slew_rate"] > 0.0 else sys.float_info.max
@@ -106,9 +117,19 @@ class StageNode(Node):
             x0=c["initial_position_um"], v0=c["initial_velocity_um_s"],
             spin_us=None if c["spin_us"] < 0 else c["spin_us"], daq=self.device.chain,
             continuous=not (self.exit_after and not self.streamed),
-            grace_s=c["reference_grace_s"])
+            grace_s=c["reference_grace_s"],
+            learning=self.learning.tables if self.learning else None)
         self.stream = ReferenceStream(self.loop, timeout_s=c["reference_timeout_s"]) \
             if self.streamed else None
+        if self.learning is not None:
+            self.loop.stop_learning()  # until a trajectory's first pass matches the file's
+            self.learning.attach(self.loop)
+            if self.stream is not None:
+                self.stream.watch = self.learning
+            else:  # the experiment, from sample 0
+                self.learning.started(0)
+                self.learning.points(0, self.loop.ref[:, :self.learning.n].T)
+        self._learning_said = ("", "")
         self.rt_outcomes: list = []
         self.joint = c["joint_name"]
         self.experiment = c["experiment"] if not self.streamed else "reference"
@@ -237,6 +258,8 @@ class StageNode(Node):
             self._change_from = None
         if self.stream is not None:
             self._watch_stream()
+        if self.learning is not None:
+            self._watch_learning()
         if self._stop_requested or self._experiment_over():
             self._stop_requested = False
             self.loop.shutdown()
@@ -272,6 +295,32 @@ class StageNode(Node):
                                     "holding the last point (a reference fault)")
         self._dry_logged = dry > self._dry_seen
         self._dry_seen = dry
+
+    def _watch_learning(self) -> None:
+        """Each change of the learning's state in the log (armed, differs, frozen, done
+        and saved)."""
+        learning = self.learning
+        said = (learning.state, learning.detail + (" frozen" if learning.frozen else ""))
+        if said == self._learning_said:
+            return
+        self._learning_said = said
+        status = learning.status()
+        if learning.frozen:
+            self.get_logger().warning(
+                f"learning frozen after pass {learning.tables.status()['frozen_at_pass']}: "
+                f"{status['freeze_reason']}" + (" (reverted to the best pass)"
+                                                if status["reverted"] else ""))
+        elif learning.state in ("differs", "too short"):
+            self.get_logger().warning(f"learning: {learning.detail}")
+        elif learning.state == "done":
+            self.get_logger().info(
+                f"learning: {learning.detail}, last pass {status['last_rmse_pct']:.4f} % "
+                f"p-p (first {status['first_rmse_um']:.4f} µm, last "
+                f"{status['last_rmse_um']:.4f} µm)" + (
+                    f", kept in {learning.path}" if learning.kept else
+                    f", NOT kept: {learning.save_error}" if learning.save_error else ""))
+        elif learning.state != "waiting":
+            self.get_logger().info(f"learning: {learning.detail}")
 
     def _experiment_over(self) -> bool:
         """exit_after_experiment with streamed references: the first trajectory closed
@@ -373,9 +422,19 @@ class StageNode(Node):
             + [KeyValue(key=f"rt.{o.option}", value=("applied: " if o.applied else
                                                      "refused: ") + o.detail)
                for o in self.rt_outcomes])
-        diagnostics = DiagnosticArray(status=[status])
+        statuses = [status]
+        if self.learning is not None:
+            statuses.append(self._learning_diagnostics())
+        diagnostics = DiagnosticArray(status=statuses)
         diagnostics.header.stamp = self.get_clock().now().to_msg()
         self._published_ok(self.diag_pub, diagnostics)
+
+    def _learning_diagnostics(self) -> DiagnosticStatus:
+        level, message, pairs = self.learning.diagnostics()
+        return DiagnosticStatus(level=WARN if level == "warn" else OK,
+                                name=f"{self.get_fully_qualified_name()}: learning",
+                                message=message, hardware_id=self.joint,
+                                values=[KeyValue(key=k, value=v) for k, v in pairs])
 
     @property
     def exit_code(self) -> int:
@@ -386,6 +445,10 @@ class StageNode(Node):
     def close(self) -> None:
         """The output ramped to the safe voltage (a running loop), the loop stopped, the
         device closed (a DAQ: its safe voltage written, its tasks cleared)."""
+        if self.learning is not None and self.loop is not None:
+            self.learning.close()  # the open trajectory's learning ends, kept
+            if self._started:
+                self._watch_learning()
         if self.loop is not None:
             if not self.loop.shutdown():
                 self.get_logger().warning("the ramp to the safe voltage did not finish in "
@@ -397,6 +460,18 @@ class StageNode(Node):
         if self.device is not None:
             for error in self.device.close():
                 self.get_logger().error(f"closing the device: {error}")
+
+
+def open_learning(c: dict) -> StreamedLearning | None:
+    """The learned file of ``learning.file`` for this rate and stage (None: off)."""
+    if not c["learning.file"]:
+        return None
+    try:
+        config = load_stage(c["stage"])
+    except StageError as error:
+        raise ParameterError("stage", c["stage"], f"a stage preset or YAML ({error})")
+    return StreamedLearning.open(Path(c["learning.file"]), rate_hz=c["rate_hz"],
+                                 stage_config=config, save=c["learning.save"])
 
 
 def main(args=None) -> None:

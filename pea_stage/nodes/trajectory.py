@@ -34,8 +34,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core.reference import (StepReference, StepSeriesReference, TriangleReference,
-                              published_complex, sine)
+from ..core.reference import (SawtoothReference, StepReference, StepSeriesReference,
+                              TriangleReference, published_complex, sine)
 from ..progress import progress_line
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, ns_stamp, run_node,
                      settle_sim_time, to_m)
@@ -67,6 +67,10 @@ def build_reference(c: dict):
     if kind == "sine":
         return sine(c["sine.amplitude_um"], c["sine.frequency_hz"], c["sine.offset_um"],
                     c["sine.duration"])
+    if kind == "sawtooth":
+        return SawtoothReference(c["sawtooth.low_um"], c["sawtooth.high_um"],
+                                 c["sawtooth.frequency_hz"], rise=c["sawtooth.rise"],
+                                 duration=c["sawtooth.duration"])
     return TriangleReference(c["triangle.low_um"], c["triangle.high_um"],
                              c["triangle.frequency_hz"], c["triangle.duration"])
 

@@ -287,7 +287,7 @@ def _fast_run(bag: Bag) -> RecordedRun:
                        records["xd_dot_m_s"] * UM_PER_M, u, records["s"] * UM_PER_M,
                        experiment=experiment_of(bag), timing=_timing(bag), source=str(bag.path),
                        completeness=_fast_completeness(bag, records, t_ns), u_applied=u,
-                       x_true=x_true)
+                       x_true=x_true, learning_pass=records.get("pass"))
 
 
 def _fast_completeness(bag: Bag, records: dict, t_ns: np.ndarray) -> Completeness:

@@ -97,8 +97,8 @@ def main(argv=None) -> int:
         if path.exists() and not args.fresh:  # the file's design, if it is this scan's
             learned, meta = store.load(path, reference=pass_reference, rate_hz=RATE_HZ,
                                        stage_config=config, channel=CHANNEL)
-            learning = LearningDesign.from_summary(meta["design"], meta["filters"]["q_taps"],
-                                                   meta["filters"]["f_taps"])
+            learning = LearningDesign.from_summary(meta["design"],
+                                                   *store.design_filters(path, meta))
             print(f"learn: starting from {path} ({meta['passes']} passes, {meta['date']})")
         if learning is None:
             learning = design(law, model_config, reference, period=period)

@@ -73,11 +73,12 @@ first learning passes, at µm errors, do not fall monotonically on every stage).
 INPUT, REFERENCE = 1.0, 2.0
 """The modes: the learned value is a feedforward voltage added inside the law's voltage
 rule, or a correction of the reference the law is given (with its derivatives)."""
-U, E, R, PASS_BANKS = 0, 1, 2, 3
+U, E, R, HISTORY, PASS_BANKS = 0, 1, 2, 3, 4
 """The rings: the learned value by absolute sample, the aligned error, the reference's
-position; then two banks of one pass each (by sample in the pass): the values applied
-in the pass now, and in the best pass so far (what a growth freeze reverts to)."""
-MEMORY_ROWS = 5
+position, each pass's RMS error (by pass); then two banks of one pass each (by sample in
+the pass): the values applied in the pass now, and in the best pass so far (what a
+growth freeze reverts to)."""
+MEMORY_ROWS = 6
 
 
 @kernel
@@ -148,16 +149,17 @@ def learn(i, y, position, saturated, at_range, LP, LS, LM):
     k += 1
     LS[COUNT, i] = k
     if k % n == 0:
-        _close_pass(i, n, LP, LS)
+        _close_pass(i, n, LP, LS, LM)
 
 
 @kernel
-def _close_pass(i, n, LP, LS):
+def _close_pass(i, n, LP, LS, LM):
     """The end of a pass: its RMS error, and the freeze rules."""
     passes = LS[PASSES, i] + 1.0
     LS[PASSES, i] = passes
     rms = math.sqrt(LS[SUM_SQUARES, i] / n)
     LS[LAST, i] = rms
+    LM[HISTORY, int(passes - 1.0) % LM.shape[1], i] = rms
     if passes == 1.0:
         LS[FIRST, i] = rms
     if passes <= LP[SETTLE, i] + 1.0 or rms < LS[BEST, i]:
@@ -218,6 +220,12 @@ class LearningTables:
         return cls([None] * n)
 
     def reset(self) -> None:
+        """The state and the memory zeroed (in place once made: a running loop holds
+        them)."""
+        if hasattr(self, "LS"):
+            self.LS[:] = 0.0
+            self.LM[:] = 0.0
+            return
         self.LS = np.zeros((len(STATE_ROWS), self.n))
         self.LM = np.zeros((MEMORY_ROWS, self.ring, self.n))
 
@@ -241,6 +249,13 @@ class LearningTables:
                 "frozen": bool(s[FROZEN]), "freeze_reason": FREEZE_REASONS[int(s[REASON])],
                 "frozen_at_pass": int(s[FROZEN_AT]), "reverted": bool(s[REVERTED]),
                 "range_samples": int(s[SATURATED_LAST]), "slew_samples": int(s[SLEWED_LAST])}
+
+    def pass_rmse(self, i: int = 0) -> np.ndarray:
+        """The RMS error (µm) of each pass since learning started (the last ``ring`` of
+        them), oldest first."""
+        passes = int(self.LS[PASSES, i])
+        first = max(0, passes - self.ring)
+        return self.LM[HISTORY, np.arange(first, passes) % self.ring, i].copy()
 
     def learned_pass(self, i: int = 0) -> np.ndarray:
         """The learned values (N,) of the latest pass whose every sample is computed

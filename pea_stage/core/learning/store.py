@@ -19,6 +19,7 @@ import dataclasses
 import datetime
 import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,21 @@ def trajectory_hash(reference_pass: np.ndarray) -> str:
     return hashlib.sha256(quantised.tobytes()).hexdigest()
 
 
+def stage_fields(config) -> dict:
+    """A StageConfig's fields, flattened ("sensor.noise_rms_nm": value), as JSON holds them."""
+    flat: dict = {}
+
+    def walk(prefix: str, value) -> None:
+        if isinstance(value, dict):
+            for key, item in value.items():
+                walk(f"{prefix}.{key}" if prefix else key, item)
+        else:
+            flat[prefix] = value if isinstance(value, (int, float, str, bool, type(None))) \
+                else repr(value)
+    walk("", dataclasses.asdict(config))
+    return flat
+
+
 def stage_hash(config) -> str:
     """sha256 of a StageConfig's fields (every part, its model error, its sensor)."""
     text = json.dumps(dataclasses.asdict(config), sort_keys=True, default=repr)
@@ -65,46 +81,96 @@ def save(path: Path, learned: np.ndarray, *, reference: np.ndarray, rate_hz: flo
         raise ParameterError("reference", reference.shape, f"(3, {learned.size})")
     meta = {"format": FORMAT, "rate_hz": float(rate_hz),
             "trajectory": trajectory_hash(reference), "samples": int(learned.size),
-            "stage": stage_hash(stage_config), "channel": channel, "law": law,
+            "stage": stage_hash(stage_config), "stage_fields": stage_fields(stage_config),
+            "channel": channel, "law": law,
             "design": design, "passes": len(list(rmse_per_pass)), "status": status,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as handle:  # np.savez on a name would add .npz
+    partial = path.with_name(path.name + ".partial")
+    with open(partial, "wb") as handle:  # np.savez on a name would add .npz
         np.savez(handle, learned=learned, reference=reference,
                  rmse_per_pass=np.asarray(list(rmse_per_pass), dtype=float),
                  meta=np.array(json.dumps(meta)),
                  **{f"filter_{k}": np.asarray(v, dtype=float) for k, v in (filters or {}).items()})
+    os.replace(partial, path)  # whole or not at all: a kill mid-write keeps the old file
     return path
+
+
+def read(path: Path) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(learned pass (N,), its reference (3, N), meta with ``filters``) of the file at
+    ``path``, not checked against a run; LearnedFileRefused when it is not a learned
+    file."""
+    try:
+        with np.load(Path(path), allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            learned, stored = np.array(data["learned"], dtype=float), np.array(data["reference"])
+            meta["filters"] = {name[len("filter_"):]: np.array(data[name])
+                               for name in data.files if name.startswith("filter_")}
+            meta["rmse_per_pass"] = [float(v) for v in data["rmse_per_pass"]]
+    except (OSError, KeyError, ValueError) as error:
+        raise LearnedFileRefused("learned file", str(path),
+                                 f"a {FORMAT} file ({error})") from None
+    if meta.get("format") != FORMAT:
+        raise LearnedFileRefused(f"learned file {path}: format", meta.get("format"),
+                                 f"{FORMAT!r}")
+    return learned, stored, meta
+
+
+def check(path: Path, meta: dict, *, rate_hz: float, stage_config, channel: str | None = None,
+          stored: np.ndarray | None = None, reference: np.ndarray | None = None) -> None:
+    """LearnedFileRefused naming the first of the rate, the stage, the channel (if
+    given) and the trajectory (``reference``, against the file's ``stored`` pass, if
+    given) that is not the run's."""
+    checks = [("rate_hz", meta.get("rate_hz"), float(rate_hz)),
+              ("stage", meta.get("stage"), stage_hash(stage_config))]
+    if channel is not None:
+        checks.append(("channel", meta.get("channel"), channel))
+    if reference is not None:
+        checks += [("samples", meta.get("samples"), int(np.asarray(reference).shape[1])),
+                   ("trajectory", meta.get("trajectory"), trajectory_hash(reference))]
+    for name, found, expected in checks:
+        if found != expected:
+            detail = ""
+            if name == "trajectory":
+                detail = _first_difference(stored, np.asarray(reference, dtype=float))
+            if name == "stage":
+                raise LearnedFileRefused(
+                    f"learned file {path}: stage", "another stage's",
+                    "a file for this run's stage" + _stage_difference(
+                        meta.get("stage_fields"), stage_config))
+            raise LearnedFileRefused(f"learned file {path}: {name}", found,
+                                     f"this run's {expected!r}{detail}")
 
 
 def load(path: Path, *, reference: np.ndarray, rate_hz: float, stage_config,
          channel: str) -> tuple[np.ndarray, dict]:
     """(learned pass, meta) of the file at ``path`` if it is for this run (module
     text), else LearnedFileRefused."""
-    try:
-        with np.load(Path(path), allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            learned, stored = data["learned"], data["reference"]
-            meta["filters"] = {name[len("filter_"):]: np.array(data[name])
-                               for name in data.files if name.startswith("filter_")}
-    except (OSError, KeyError, ValueError) as error:
-        raise LearnedFileRefused("learned file", str(path),
-                                 f"a {FORMAT} file ({error})") from None
-    checks = (("format", meta.get("format"), FORMAT),
-              ("rate_hz", meta.get("rate_hz"), float(rate_hz)),
-              ("samples", meta.get("samples"), int(np.asarray(reference).shape[1])),
-              ("trajectory", meta.get("trajectory"), trajectory_hash(reference)),
-              ("stage", meta.get("stage"), stage_hash(stage_config)),
-              ("channel", meta.get("channel"), channel))
-    for name, found, expected in checks:
-        if found != expected:
-            detail = ""
-            if name == "trajectory":
-                detail = _first_difference(stored, np.asarray(reference, dtype=float))
-            raise LearnedFileRefused(f"learned file {path}: {name}", found,
-                                     f"this run's {expected!r}{detail}")
-    return np.array(learned, dtype=float), meta
+    learned, stored, meta = read(path)
+    check(path, meta, rate_hz=rate_hz, stage_config=stage_config, channel=channel,
+          stored=stored, reference=reference)
+    return learned, meta
+
+
+def design_filters(path: Path, meta: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(Q's taps, f's taps) the file keeps; LearnedFileRefused when it keeps none (a
+    file written without its design)."""
+    filters = meta.get("filters", {})
+    if not {"q_taps", "f_taps"} <= set(filters):
+        raise LearnedFileRefused(f"learned file {path}: filters", sorted(filters),
+                                 "q_taps and f_taps (the design's, as learn writes them)")
+    return filters["q_taps"], filters["f_taps"]
+
+
+def _stage_difference(kept: dict | None, config) -> str:
+    if not kept:
+        return " (the file keeps no stage fields to compare)"
+    here = stage_fields(config)
+    differ = [key for key in sorted(set(kept) | set(here)) if kept.get(key) != here.get(key)]
+    shown = ", ".join(f"{key} {kept.get(key)!r} in the file, {here.get(key)!r} here"
+                      for key in differ[:3])
+    return f" (it differs in {len(differ)} field{'s' if len(differ) > 1 else ''}: {shown}{', …' if len(differ) > 3 else ''})"
 
 
 def _first_difference(stored: np.ndarray, reference: np.ndarray) -> str:
@@ -118,5 +184,5 @@ def _first_difference(stored: np.ndarray, reference: np.ndarray) -> str:
             f"the file, {float(reference[row, k])!r} in the run)")
 
 
-__all__ = ["FORMAT", "LearnedFileRefused", "load", "reference_pass", "save", "stage_hash",
-           "trajectory_hash"]
+__all__ = ["FORMAT", "LearnedFileRefused", "check", "design_filters", "load", "read", "reference_pass", "save",
+           "stage_hash", "trajectory_hash"]
