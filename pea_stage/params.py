@@ -422,6 +422,9 @@ STAGE: tuple[ParamSpec, ...] = (
        "for); the streamed trajectories (or the experiment) that repeat its scan learn "
        "pass by pass (docs/learning.md); a file for another rate or stage stops the node "
        "(exit 2); \"\": no learning", unit="path"),
+    _s("hysteresis_feedforward", "", "the inverse of a Bouc–Wen hysteresis added to the "
+       "law's output: \"\" none; stage: `stage`'s (the simulated stage's own, or on a DAQ "
+       "the stage file named there); or a stage YAML path (identify's fit)", unit="path"),
     ParamSpec("learning.save", BOOL, True, "-", "write the learned pass back to "
               "learning.file when a learned trajectory ends (and at exit)", read_only=True),
     ParamSpec("start_subscribers", INTEGER, 0, "-", "start the loop only once samples "

@@ -10,12 +10,17 @@ driven on its analog control input, the position read back on a DAQ input
 compiled read/write: :func:`check_backend` refuses it and names the plant node, whose
 Python loop drives any backend.
 
+What the loop adds to the law, from the same configuration: :func:`hysteresis_feedforward`
+(the Bouc–Wen part whose inverse runs on the output) and :func:`open_learning` (the
+learned file of ``learning.file``, checked against the rate, the stage and that part).
+
 ROS-free: the node passes its configuration (the parameter dict).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..core.errors import ParameterError
 from ..core.model import StageModel
@@ -23,6 +28,7 @@ from ..stages import StageError, load_stage
 from . import registry
 from .device_claim import DeviceClaim
 from .errors import BackendError, BackendRefused
+from .streamed_learning import StreamedLearning
 
 FAST_BACKENDS = ("sim", "nidaqmx")
 # DAQmx terminal configurations (NIDAQmx.h) by DaqOptions.ai_terminal
@@ -87,10 +93,7 @@ def open_device(c: dict, period: float) -> FastDevice:
     name = c["backend"]
     check_backend(name)
     if name == "sim":
-        try:
-            config = load_stage(c["stage"])
-        except StageError as error:
-            raise ParameterError("stage", c["stage"], f"a stage preset or YAML ({error})")
+        config = _stage_file("stage", c["stage"])
         return FastDevice(config.build(StageModel(), period=period), None,
                           (c["u_min"], c["u_max"]), f"stage {c['stage']} (simulated)")
     from . import daqmx_c
@@ -125,4 +128,34 @@ def open_device(c: dict, period: float) -> FastDevice:
                       + (f"{watchdog[1]:g} s" if watchdog else "off"), claim)
 
 
-__all__ = ["FAST_BACKENDS", "FastDevice", "check_backend", "daq_options", "open_device"]
+def _stage_file(name: str, value: str):
+    try:
+        return load_stage(value)
+    except StageError as error:
+        raise ParameterError(name, value, f"a stage preset or YAML ({error})") from None
+
+
+def hysteresis_feedforward(c: dict):
+    """The hysteresis part whose inverse the loop adds (None: none)."""
+    source = c["hysteresis_feedforward"]
+    if not source:
+        return None
+    config = _stage_file("hysteresis_feedforward", c["stage"] if source == "stage" else source)
+    if config.hysteresis is None:
+        raise ParameterError("hysteresis_feedforward", source,
+                             "a stage file with a hysteresis part (identify's fit)")
+    return config.hysteresis
+
+
+def open_learning(c: dict, hysteresis) -> "StreamedLearning | None":
+    """The learned file of ``learning.file`` for this rate, stage and hysteresis
+    feedforward (None: off)."""
+    if not c["learning.file"]:
+        return None
+    return StreamedLearning.open(Path(c["learning.file"]), rate_hz=c["rate_hz"],
+                                 stage_config=_stage_file("stage", c["stage"]),
+                                 save=c["learning.save"], hysteresis=hysteresis)
+
+
+__all__ = ["FAST_BACKENDS", "FastDevice", "check_backend", "daq_options",
+           "hysteresis_feedforward", "open_device", "open_learning"]

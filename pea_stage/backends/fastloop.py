@@ -76,6 +76,7 @@ import numpy as np
 
 from ..core.batch.loop import NOISE_CHUNK
 from ..core.errors import ParameterError
+from ..core.kernels.hysteresis import HysteresisFeedforward
 from ..core.kernels.learning import LearningTables
 from ..core.kernels.stage import StageTables
 from ..core.kernels.step import LawTables
@@ -154,7 +155,9 @@ class FastLoop:
     run's learned feedforward (:class:`~pea_stage.core.kernels.learning.LearningTables`,
     the batch loop's; it learns in place as the loop runs) on the samples that follow a
     reference point: from sample 0 in a bounded run, from the sample :meth:`learn_from`
-    arms in a continuous one (a streamed trajectory's pass).
+    arms in a continuous one (a streamed trajectory's pass). ``hysteresis``: one run's
+    hysteresis feedforward (:class:`~pea_stage.core.kernels.hysteresis.
+    HysteresisFeedforward`: a fitted Bouc–Wen's inverse added to the law's output).
     """
 
     def __init__(self, law, stage, reference=None, *, limits: SafetyConfig,
@@ -162,11 +165,16 @@ class FastLoop:
                  v0: float = 0.0, spin_us: float | None = None, paced: bool = True,
                  ring_size: int | None = None, daq: "daqmx_c.HwTimedChain | None" = None,
                  continuous: bool = False, reference_ring: int = REFERENCE_RING,
-                 grace_s: float = 0.1, learning: LearningTables | None = None) -> None:
+                 grace_s: float = 0.1, learning: LearningTables | None = None,
+                 hysteresis: HysteresisFeedforward | None = None) -> None:
         self.batch = LawTables([law])
         self.learning = LearningTables.off(1) if learning is None else learning
         if self.learning.n != 1:
             raise ParameterError("learning", f"{self.learning.n} runs", "one run's tables")
+        self.hysteresis = HysteresisFeedforward.off(1) if hysteresis is None else hysteresis
+        if self.hysteresis.n != 1:
+            raise ParameterError("hysteresis", f"{self.hysteresis.n} runs", "one run's tables")
+        self.hysteresis.reset()
         self.kind = self.batch.kind
         self.period = self.batch.period
         self.rate_hz = 1.0 / self.period
@@ -278,14 +286,15 @@ class FastLoop:
                     np.zeros(2, np.int64), np.array(daq.handles(), dtype=np.int64),
                     np.array([daq.timeout_s, daq.sensor_um_per_v, daq.sensor_offset_um]),
                     np.zeros(1, np.uint32), np.zeros(1), self._daq_error_text,
-                    *self._learning_args())
+                    *self._feedforward_args())
         return (kind, self.count, period_ns, self.spin_ns, self.paced, self.ref, self.ref_index,
                 self.point, self.noise, self.period, s_row, *self._tables,
                 *self._state, *self.stage.kernel_args(), self._safety, self.ctrl, self.ring,
-                np.zeros(2, np.int64), *self._learning_args())
+                np.zeros(2, np.int64), *self._feedforward_args())
 
-    def _learning_args(self):
-        return self.learning.LP, self.learning.LS, self.learning.LM, self._learning_off
+    def _feedforward_args(self):
+        return (self.learning.LP, self.learning.LS, self.learning.LM, self._learning_off,
+                self.hysteresis.HP, self.hysteresis.HS)
 
     # -- learning on streamed trajectories ----------------------------------------
     def stop_learning(self) -> None:

@@ -109,7 +109,7 @@ def _learning_pass(k, ref_state, ctrl, QP, QS):
 
 @_njit
 def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_samples,
-             active, ctrl, fault, u_last, safety, ts, QP, QS, QM):
+             active, ctrl, fault, u_last, safety, ts, QP, QS, QM, HP, HS):
     """The sample's fault checks, then law → safety (:func:`~pea_stage.core.kernels.step.
     control`: the law's output under the voltage rule, or the ramp to the safe voltage):
     (u, s, fault, the time the law returned). On a fault, C_AT_SAFE tells when the output
@@ -124,7 +124,7 @@ def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_
     u, fault = control(kind, 0, y, point[0], point[1], point[2], t, law_samples[0] == 0,
                        LP2[active], phi2[active], gamma2[active], gain2[active], LS, LZ, fault,
                        u_last, safety[S_SAFE], safety[S_U_MIN], safety[S_U_MAX],
-                       safety[S_MAX_STEP], QP, QS, QM)
+                       safety[S_MAX_STEP], QP, QS, QM, HP, HS)
     s = math.nan
     if ran:
         law_samples[0] += 1
@@ -137,7 +137,7 @@ def _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ, law_
 
 @_njit
 def _update(kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF):
+            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF, HP, HS):
     """Sample k between its read and its write, whatever the clock: its reference point,
     then the fault checks, the law (with the learning where it runs: QOFF, learning off,
     elsewhere) and the safety rule: (ref state, u, s, fault, the time the law returned,
@@ -146,7 +146,7 @@ def _update(kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain
     learning_pass = _learning_pass(k, ref_state, ctrl, QP, QS)
     u, s, fault, t_law = _control(kind, k, y, point, t, s_row, LP2, phi2, gamma2, gain2, LS,
                                   LZ, law_samples, active, ctrl, fault, u_last, safety, ts,
-                                  QP if learning_pass >= 0 else QOFF, QS, QM)
+                                  QP if learning_pass >= 0 else QOFF, QS, QM, HP, HS)
     return ref_state, u, s, fault, t_law, learning_pass
 
 
@@ -174,7 +174,7 @@ def _record(ring, ctrl, k, period_ns, y, x_true, point, ref_state, u, s, latenes
 @_njit
 def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t, s_row, LP2,
          phi2, gamma2, gain2, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history,
-         slot_now, safety, ctrl, ring, ts, QP, QS, QM, QOFF):
+         slot_now, safety, ctrl, ring, ts, QP, QS, QM, QOFF, HP, HS):
     """Every sample of the run (count < 0: until told to stop; module text)."""
     hist_rows = history.shape[0]
     u_last = 0.0
@@ -198,7 +198,7 @@ def _run(kind, count, period_ns, spin_ns, paced, ref, ref_index, point, noise, t
         t_read = _now_ns(ts)
         ref_state, u, s, fault, t_law, learning_pass = _update(
             kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF)
+            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF, HP, HS)
         u_last = u
         # write: the stage holds u for the period and gives its next sensor sample
         t_write = _now_ns(ts)
@@ -236,7 +236,7 @@ def _daq_fail(call, status, k, ctrl, err, ao, timeout, safety, ring, period_ns, 
 @_njit
 def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2,
              LS, LZ, law_samples, safety, ctrl, ring, ts, handles, io, is_late, value, err, QP,
-             QS, QM, QOFF):
+             QS, QM, QOFF, HP, HS):
     """Every sample of the run on a DAQmx device (count < 0: until told to stop;
     FastLoop's text); returns when done, told to stop, or on a DAQmx error."""
     ai, ao, watchdog = handles[0], handles[1], handles[2]
@@ -270,7 +270,7 @@ def _run_daq(kind, count, period_ns, ref, ref_index, point, t, s_row, LP2, phi2,
             y = offset_um + um_per_v * value[0]
         ref_state, u, s, fault, t_law, learning_pass = _update(
             kind, k, y, ref, ref_index, point, t, s_row, LP2, phi2, gamma2, gain2, LS, LZ,
-            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF)
+            law_samples, active, ctrl, fault, u_last, safety, ts, QP, QS, QM, QOFF, HP, HS)
         u_last = u
         t_write = _now_ns(ts)
         status = daqmx_c.write_analog_scalar(ao, 0, timeout, u)

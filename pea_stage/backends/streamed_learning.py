@@ -53,9 +53,10 @@ class StreamedLearning:
     trajectory's end."""
 
     def __init__(self, path: Path, learned: np.ndarray, reference: np.ndarray, meta: dict,
-                 *, period: float, stage_config, save: bool = True) -> None:
+                 *, period: float, stage_config, save: bool = True, hysteresis=None) -> None:
         self.path = Path(path)
         self.stage_config = stage_config
+        self.hysteresis = hysteresis
         self.file_pass = np.asarray(learned, dtype=float)
         self.reference = np.asarray(reference, dtype=float)
         self.meta = meta
@@ -80,14 +81,16 @@ class StreamedLearning:
         self._positions = np.full(self.n, np.nan)
 
     @classmethod
-    def open(cls, path: Path, *, rate_hz: float, stage_config, save: bool = True
-             ) -> "StreamedLearning":
+    def open(cls, path: Path, *, rate_hz: float, stage_config, save: bool = True,
+             hysteresis=None) -> "StreamedLearning":
         """The learned file at ``path`` for a loop at ``rate_hz`` on the stage
-        ``stage_config`` describes; LearnedFileRefused naming what differs."""
+        ``stage_config`` describes, with the hysteresis feedforward of ``hysteresis``
+        (the part; None: none); LearnedFileRefused naming what differs."""
         learned, reference, meta = store.read(path)
-        store.check(path, meta, rate_hz=rate_hz, stage_config=stage_config)
+        store.check(path, meta, rate_hz=rate_hz, stage_config=stage_config,
+                    hysteresis_ff=hysteresis)
         return cls(path, learned, reference, meta, period=1.0 / rate_hz,
-                   stage_config=stage_config, save=save)
+                   stage_config=stage_config, save=save, hysteresis=hysteresis)
 
     def attach(self, loop) -> None:
         """The loop it learns in (built with ``learning=self.tables``)."""
@@ -173,7 +176,7 @@ class StreamedLearning:
                        rate_hz=self.meta["rate_hz"], stage_config=self.stage_config,
                        channel=self.meta["channel"], law=self.meta.get("law", ""),
                        design=self.meta["design"], rmse_per_pass=rmse, status=status,
-                       filters=self.meta["filters"])
+                       filters=self.meta["filters"], hysteresis_ff=self.hysteresis)
         except OSError as error:  # the learned pass is not lost: it stays the file's next
             self.save_error = f"{self.path}: {error}"
             return

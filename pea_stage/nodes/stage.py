@@ -34,6 +34,8 @@ trajectories that repeat the file's scan, the raster lines of a scan, learn pass
 in the loop (:class:`~pea_stage.backends.streamed_learning.StreamedLearning`: the match,
 the arming at a pass boundary, the save); its state, passes and pass RMS error are a
 second ``/diagnostics`` status ("…: learning"), and every change of state a log line.
+``hysteresis_feedforward`` (a stage file's Bouc–Wen fit) runs its inverse on the law's
+output (:func:`~pea_stage.core.kernels.hysteresis.compensate`).
 
 Live parameter changes: the gains of the running law (robust.*, pid_ff.*, irc_pi.*,
 sign_smc.*) are validated by building the new law, then applied whole at a sample
@@ -47,7 +49,6 @@ import array
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -58,15 +59,14 @@ from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..backends.fast_devices import open_device
+from ..backends.fast_devices import hysteresis_feedforward, open_device, open_learning
 from ..backends.fastloop import (F_FAULT, F_LATE, F_LATENCY, F_LAW, F_REF, F_S, F_T, F_U,
                                  F_X, F_XD, F_XD_DOT, F_Y, FIELDS, REF_DRY, FastLoop)
 from ..backends.safety_config import SafetyConfig
 from ..backends.reference_stream import ReferenceStream
-from ..backends.streamed_learning import StreamedLearning
+from ..core.kernels.hysteresis import HysteresisFeedforward
 from ..core.errors import ParameterError
 from ..core.laws import build_law
-from ..stages import StageError, load_stage
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
                      reliable_qos, rt_request, run_node, stamp_ns)
 from .reference_cdr import ChunkCodec, chunk_points
@@ -106,7 +106,8 @@ class StageNode(Node):
         period = 1.0 / c["rate_hz"]
         reference = None if self.streamed else build_reference(c)
         self.device = open_device(c, period)  # ParameterError / BackendRefused: exit 2
-        self.learning = open_learning(c)  # LearnedFileRefused (a ParameterError): exit 2
+        hysteresis = hysteresis_feedforward(c)  # ParameterError: exit 2
+        self.learning = open_learning(c, hysteresis)  # LearnedFileRefused: exit 2
         u_min, u_max = self.device.u_limits
         # slew_rate 0: no slew limit, as the largest finite rate (no step reaches it)
         slew = c["slew_rate"] if c["slew_rate"] > 0.0 else sys.float_info.max
@@ -118,7 +119,8 @@ class StageNode(Node):
             spin_us=None if c["spin_us"] < 0 else c["spin_us"], daq=self.device.chain,
             continuous=not (self.exit_after and not self.streamed),
             grace_s=c["reference_grace_s"],
-            learning=self.learning.tables if self.learning else None)
+            learning=self.learning.tables if self.learning else None,
+            hysteresis=HysteresisFeedforward([hysteresis]))
         self.stream = ReferenceStream(self.loop, timeout_s=c["reference_timeout_s"]) \
             if self.streamed else None
         if self.learning is not None:
@@ -460,18 +462,6 @@ class StageNode(Node):
         if self.device is not None:
             for error in self.device.close():
                 self.get_logger().error(f"closing the device: {error}")
-
-
-def open_learning(c: dict) -> StreamedLearning | None:
-    """The learned file of ``learning.file`` for this rate and stage (None: off)."""
-    if not c["learning.file"]:
-        return None
-    try:
-        config = load_stage(c["stage"])
-    except StageError as error:
-        raise ParameterError("stage", c["stage"], f"a stage preset or YAML ({error})")
-    return StreamedLearning.open(Path(c["learning.file"]), rate_hz=c["rate_hz"],
-                                 stage_config=config, save=c["learning.save"])
 
 
 def main(args=None) -> None:

@@ -4,7 +4,8 @@ keep what was learned in a file that the next run of the same scan starts from.
 
     learn --triangle 10 48 50 [--stage realistic] [--law robust_ntsmc] [--passes 12]
     learn --sawtooth 10 48 50 [--rise 0.9] ...
-          [--design-stage FILE] [--file PATH] [--fresh] [--fast-loop] [--json OUT]
+          [--design-stage FILE] [--hysteresis-ff] [--passes-only] [--file PATH] [--fresh]
+          [--fast-loop] [--json OUT]
 
 The law is the benchmark's (the shipped params at 10 kHz, told the stage file's delay
 and second mode). The learning is designed (:mod:`pea_stage.core.learning.design`) from
@@ -15,6 +16,11 @@ samples. The file (default ``learned/<stage>_<law>_<rate>hz_<hash12>.npz``) is r
 when it exists and is for this scan, stage, rate and channel, with the design it keeps
 (no new design); one that is not is refused (exit 2) unless ``--fresh`` (then the
 learning is designed again, starts from zero and overwrites it).
+``--hysteresis-ff`` adds the inverse of the design stage's Bouc–Wen hysteresis (its
+fit) to the law's output in every run, the design's included (docs/learning.md,
+"Hysteresis feedforward"); the file records it and is refused by a loop without it.
+``--passes-only`` runs the passes without learning (the law alone, or with
+``--hysteresis-ff``: the feedforward's effect alone) and keeps no file.
 Exit status 0; 2 for bad arguments, a refused design or a refused file.
 """
 
@@ -45,15 +51,45 @@ def build_law(name: str, config):
     return bm.build_law(bm.known_parts(law_spec(name, RATE_HZ), config))[0]
 
 
-def run_fast_loop(law, stage, reference, tables, passes: int, n: int, period: float):
+def hysteresis_part(config):
+    """The stage file's hysteresis (its fit), for the feedforward; ParameterError if it
+    has none."""
+    if config.hysteresis is None:
+        raise ParameterError("--hysteresis-ff", "a stage without hysteresis",
+                             "a stage file with a hysteresis part (identify's fit)")
+    return config.hysteresis
+
+
+def print_passes(passes) -> None:
+    print(f"{'pass':>4} {'RMSE %':>9} {'linear %':>9} {'max µm':>8} {'range':>5} {'slew':>5}")
+    for p in passes:
+        print(f"{p.index:4d} {p.rmse_pct:9.4f} {p.rmse_linear_pct:9.4f} {p.max_um:8.4f} "
+              f"{p.range_samples:5d} {p.slew_samples:5d}")
+
+
+def run_passes_only(args, law, config, reference, hysteresis, n: int, period: float) -> int:
+    """The passes without learning (the law alone, or with the feedforward): the table."""
+    run = learn_offline(law, config.build(period=period), reference, None, passes=args.passes,
+                        period=period, hysteresis=hysteresis)
+    print(f"learn: no learning{', the hysteresis feedforward' if hysteresis else ''}")
+    print_passes(run.passes)
+    if args.json is not None:
+        args.json.write_text(json.dumps({"passes": [p.as_dict() for p in run.passes]},
+                                        indent=1))
+    return 0
+
+
+def run_fast_loop(law, stage, reference, tables, passes: int, n: int, period: float,
+                  hysteresis=None):
     """The passes in the compiled loop, paced at the rate: (x, xd, u) records, late."""
+    from ..core.kernels.hysteresis import HysteresisFeedforward
     from ..backends.fastloop import F_U, F_X, F_XD, FastLoop
     from ..backends.safety_config import SafetyConfig
     limits = SafetyConfig(period=period, u_min=law.u_min, u_max=law.u_max,
                           slew_rate=law.max_step / period)
     bounded = dataclasses.replace(reference, duration=(passes * n - 1) * period)
     loop = FastLoop(law, stage, bounded, limits=limits, x0=reference.sample(0.0).position,
-                    learning=tables)
+                    learning=tables, hysteresis=HysteresisFeedforward([hysteresis]))
     loop.start().join()
     if loop.error is not None:
         raise loop.error
@@ -73,6 +109,10 @@ def main(argv=None) -> int:
     parser.add_argument("--passes", type=int, default=12)
     parser.add_argument("--file", type=Path, default=None)
     parser.add_argument("--fresh", action="store_true")
+    parser.add_argument("--hysteresis-ff", action="store_true",
+                        help="the design stage's hysteresis inverse in the loop")
+    parser.add_argument("--passes-only", action="store_true",
+                        help="the passes without learning; no file")
     parser.add_argument("--fast-loop", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
@@ -87,6 +127,7 @@ def main(argv=None) -> int:
             if args.triangle else SawtoothReference(low, high, hz, rise=args.rise,
                                                     duration=args.passes / hz)
         law = build_law(args.law, config)
+        hysteresis = hysteresis_part(model_config) if args.hysteresis_ff else None
         n = int(round(1.0 / (hz * period)))
         pass_reference = store.reference_pass(reference, n, period)
         path = args.file or Path("learned") / (
@@ -94,14 +135,18 @@ def main(argv=None) -> int:
             f"{store.trajectory_hash(pass_reference)[:12]}.npz")
         started = time.perf_counter()
         learned = learning = None
+        if args.passes_only:
+            return run_passes_only(args, law, config, reference, hysteresis, n, period)
         if path.exists() and not args.fresh:  # the file's design, if it is this scan's
             learned, meta = store.load(path, reference=pass_reference, rate_hz=RATE_HZ,
-                                       stage_config=config, channel=CHANNEL)
+                                       stage_config=config, channel=CHANNEL,
+                                       hysteresis_ff=hysteresis)
             learning = LearningDesign.from_summary(meta["design"],
                                                    *store.design_filters(path, meta))
             print(f"learn: starting from {path} ({meta['passes']} passes, {meta['date']})")
         if learning is None:
-            learning = design(law, model_config, reference, period=period)
+            learning = design(law, model_config, reference, period=period,
+                              hysteresis=hysteresis)
     except store.LearnedFileRefused as error:
         print(f"learn: {error} (--fresh starts from zero)", file=sys.stderr)
         return 2
@@ -120,18 +165,16 @@ def main(argv=None) -> int:
         tables = LearningTables([learning.parameter_column(n)])
         if learned is not None:
             tables.load(learned)
-        x, xd, u, late = run_fast_loop(law, stage, reference, tables, args.passes, n, period)
+        x, xd, u, late = run_fast_loop(law, stage, reference, tables, args.passes, n, period,
+                                       hysteresis)
         passes = pass_metrics(x, xd, u, n, u_limits=(law.u_min, law.u_max),
                               max_step=law.max_step)
         status, learned_now = tables.status(), tables.learned_pass()
     else:
         run = learn_offline(law, stage, reference, learning, passes=args.passes,
-                            period=period, learned=learned)
+                            period=period, learned=learned, hysteresis=hysteresis)
         passes, status, learned_now = run.passes, run.status, run.learned
-    print(f"{'pass':>4} {'RMSE %':>9} {'linear %':>9} {'max µm':>8} {'range':>5} {'slew':>5}")
-    for p in passes:
-        print(f"{p.index:4d} {p.rmse_pct:9.4f} {p.rmse_linear_pct:9.4f} {p.max_um:8.4f} "
-              f"{p.range_samples:5d} {p.slew_samples:5d}")
+    print_passes(passes)
     if status["frozen"]:
         print(f"learn: frozen after pass {status['frozen_at_pass']}: "
               f"{status['freeze_reason']}" + (" (reverted to the best pass)"
@@ -141,7 +184,8 @@ def main(argv=None) -> int:
     store.save(path, learned_now, reference=pass_reference, rate_hz=RATE_HZ,
                stage_config=config, channel=CHANNEL, law=args.law, design=learning.summary(),
                rmse_per_pass=[p.rmse_um for p in passes], status=status,
-               filters={"q_taps": learning.q_taps, "f_taps": learning.f_taps})
+               filters={"q_taps": learning.q_taps, "f_taps": learning.f_taps},
+               hysteresis_ff=hysteresis)
     print(f"learn: kept in {path}")
     if args.json is not None:
         args.json.write_text(json.dumps({"passes": [p.as_dict() for p in passes],

@@ -27,6 +27,7 @@ from ..closed_loop import PositionRun, simulate_position_feedback
 from ..errors import ParameterError
 from ..jit import HAVE_NUMBA, compiled
 from ..kernels.law import KERNELS
+from ..kernels.hysteresis import HysteresisFeedforward
 from ..kernels.learning import LearningTables
 from ..kernels.stage import MEASURED, X1, X2, StageTables, stage_step
 from ..kernels.step import FAULT_NONE, LawTables, control
@@ -56,7 +57,7 @@ class BatchRun(NamedTuple("_BatchRunFields", [(name, np.ndarray) for name in Pos
 
 def _run(kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, t, s_row, LP, phi,
          gamma, gain, LS, LZ, law_samples, substeps, dt, SP, SM, SS, z, history, slot_now,
-         out_x, out_y, out_u, out_s, alive, stopped, QP, QS, QM):
+         out_x, out_y, out_u, out_s, alive, stopped, QP, QS, QM, HP, HS):
     """``count`` samples from k0, runs inside samples (the module's text)."""
     n = alive.shape[0]
     rows = history.shape[0]
@@ -77,7 +78,7 @@ def _run(kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, t, s
             r = ref_row[i]
             u, fault = control(kind, i, y, ref_pos[r, k], ref_vel[r, k], ref_acc[r, k], t, first,
                                LP, phi, gamma, gain, LS, LZ, FAULT_NONE, 0.0, 0.0, -inf, inf,
-                               inf, QP, QS, QM)
+                               inf, QP, QS, QM, HP, HS)
             x = SS[X1, i] + SS[X2, i]
             out_x[k, i], out_y[k, i], out_s[k, i] = x, y, LS[s_row, i]
             out_u[k, i] = u if fault == FAULT_NONE else math.nan
@@ -137,6 +138,7 @@ def simulate_batch(
     limit_um=1e4,
     backend: str = "auto",
     learning: LearningTables | None = None,
+    hysteresis: HysteresisFeedforward | None = None,
 ) -> BatchRun:
     """Run N closed loops together; run i equals ``simulate_position_feedback(laws[i],
     reference[i], stages[i], ...)`` to rounding.
@@ -148,7 +150,9 @@ def simulate_batch(
     (N,). ``backend``: "numba", "python" (module text); "auto": numba if it is
     installed. ``learning``: N runs' learned feedforward
     (:class:`~pea_stage.core.kernels.learning.LearningTables`, continued from its state;
-    None: none). The single-run objects are not modified.
+    None: none). ``hysteresis``: N runs' hysteresis feedforward
+    (:class:`~pea_stage.core.kernels.hysteresis.HysteresisFeedforward`, reset here; None:
+    none). The single-run objects are not modified.
     """
     if backend == "auto":
         backend = available_backends()[0]
@@ -178,6 +182,11 @@ def simulate_batch(
         learning = LearningTables.off(n)
     elif learning.n != n:
         raise ParameterError("learning", f"{learning.n} runs", f"one per law ({n})")
+    if hysteresis is None:
+        hysteresis = HysteresisFeedforward.off(n)
+    elif hysteresis.n != n:
+        raise ParameterError("hysteresis", f"{hysteresis.n} runs", f"one per law ({n})")
+    hysteresis.reset()
     limit = _per_run("limit_um", limit_um, n, "> 0 µm")
     if not np.all(limit > 0.0):
         raise ParameterError("limit_um", limit_um, "> 0 µm")
@@ -200,7 +209,7 @@ def simulate_batch(
             loop(law.kind, k0, count, limit, ref_pos, ref_vel, ref_acc, ref_row, noise, period,
                  law.s_row, batch.P, batch.phi, batch.gamma, batch.gain, batch.S, batch.z,
                  batch.samples, *stage.kernel_args(), out[0], out[1], out[2], out[3], alive,
-                 stopped, learning.LP, learning.LS, learning.LM)
+                 stopped, learning.LP, learning.LS, learning.LM, hysteresis.HP, hysteresis.HS)
         if not alive.any():
             break
     x, y, u, s = out.transpose(0, 2, 1)  # (N, n+1) views of the time-major record

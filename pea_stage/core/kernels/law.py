@@ -91,15 +91,15 @@ def law_saturated(kind, i, S):
 
 
 @kernel(inline=True)
-def law_at_range(kind, i, P, u):
-    """Whether run i's output u sits at its range limit (u_min or u_max)."""
+def law_limits(kind, i, P):
+    """Run i's (u_min, u_max, max_step) (V, V, V per period): its voltage rule's rows."""
     if kind == 0:
-        return u <= P[robust.U_MIN, i] or u >= P[robust.U_MAX, i]
+        return P[robust.U_MIN, i], P[robust.U_MAX, i], P[robust.MAX_STEP, i]
     if kind == 1:
-        return u <= P[pid.U_MIN, i] or u >= P[pid.U_MAX, i]
+        return P[pid.U_MIN, i], P[pid.U_MAX, i], P[pid.MAX_STEP, i]
     if kind == 2:
-        return u <= P[irc.U_MIN, i] or u >= P[irc.U_MAX, i]
-    return u <= P[sign.U_MIN, i] or u >= P[sign.U_MAX, i]
+        return P[irc.U_MIN, i], P[irc.U_MAX, i], P[irc.MAX_STEP, i]
+    return P[sign.U_MIN, i], P[sign.U_MAX, i], P[sign.MAX_STEP, i]
 
 
 LEARNING_KINDS = ("robust_ntsmc", "pid_ff")
@@ -201,5 +201,5 @@ class KernelLaw:
                         self._flat_state, k.p_rows, k.s_rows, float(ff))
 
 
-__all__ = ["KERNELS", "KernelLaw", "LEARNING_KINDS", "LawKernel", "law_at_range", "law_saturated",
+__all__ = ["KERNELS", "KernelLaw", "LEARNING_KINDS", "LawKernel", "law_limits", "law_saturated",
            "law_step", "law_update"]

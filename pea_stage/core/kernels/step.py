@@ -22,7 +22,8 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..jit import kernel
-from .law import KERNELS, law_at_range, law_saturated, law_update
+from .law import KERNELS, law_limits, law_saturated, law_update
+from .hysteresis import compensate, follow
 from .layout import Z_WORDS, stack
 from .learning import MODE, correction, learn
 from .safety import limit
@@ -34,23 +35,26 @@ a device error."""
 
 @kernel(inline=True)
 def control(kind, i, y, position, velocity, acceleration, t, first, P, phi, gamma, gain, S, z,
-            fault, u_last, safe, u_min, u_max, max_step, LP, LS, LM):
+            fault, u_last, safe, u_min, u_max, max_step, LP, LS, LM, HP, HS):
     """Sample i's (u, fault): without a fault the law's output with run i's learned
-    feedforward inside its voltage rule (LP, LS, LM: :mod:`.learning`'s tables; mode 0:
-    none), then one step of the learning (a non-finite output is the fault
+    feedforward inside its voltage rule (LP, LS, LM: :mod:`.learning`'s tables, mode 0:
+    none), then one step of the learning, then the hysteresis inverse on it (HP, HS:
+    :func:`.hysteresis.compensate`, off: none; a non-finite output is the fault
     FAULT_OUTPUT); with one, ``safe`` approached from ``u_last`` under the voltage rule
-    (the law and the learning are not run)."""
+    (the law and the learning are not run; the hysteresis model follows the output)."""
     if fault == FAULT_NONE:
         ff, dx, dv, da = correction(i, t, LP, LS, LM)
         u = law_update(kind, i, y, position + dx, velocity + dv, acceleration + da, t, first,
                        P, phi, gamma, gain, S, z, ff)
         if math.isfinite(u):
+            lo, hi, step = law_limits(kind, i, P)
             if LP[MODE, i] != 0.0:
-                learn(i, y, position, law_saturated(kind, i, S), law_at_range(kind, i, P, u),
+                learn(i, y, position, law_saturated(kind, i, S), u <= lo or u >= hi,
                       LP, LS, LM)
-            return u, fault
+            return compensate(i, u, lo, hi, step, HP, HS), fault
         fault = FAULT_OUTPUT
     u, _ = limit(safe, u_last, u_min, u_max, max_step)
+    follow(i, u, HP, HS)
     return u, fault
 
 

@@ -118,7 +118,7 @@ class LearningDesign:
 
 def process_sensitivity(law, stages, reference, *, period: float, samples: int = WINDOW,
                         amplitude=AMPLITUDE, lines: int = LINES, mode: float = REFERENCE,
-                        extra_hz=()) -> tuple[np.ndarray, np.ndarray]:
+                        extra_hz=(), hysteresis=None) -> tuple[np.ndarray, np.ndarray]:
     """(f Hz, T̂ (len(stages), f)): ∂y/∂(the learned channel) of ``law`` closing the loop
     on each of ``stages`` (RealisticStage objects, at rest at the reference's start)
     along ``reference``, at ``lines`` frequencies spaced logarithmically up to 0.45 ×
@@ -129,8 +129,10 @@ def process_sensitivity(law, stages, reference, *, period: float, samples: int =
     term of the loop's response); one batch per stage. One sine per run: the loop is not
     linear, and a multisine's lines would meet each other's intermodulation and the
     sensor's quantisation. The window is a whole number of the reference's periods and
-    the frequencies avoid its harmonics (module text)."""
+    the frequencies avoid its harmonics (module text). ``hysteresis``: the fitted part
+    whose inverse the loop adds to the law's output (None: none)."""
     from ..batch import simulate_batch
+    from ..kernels.hysteresis import HysteresisFeedforward
     from ..kernels.learning import LearningTables
     stages = list(stages)
     amplitudes = np.broadcast_to(np.asarray(amplitude, dtype=float), (len(stages),))
@@ -156,7 +158,8 @@ def process_sensitivity(law, stages, reference, *, period: float, samples: int =
         runs = simulate_batch([law] * (2 * bins.size), reference,
                               [copy.deepcopy(stage) for _ in range(2 * bins.size)],
                               period=period, duration=(k.size - 1) * period, x0=start,
-                              learning=tables)
+                              learning=tables,
+                              hysteresis=HysteresisFeedforward([hysteresis] * (2 * bins.size)))
         if runs.diverged.any():
             raise ParameterError("law", type(law).__name__,
                                  "a loop that stays stable under a small learned correction")
@@ -225,12 +228,15 @@ def design(law, config: StageConfig, reference, model: StageModel = StageModel()
            min_cutoff_hz: float = 100.0, rho_max: float = 0.9,
            tolerance: dict | None = None, amplitude: float | None = None,
            amplitude_factors=(0.5, 2.0), mode: float = REFERENCE,
-           slew_budget: float = 0.7, identify_along=None) -> LearningDesign:
+           slew_budget: float = 0.7, identify_along=None,
+           hysteresis=None) -> LearningDesign:
     """The learning for ``law`` on the stage of ``config`` (its file's model: the
     preset's, or identify's) along ``reference`` (one pass, or the periodic reference;
     module text). The FIRs' half-widths default to an eighth of a pass, at most 24 (Q)
-    and 48 (L) taps. Raises ParameterError for a law that takes no feedforward, or when
-    no f_Q ≥ ``min_cutoff_hz`` passes the check."""
+    and 48 (L) taps. ``hysteresis``: the fitted part (a stage file's) whose inverse the
+    loop adds to the law's output, so that T̂ is the loop's with it (None: none). Raises
+    ParameterError for a law that takes no feedforward, or when no f_Q ≥
+    ``min_cutoff_hz`` passes the check."""
     name = getattr(getattr(law, "KERNEL", None), "name", type(law).__name__)
     if name not in LEARNING_KINDS:
         raise ParameterError("law", name,
@@ -256,7 +262,7 @@ def design(law, config: StageConfig, reference, model: StageModel = StageModel()
     f, responses = process_sensitivity(law, stages, along, period=period,
                                        amplitude=[a for _, _, a in members], mode=mode,
                                        extra_hz=() if stop is None else np.linspace(
-                                           *stop, MODE_LINES))
+                                           *stop, MODE_LINES), hysteresis=hysteresis)
     family = [_on_grid(f, t, rate) for t in responses]
     t_hat = family[0]
     l_taps, l_first = learning_filter(t_hat, gain=gain, regularisation=regularisation,

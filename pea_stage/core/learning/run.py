@@ -85,23 +85,28 @@ class LearningRun:
 
 
 def learn_offline(law, stage, reference, design, *, passes: int, period: float,
-                  learned: np.ndarray | None = None, **options) -> LearningRun:
+                  learned: np.ndarray | None = None, hysteresis=None,
+                  **options) -> LearningRun:
     """``passes`` passes of the periodic ``reference`` (TriangleReference-like: its
     ``frequency_hz`` sets the pass) with ``law`` on ``stage`` and the learning of
-    ``design`` (:class:`~.design.LearningDesign`), from rest at the reference's start;
-    ``learned``: a learned pass to start from (a file's). ``options``: the kernel's
-    (growth, max_saturated, floor, …)."""
+    ``design`` (:class:`~.design.LearningDesign`; None: the law alone), from rest at the
+    reference's start; ``learned``: a learned pass to start from (a file's);
+    ``hysteresis``: a fitted part whose inverse the loop adds (None: none).
+    ``options``: the kernel's (growth, max_saturated, floor, …)."""
     from ..batch import simulate_batch
+    from ..kernels.hysteresis import HysteresisFeedforward
     n = int(round(1.0 / (reference.frequency_hz * period)))
-    tables = LearningTables([design.parameter_column(n, **options)])
+    tables = LearningTables([None if design is None else design.parameter_column(n, **options)])
     if learned is not None:
         tables.load(learned)
     x0 = reference.sample(0.0).position
     record = simulate_batch([law], reference, [stage], period=period,
-                            duration=(passes * n - 1) * period, x0=x0, learning=tables)
+                            duration=(passes * n - 1) * period, x0=x0, learning=tables,
+                            hysteresis=HysteresisFeedforward([hysteresis]))
     metrics = pass_metrics(record.x[0], record.xd[0], record.u[0], n,
                            u_limits=(law.u_min, law.u_max), max_step=law.max_step)
-    return LearningRun(record, metrics, tables.status(), tables.learned_pass())
+    return LearningRun(record, metrics, tables.status(),
+                       None if design is None else tables.learned_pass())
 
 
 __all__ = ["LINEAR_TRIM", "LearningRun", "PassMetrics", "learn_offline", "linear_mask",

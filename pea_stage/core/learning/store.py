@@ -6,7 +6,8 @@ reference ``reference`` (3, N: µm, µm/s, µm/s²), ``rmse_per_pass`` (µm) and
 a JSON text: the format, the rate, the trajectory's hash (its samples rounded to 1 pm,
 1e-3 µm/s and 1 µm/s², as int64), the stage's hash (its StageConfig, every field), the
 channel (the learned value is a reference correction in µm, or a voltage), the law,
-the design (f_Q, γ, lead), the passes, the status, the date. :func:`load` refuses a
+the design (f_Q, γ, lead), the hysteresis feedforward's model (None: none), the passes,
+the status, the date. :func:`load` refuses a
 file (:class:`LearnedFileRefused`, a ParameterError that names what differs) whose
 format, trajectory, rate, stage or channel is not the run's; another law is accepted
 (the learned pass is mostly the stage's inverse, not the law's). ``filter_*`` arrays
@@ -72,7 +73,7 @@ def reference_pass(reference, pass_samples: int, period: float) -> np.ndarray:
 
 def save(path: Path, learned: np.ndarray, *, reference: np.ndarray, rate_hz: float,
          stage_config, channel: str, law: str, design: dict, rmse_per_pass,
-         status: dict, filters: dict | None = None) -> Path:
+         status: dict, filters: dict | None = None, hysteresis_ff=None) -> Path:
     """Write the learned file (module text); returns its path. ``filters``: arrays kept
     beside (the design's taps, so that the next run need not design again)."""
     learned = np.asarray(learned, dtype=float)
@@ -82,7 +83,7 @@ def save(path: Path, learned: np.ndarray, *, reference: np.ndarray, rate_hz: flo
     meta = {"format": FORMAT, "rate_hz": float(rate_hz),
             "trajectory": trajectory_hash(reference), "samples": int(learned.size),
             "stage": stage_hash(stage_config), "stage_fields": stage_fields(stage_config),
-            "channel": channel, "law": law,
+            "channel": channel, "law": law, "hysteresis_ff": _part(hysteresis_ff),
             "design": design, "passes": len(list(rmse_per_pass)), "status": status,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     path = Path(path)
@@ -117,13 +118,22 @@ def read(path: Path) -> tuple[np.ndarray, np.ndarray, dict]:
     return learned, stored, meta
 
 
+def _part(hysteresis) -> dict | None:
+    """A hysteresis part's fields (the feedforward's model), None for none."""
+    return None if hysteresis is None else {k: float(v) for k, v in
+                                            dataclasses.asdict(hysteresis).items()}
+
+
 def check(path: Path, meta: dict, *, rate_hz: float, stage_config, channel: str | None = None,
-          stored: np.ndarray | None = None, reference: np.ndarray | None = None) -> None:
-    """LearnedFileRefused naming the first of the rate, the stage, the channel (if
-    given) and the trajectory (``reference``, against the file's ``stored`` pass, if
-    given) that is not the run's."""
+          stored: np.ndarray | None = None, reference: np.ndarray | None = None,
+          hysteresis_ff=None) -> None:
+    """LearnedFileRefused naming the first of the rate, the stage, the hysteresis
+    feedforward (the run's part or None), the channel (if given) and the trajectory
+    (``reference``, against the file's ``stored`` pass, if given) that is not the
+    run's."""
     checks = [("rate_hz", meta.get("rate_hz"), float(rate_hz)),
-              ("stage", meta.get("stage"), stage_hash(stage_config))]
+              ("stage", meta.get("stage"), stage_hash(stage_config)),
+              ("hysteresis_ff", meta.get("hysteresis_ff"), _part(hysteresis_ff))]
     if channel is not None:
         checks.append(("channel", meta.get("channel"), channel))
     if reference is not None:
@@ -144,12 +154,12 @@ def check(path: Path, meta: dict, *, rate_hz: float, stage_config, channel: str 
 
 
 def load(path: Path, *, reference: np.ndarray, rate_hz: float, stage_config,
-         channel: str) -> tuple[np.ndarray, dict]:
+         channel: str, hysteresis_ff=None) -> tuple[np.ndarray, dict]:
     """(learned pass, meta) of the file at ``path`` if it is for this run (module
     text), else LearnedFileRefused."""
     learned, stored, meta = read(path)
     check(path, meta, rate_hz=rate_hz, stage_config=stage_config, channel=channel,
-          stored=stored, reference=reference)
+          stored=stored, reference=reference, hysteresis_ff=hysteresis_ff)
     return learned, meta
 
 
