@@ -3,6 +3,7 @@
 # pass, recorded, then the pass table and the report. Without launch files.
 #
 #   scripts/scan_learning.sh [-l LOW] [-H HIGH] [-f HZ] [-n PASSES] [-s STAGE] [-o OUT_DIR]
+#                            [-p NAME:=VALUE]...
 #
 #   -l -H  the triangle's low and high levels, µm (default 10 48)
 #   -f     its frequency, Hz (default 100)
@@ -11,18 +12,22 @@
 #   -o     output directory (default runs/scan_learning): scan.npz (the learned file:
 #          made by `learn` with 3 offline passes if it is not there, then learned further
 #          by every run), bag/, passes.txt (metrics' table), report.html, one log per node
+#   -p     another parameter of the stage node (repeatable; after the script's own
+#          robust.gain_adaptation_s:=0.0, the law's input-gain adaptation off while it
+#          learns: docs/learning.md), e.g. -p robust.gain_adaptation_s:=0.25
 #
 # Exit status: 0 if every node exited 0 and the bag has learned passes; 1 otherwise;
 # 2 for bad options or a refused learned file.
 set -u
 
 here=$(cd "$(dirname "$0")/.." && pwd)
-low=10 high=48 hz=100 passes=30 stage=realistic out=runs/scan_learning
-while getopts "l:H:f:n:s:o:h" opt; do
+low=10 high=48 hz=100 passes=30 stage=realistic out=runs/scan_learning extra=()
+while getopts "l:H:f:n:s:o:p:h" opt; do
   case $opt in
     l) low=$OPTARG ;; H) high=$OPTARG ;; f) hz=$OPTARG ;; n) passes=$OPTARG ;;
     s) stage=$OPTARG ;; o) out=$OPTARG ;;
-    h) sed -n '2,15p' "$0"; exit 0 ;;
+    p) extra+=(-p "$OPTARG") ;;
+    h) sed -n '2,17p' "$0"; exit 0 ;;
     *) exit 2 ;;
   esac
 done
@@ -43,7 +48,7 @@ trap cleanup EXIT
   -p stop_on_done:=false > "$out/recorder.log" 2>&1 & pids+=($!)
 "$python" -m pea_stage.nodes.stage --ros-args -p "stage:=$stage" -p "learning.file:=$file" \
   -p "initial_position_um:=$low" -p start_subscribers:=1 -p rt.lock_memory:=false \
-  > "$out/stage.log" 2>&1 & stage_pid=$!
+  -p robust.gain_adaptation_s:=0.0 "${extra[@]}" > "$out/stage.log" 2>&1 & stage_pid=$!
 wait_for() {  # file text seconds
   local deadline=$((SECONDS + $3))
   until grep -q "$2" "$1" 2>/dev/null; do

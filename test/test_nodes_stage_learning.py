@@ -40,7 +40,8 @@ def stage_params(path) -> dict:
     return params | {"reference_source": "topic", "exit_after_experiment": False,
                      "rt.lock_memory": False, "start_subscribers": 1,
                      "initial_position_um": LOW, "initial_velocity_um_s": 0.0,
-                     "reference_timeout_s": 5.0, "learning.file": str(path)}
+                     "reference_timeout_s": 5.0, "learning.file": str(path),
+                     "robust.gain_adaptation_s": 0.0}  # off while learning (docs/learning.md)
 
 
 def run_trajectory(log, *params, timeout=60.0):
@@ -84,6 +85,7 @@ def test_the_stage_node_learns_a_streamed_scan_pass_by_pass(tmp_path):
         assert stop(recorder, timeout=30) == 0, (tmp_path / "recorder.log").read_text()
     log = stage_log.read_text()
     assert "learning: trajectory 1: learning from sample" in log, log
+    assert "input-gain adaptation on" not in log, log
 
     bag = open_bag(tmp_path / "bag")
     records = fast_samples(bag)
@@ -99,10 +101,10 @@ def test_the_stage_node_learns_a_streamed_scan_pass_by_pass(tmp_path):
     e = records["x_m"][learned] * 1e6 - xd
     rmse = np.array([np.sqrt(np.mean(e[passes[learned] == p] ** 2))
                      for p in range(counts.size - 1)]) / np.ptp(xd) * 100.0
-    # measured here: the first pass 2.8 % (the file's 3 passes), the last five 0.12 %
-    # (the linear 80 %: 0.04 %)
-    assert rmse[-5:].mean() < 0.15 * rmse[0], rmse
-    assert rmse[-5:].mean() < 0.35, rmse
+    # measured (scripts/scan_learning.sh, two runs): the first pass 5.5 %, pass 10
+    # 0.140-0.148 %, then flat; the linear 80 %: 0.084-0.090 %
+    assert rmse[9] < 0.3 and rmse[-5:].mean() < 0.3, rmse  # the 100 Hz figure
+    assert rmse[-5:].mean() < 0.1 * rmse[0], rmse
     # the second scan (a sawtooth, 90 % rise) followed without learning
     second = (records["ref"] == 0) & (records["k"] > k[-1] + N)
     assert second.sum() > 4 * N and np.all(passes[second] == -1)
@@ -113,11 +115,12 @@ def test_the_stage_node_learns_a_streamed_scan_pass_by_pass(tmp_path):
     assert out.returncode == 0, out.stderr
     rows = json.loads(out.stdout)["learning_passes"]
     assert [r["pass"] for r in rows] == list(range(1, counts.size + 1))
+    assert max(r["rmse_linear_pct"] for r in rows[-6:-1]) < 0.2, rows[-6:]  # measured 0.09
     np.testing.assert_allclose([r["rmse_pct"] for r in rows[:-1]], rmse, rtol=1e-6)
     said = [{kv.key: kv.value for kv in status.values} for status in statuses]
     done = [values for values in said if values["learning.state"] == "done"]
     assert done and int(done[0]["learning.passes"]) >= PASSES - 2, said
-    assert float(done[0]["learning.last_rmse_pct"]) < 0.35, done[0]
+    assert float(done[0]["learning.last_rmse_pct"]) < 0.3, done[0]
     assert said[-1]["learning.state"] == "differs", said[-1]
 
     learned_pass, _, meta = store.read(path)

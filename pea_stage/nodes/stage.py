@@ -132,6 +132,14 @@ class StageNode(Node):
                 self.learning.started(0)
                 self.learning.points(0, self.loop.ref[:, :self.learning.n].T)
         self._learning_said = ("", "")
+        if self.learning is not None and c["law"] == "robust_ntsmc" and \
+                c["robust.gain_adaptation_s"] > 0:
+            self.get_logger().warning(
+                "learning with the robust law's input-gain adaptation on "
+                f"(robust.gain_adaptation_s {c['robust.gain_adaptation_s']:g} s): once it "
+                "runs (after a hold) it moves the loop the learning was designed on, and "
+                "the scan learns slowly or not at all; robust.gain_adaptation_s:=0.0 turns "
+                "it off (docs/learning.md, 'In the stage node')")
         self.rt_outcomes: list = []
         self.joint = c["joint_name"]
         self.experiment = c["experiment"] if not self.streamed else "reference"
@@ -307,20 +315,21 @@ class StageNode(Node):
             return
         self._learning_said = said
         status = learning.status()
-        if learning.frozen:
-            self.get_logger().warning(
-                f"learning frozen after pass {learning.tables.status()['frozen_at_pass']}: "
-                f"{status['freeze_reason']}" + (" (reverted to the best pass)"
-                                                if status["reverted"] else ""))
-        elif learning.state in ("differs", "too short"):
-            self.get_logger().warning(f"learning: {learning.detail}")
-        elif learning.state == "done":
+        frozen = (f"frozen after pass {learning.tables.status()['frozen_at_pass']}: "
+                  f"{status['freeze_reason']}" + (" (reverted to the best pass)"
+                                                  if status["reverted"] else "")
+                  if learning.frozen else "")
+        if learning.state == "done":
             self.get_logger().info(
                 f"learning: {learning.detail}, last pass {status['last_rmse_pct']:.4f} % "
                 f"p-p (first {status['first_rmse_um']:.4f} µm, last "
-                f"{status['last_rmse_um']:.4f} µm)" + (
+                f"{status['last_rmse_um']:.4f} µm)" + (f", {frozen}" if frozen else "") + (
                     f", kept in {learning.path}" if learning.kept else
                     f", NOT kept: {learning.save_error}" if learning.save_error else ""))
+        elif frozen:
+            self.get_logger().warning(f"learning {frozen}")
+        elif learning.state in ("differs", "too short"):
+            self.get_logger().warning(f"learning: {learning.detail}")
         elif learning.state != "waiting":
             self.get_logger().info(f"learning: {learning.detail}")
 
