@@ -308,12 +308,13 @@ class StageNode(Node):
 
     def _watch_learning(self) -> None:
         """Each change of the learning's state in the log (armed, differs, frozen, done
-        and saved)."""
+        and saved) and on /diagnostics at once."""
         learning = self.learning
         said = (learning.state, learning.detail + (" frozen" if learning.frozen else ""))
         if said == self._learning_said:
             return
         self._learning_said = said
+        self._publish_diagnostics()  # every change of state, not only each period
         status = learning.status()
         frozen = (f"frozen after pass {learning.tables.status()['frozen_at_pass']}: "
                   f"{status['freeze_reason']}" + (" (reverted to the best pass)"
