@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from pea_stage.core.errors import ParameterError  # noqa: E402
 from pea_stage.core.kernels.learning import INPUT  # noqa: E402
 from pea_stage.core.learning.design import design  # noqa: E402
-from pea_stage.core.learning.run import learn_offline  # noqa: E402
+from pea_stage.core.learning.run import freeze_text, learn_offline  # noqa: E402
 from pea_stage.core.reference import ReferenceSample, TriangleReference  # noqa: E402
 from pea_stage.stages import load_stage  # noqa: E402
 from pea_stage.tools.learn import build_law  # noqa: E402
@@ -93,7 +93,7 @@ def main(argv=None) -> int:
                     for f, t in zip(at, t_hat)))
             lines.append(f"| {frequency:g} | {name} | {learning.cutoff_hz:.0f} | {pct[1]:.4f} | "
                          f"{pct[3]:.4f} | {pct[6]:.4f} | {pct[11]:.4f} | "
-                         f"{run.status['freeze_reason'] or 'no'} |")
+                         f"{freeze_text(run.status, brief=True)} |")
             print(lines[-1], flush=True)
     lines += ["", f"The loop's response T̂ from the learned channel to y along the "
               f"{args.frequencies[0]:g} Hz scan (µm/µm for the reference, µm/V for the "

@@ -86,6 +86,8 @@ def main() -> None:
                 rmse, status = pass_errors(law, config, hold, args.passes, path)
                 freeze = "" if status is None or not status["frozen"] else \
                     f"  frozen after pass {status['frozen_at_pass']}: {status['freeze_reason']}"
+                if status is not None and status["resumed"]:
+                    freeze += f"  resumed {status['resumed']}x"
                 print(f"{name:15s} {what:8s} hold {hold:4.1f} s: "
                       + " ".join(f"{v:.2f}" for v in rmse) + freeze)
 

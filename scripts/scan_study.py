@@ -26,7 +26,7 @@ import pea_stage as ps
 from pea_stage.core.errors import ParameterError
 from pea_stage.core.learning.design import design
 from pea_stage.core.batch import simulate_batch
-from pea_stage.core.learning.run import learn_offline, pass_metrics
+from pea_stage.core.learning.run import freeze_text, learn_offline, pass_metrics
 from pea_stage.core.reference import SawtoothReference, TriangleReference
 from pea_stage.tools.learn import build_law
 
@@ -105,7 +105,7 @@ def markdown(results: list[dict], command: str) -> str:
             continue
         p = r["passes"]
         alone, tenth = p[1], p[min(SETTLE + LEARNED, len(p)) - 1]
-        frozen = r["status"]["freeze_reason"] or "no"
+        frozen = freeze_text(r["status"], brief=True)
         if r["shape"] == "raster":
             continue
         others = " | ".join(f"{r['baselines'][b]['rmse_pct']:.4f}" for b in BASELINES)
@@ -126,7 +126,7 @@ def markdown(results: list[dict], command: str) -> str:
             lines.append(f"| {r['stage']} | {r['cutoff_hz']:.0f}, {r['limited_by']} | "
                          f"{linear[1]:.4f} | {max(linear[9:]):.4f} | "
                          f"{float(np.median(linear[9:])):.4f} | "
-                         f"{r['status']['freeze_reason'] or 'no'} |")
+                         f"{freeze_text(r['status'], brief=True)} |")
     lines += ["", "Convergence (triangles): the first learning pass from which every pass is "
               "within 2× of pass 12's error, and how many of the 10 learning passes were "
               "worse than the one before:", "",
@@ -190,7 +190,7 @@ def main(argv=None) -> int:
             print(f"{stage_name:32s} {'raster' if raster else '':6s}{frequency:5g} Hz  f_Q {r['cutoff_hz']:5.0f} "
                   f"({r['limited_by']})  {p[1]['rmse_pct']:.4f} -> {last['rmse_pct']:.4f} % "
                   f"(linear {last['rmse_linear_pct']:.4f})  "
-                  f"{r['status']['freeze_reason'] or ''}", flush=True)
+                  f"{freeze_text(r['status'])}", flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     command = "scripts/scan_study.py " + " ".join(argv if argv is not None else sys.argv[1:])
     (args.out / f"{args.name}.json").write_text(json.dumps(

@@ -101,15 +101,13 @@ def test_the_stage_node_learns_a_streamed_scan_pass_by_pass(tmp_path):
     e = records["x_m"][learned] * 1e6 - xd
     rmse = np.array([np.sqrt(np.mean(e[passes[learned] == p] ** 2))
                      for p in range(counts.size - 1)]) / np.ptp(xd) * 100.0
-    # measured (scripts/scan_learning.sh, three runs): the first pass 5.5 %, pass 10
-    # 0.12-0.14 %, then flat; the linear 80 %: 0.06-0.09 %. But a held stage's
-    # slew-limited corners can answer some passes differently, and the growth rule may
-    # then freeze the learning at its best pass, which no longer fits (one CI run: 0.23 %
-    # at pass 9, then 0.49 % from pass 13 on; docs/learning.md). So: the 100 Hz
-    # figure is reached, and the passes from the 10th on stay 10x under the law alone's
-    # 6.14 % (scripts/learning_after_hold.py)
+    # measured (scripts/scan_learning.sh from a fresh file, as here): the first pass
+    # 5.7 %, from pass 10 on 0.19 %; from reloaded files 0.12-0.19 % (docs/learning.md).
+    # Before the growth freeze resumed, one CI run froze at its best pass and stayed at
+    # 0.49 % from pass 13 on; the bound catches that
+    print("pass RMSE %", np.round(rmse, 4))
     assert rmse.min() < 0.3, rmse
-    assert np.median(rmse[9:]) < 0.61, rmse
+    assert np.median(rmse[9:]) < 0.45, rmse
     # the second scan (a sawtooth, 90 % rise) followed without learning
     second = (records["ref"] == 0) & (records["k"] > k[-1] + N)
     assert second.sum() > 4 * N and np.all(passes[second] == -1)

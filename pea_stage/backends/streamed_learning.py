@@ -205,7 +205,8 @@ class StreamedLearning:
                        "last_rmse_pct": s["last_rmse_um"] * pct,
                        "best_rmse_pct": s["best_rmse_um"] * pct,
                        "frozen": s["frozen"], "freeze_reason": s["freeze_reason"] or "none",
-                       "reverted": s["reverted"], "range_samples": s["range_samples"],
+                       "reverted": s["reverted"], "resumed": s["resumed"],
+                       "range_samples": s["range_samples"],
                        "slew_samples": s["slew_samples"]}
         if self.save_error:
             values["save_error"] = self.save_error

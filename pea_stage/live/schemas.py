@@ -49,7 +49,7 @@ SAFETY = _object("pea_stage.live.Safety", {
     "name": {"type": "string"}, "message": {"type": "string"},
     **_numbers("u_min_v", "u_max_v")})
 LEARNING_NUMBERS = ("passes", "last_rmse_um", "best_rmse_um", "first_rmse_um",
-                    "last_rmse_pct", "best_rmse_pct", "range_samples", "slew_samples")
+                    "last_rmse_pct", "best_rmse_pct", "range_samples", "slew_samples", "resumed")
 LEARNING = _object("pea_stage.live.Learning", {
     "timestamp": TIME, "name": {"type": "string"}, "state": {"type": "string"},
     "detail": {"type": "string"}, "frozen": {"type": "boolean"},

@@ -67,6 +67,7 @@ from ..backends.reference_stream import ReferenceStream
 from ..core.kernels.hysteresis import HysteresisFeedforward
 from ..core.errors import ParameterError
 from ..core.laws import build_law
+from ..core.learning.run import freeze_text
 from .common import (DONE_QOS, LATCHED_QOS, ParameterGuard, apply_rt_options, ns_stamp,
                      reliable_qos, rt_request, run_node, stamp_ns)
 from .reference_cdr import ChunkCodec, chunk_points
@@ -131,7 +132,7 @@ class StageNode(Node):
             else:  # the experiment, from sample 0
                 self.learning.started(0)
                 self.learning.points(0, self.loop.ref[:, :self.learning.n].T)
-        self._learning_said = ("", "")
+        self._learning_said = ("", "", 0)
         if self.learning is not None and c["law"] == "robust_ntsmc" and \
                 c["robust.gain_adaptation_s"] > 0:
             self.get_logger().warning(
@@ -310,25 +311,29 @@ class StageNode(Node):
         """Each change of the learning's state in the log (armed, differs, frozen, done
         and saved) and on /diagnostics at once."""
         learning = self.learning
-        said = (learning.state, learning.detail + (" frozen" if learning.frozen else ""))
+        said = (learning.state, learning.detail + (" frozen" if learning.frozen else ""),
+                learning.tables.status()["resumed"])
         if said == self._learning_said:
             return
+        resumed = said[2] > self._learning_said[2]
         self._learning_said = said
         self._publish_diagnostics()  # every change of state, not only each period
         status = learning.status()
-        frozen = (f"frozen after pass {learning.tables.status()['frozen_at_pass']}: "
-                  f"{status['freeze_reason']}" + (" (reverted to the best pass)"
-                                                  if status["reverted"] else "")
-                  if learning.frozen else "")
+        freezes = (freeze_text(learning.tables.status())
+                   if learning.state in ("learning", "done") else "")
         if learning.state == "done":
             self.get_logger().info(
                 f"learning: {learning.detail}, last pass {status['last_rmse_pct']:.4f} % "
                 f"p-p (first {status['first_rmse_um']:.4f} µm, last "
-                f"{status['last_rmse_um']:.4f} µm)" + (f", {frozen}" if frozen else "") + (
+                f"{status['last_rmse_um']:.4f} µm)" + (f", {freezes}" if freezes else "") + (
                     f", kept in {learning.path}" if learning.kept else
                     f", NOT kept: {learning.save_error}" if learning.save_error else ""))
-        elif frozen:
-            self.get_logger().warning(f"learning {frozen}")
+        elif learning.frozen:
+            self.get_logger().warning(f"learning {freezes}")
+        elif resumed:
+            self.get_logger().warning(
+                f"learning resumed (resume {said[2]}): the best pass's values gave "
+                f"{status['last_rmse_pct']:.4f} % p-p, no longer its error")
         elif learning.state in ("differs", "too short"):
             self.get_logger().warning(f"learning: {learning.detail}")
         elif learning.state != "waiting":

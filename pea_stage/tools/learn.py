@@ -36,7 +36,7 @@ from pathlib import Path
 from ..core.errors import ParameterError
 from ..core.learning import store
 from ..core.learning.design import LearningDesign, design
-from ..core.learning.run import learn_offline, pass_metrics
+from ..core.learning.run import freeze_text, learn_offline, pass_metrics
 from ..core.reference import SawtoothReference, TriangleReference
 from ..stages import StageError, load_stage
 
@@ -175,10 +175,8 @@ def main(argv=None) -> int:
                             period=period, learned=learned, hysteresis=hysteresis)
         passes, status, learned_now = run.passes, run.status, run.learned
     print_passes(passes)
-    if status["frozen"]:
-        print(f"learn: frozen after pass {status['frozen_at_pass']}: "
-              f"{status['freeze_reason']}" + (" (reverted to the best pass)"
-                                             if status["reverted"] else ""))
+    if freeze_text(status):
+        print(f"learn: {freeze_text(status)}")
     if late is not None:
         print(f"learn: fast loop at {RATE_HZ:.0f} Hz, {late} late samples")
     store.save(path, learned_now, reference=pass_reference, rate_hz=RATE_HZ,

@@ -30,8 +30,12 @@ at the range limit and at the slew limit are counted per pass. The learning free
 samples sit at the range limit (a reference the drive cannot reach: more learning would
 wind up), or when the RMS error of GROWN_PASSES passes in a row exceeds ``growth`` × the
 best pass's (and the noise ``floor``) from the third learning pass on: it then reverts
-to the best pass's values, which repeat from the next pass on. The state reports which
-(:data:`FREEZE_REASONS`) and at which pass. Units: µm (V for INPUT).
+to the best pass's values, which repeat from the next pass on. The revert assumes a loop
+that repeats; from the second reverted pass on, a pass over the same bound shows that
+the best pass's values no longer give its error (the loop moved: a held stage, creep, a
+slew-limited corner answered differently), and the learning resumes from them, that
+error its new best, at most ``resumes`` times. The state reports the freeze
+(:data:`FREEZE_REASONS`), the pass it came at and the resumes. Units: µm (V for INPUT).
 """
 
 from __future__ import annotations
@@ -43,33 +47,38 @@ import numpy as np
 from ..jit import kernel
 
 FIELDS = ("mode", "period", "lead", "align", "q_half", "f_low", "f_high", "ring", "growth",
-          "max_saturated", "ff_limit", "settle", "floor")
+          "max_saturated", "ff_limit", "settle", "floor", "resumes")
 """mode (0 off, 1 on), N (samples a pass), D (samples back the update runs), d_w (the
 sensor's whole-sample delay), the half-width of Q's taps, the first and last index of
 f's taps (f_j for j in f_low … f_high), the rings' length M, the growth that freezes, the
 share of saturated samples in a pass that freezes, the bound on |u_ff| (V), the passes
 that only settle (the first pass starts from rest: its transient is not the reference's
-and is not learned), the RMS error (µm) below which no growth freezes (the noise's)."""
+and is not learned), the RMS error (µm) below which no growth freezes (the noise's), the
+resumes allowed after a revert that did not give the best pass's error."""
 (MODE, PERIOD, LEAD, ALIGN, Q_HALF, F_LOW, F_HIGH, RING, GROWTH, MAX_SATURATED,
- FF_LIMIT, SETTLE, FLOOR) = range(len(FIELDS))
+ FF_LIMIT, SETTLE, FLOOR, RESUMES) = range(len(FIELDS))
 TAPS = len(FIELDS)
 """Q's 2·q_half + 1 taps follow the fields, then f's f_high − f_low + 1."""
 STATE_ROWS = ("count", "passes", "sum_squares", "saturated", "best", "last", "first",
               "frozen", "reason", "frozen_at", "slewed", "saturated_last", "slewed_last",
-              "bank", "best_bank", "reverted", "grown")
+              "bank", "best_bank", "reverted", "grown", "resumed")
 """samples since learning started, whole passes since, Σe² and the samples at the range
 limit of the pass so far, the best, last and first pass's RMS error (µm), frozen (1/0),
 why (:data:`FREEZE_REASONS`), the pass it froze after, the samples of the pass so far
 at the slew limit only, the last pass's samples at the range and at the slew limit, the
 pass bank the applied values go to (0/1), the bank that holds the best pass's, whether
-the learning reverted to it (1/0), the passes in a row whose error grew."""
+the learning reverted to it (1/0), the passes in a row whose error grew, the resumes so
+far."""
 (COUNT, PASSES, SUM_SQUARES, SATURATED, BEST, LAST, FIRST, FROZEN, REASON,
  FROZEN_AT, SLEWED, SATURATED_LAST, SLEWED_LAST, BANK, BEST_BANK,
- REVERTED, GROWN) = range(len(STATE_ROWS))
+ REVERTED, GROWN, RESUMED) = range(len(STATE_ROWS))
 FREEZE_REASONS = ("", "saturated", "error grew")
 GROWN_PASSES = 2
 """Passes in a row over the growth bound that freeze (one alone is a transient: the
 first learning passes, at µm errors, do not fall monotonically on every stage)."""
+REVERT_PASSES = 2
+"""The reverted pass from which a pass's error is judged (the first carries the last
+learned pass's transient)."""
 INPUT, REFERENCE = 1.0, 2.0
 """The modes: the learned value is a feedforward voltage added inside the law's voltage
 rule, or a correction of the reference the law is given (with its derivatives)."""
@@ -167,25 +176,44 @@ def _close_pass(i, n, LP, LS, LM):
         if LS[REVERTED, i] == 0.0:  # keep the best; the next pass fills the other bank
             LS[BEST_BANK, i] = LS[BANK, i]
             LS[BANK, i] = 1.0 - LS[BANK, i]
+    grown = rms > LP[GROWTH, i] * max(LS[BEST, i], LP[FLOOR, i])
     if LS[FROZEN, i] == 0.0:
         if passes > LP[SETTLE, i] and LS[SATURATED, i] > LP[MAX_SATURATED, i] * n:
             LS[FROZEN, i], LS[REASON, i], LS[FROZEN_AT, i] = 1.0, 1.0, passes
-        elif passes >= LP[SETTLE, i] + 3.0 and \
-                rms > LP[GROWTH, i] * max(LS[BEST, i], LP[FLOOR, i]):
+        elif passes >= LP[SETTLE, i] + 3.0 and grown:
             LS[GROWN, i] += 1.0
             if LS[GROWN, i] >= GROWN_PASSES:
                 LS[FROZEN, i], LS[REASON, i], LS[FROZEN_AT, i] = 1.0, 2.0, passes
                 LS[REVERTED, i] = 1.0
+                _revert(i, n, int(LS[COUNT, i]), LP, LM, int(LS[BEST_BANK, i]))
         else:
             LS[GROWN, i] = 0.0
+    elif LS[REVERTED, i] != 0.0 and grown and LS[RESUMED, i] < LP[RESUMES, i] and \
+            passes - LS[FROZEN_AT, i] >= REVERT_PASSES:
+        # the best pass's values no longer give its error: learn again from them
+        LS[FROZEN, i] = LS[REASON, i] = LS[REVERTED, i] = LS[GROWN, i] = 0.0
+        LS[RESUMED, i] += 1.0
+        LS[BEST, i] = rms
     LS[SATURATED_LAST, i], LS[SLEWED_LAST, i] = LS[SATURATED, i], LS[SLEWED, i]
     LS[SUM_SQUARES, i] = LS[SATURATED, i] = LS[SLEWED, i] = 0.0
+
+
+@kernel
+def _revert(i, n, k, LP, LM, bank):
+    """The learned ring set to the best pass's values (bank ``bank``) by absolute sample,
+    the ring's whole window up to the pass after sample k: the frozen copy carries them
+    on, and a resume learns from them."""
+    ring = int(LP[RING, i])
+    for r in range(ring):
+        a = k + n - ring + r
+        if a >= 0:
+            LM[U, a % ring, i] = LM[PASS_BANKS + bank, a % n, i]
 
 
 def parameter_column(*, period: int, lead: int, align: int, q_taps, f_taps, f_low: int,
                      growth: float = 1.5, max_saturated: float = 0.01,
                      ff_limit: float = 10.0, settle: int = 1, floor: float = 0.0,
-                     mode: float = REFERENCE) -> np.ndarray:
+                     resumes: int = 3, mode: float = REFERENCE) -> np.ndarray:
     """One run's learning parameters (FIELDS, then Q's and f's taps): ``period`` N,
     ``lead`` D, ``align`` d_w (samples), ``q_taps`` (odd count, centred), ``f_taps``
     (f_j for j = f_low …)."""
@@ -195,7 +223,7 @@ def parameter_column(*, period: int, lead: int, align: int, q_taps, f_taps, f_lo
     f_high = f_low + f_taps.size - 1
     ring = 2 * period + max(half, f_high, 0) + lead + 2  # a whole learned pass stays readable
     values = (mode, period, lead, align, half, f_low, f_high, ring, growth, max_saturated,
-              ff_limit, settle, floor)
+              ff_limit, settle, floor, resumes)
     return np.concatenate([np.array(values, dtype=float), q_taps, f_taps])
 
 
@@ -248,6 +276,7 @@ class LearningTables:
                 "last_rmse_um": float(s[LAST]), "best_rmse_um": float(s[BEST]),
                 "frozen": bool(s[FROZEN]), "freeze_reason": FREEZE_REASONS[int(s[REASON])],
                 "frozen_at_pass": int(s[FROZEN_AT]), "reverted": bool(s[REVERTED]),
+                "resumed": int(s[RESUMED]),
                 "range_samples": int(s[SATURATED_LAST]), "slew_samples": int(s[SLEWED_LAST])}
 
     def pass_rmse(self, i: int = 0) -> np.ndarray:

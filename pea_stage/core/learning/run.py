@@ -36,6 +36,22 @@ class PassMetrics:
         return dict(self.__dict__)
 
 
+def freeze_text(status: dict, *, brief: bool = False) -> str:
+    """The learning's freezes in words, from a :meth:`LearningTables.status`: "" (or
+    "no" when ``brief``) for a learning never frozen; "frozen after pass 6: error grew
+    (reverted to the best pass)" ("error grew" when ``brief``); then the resumes after a
+    revert that no longer gave the best pass's error ("resumed 2x"), "; "-joined."""
+    parts = []
+    if status["frozen"]:
+        reason = status["freeze_reason"]
+        parts.append(reason if brief else f"frozen after pass {status['frozen_at_pass']}: "
+                     + reason + (" (reverted to the best pass)" if status["reverted"] else ""))
+    resumed = status.get("resumed", 0)  # files from before the resumes have none
+    if resumed:
+        parts.append(f"resumed {resumed}x")
+    return "; ".join(parts) or ("no" if brief else "")
+
+
 def linear_mask(reference_pass: np.ndarray, trim: float = LINEAR_TRIM) -> np.ndarray:
     """The samples of one pass on the linear part of a ramp: each run of samples with
     one sign of the reference's slope, less ``trim`` of its length at each end."""
