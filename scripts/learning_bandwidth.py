@@ -47,7 +47,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--stage", default="realistic")
     parser.add_argument("--frequencies", nargs="+", type=float, default=[50.0, 100.0])
-    parser.add_argument("--cutoffs", nargs="+", type=float, default=[2000.0, 3000.0, 3300.0, 4000.0])
+    parser.add_argument("--cutoffs", nargs="+", type=float,
+                        default=[2000.0, 3000.0, 3300.0, 4000.0])
     parser.add_argument("--fractions", nargs="+", type=float, default=[0.3, 0.4, 0.45])
     parser.add_argument("--q-half", type=int, default=48)
     parser.add_argument("--budgets", nargs="+", type=float, default=[0.85, 1.0])

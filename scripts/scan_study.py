@@ -71,6 +71,7 @@ def case(stage_name: str, frequency: float, *, passes: int, law_name: str,
             "frequency_hz": frequency, "low_um": low, "high_um": high,
             "law": law_name, "design_file": design_file, "design_s": round(designed, 2),
             "cutoff_hz": learning.cutoff_hz, "limited_by": learning.limited_by,
+            "shaping_hz": learning.shaping_hz,
             "rho": learning.rho, "lead": learning.lead, "status": run.status,
             "passes": [p.as_dict() for p in run.passes]}
 
@@ -86,6 +87,12 @@ def baseline(name: str, config, reference, period: float) -> dict:
     second = pass_metrics(run.x[0], run.xd[0], run.u[0], n, u_limits=(law.u_min, law.u_max),
                           max_step=getattr(law, "max_step", np.inf))[1]
     return {"rmse_pct": second.rmse_pct, "rmse_linear_pct": second.rmse_linear_pct}
+
+
+def shaped(result: dict) -> str:
+    """The design's shaping in a table cell ("" without; results from before it have none)."""
+    band = result.get("shaping_hz")
+    return "" if band is None else f"; the reference shaped over {band[0]:.0f}-{band[1]:.0f} Hz"
 
 
 def markdown(results: list[dict], command: str) -> str:
@@ -110,7 +117,7 @@ def markdown(results: list[dict], command: str) -> str:
             continue
         others = " | ".join(f"{r['baselines'][b]['rmse_pct']:.4f}" for b in BASELINES)
         lines.append(f"| {r['stage']} | {r['frequency_hz']:g} | {r['cutoff_hz']:.0f}, "
-                     f"{r['limited_by']} | {others} | {alone['rmse_pct']:.4f} | "
+                     f"{r['limited_by']}{shaped(r)} | {others} | {alone['rmse_pct']:.4f} | "
                      f"{tenth['rmse_pct']:.4f} | "
                      f"{alone['rmse_linear_pct']:.4f}, {tenth['rmse_linear_pct']:.4f} | "
                      f"{frozen} |")
@@ -123,7 +130,7 @@ def markdown(results: list[dict], command: str) -> str:
                   "10-64 | median of lines 10-64 | frozen |", "|---|---|---|---|---|---|"]
         for r in rasters:
             linear = [q["rmse_linear_pct"] for q in r["passes"]]
-            lines.append(f"| {r['stage']} | {r['cutoff_hz']:.0f}, {r['limited_by']} | "
+            lines.append(f"| {r['stage']} | {r['cutoff_hz']:.0f}, {r['limited_by']}{shaped(r)} | "
                          f"{linear[1]:.4f} | {max(linear[9:]):.4f} | "
                          f"{float(np.median(linear[9:])):.4f} | "
                          f"{freeze_text(r['status'], brief=True)} |")

@@ -201,3 +201,34 @@ def test_the_learned_file_is_reloaded_and_refused_when_it_is_not_this_runs(tmp_p
     with pytest.raises(store.LearnedFileRefused, match="pea_stage.learned/1"):
         store.load(tmp_path / "bad.npz", reference=reference, rate_hz=1e4,
                    stage_config=realistic, channel="reference")
+
+
+def test_the_mode_band_shaping_takes_out_exactly_the_scans_content_in_the_band():
+    from pea_stage.core.learning.design import mode_band_shaping
+    n = 1000  # a 10 Hz pass at 10 kHz
+    one_pass = store.reference_pass(triangle(10.0), n, PERIOD)
+    shaping = mode_band_shaping(one_pass, (1440.0, 2250.0), 1.0 / PERIOD)
+    assert shaping.shape == (2, n)
+    frequency = np.fft.rfftfreq(n, PERIOD)
+    inside = (frequency >= 1440.0) & (frequency <= 2250.0)
+    for row in range(2):
+        before = np.fft.rfft(one_pass[row])
+        after = np.fft.rfft(one_pass[row] + shaping[row])
+        assert np.max(np.abs(before[inside])) > 1e-6 * np.max(np.abs(before[1:]))  # there is some
+        assert np.max(np.abs(after[inside])) < 1e-9 * np.max(np.abs(before))
+        np.testing.assert_allclose(after[~inside], before[~inside], atol=1e-9 * n)
+
+
+def test_a_design_kept_with_its_shaping_needs_the_pass_to_make_it_from(design_10hz):
+    from dataclasses import replace
+    from pea_stage.core.learning.design import LearningDesign
+    shaped = replace(design_10hz, shaping_hz=(1440.0, 2250.0))
+    kept = LearningDesign.from_summary(shaped.summary(), shaped.q_taps, shaped.f_taps)
+    assert kept.shaping_hz == (1440.0, 2250.0)
+    assert LearningDesign.from_summary(design_10hz.summary(), design_10hz.q_taps,
+                                       design_10hz.f_taps).shaping_hz is None
+    n = int(round(1.0 / (10.0 * PERIOD)))
+    with pytest.raises(ParameterError, match="shaping"):
+        kept.parameter_column(n)
+    column = kept.parameter_column(n, store.reference_pass(triangle(10.0), n, PERIOD))
+    assert column[kernel.SHAPE_AT] > 0 and design_10hz.parameter_column(n)[kernel.SHAPE_AT] == 0

@@ -65,7 +65,7 @@ class StreamedLearning:
         self.save = bool(save)
         self.design = LearningDesign.from_summary(meta["design"],
                                                   *store.design_filters(path, meta))
-        self.tables = LearningTables([self.design.parameter_column(self.n)])
+        self.tables = LearningTables([self.design.parameter_column(self.n, self.reference)])
         self.p_p = float(np.ptp(self.reference[0])) or 1.0
         self.tolerance = float(np.max(np.abs(self.reference[1]))) * self.period + MATCH_FLOOR_UM
         self.loop = None

@@ -157,12 +157,16 @@ def main(argv=None) -> int:
         f"designed in {time.perf_counter() - started:.1f} s"
     print(f"learn: {how}: f_Q "
           f"{learning.cutoff_hz:.0f} Hz ({learning.limited_by}), gain {learning.gain:.2f}, "
-          f"rho {learning.rho:.2f}, {learning.f_taps.size} taps, lead {learning.lead}")
+          f"rho {learning.rho:.2f}, {learning.f_taps.size} taps, lead {learning.lead}"
+          + ("" if learning.shaping_hz is None else ", the reference shaped over "
+             f"{learning.shaping_hz[0]:.0f}-{learning.shaping_hz[1]:.0f} Hz")
+          + ("" if learning.shaping_ratio is None else
+             f" (shaping trial, worst member {learning.shaping_ratio:.2f})"))
     stage = config.build(period=period)
     late = None
     if args.fast_loop:
         from ..core.kernels.learning import LearningTables
-        tables = LearningTables([learning.parameter_column(n)])
+        tables = LearningTables([learning.parameter_column(n, pass_reference)])
         if learned is not None:
             tables.load(learned)
         x, xd, u, late = run_fast_loop(law, stage, reference, tables, args.passes, n, period,

@@ -12,7 +12,10 @@ rule (INPUT). Per pass of N samples (p: the pass, n: the sample in it)::
     v[p+1](n) = Σ_j q_j·v[p](n+j) + Σ_j f_j·e[p](n+j)      f = q ⊛ L
 
 that is v ← Q(v + L·e), with Q a zero-phase low-pass FIR and L a non-causal FIR inverse
-of the loop's response from v to y (:mod:`pea_stage.core.learning.design`).
+of the loop's response from v to y (:mod:`pea_stage.core.learning.design`). In REFERENCE
+mode a fixed shaping (Δx_s, Δv_s) per sample of the pass may be added as well: the
+reference's content in a band taken out of the position and velocity the law is given
+(a second mode's, where nothing is learned: :func:`.design.mode_band_shaping`).
 e(n) = xd(n) − y(n + d_w): the measured position aligned by the sensor's whole-sample
 delay d_w, so that the stage (not its delayed measurement) learns to be on the reference.
 
@@ -47,31 +50,33 @@ import numpy as np
 from ..jit import kernel
 
 FIELDS = ("mode", "period", "lead", "align", "q_half", "f_low", "f_high", "ring", "growth",
-          "max_saturated", "ff_limit", "settle", "floor", "resumes")
+          "max_saturated", "ff_limit", "settle", "floor", "resumes", "shape_at")
 """mode (0 off, 1 on), N (samples a pass), D (samples back the update runs), d_w (the
 sensor's whole-sample delay), the half-width of Q's taps, the first and last index of
 f's taps (f_j for j in f_low … f_high), the rings' length M, the growth that freezes, the
 share of saturated samples in a pass that freezes, the bound on |u_ff| (V), the passes
 that only settle (the first pass starts from rest: its transient is not the reference's
 and is not learned), the RMS error (µm) below which no growth freezes (the noise's), the
-resumes allowed after a revert that did not give the best pass's error."""
+resumes allowed after a revert that did not give the best pass's error, the row of the
+shaping's first value (0: none)."""
 (MODE, PERIOD, LEAD, ALIGN, Q_HALF, F_LOW, F_HIGH, RING, GROWTH, MAX_SATURATED,
- FF_LIMIT, SETTLE, FLOOR, RESUMES) = range(len(FIELDS))
+ FF_LIMIT, SETTLE, FLOOR, RESUMES, SHAPE_AT) = range(len(FIELDS))
 TAPS = len(FIELDS)
-"""Q's 2·q_half + 1 taps follow the fields, then f's f_high − f_low + 1."""
+"""Q's 2·q_half + 1 taps follow the fields, then f's f_high − f_low + 1, then the
+shaping's Δx_s and Δv_s (N each) if any."""
 STATE_ROWS = ("count", "passes", "sum_squares", "saturated", "best", "last", "first",
               "frozen", "reason", "frozen_at", "slewed", "saturated_last", "slewed_last",
-              "bank", "best_bank", "reverted", "grown", "resumed")
+              "bank", "best_bank", "reverted", "grown", "resumed", "loaded")
 """samples since learning started, whole passes since, Σe² and the samples at the range
 limit of the pass so far, the best, last and first pass's RMS error (µm), frozen (1/0),
 why (:data:`FREEZE_REASONS`), the pass it froze after, the samples of the pass so far
 at the slew limit only, the last pass's samples at the range and at the slew limit, the
 pass bank the applied values go to (0/1), the bank that holds the best pass's, whether
 the learning reverted to it (1/0), the passes in a row whose error grew, the resumes so
-far."""
+far, whether it started from a learned pass (1/0)."""
 (COUNT, PASSES, SUM_SQUARES, SATURATED, BEST, LAST, FIRST, FROZEN, REASON,
  FROZEN_AT, SLEWED, SATURATED_LAST, SLEWED_LAST, BANK, BEST_BANK,
- REVERTED, GROWN, RESUMED) = range(len(STATE_ROWS))
+ REVERTED, GROWN, RESUMED, LOADED) = range(len(STATE_ROWS))
 FREEZE_REASONS = ("", "saturated", "error grew")
 GROWN_PASSES = 2
 """Passes in a row over the growth bound that freeze (one alone is a transient: the
@@ -94,13 +99,15 @@ MEMORY_ROWS = 6
 def correction(i, t, LP, LS, LM):
     """(u_ff V, Δxd µm, Δxd' µm/s, Δxd'' µm/s²) of run i's next sample: all 0 with
     learning off; mode INPUT: the learned value is u_ff; mode REFERENCE: it is Δxd, its
-    derivatives by central differences (the next sample's is computed by then)."""
+    derivatives by central differences (the next sample's is computed by then), plus the
+    shaping from the pass the first learned values apply in (after ``settle`` + 1; from
+    the start when it started from a learned pass, which was learned with it)."""
     mode = LP[MODE, i]
     if mode == 0.0:
         return 0.0, 0.0, 0.0, 0.0
     k = int(LS[COUNT, i])
+    n = int(LP[PERIOD, i])
     if LS[REVERTED, i] != 0.0:  # the best pass, again and again
-        n = int(LP[PERIOD, i])
         row = PASS_BANKS + int(LS[BEST_BANK, i])
         now = LM[row, k % n, i]
         after, before = LM[row, (k + 1) % n, i], LM[row, (k - 1) % n, i]
@@ -111,7 +118,12 @@ def correction(i, t, LP, LS, LM):
         before = LM[U, (k - 1) % ring, i] if k > 0 else now
     if mode == INPUT:
         return now, 0.0, 0.0, 0.0
-    return 0.0, now, (after - before) / (2.0 * t), (after - 2.0 * now + before) / (t * t)
+    dx, dv = now, (after - before) / (2.0 * t)
+    at = int(LP[SHAPE_AT, i])
+    if at and (LS[LOADED, i] != 0.0 or k >= (LP[SETTLE, i] + 1.0) * n):  # with what is learned
+        dx += LP[at + k % n, i]
+        dv += LP[at + n + k % n, i]
+    return 0.0, dx, dv, (after - 2.0 * now + before) / (t * t)
 
 
 @kernel
@@ -213,18 +225,30 @@ def _revert(i, n, k, LP, LM, bank):
 def parameter_column(*, period: int, lead: int, align: int, q_taps, f_taps, f_low: int,
                      growth: float = 1.5, max_saturated: float = 0.01,
                      ff_limit: float = 10.0, settle: int = 1, floor: float = 0.0,
-                     resumes: int = 3, mode: float = REFERENCE) -> np.ndarray:
-    """One run's learning parameters (FIELDS, then Q's and f's taps): ``period`` N,
-    ``lead`` D, ``align`` d_w (samples), ``q_taps`` (odd count, centred), ``f_taps``
-    (f_j for j = f_low …)."""
+                     resumes: int = 3, mode: float = REFERENCE,
+                     shaping=None) -> np.ndarray:
+    """One run's learning parameters (FIELDS, then Q's and f's taps, then the shaping):
+    ``period`` N, ``lead`` D, ``align`` d_w (samples), ``q_taps`` (odd count, centred),
+    ``f_taps`` (f_j for j = f_low …), ``shaping`` (2, N): Δx_s (µm) and Δv_s (µm/s) by
+    sample of the pass, REFERENCE mode only (None: none)."""
     q_taps = np.asarray(q_taps, dtype=float).ravel()
     f_taps = np.asarray(f_taps, dtype=float).ravel()
     half = (q_taps.size - 1) // 2
     f_high = f_low + f_taps.size - 1
     ring = 2 * period + max(half, f_high, 0) + lead + 2  # a whole learned pass stays readable
+    parts = [q_taps, f_taps]
+    shape_at = 0
+    if shaping is not None:
+        shaping = np.asarray(shaping, dtype=float)
+        if shaping.shape != (2, period) or mode != REFERENCE:
+            from ..errors import ParameterError
+            raise ParameterError("shaping", shaping.shape,
+                                 f"(2, {period}): Δx and Δv of one pass, in REFERENCE mode")
+        shape_at = TAPS + q_taps.size + f_taps.size
+        parts.append(shaping.ravel())
     values = (mode, period, lead, align, half, f_low, f_high, ring, growth, max_saturated,
-              ff_limit, settle, floor, resumes)
-    return np.concatenate([np.array(values, dtype=float), q_taps, f_taps])
+              ff_limit, settle, floor, resumes, shape_at)
+    return np.concatenate([np.array(values, dtype=float)] + parts)
 
 
 class LearningTables:
@@ -266,6 +290,7 @@ class LearningTables:
             from ..errors import ParameterError
             raise ParameterError("learned", values.shape, f"({n},): one pass of the period")
         self.LM[U, :n, i] = values
+        self.LS[LOADED, i] = 1.0
         half = int(self.LP[Q_HALF, i])
         if half:  # the pass before it, as the FIR's left edge sees it: the same pass
             self.LM[U, self.ring - half:, i] = values[n - half:]

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, is_dataclass, replace
 
 import numpy as np
 from scipy import signal
@@ -56,6 +56,8 @@ IDENTIFY_TOLERANCE = {"b0": 0.06, "a0": 0.02, "a1": 0.15, "delay_samples": 0.3,
 """The family the check runs on: each part of the stage file's model off by this (a
 share; samples for the delay): what identify is found to give (docs/identify.md)."""
 MODE_LINES = 24       # extra identification lines across that band
+SHAPING_PASSES = 12   # passes of each trial, with and without the shaping (2 settle)
+SHAPING_GAIN = 0.8    # kept if with it every family member's error is at most this share
 ACTIVE = 0.5         # |L·T̂| above which L learns: ρ ≤ rho_max there, ρ ≤ 1 elsewhere
 
 
@@ -66,7 +68,9 @@ class LearningDesign:
     ``q_taps`` (2·H_q + 1, centred), ``f_taps`` (f = q ⊛ L at n = f_low …), ``lead`` D
     (samples back the kernel's update runs), ``align`` d_w (the sensor's whole-sample
     delay), ``cutoff_hz`` f_Q, ``gain`` γ, ``rho`` the family's largest ρ, ``limited_by``
-    what set f_Q, ``frequency_hz`` and ``t_hat`` (T̂ on the design grid)."""
+    what set f_Q, ``frequency_hz`` and ``t_hat`` (T̂ on the design grid),
+    ``shaping_hz`` the band whose content the learning takes out of the reference's
+    position and velocity (:func:`mode_band_shaping`; None: none)."""
 
     period: float
     q_taps: np.ndarray
@@ -84,6 +88,10 @@ class LearningDesign:
     floor: float = 0.0
     """µm: the pass RMS error under which no growth freezes (FLOOR_NOISE × the sensor's
     noise: a pass's RMS at the noise floor moves by that much from pass to pass)."""
+    shaping_hz: tuple[float, float] | None = None
+    shaping_ratio: float | None = None
+    """The trial's worst family member: its error with the shaping over without (None:
+    no trial, no second mode)."""
 
     def summary(self) -> dict:
         """The design's scalars (JSON): with :attr:`q_taps` and :attr:`f_taps`, what
@@ -91,29 +99,42 @@ class LearningDesign:
         return {"period": self.period, "f_low": self.f_low, "lead": self.lead,
                 "align": self.align, "cutoff_hz": self.cutoff_hz, "gain": self.gain,
                 "rho": self.rho, "limited_by": self.limited_by, "mode": self.mode,
-                "floor": self.floor}
+                "floor": self.floor,
+                "shaping_hz": None if self.shaping_hz is None else list(self.shaping_hz)}
 
     @classmethod
     def from_summary(cls, summary: dict, q_taps, f_taps) -> "LearningDesign":
-        """The design a learned file kept (its filters; T̂ is not kept)."""
+        """The design a learned file kept (its filters; T̂ is not kept; a file from
+        before the shaping has none)."""
         fields = {name: summary[name] for name in ("period", "f_low", "lead", "align",
                                                    "cutoff_hz", "gain", "rho",
                                                    "limited_by", "mode", "floor")}
+        band = summary.get("shaping_hz")
         return cls(q_taps=np.asarray(q_taps, dtype=float), f_taps=np.asarray(f_taps, dtype=float),
-                   frequency_hz=np.empty(0), t_hat=np.empty(0, dtype=complex), **fields)
+                   frequency_hz=np.empty(0), t_hat=np.empty(0, dtype=complex),
+                   shaping_hz=None if band is None else (float(band[0]), float(band[1])),
+                   **fields)
 
-    def parameter_column(self, period_samples: int, **options) -> np.ndarray:
+    def parameter_column(self, period_samples: int, reference_pass=None,
+                         **options) -> np.ndarray:
         """The kernel's parameters for a pass of ``period_samples`` (refused unless the
         pass is longer than the update's reach back, D: sample n of a pass is computed D
-        samples into the pass before)."""
+        samples into the pass before); ``reference_pass`` (positions and velocities of
+        one pass, (≥ 2, N)): what the shaping is made from (required with one)."""
         reach = max(self.lead, len(self.q_taps)) + 2
         if period_samples < reach:
             raise ParameterError("period_samples", period_samples,
                                  f"a pass of at least {reach} samples for these filters")
+        shaping = None
+        if self.shaping_hz is not None:
+            if reference_pass is None:
+                raise ParameterError("reference_pass", None, "the pass the design's shaping "
+                                     f"over {self.shaping_hz} Hz is made from")
+            shaping = mode_band_shaping(reference_pass, self.shaping_hz, 1.0 / self.period)
         options = {"floor": self.floor} | options
         return parameter_column(period=int(period_samples), lead=self.lead, align=self.align,
                                 q_taps=self.q_taps, f_taps=self.f_taps, f_low=self.f_low,
-                                mode=self.mode, **options)
+                                mode=self.mode, shaping=shaping, **options)
 
 
 def process_sensitivity(law, stages, reference, *, period: float, samples: int = WINDOW,
@@ -214,6 +235,19 @@ def learning_filter(t_hat: np.ndarray, *, gain: float, regularisation: float, ha
     return h[(-n) % GRID] * window, int(n[0])
 
 
+def mode_band_shaping(reference_pass, band_hz, rate: float) -> np.ndarray:
+    """(2, N): minus the content in ``band_hz`` (Hz, Hz) of one pass's positions and
+    velocities (rows 0 and 1 of ``reference_pass``; the pass repeats, so its spectrum is
+    its harmonics, and the band is cut exactly). Added to what the law is given, the
+    scan no longer drives a second mode through the law's reference and velocity
+    feedforward where nothing is learned."""
+    rows = np.asarray(reference_pass, dtype=float)[:2]
+    frequency = np.fft.rfftfreq(rows.shape[1], 1.0 / rate)
+    inside = (frequency >= band_hz[0]) & (frequency <= band_hz[1])
+    spectrum = np.fft.rfft(rows, axis=1)
+    return -np.fft.irfft(np.where(inside, spectrum, 0.0), rows.shape[1], axis=1)
+
+
 def robustness_filter(cutoff_hz: float, rate: float, half: int, stop=None) -> np.ndarray:
     """Q's 2·half + 1 taps (scipy.signal.firwin, symmetric: zero phase when centred):
     a low-pass at ``cutoff_hz``, with a stop band ``stop`` (Hz, Hz) below it if given."""
@@ -301,8 +335,45 @@ def design(law, config: StageConfig, reference, model: StageModel = StageModel()
     f_low = l_first - q_half
     lead = align + f_low + f_taps.size  # the last error f reaches is measured
     floor = FLOOR_NOISE * 1e-3 * float(config.sensor.noise_rms_nm or 0.0)
-    return LearningDesign(period, q_taps, f_taps, f_low, int(lead), align, float(cutoff),
-                          gain, rho, limited_by, grid, t_hat, mode, floor)
+    learning = LearningDesign(period, q_taps, f_taps, f_low, int(lead), align,
+                              float(cutoff), gain, rho, limited_by, grid, t_hat, mode, floor)
+    if stop is None or mode != REFERENCE or stop[0] >= 0.5 * rate:
+        return learning
+    return _with_shaping_if_better(learning, (stop[0], min(stop[1], 0.5 * rate)), law,
+                                   [(c, m) for c, m, _ in members], reference, hysteresis)
+
+
+def _with_shaping_if_better(learning: LearningDesign, band, law, members, reference,
+                            hysteresis) -> LearningDesign:
+    """``learning`` with the shaping over ``band`` if, on every stage of the check's
+    family (``members``: (config, model) pairs, the file's first), it ends SHAPING_PASSES
+    passes of ``reference`` with at most SHAPING_GAIN of the RMS error without it; else
+    as it is. One batch: each member with and without. The shaping is a fixed input (ρ
+    does not change); whether the scan's harmonics in the band or the law's answer to
+    their absence weigh more depends on the scan and on the stage: measured, 10 Hz
+    triangles gain 3-4x, 50-100 Hz ones can lose, and a 5.7x gain on identify's file of
+    realistic_mode2_series at 50 Hz was a 1.8x loss on the preset (its family's worst
+    member: no gain, 0.98; docs/learning.md)."""
+    from ..batch import simulate_batch
+    from ..kernels.hysteresis import HysteresisFeedforward
+    from ..kernels.learning import LearningTables
+    if not (is_dataclass(reference) and hasattr(reference, "frequency_hz")):
+        return learning  # not a periodic reference a trial can run
+    period = learning.period
+    n = int(round(1.0 / (reference.frequency_hz * period)))
+    trial = replace(reference, duration=SHAPING_PASSES / reference.frequency_hz)
+    one_pass = np.array([tuple(trial.sample(k * period)) for k in range(n)]).T
+    shaped = replace(learning, shaping_hz=(float(band[0]), float(band[1])))
+    columns = [candidate.parameter_column(n, one_pass) for candidate in (learning, shaped)]
+    runs = [(c.build(m, period=period), column) for c, m in members for column in columns]
+    record = simulate_batch([law] * len(runs), trial, [stage for stage, _ in runs],
+                            period=period, duration=(SHAPING_PASSES * n - 1) * period,
+                            x0=one_pass[0, 0], learning=LearningTables([c for _, c in runs]),
+                            hysteresis=HysteresisFeedforward([hysteresis] * len(runs)))
+    error = (record.x - record.xd)[:, -n:]
+    final = np.sqrt(np.mean(error ** 2, axis=1)).reshape(len(members), 2)
+    worst = float(np.max(final[:, 1] / final[:, 0])) if np.all(np.isfinite(final)) else math.inf
+    return replace(shaped if worst <= SHAPING_GAIN else learning, shaping_ratio=worst)
 
 
 def default_gain(config: StageConfig) -> float:

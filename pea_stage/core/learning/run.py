@@ -112,7 +112,9 @@ def learn_offline(law, stage, reference, design, *, passes: int, period: float,
     from ..batch import simulate_batch
     from ..kernels.hysteresis import HysteresisFeedforward
     n = int(round(1.0 / (reference.frequency_hz * period)))
-    tables = LearningTables([None if design is None else design.parameter_column(n, **options)])
+    one_pass = np.array([tuple(reference.sample(k * period)) for k in range(n)]).T
+    tables = LearningTables([None if design is None else
+                             design.parameter_column(n, one_pass, **options)])
     if learned is not None:
         tables.load(learned)
     x0 = reference.sample(0.0).position
