@@ -311,16 +311,16 @@ class StageNode(Node):
         """Each change of the learning's state in the log (armed, differs, frozen, done
         and saved) and on /diagnostics at once."""
         learning = self.learning
+        tables = learning.tables.status()
         said = (learning.state, learning.detail + (" frozen" if learning.frozen else ""),
-                learning.tables.status()["resumed"])
+                tables["resumed"])
         if said == self._learning_said:
             return
         resumed = said[2] > self._learning_said[2]
         self._learning_said = said
         self._publish_diagnostics()  # every change of state, not only each period
         status = learning.status()
-        freezes = (freeze_text(learning.tables.status())
-                   if learning.state in ("learning", "done") else "")
+        freezes = freeze_text(tables) if learning.state in ("learning", "done") else ""
         if learning.state == "done":
             self.get_logger().info(
                 f"learning: {learning.detail}, last pass {status['last_rmse_pct']:.4f} % "

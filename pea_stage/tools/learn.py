@@ -179,8 +179,9 @@ def main(argv=None) -> int:
                             period=period, learned=learned, hysteresis=hysteresis)
         passes, status, learned_now = run.passes, run.status, run.learned
     print_passes(passes)
-    if freeze_text(status):
-        print(f"learn: {freeze_text(status)}")
+    freezes = freeze_text(status)
+    if freezes:
+        print(f"learn: {freezes}")
     if late is not None:
         print(f"learn: fast loop at {RATE_HZ:.0f} Hz, {late} late samples")
     store.save(path, learned_now, reference=pass_reference, rate_hz=RATE_HZ,

@@ -202,7 +202,7 @@ def _close_pass(i, n, LP, LS, LM):
             LS[GROWN, i] = 0.0
     elif LS[REVERTED, i] != 0.0 and grown and LS[RESUMED, i] < LP[RESUMES, i] and \
             passes - LS[FROZEN_AT, i] >= REVERT_PASSES:
-        # the best pass's values no longer give its error: learn again from them
+        # the best pass's values do not give its error on this loop: learn from them
         LS[FROZEN, i] = LS[REASON, i] = LS[REVERTED, i] = LS[GROWN, i] = 0.0
         LS[RESUMED, i] += 1.0
         LS[BEST, i] = rms

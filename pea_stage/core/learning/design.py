@@ -39,6 +39,7 @@ from ..kernels.learning import REFERENCE, parameter_column
 from ..kernels.law import LEARNING_KINDS
 from ..model import StageModel
 from ..stage import StageConfig
+from .store import reference_pass
 
 GRID = 4096          # FFT length of the FIRs' design (frequency step rate/GRID)
 WINDOW = 4096        # samples of the identification's analysis window (at least)
@@ -362,7 +363,7 @@ def _with_shaping_if_better(learning: LearningDesign, band, law, members, refere
     period = learning.period
     n = int(round(1.0 / (reference.frequency_hz * period)))
     trial = replace(reference, duration=SHAPING_PASSES / reference.frequency_hz)
-    one_pass = np.array([tuple(trial.sample(k * period)) for k in range(n)]).T
+    one_pass = reference_pass(trial, n, period)
     shaped = replace(learning, shaping_hz=(float(band[0]), float(band[1])))
     columns = [candidate.parameter_column(n, one_pass) for candidate in (learning, shaped)]
     runs = [(c.build(m, period=period), column) for c, m in members for column in columns]

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..kernels.learning import LearningTables
+from .store import reference_pass
 
 LINEAR_TRIM = 0.1
 """The share trimmed at each end of a ramp for its linear part (80 % kept)."""
@@ -112,9 +113,8 @@ def learn_offline(law, stage, reference, design, *, passes: int, period: float,
     from ..batch import simulate_batch
     from ..kernels.hysteresis import HysteresisFeedforward
     n = int(round(1.0 / (reference.frequency_hz * period)))
-    one_pass = np.array([tuple(reference.sample(k * period)) for k in range(n)]).T
-    tables = LearningTables([None if design is None else
-                             design.parameter_column(n, one_pass, **options)])
+    tables = LearningTables([None if design is None else design.parameter_column(
+        n, reference_pass(reference, n, period), **options)])
     if learned is not None:
         tables.load(learned)
     x0 = reference.sample(0.0).position
